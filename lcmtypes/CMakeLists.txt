@@ -16,6 +16,7 @@ set(TROCAR_LCM_TYPES
   rcm_status_t
   safety_command_t
   safety_t
+  scenario_status_t
   tool_motion_t
 )
 

@@ -26,6 +26,7 @@
 #include "trocar/rcm_status_t.hpp"
 #include "trocar/safety_command_t.hpp"
 #include "trocar/safety_t.hpp"
+#include "trocar/scenario_status_t.hpp"
 #include "trocar/tool_motion_t.hpp"
 
 namespace {
@@ -34,7 +35,8 @@ using AllTypes =
     std::tuple<trocar::bridge_status_t, trocar::clearance_t, trocar::controller_request_t,
                trocar::heartbeat_t, trocar::incision_t, trocar::joint_command_t,
                trocar::joint_state_t, trocar::plan_t, trocar::rcm_status_t,
-               trocar::safety_command_t, trocar::safety_t, trocar::tool_motion_t>;
+               trocar::safety_command_t, trocar::safety_t, trocar::scenario_status_t,
+               trocar::tool_motion_t>;
 
 //! LCM 1.3.1 sends a message in one UDP datagram only below this size [bytes].
 constexpr int kDatagramLimit = 64 * 1024;
@@ -276,6 +278,27 @@ trocar::bridge_status_t sample<trocar::bridge_status_t>() {
   return m;
 }
 
+template <>
+trocar::scenario_status_t sample<trocar::scenario_status_t>() {
+  trocar::scenario_status_t m{};
+  m.utime = kUtime;
+  m.seq = kSeq;
+  m.scenario = "report";
+  m.state = trocar::scenario_status_t::STATE_RUNNING;
+  m.step_index = 3;
+  m.num_steps = 9;
+  m.step_kind = "move";
+  m.run_index = 1;
+  m.v_u[0] = 0.01;
+  m.v_u[1] = 0.1;
+  m.v_u[2] = -0.2;
+  m.v_u[3] = 0.3;
+  m.step_elapsed = 1.25;
+  m.step_duration = 3.0;
+  m.detail = "v_u [0.01, 0.1, -0.2, 0.3] for 3 s";
+  return m;
+}
+
 //! Largest plan plan_t.lcm documents: MAX_POINTS x MAX_JOINTS and a 63-byte name.
 trocar::plan_t max_plan() {
   trocar::plan_t m{};
@@ -500,6 +523,23 @@ TEST(LcmTypes, BridgeStatusSurvivesEncodeAndDecode) {
   EXPECT_EQ(out.late_frames, in.late_frames);
   EXPECT_EQ(out.watchdog_trips, in.watchdog_trips);
   EXPECT_EQ(out.reconnects, in.reconnects);
+}
+
+TEST(LcmTypes, ScenarioStatusSurvivesEncodeAndDecode) {
+  const auto in = sample<trocar::scenario_status_t>();
+  const auto out = round_trip(in);
+  EXPECT_EQ(out.utime, in.utime);
+  EXPECT_EQ(out.seq, in.seq);
+  EXPECT_EQ(out.scenario, in.scenario);
+  EXPECT_EQ(out.state, in.state);
+  EXPECT_EQ(out.step_index, in.step_index);
+  EXPECT_EQ(out.num_steps, in.num_steps);
+  EXPECT_EQ(out.step_kind, in.step_kind);
+  EXPECT_EQ(out.run_index, in.run_index);
+  for (int i = 0; i < 4; ++i) EXPECT_EQ(out.v_u[i], in.v_u[i]) << i;
+  EXPECT_EQ(out.step_elapsed, in.step_elapsed);
+  EXPECT_EQ(out.step_duration, in.step_duration);
+  EXPECT_EQ(out.detail, in.detail);
 }
 
 TEST(LcmTypes, EveryMessageStartsWithUtimeThenSeq) {
