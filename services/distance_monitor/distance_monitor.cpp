@@ -21,6 +21,16 @@ namespace {
 constexpr double kNoCapsuleClearance = 1e9;
 //! A controller heartbeat missing for this many of its periods means the controller is lost [-].
 constexpr double kHeartbeatPeriods = 3.0;
+//! An incision older than this when it arrives is a replay or a stuck writer, not the ring now:
+//! rejected (stale) so the ring in use stays [s].
+constexpr double kIncisionMaxAge = 1.0;
+//! A controller heartbeat older than this when it arrives is no evidence that it is alive now [s].
+constexpr double kHeartbeatMaxAge = 1.0;
+//! An operator command older than this when it arrives is a replay or a stuck sender: a clear
+//! from the past must not release a stop latched since [s].
+constexpr double kSafetyCommandMaxAge = 1.0;
+//! Reason of the WARN published while no incision is known.
+constexpr const char* kNoIncisionReason = "no incision known: clearance not evaluated (waiting for ";
 
 std::string num(double value) {
   std::ostringstream out;
@@ -140,8 +150,9 @@ DistanceMonitor::DistanceMonitor(ArmModel arm, DistanceMonitorConfig config, con
       heartbeat_(node_, config_.heartbeat_channel, kDistanceMonitorService, options.heartbeat_rate, clock),
       state_gate_(to_us(config_.stale_timeout)),
       command_gate_(to_us(config_.command_stale_timeout)),
-      incision_gate_(0),
-      safety_command_gate_(0),
+      incision_gate_(to_us(kIncisionMaxAge)),
+      safety_command_gate_(to_us(kSafetyCommandMaxAge)),
+      controller_hb_gate_(to_us(kHeartbeatMaxAge)),
       start_time_(clock.now()),
       safety_period_us_(to_us(1.0 / config_.safety_rate)) {
   if (config_.incision) ring_ = ring_from(*config_.incision);
@@ -172,14 +183,7 @@ DistanceMonitor::DistanceMonitor(ArmModel arm, DistanceMonitorConfig config, con
                                      return v;
                                    });
   node_.subscribe<heartbeat_t>(config_.heartbeat_channel, [this](const heartbeat_t& msg, const service::MessageInfo&) {
-    if (msg.service != config_.controller_service) return service::Verdict::accept();
-    if (!std::isfinite(msg.period) || msg.period <= 0.0 || msg.period > 60.0) {
-      return service::Verdict::reject(service::Reject::kOutOfRange, "heartbeat period %g s of %s: expected (0, 60] s",
-                                      msg.period, msg.service.c_str());
-    }
-    last_controller_hb_ = clock_.now();
-    controller_hb_period_ = msg.period;
-    return service::Verdict::accept();
+    return on_heartbeat(msg);
   });
 
   spdlog::info(
@@ -208,6 +212,23 @@ service::Verdict DistanceMonitor::on_state(const joint_state_t& msg) {
   return v;
 }
 
+service::Verdict DistanceMonitor::on_heartbeat(const heartbeat_t& msg) {
+  // Every service writes this channel; only the controller's heartbeats are evidence of anything.
+  if (msg.service != config_.controller_service) return service::Verdict::accept();
+  service::Verdict v = service::check_finite("period", msg.period, "s");
+  if (!v.ok()) return v;
+  if (msg.period <= 0.0 || msg.period > 60.0) {
+    return service::Verdict::reject(service::Reject::kOutOfRange, "heartbeat period %g s of %s: expected (0, 60] s",
+                                    msg.period, msg.service.c_str());
+  }
+  // A replayed or delayed heartbeat must not keep a dead controller alive.
+  v = controller_hb_gate_.admit(msg.utime, msg.seq, clock_.wall_utime());
+  if (!v.ok()) return v;
+  last_controller_hb_ = clock_.now();
+  controller_hb_period_ = msg.period;
+  return v;
+}
+
 service::Verdict DistanceMonitor::on_incision(const incision_t& msg) {
   service::Verdict v = service::check_incision(msg);
   if (!v.ok()) return v;
@@ -219,7 +240,10 @@ service::Verdict DistanceMonitor::on_incision(const incision_t& msg) {
     }
     ring =
         make_ring(Eigen::Vector3d(msg.centre[0], msg.centre[1], msg.centre[2]), rotation, msg.radius, msg.tube_radius);
-  } catch (const Error& e) {
+  } catch (const std::exception& e) {
+    // make_ring is the authority on what a ring is; check_incision applies the same bounds, and
+    // this keeps any future disagreement a counted rejection (before the gate, so the ring in use
+    // and the latch stay) instead of an exception.
     return service::Verdict::reject(service::Reject::kOutOfRange, "%s", e.what());
   }
   v = incision_gate_.admit(msg.utime, msg.seq, clock_.wall_utime());
@@ -286,7 +310,10 @@ void DistanceMonitor::evaluate(const joint_state_t& msg) {
   }
   clearance_msg_.min_margin_joint = worst_joint;
 
-  state_condition_ = Condition{};
+  // Reset in place: the reason keeps its capacity, so a repeated verdict does not allocate.
+  state_condition_.state = safety_t::STATE_OK;
+  state_condition_.cause = safety_t::CAUSE_NONE;
+  state_condition_.reason.clear();
   // Joint limits first: a joint outside its range is a stop whatever the clearance.
   if (worst_margin < -config_.joint_limit_tolerance) {
     const JointModel& joint = arm_.joints[static_cast<std::size_t>(worst_joint)];
@@ -297,7 +324,19 @@ void DistanceMonitor::evaluate(const joint_state_t& msg) {
                               num(joint.q_max) + "] rad (tolerance " + num(config_.joint_limit_tolerance) + " rad)";
   }
 
-  if (!ring_) return;  // nothing to measure against yet
+  if (!ring_) {
+    // Nothing to measure against: the clearance bound is unknown, so the verdict must not be OK.
+    // A WARN (not a STOP): the controller and the planner act on STOP only, and a missing
+    // incision is a missing input (like the joint state before the first one), not a failure.
+    if (state_condition_.state == safety_t::STATE_OK) {
+      state_condition_.state = safety_t::STATE_WARN;
+      state_condition_.cause = safety_t::CAUSE_STALE_INPUT;
+      state_condition_.reason = kNoIncisionReason;
+      state_condition_.reason += config_.incision_channel;
+      state_condition_.reason += ')';
+    }
+    return;
+  }
   if (kin_.forward(q_, frames_) != Status::kOk) {
     state_condition_.state = safety_t::STATE_STOP;
     state_condition_.cause = safety_t::CAUSE_INTERNAL;

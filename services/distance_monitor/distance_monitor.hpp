@@ -13,6 +13,7 @@
 #include "trocar/arm_model.hpp"
 #include "trocar/clearance.hpp"
 #include "trocar/clearance_t.hpp"
+#include "trocar/heartbeat_t.hpp"
 #include "trocar/incision_t.hpp"
 #include "trocar/joint_state_t.hpp"
 #include "trocar/kinematics.hpp"
@@ -99,6 +100,7 @@ class DistanceMonitor {
   };
 
   service::Verdict on_state(const joint_state_t& msg);
+  service::Verdict on_heartbeat(const heartbeat_t& msg);
   service::Verdict on_incision(const incision_t& msg);
   service::Verdict on_safety_command(const safety_command_t& msg);
   void evaluate(const joint_state_t& msg);
@@ -119,6 +121,7 @@ class DistanceMonitor {
   service::FreshnessGate command_gate_;
   service::FreshnessGate incision_gate_;
   service::FreshnessGate safety_command_gate_;
+  service::FreshnessGate controller_hb_gate_;
 
   // Latest evaluation of the joint state (conditions that depend on it).
   Condition state_condition_;

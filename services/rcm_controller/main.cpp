@@ -28,7 +28,8 @@ int main(int argc, char** argv) {
   app.add_option("--scenario", scenario_path, "scenario YAML: default incision until TROCAR_INCISION")
       ->check(CLI::ExistingFile)
       ->capture_default_str();
-  app.add_option("--rate", config.rate, "control rate, up to 1000 [Hz]")->capture_default_str();
+  app.add_option("--rate", config.rate, "control rate (watchdog rate with --trigger state), up to 1000 [Hz]")
+      ->capture_default_str();
   app.add_option("--status-rate", config.status_rate, "rcm_status_t rate [Hz]")->capture_default_str();
   app.add_option("--state-timeout", config.state_timeout, "joint state stale after [s]")->capture_default_str();
   app.add_option("--tool-motion-timeout", config.tool_motion_timeout, "tool motion older than this is v_u = 0 [s]")
@@ -38,6 +39,30 @@ int main(int argc, char** argv) {
   app.add_option("--rcm-gain", config.rcm_gain, "default RCM error gain K_c [1/s]")->capture_default_str();
   app.add_option("--max-insertion-speed", config.max_insertion_speed, "tool motion bound [m/s]")->capture_default_str();
   app.add_option("--max-angular-rate", config.max_angular_rate, "tool motion bound [rad/s]")->capture_default_str();
+  app.add_flag("--require-safety,!--no-require-safety", config.require_safety,
+               "refuse TRACK/RCM and hold until a safety_t from --safety-source arrives, and whenever none has for "
+               "--safety-timeout (default true; --require-safety=false for bench setups without a monitor)")
+      ->capture_default_str();
+  app.add_option("--safety-timeout", config.safety_timeout, "safety channel silent after [s]")->capture_default_str();
+  app.add_option("--safety-source", config.safety_source, "the only safety_t.source obeyed")->capture_default_str();
+  app.add_option("--max-incision-speed", config.max_incision_speed, "incision |linear_velocity| bound [m/s]")
+      ->capture_default_str();
+  app.add_option("--max-incision-angular-rate", config.max_incision_angular_rate,
+                 "incision |angular_velocity| bound [rad/s]")
+      ->capture_default_str();
+  app.add_option("--incision-timeout", config.incision_timeout,
+                 "incision velocity older than this counts as 0; the pose does not expire [s]")
+      ->capture_default_str();
+  app.add_option(
+         "--max-incision-jump", config.max_incision_jump,
+         "in RCM, an incision centre further than this from the one in use (after its velocity) is rejected [m]")
+      ->capture_default_str();
+  std::string trigger = "rate";
+  app.add_option("--trigger", trigger,
+                 "what starts a control step: rate (every 1/--rate) or state (every new joint state; the rate loop "
+                 "is then a watchdog)")
+      ->check(CLI::IsMember({"rate", "state"}))
+      ->capture_default_str();
   struct ChannelFlag {
     const char* flag;
     const char* what;
@@ -66,6 +91,7 @@ int main(int argc, char** argv) {
     trocar::service::init_logging(trocar::kRcmControllerService, options.log_level);
     trocar::ArmModel arm = trocar::load_arm_model(arm_path);
     const trocar::Scenario scenario = trocar::load_scenario(scenario_path);
+    config.trigger = trigger == "state" ? trocar::ControlTrigger::kState : trocar::ControlTrigger::kRate;
     config.apply_prefix(options);
     for (const ChannelFlag& c : channels) {
       if (!c.value.empty()) *c.field = c.value;  // an explicit channel flag wins over the prefix

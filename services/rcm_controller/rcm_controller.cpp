@@ -49,6 +49,16 @@ const RcmControllerConfig& validated(const RcmControllerConfig& config) {
 
 }  // namespace
 
+const char* to_string(ControlTrigger trigger) {
+  switch (trigger) {
+    case ControlTrigger::kRate:
+      return "rate";
+    case ControlTrigger::kState:
+      return "state";
+  }
+  return "unknown";
+}
+
 const char* to_string(ControllerMode mode) {
   switch (mode) {
     case ControllerMode::kHold:
@@ -81,6 +91,21 @@ void RcmControllerConfig::validate() const {
   check_range("max_insertion_speed", max_insertion_speed, 0.0, 1.0, "m/s");
   check_range("max_angular_rate", max_angular_rate, 0.0, 10.0, "rad/s");
   check_range("rcm_gain", rcm_gain, 1e-3, 1000.0, "1/s");
+  check_range("plan_speed_tolerance", plan_speed_tolerance, 0.0, 0.5, "(relative)");
+  check_range("safety_timeout", safety_timeout, 1e-3, 10.0, "s");
+  check_range("max_incision_speed", max_incision_speed, 0.0, 1.0, "m/s");
+  check_range("max_incision_angular_rate", max_incision_angular_rate, 0.0, 10.0, "rad/s");
+  check_range("incision_timeout", incision_timeout, 1e-3, 10.0, "s");
+  check_range("max_incision_jump", max_incision_jump, 0.0, 0.1, "m");
+  if (safety_source.empty()) {
+    throw ConfigError(
+        "rcm_controller: safety_source is empty: expected the safety_t.source to obey, e.g. "
+        "\"distance_monitor\"");
+  }
+  if (trigger != ControlTrigger::kRate && trigger != ControlTrigger::kState) {
+    throw ConfigError("rcm_controller: trigger " + std::to_string(static_cast<int>(trigger)) +
+                      ": expected rate or state");
+  }
   // q_cmd += q̇ dt multiplies the RCM error by (1 − K dt) per tick: K dt must stay below 1 (no overshoot),
   // with dt up to a few periods after a late tick; 0.25 leaves room for four.
   if (rcm_gain / rate > kMaxGainPerTick) {
@@ -112,7 +137,8 @@ RcmController::RcmController(ArmModel arm, const IncisionSpec& incision, RcmCont
       request_gate_(1'000'000),
       safety_gate_(0),
       incision_point_(incision.center),
-      status_period_us_(to_us(1.0 / config_.status_rate)) {
+      status_period_us_(to_us(1.0 / config_.status_rate)),
+      period_ns_(static_cast<int64_t>(std::llround(1e9 / config_.rate))) {
   if (!incision.center.allFinite()) {
     throw ConfigError("rcm_controller: incision centre is not finite: expected a point [m]");
   }
@@ -142,14 +168,24 @@ RcmController::RcmController(ArmModel arm, const IncisionSpec& incision, RcmCont
       [this](const controller_request_t& m, const service::MessageInfo&) { return on_request(m); });
   node_.subscribe<safety_t>(config_.safety_channel,
                             [this](const safety_t& m, const service::MessageInfo&) { return on_safety(m); });
-  spdlog::info("arm {} ({} joints) on {}: state {} -> command {} at {} Hz, status {} at {} Hz; mode hold", arm_.name,
-               dof_, node_.url(), config_.state_channel, config_.command_channel, config_.rate, config_.status_channel,
-               config_.status_rate);
+  spdlog::info("arm {} ({} joints) on {}: state {} -> command {} ({} trigger, {} Hz), status {} at {} Hz; mode hold",
+               arm_.name, dof_, node_.url(), config_.state_channel, config_.command_channel, to_string(config_.trigger),
+               config_.rate, config_.status_channel, config_.status_rate);
+  if (config_.require_safety) {
+    spdlog::info("safety required: TRACK/RCM only with a safety_t from '{}' on {} within the last {} s",
+                 config_.safety_source, config_.safety_channel, config_.safety_timeout);
+  } else {
+    spdlog::warn(
+        "safety NOT required (--require-safety=false): TRACK/RCM run without any safety_t; only a STOP "
+        "from '{}' on {} holds the arm. For bench setups without a distance monitor only.",
+        config_.safety_source, config_.safety_channel);
+  }
 }
 
 // --- inputs --------------------------------------------------------------------------------------
 
 Verdict RcmController::on_state(const joint_state_t& msg) {
+  const int64_t start_ns = config_.trigger == ControlTrigger::kState ? service::monotonic_ns() : 0;
   Verdict v = service::check_joint_state(msg, arm_);
   if (v.ok()) {
     v = service::check_joint_limits("positions", msg.positions.data(), msg.positions.size(), arm_,
@@ -166,16 +202,60 @@ Verdict RcmController::on_state(const joint_state_t& msg) {
     commanding_ = true;
     enter_hold(q_meas_, "first joint state");
   }
+  if (config_.trigger == ControlTrigger::kState) {
+    // The step runs now, inside the dispatch, so the command answers this state (source_seq).
+    last_triggered_ = state_time_;
+    triggered_once_ = true;
+    timed_tick(start_ns, true);
+  }
   return v;
+}
+
+Verdict RcmController::check_incision_jump(const incision_t& msg, const Eigen::Vector3d& centre,
+                                           const Eigen::Vector3d& velocity) const {
+  // Where the incision in use should be by now, moved by the mean of its velocity and the new one
+  // over the time between the two poses. The interval is capped at incision_timeout: beyond it the
+  // controller no longer trusts the old velocity, so it cannot explain more motion either.
+  double dt = 0.0;
+  if (incision_seq_ >= 0) {
+    dt = std::clamp(static_cast<double>(msg.utime - incision_utime_) * 1e-6, 0.0, config_.incision_timeout);
+  }
+  const Eigen::Vector3d predicted = incision_point_ + 0.5 * (incision_velocity_ + velocity) * dt;
+  const double jump = (centre - predicted).norm();
+  if (jump > config_.max_incision_jump) {
+    return Verdict::reject(Reject::kOutOfRange,
+                           "incision seq %lld: centre %.4g m from the incision in use (after %.3g s at its velocity): "
+                           "expected <= max_incision_jump %.4g m while in RCM",
+                           static_cast<long long>(msg.seq), jump, dt, config_.max_incision_jump);
+  }
+  return Verdict::accept();
 }
 
 Verdict RcmController::on_incision(const incision_t& msg) {
   Verdict v = service::check_incision(msg);
-  if (v.ok()) v = incision_gate_.admit(msg.utime, msg.seq, clock_.wall_utime());
+  const Eigen::Vector3d centre(msg.centre[0], msg.centre[1], msg.centre[2]);
+  const Eigen::Vector3d velocity(msg.linear_velocity[0], msg.linear_velocity[1], msg.linear_velocity[2]);
+  if (v.ok() && velocity.norm() > config_.max_incision_speed) {
+    v = Verdict::reject(Reject::kOutOfRange, "linear_velocity |(%g, %g, %g)| = %g m/s: expected <= %g m/s", velocity[0],
+                        velocity[1], velocity[2], velocity.norm(), config_.max_incision_speed);
+  }
+  if (v.ok()) {
+    const Eigen::Vector3d w(msg.angular_velocity[0], msg.angular_velocity[1], msg.angular_velocity[2]);
+    if (w.norm() > config_.max_incision_angular_rate) {
+      v = Verdict::reject(Reject::kOutOfRange, "angular_velocity |(%g, %g, %g)| = %g rad/s: expected <= %g rad/s", w[0],
+                          w[1], w[2], w.norm(), config_.max_incision_angular_rate);
+    }
+  }
+  // Checked, not admitted yet: a rejected jump must not advance the gate past the incision in use.
+  if (v.ok()) v = incision_gate_.check(msg.utime, msg.seq, clock_.wall_utime());
+  if (v.ok() && mode_ == ControllerMode::kRcm) v = check_incision_jump(msg, centre, velocity);
   if (!v.ok()) return v;
-  incision_point_ = Eigen::Vector3d(msg.centre[0], msg.centre[1], msg.centre[2]);
-  incision_velocity_ = Eigen::Vector3d(msg.linear_velocity[0], msg.linear_velocity[1], msg.linear_velocity[2]);
+  incision_gate_.accept(msg.utime, msg.seq);
+  incision_point_ = centre;
+  incision_velocity_ = velocity;
   incision_seq_ = msg.seq;
+  incision_utime_ = msg.utime;
+  incision_time_ = clock_.now();
   return v;
 }
 
@@ -215,19 +295,30 @@ Verdict RcmController::on_request(const controller_request_t& msg) {
   if (!v.ok()) return v;
   const auto requested = static_cast<ControllerMode>(msg.mode);
   const int64_t now = clock_.now();
-  auto refuse = [this, &msg](const char* why, Reject reason = Reject::kWrongMode) {
+  auto refuse_verdict = [this, &msg](const Verdict& why) {
     ++refused_;
     spdlog::warn("refused {} request from '{}' (seq {}): {}", to_string(static_cast<ControllerMode>(msg.mode)), msg.who,
-                 msg.seq, why);
-    return Verdict::reject(reason, "mode %d request refused: %s", msg.mode, why);
+                 msg.seq, why.what());
+    return why;
+  };
+  auto refuse = [&refuse_verdict, &msg](const char* why, Reject reason = Reject::kWrongMode) {
+    return refuse_verdict(Verdict::reject(reason, "mode %d request refused: %s", msg.mode, why));
   };
   if (requested == ControllerMode::kHold) {
     enter_hold(state_fresh(now) ? q_meas_ : q_cmd_, "requested");
     return v;
   }
-  if (stop_active_) return refuse("safety stop active (no STATE_OK since)");
+  if (const char* why = safety_refusal(now); why != nullptr) return refuse(why);
   if (!commanding_ || !state_fresh(now)) return refuse("no fresh joint state");
   if (requested == ControllerMode::kTrack) {
+    // <= 0 means 1 (controller_request_t); anything else must be a slow-down within reason.
+    const double scale = msg.time_scale > 0.0 ? msg.time_scale : 1.0;
+    if (scale < 1.0 || scale > kMaxTimeScale) {
+      return refuse_verdict(Verdict::reject(Reject::kOutOfRange,
+                                            "mode %d request refused: time_scale %g: expected <= 0 (= 1) or in "
+                                            "[1, %g]",
+                                            msg.mode, msg.time_scale, kMaxTimeScale));
+    }
     if (!has_plan_) return refuse("no valid plan received");
     if (msg.plan_seq >= 0 && msg.plan_seq != plan_.seq) return refuse("plan_seq is not the latest plan");
     double error = 0.0;
@@ -235,9 +326,12 @@ Verdict RcmController::on_request(const controller_request_t& msg) {
       error = std::max(error, std::abs(plan_.positions[static_cast<std::size_t>(i)] - q_meas_[i]));
     }
     if (error > config_.plan_start_tolerance) return refuse("plan does not start at the current joint state");
+    if (Verdict speed = check_plan_speed(plan_, arm_, scale, config_.plan_speed_tolerance); !speed.ok()) {
+      return refuse_verdict(speed);
+    }
     track_plan_ = plan_;
     track_start_ = now;
-    track_scale_ = msg.time_scale > 0.0 ? msg.time_scale : 1.0;
+    track_scale_ = scale;
     mode_ = ControllerMode::kTrack;
     spdlog::info("mode track: plan '{}' seq {} ({} points, {} s x {})", track_plan_.name, track_plan_.seq,
                  track_plan_.num_points, track_plan_.time_from_start.back(), track_scale_);
@@ -260,10 +354,35 @@ Verdict RcmController::on_request(const controller_request_t& msg) {
   return v;
 }
 
+Verdict check_plan_speed(const plan_t& plan, const ArmModel& arm, double time_scale, double tolerance) {
+  const auto nj = static_cast<std::size_t>(std::min<int64_t>(plan.num_joints, arm.dof()));
+  for (std::size_t k = 0; k + 1 < static_cast<std::size_t>(plan.num_points); ++k) {
+    const double span = (plan.time_from_start[k + 1] - plan.time_from_start[k]) * time_scale;
+    for (std::size_t j = 0; j < nj; ++j) {
+      const double speed = std::abs(plan.positions[(k + 1) * nj + j] - plan.positions[k * nj + j]) / span;
+      const double limit = arm.joints[j].max_velocity;
+      if (!(speed <= limit * (1.0 + tolerance))) {
+        return Verdict::reject(Reject::kOutOfRange,
+                               "TRACK refused: plan '%.24s' segment %zu (points %zu-%zu) joint %zu: speed %.4g rad/s "
+                               "at time_scale %g exceeds max_velocity %.4g rad/s (+%g%%)",
+                               plan.name.c_str(), k, k, k + 1, j + 1, speed, time_scale, limit, 100.0 * tolerance);
+      }
+    }
+  }
+  return Verdict::accept();
+}
+
 Verdict RcmController::on_safety(const safety_t& msg) {
   Verdict v = service::check_safety(msg);
+  // Before the gate: another writer's seq/utime must not block the monitor's messages.
+  if (v.ok() && msg.source != config_.safety_source) {
+    v = Verdict::reject(Reject::kOutOfRange, "source '%.40s': expected '%.40s' (safety_source)", msg.source.c_str(),
+                        config_.safety_source.c_str());
+  }
   if (v.ok()) v = safety_gate_.admit(msg.utime, msg.seq, clock_.wall_utime());
   if (!v.ok()) return v;
+  has_safety_ = true;
+  safety_time_ = clock_.now();
   safety_state_ = msg.state;
   if (msg.state == safety_t::STATE_STOP) {
     if (!stop_active_) {  // on the transition only: repeated STOPs must not re-anchor the hold
@@ -284,6 +403,20 @@ Verdict RcmController::on_safety(const safety_t& msg) {
 bool RcmController::state_fresh(int64_t now) const {
   return has_state_ && now - state_time_ <= to_us(config_.state_timeout);
 }
+
+bool RcmController::safety_fresh(int64_t now) const {
+  return has_safety_ && now - safety_time_ <= to_us(config_.safety_timeout);
+}
+
+const char* RcmController::safety_refusal(int64_t now) const {
+  if (stop_active_) return "safety stop active (no STATE_OK since)";
+  if (!config_.require_safety) return nullptr;
+  if (!has_safety_) return "no safety_t from the safety source received yet (require_safety)";
+  if (!safety_fresh(now)) return "no safety_t from the safety source within safety_timeout (require_safety)";
+  return nullptr;
+}
+
+bool RcmController::safety_allows_motion(int64_t now) const { return safety_refusal(now) == nullptr; }
 
 void RcmController::enter_hold(const JointVector& q, const char* why) {
   if (mode_ != ControllerMode::kHold) spdlog::info("mode hold ({})", why);
@@ -345,6 +478,9 @@ void RcmController::step_rcm(int64_t now, double dt) {
   kin_.jacobian(frames_, jac_);
   rcm_input_.incision_point = incision_point_;
   rcm_input_.incision_velocity = incision_velocity_;
+  // The pose of a still incision (1 Hz) stays valid; only its velocity expires.
+  const bool incision_moving = incision_seq_ >= 0 && now - incision_time_ <= to_us(config_.incision_timeout);
+  if (!incision_moving) rcm_input_.incision_velocity.setZero();
   const bool tool_fresh = tool_seq_ >= 0 && now - tool_time_ <= to_us(config_.tool_motion_timeout);
   rcm_input_.tool_motion = tool_fresh ? tool_motion_ : Eigen::Vector4d::Zero();
   rcm_input_.joint_positions = q_cmd_;
@@ -373,10 +509,28 @@ void RcmController::tick() {
   const int64_t wall = clock_.wall_utime();
   const double dt = std::clamp(static_cast<double>(now - last_tick_) * 1e-6, 0.0, 4.0 / config_.rate);
   last_tick_ = now;
+  ++cycles_;
   if (commanding_ && mode_ != ControllerMode::kHold && !state_fresh(now)) {
     spdlog::warn("no valid joint state on {} for {} s: holding the last commanded position", config_.state_channel,
                  config_.state_timeout);
     enter_hold(q_cmd_, "joint state stale");
+  }
+  if (config_.require_safety) {
+    const bool live = safety_fresh(now);
+    if (live != safety_live_) {
+      if (live) {
+        spdlog::info("safety_t from '{}' on {}: TRACK/RCM requests allowed", config_.safety_source,
+                     config_.safety_channel);
+      } else if (has_safety_) {
+        spdlog::warn("no safety_t from '{}' on {} for {} s: holding, TRACK/RCM refused", config_.safety_source,
+                     config_.safety_channel, config_.safety_timeout);
+      }
+      safety_live_ = live;
+    }
+    if (!live && mode_ != ControllerMode::kHold) {
+      // As on a STOP: hold where the arm is (where it was commanded when the state is stale).
+      enter_hold(state_fresh(now) ? q_meas_ : q_cmd_, "safety channel silent");
+    }
   }
   switch (mode_) {
     case ControllerMode::kHold:
@@ -425,7 +579,9 @@ void RcmController::publish_status(int64_t wall) {
   s.utime = wall;
   s.seq = status_seq_++;
   s.mode = static_cast<int8_t>(mode_);
-  s.safety_state = safety_state_;
+  // A required safety channel that is silent is reported as the stop it is treated as.
+  s.safety_state =
+      config_.require_safety && !safety_fresh(clock_.now()) && !stop_active_ ? safety_t::STATE_STOP : safety_state_;
   const bool known = has_state_;
   const double nan = std::nan("");
   s.x_c[0] = known ? measured_rcm_.x_c[0] : nan;
@@ -452,27 +608,67 @@ std::string RcmController::status() const {
   std::string out = "running; mode=";
   out += to_string(mode_);
   out += " safety=";
-  out += safety_state_ == safety_t::STATE_OK ? "ok" : safety_state_ == safety_t::STATE_WARN ? "warn" : "stop";
+  if (stop_active_) {
+    out += "stop";
+  } else if (config_.require_safety && !safety_fresh(clock_.now())) {
+    out += "missing";
+  } else {
+    out += safety_state_ == safety_t::STATE_OK ? "ok" : safety_state_ == safety_t::STATE_WARN ? "warn" : "stop";
+  }
+  out += " trigger=";
+  out += to_string(config_.trigger);
+  out += " cycles=" + std::to_string(cycles_);
   out += " commands=" + std::to_string(command_seq_);
   out += " state_seq=" + std::to_string(state_seq_);
   out += " refused=" + std::to_string(refused_);
   out += " overruns=" + std::to_string(overruns_);
+  out += " slow_steps=" + std::to_string(slow_steps_);
+  out += " cycle_max_us=" + std::to_string(cycle_max_ns_ / 1000);
+  out += " wake_late_max_us=" + std::to_string(wake_late_max_ns_ / 1000);
   out += ' ';
   out += node_.rejection_summary();
   return out;
+}
+
+void RcmController::timed_tick(int64_t start_ns, bool count_overrun) {
+  tick();
+  const int64_t took = service::monotonic_ns() - start_ns;
+  cycle_max_ns_ = std::max(cycle_max_ns_, took);
+  if (took > period_ns_) {
+    ++slow_steps_;
+    if (count_overrun) ++overruns_;
+  }
+}
+
+void RcmController::on_deadline() {
+  const int64_t start_ns = service::monotonic_ns();
+  if (config_.trigger == ControlTrigger::kState && triggered_once_ &&
+      clock_.now() - last_triggered_ < 2 * period_ns_ / 1000) {
+    return;  // states are driving the steps
+  }
+  // Watchdog steps (state trigger) are not overruns: their deadline is the loop's, counted there.
+  timed_tick(start_ns, false);
 }
 
 int RcmController::run() {
   heartbeat_.publish("starting");
   service::RateLoop loop(config_.rate);
   while (!service::stop_requested()) {
-    loop.wait(&node_);
+    loop.wait(&node_);  // with the state trigger, steps run in here as states arrive
     if (service::stop_requested()) break;
-    overruns_ = loop.overruns();
-    tick();
+    // Rate trigger: an overrun is a deadline missed, i.e. the previous step (compute + publish)
+    // plus the message handling and wake-up did not fit in one period.
+    if (config_.trigger == ControlTrigger::kRate) overruns_ = loop.overruns();
+    // How late the loop woke up for this deadline (scheduling, not our work); wait() has already
+    // moved deadline_ns() one period on.
+    wake_late_max_ns_ = std::max(wake_late_max_ns_, service::monotonic_ns() - (loop.deadline_ns() - period_ns_));
+    on_deadline();
   }
-  spdlog::info("stopping (signal {}) after {} ticks, {} overruns, {} skipped; {}", service::stop_signal(), loop.ticks(),
-               loop.overruns(), loop.skipped(), node_.rejection_summary());
+  spdlog::info(
+      "stopping (signal {}) after {} cycles ({} loop ticks), {} overruns ({} trigger), {} loop deadlines "
+      "missed, {} skipped; {}",
+      service::stop_signal(), cycles_, loop.ticks(), overruns_, to_string(config_.trigger), loop.overruns(),
+      loop.skipped(), node_.rejection_summary());
   heartbeat_.publish("stopping; " + node_.rejection_summary());
   return 0;
 }

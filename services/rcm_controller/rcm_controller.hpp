@@ -1,9 +1,10 @@
 #pragma once
 
 // trocar-rcm-controller: the only writer of TROCAR_JOINT_COMMAND. RcmController runs hold / track
-// plan / RCM at a fixed rate on the latest valid joint state, incision, tool motion and safety
-// verdict, and publishes joint commands, rcm_status_t and a heartbeat. A test drives it with
-// memq:// and a ManualClock: publish into node(), node().handle_pending(), advance, tick().
+// plan / RCM at a fixed rate (or on every new joint state) on the latest valid joint state,
+// incision, tool motion and safety verdict, and publishes joint commands, rcm_status_t and a
+// heartbeat. A test drives it with memq:// and a ManualClock: publish into node(),
+// node().handle_pending(), advance, tick() (or on_deadline() for the watchdog of the state trigger).
 
 #include <array>
 #include <cstdint>
@@ -42,6 +43,23 @@ enum class ControllerMode : int8_t { kHold = 0, kTrack = 1, kRcm = 2 };
 //! Short name of a mode ("hold", "track", "rcm").
 const char* to_string(ControllerMode mode);
 
+//! What starts a control step.
+enum class ControlTrigger : int8_t {
+  kRate,   //!< every RateLoop deadline (a fixed rate)
+  kState,  //!< every new valid joint state; the RateLoop is a watchdog when states stop
+};
+
+//! Short name of a trigger ("rate", "state").
+const char* to_string(ControlTrigger trigger);
+
+//! Largest controller_request_t.time_scale a TRACK request may ask for [-].
+inline constexpr double kMaxTimeScale = 20.0;
+
+//! Rejects (kOutOfRange) a plan some segment of which moves a joint faster than its max_velocity
+//! x (1 + `tolerance`) when played at `time_scale` (segment speed |Δq| / (Δt x time_scale)); the
+//! text names the plan, the segment, the joint (1-based), the speed and the limit. No allocation.
+service::Verdict check_plan_speed(const plan_t& plan, const ArmModel& arm, double time_scale, double tolerance);
+
 //! Settings of the controller, in SI units.
 struct RcmControllerConfig {
   double rate = 500.0;                                 //!< control rate, (0, 1000] [Hz]
@@ -56,15 +74,24 @@ struct RcmControllerConfig {
   double max_insertion_speed = 0.05;                              //!< |v_u[0]| above this is rejected [m/s]
   double max_angular_rate = 1.0;                                  //!< |v_u[1..3]| above this is rejected [rad/s]
   double rcm_gain = 50.0;                                         //!< default RCM error gain K_c [1/s]
-  std::string state_channel = "TROCAR_JOINT_STATE";               //!< joint_state_t input
-  std::string command_channel = "TROCAR_JOINT_COMMAND";           //!< joint_command_t output
-  std::string incision_channel = "TROCAR_INCISION";               //!< incision_t input
-  std::string tool_motion_channel = "TROCAR_TOOL_MOTION";         //!< tool_motion_t input
-  std::string plan_channel = "TROCAR_PLAN";                       //!< plan_t input
-  std::string request_channel = "TROCAR_CONTROLLER_REQUEST";      //!< controller_request_t input
-  std::string safety_channel = "TROCAR_SAFETY";                   //!< safety_t input
-  std::string status_channel = "TROCAR_RCM_STATUS";               //!< rcm_status_t output
-  std::string heartbeat_channel = "TROCAR_HEARTBEAT";             //!< heartbeat_t output
+  double plan_speed_tolerance = 0.01;  //!< TRACK refused if a segment is faster than max_velocity x (1 + this) [-]
+  bool require_safety = true;          //!< without a fresh safety_t from safety_source: refuse TRACK/RCM, hold
+  double safety_timeout = 0.5;         //!< no accepted safety_t for this long = safety missing [s]
+  std::string safety_source = "distance_monitor";  //!< safety_t.source obeyed; others are out_of_range
+  double max_incision_speed = 0.05;                //!< |incision linear_velocity| above this is rejected [m/s]
+  double max_incision_angular_rate = 1.0;          //!< |incision angular_velocity| above this is rejected [rad/s]
+  double incision_timeout = 0.2;    //!< incision velocity older than this counts as 0 (the pose never expires) [s]
+  double max_incision_jump = 5e-3;  //!< RCM: centre further than this from the prediction is rejected [m]
+  ControlTrigger trigger = ControlTrigger::kRate;             //!< what starts a control step
+  std::string state_channel = "TROCAR_JOINT_STATE";           //!< joint_state_t input
+  std::string command_channel = "TROCAR_JOINT_COMMAND";       //!< joint_command_t output
+  std::string incision_channel = "TROCAR_INCISION";           //!< incision_t input
+  std::string tool_motion_channel = "TROCAR_TOOL_MOTION";     //!< tool_motion_t input
+  std::string plan_channel = "TROCAR_PLAN";                   //!< plan_t input
+  std::string request_channel = "TROCAR_CONTROLLER_REQUEST";  //!< controller_request_t input
+  std::string safety_channel = "TROCAR_SAFETY";               //!< safety_t input
+  std::string status_channel = "TROCAR_RCM_STATUS";           //!< rcm_status_t output
+  std::string heartbeat_channel = "TROCAR_HEARTBEAT";         //!< heartbeat_t output
 
   //! Names every channel options.channel_prefix + its default name.
   void apply_prefix(const service::ServiceOptions& options);
@@ -86,9 +113,14 @@ class RcmController {
 
   //! One control step: mode logic, publish the joint command, status and heartbeat when due.
   void tick();
+  //! What run() does at every RateLoop deadline: with the rate trigger one tick(); with the state
+  //! trigger a tick() only when no joint state has started a step for two periods (the watchdog
+  //! that keeps HOLD, the timeouts, status and heartbeat going when states stop).
+  void on_deadline();
   //! Runs at config.rate until service::stop_requested(); returns the exit code (0).
   int run();
-  //! Heartbeat state: "running; mode=.. safety=.. commands=.. refused=.. overruns=.. rejected=..".
+  //! Heartbeat state: "running; mode=.. safety=.. trigger=.. cycles=.. commands=.. state_seq=..
+  //! refused=.. overruns=.. slow_steps=.. cycle_max_us=.. wake_late_max_us=.. rejected=..".
   std::string status() const;
 
   service::LcmNode& node() { return node_; }
@@ -103,6 +135,14 @@ class RcmController {
   int64_t refused() const { return refused_; }
   //! Joint commands published [count].
   int64_t commands() const { return command_seq_; }
+  //! Control steps run, triggered or by the loop [count].
+  int64_t cycles() const { return cycles_; }
+  //! Overruns: with the rate trigger, deadlines the loop missed (RateLoop::overruns()); with the
+  //! state trigger, steps whose validation + compute + publish took longer than one period [count].
+  int64_t overruns() const { return overruns_; }
+  //! True when TRACK/RCM are allowed by the safety channel at monotonic time `now` [us]: no STOP
+  //! since the last OK and, with require_safety, a safety_t from safety_source within safety_timeout.
+  bool safety_allows_motion(int64_t now) const;
   //! Rejections for `reason` over every input channel [count].
   int64_t rejected(service::Reject reason) const;
   const RcmControllerConfig& config() const { return config_; }
@@ -115,6 +155,11 @@ class RcmController {
   service::Verdict on_request(const controller_request_t& msg);
   service::Verdict on_safety(const safety_t& msg);
   bool state_fresh(int64_t now) const;
+  bool safety_fresh(int64_t now) const;
+  const char* safety_refusal(int64_t now) const;
+  service::Verdict check_incision_jump(const incision_t& msg, const Eigen::Vector3d& centre,
+                                       const Eigen::Vector3d& velocity) const;
+  void timed_tick(int64_t start_ns, bool count_overrun);
   void enter_hold(const JointVector& q, const char* why);
   void step_track(int64_t now);
   void step_rcm(int64_t now, double dt);
@@ -141,6 +186,8 @@ class RcmController {
   Eigen::Vector3d incision_point_;
   Eigen::Vector3d incision_velocity_ = Eigen::Vector3d::Zero();
   int64_t incision_seq_ = -1;
+  int64_t incision_utime_ = 0;  // utime of the incision in use (0: the scenario's) [us]
+  int64_t incision_time_ = 0;   // monotonic receipt time [us]
   Eigen::Vector4d tool_motion_ = Eigen::Vector4d::Zero();
   int64_t tool_seq_ = -1;
   int64_t tool_time_ = 0;
@@ -148,6 +195,9 @@ class RcmController {
   bool has_plan_ = false;
   int8_t safety_state_ = safety_t::STATE_OK;
   bool stop_active_ = false;  // a STOP was seen and no OK since
+  bool has_safety_ = false;   // a safety_t from safety_source was accepted
+  int64_t safety_time_ = 0;   // monotonic receipt time of the last one [us]
+  bool safety_live_ = false;  // last tick saw a fresh safety_t (for logging the transitions)
 
   // controller
   ControllerMode mode_ = ControllerMode::kHold;
@@ -163,6 +213,13 @@ class RcmController {
   int64_t command_seq_ = 0;
   int64_t status_seq_ = 0;
   int64_t overruns_ = 0;
+  int64_t cycles_ = 0;
+  int64_t cycle_max_ns_ = 0;      // longest step, validation + compute + publish [ns]
+  int64_t slow_steps_ = 0;        // steps longer than one period, either trigger [count]
+  int64_t wake_late_max_ns_ = 0;  // run(): latest wake-up after a deadline [ns]
+  int64_t period_ns_;             // 1 / rate [ns]
+  int64_t last_triggered_ = 0;    // monotonic time of the last state-triggered step [us]
+  bool triggered_once_ = false;
   RcmState measured_rcm_;
   Eigen::Vector3d measured_tip_ = Eigen::Vector3d::Zero();
   ArmFrames frames_;

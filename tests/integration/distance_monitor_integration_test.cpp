@@ -1,6 +1,7 @@
 // The real trocar-distance-monitor and trocar-arm-sim over UDP multicast (a unique port per test):
 // clearance on every joint state, an incision placed onto the arm latches a STOP, a clear after the
-// incision moved away releases it; garbage is counted; clean exit on SIGTERM.
+// incision moved away releases it; garbage is counted; a killed trocar-rcm-controller is reported
+// lost (STOP) until one is back and a clear arrives; clean exit on SIGTERM.
 #include <gtest/gtest.h>
 #include <signal.h>
 
@@ -16,6 +17,7 @@
 #include "trocar/clearance_t.hpp"
 #include "trocar/heartbeat_t.hpp"
 #include "trocar/incision_t.hpp"
+#include "trocar/joint_command_t.hpp"
 #include "trocar/joint_state_t.hpp"
 #include "trocar/kinematics.hpp"
 #include "trocar/safety_command_t.hpp"
@@ -39,6 +41,7 @@ class DistanceMonitorProcess : public testing::Test {
     lcm_->subscribe("TROCAR_CLEARANCE", &DistanceMonitorProcess::on_clearance, this);
     lcm_->subscribe("TROCAR_SAFETY", &DistanceMonitorProcess::on_safety, this);
     lcm_->subscribe("TROCAR_HEARTBEAT", &DistanceMonitorProcess::on_heartbeat, this);
+    lcm_->subscribe("TROCAR_JOINT_COMMAND", &DistanceMonitorProcess::on_command, this);
     const std::string log_dir =
         std::string(TROCAR_TEST_LOG_DIR) + "/" + testing::UnitTest::GetInstance()->current_test_info()->name();
     sim_ = std::make_unique<ChildProcess>(TROCAR_ARM_SIM_EXE, std::vector<std::string>{"--lcm-url", url_},
@@ -120,6 +123,14 @@ class DistanceMonitorProcess : public testing::Test {
   }
   void on_heartbeat(const lcm::ReceiveBuffer*, const std::string&, const heartbeat_t* msg) {
     if (msg->service == "distance_monitor") heartbeat_ = msg->state;
+    if (msg->service == "rcm_controller") ++controller_heartbeats_;
+  }
+  void on_command(const lcm::ReceiveBuffer*, const std::string&, const joint_command_t*) { ++commands_; }
+
+  //! Log file of this test for `what`.
+  std::string log_path(const std::string& what) const {
+    return std::string(TROCAR_TEST_LOG_DIR) + "/" + testing::UnitTest::GetInstance()->current_test_info()->name() +
+           "." + what + ".log";
   }
 
   ArmModel arm_;
@@ -134,6 +145,8 @@ class DistanceMonitorProcess : public testing::Test {
   safety_t safety_{};
   int safeties_ = 0;
   std::string heartbeat_;
+  int controller_heartbeats_ = 0;
+  int commands_ = 0;
   int64_t incision_seq_ = 0;
   int64_t command_seq_ = 0;
 };
@@ -218,6 +231,65 @@ TEST_F(DistanceMonitorProcess, BadInputOnEveryChannelIsCountedAndDoesNotCrashIt)
   const int before = clearances_;
   pump_until([] { return false; }, 0.2);
   EXPECT_GT(clearances_, before + 10);  // still evaluating the arm's states
+  const ExitStatus exit = monitor_->stop(SIGTERM, kStopTimeout);
+  EXPECT_TRUE(exit.exited);
+  EXPECT_EQ(exit.code, 0);
+}
+
+TEST_F(DistanceMonitorProcess, KilledControllerIsReportedLostUntilOneIsBackAndAClearArrives) {
+  auto start_controller = [this](const std::string& tag) {
+    return std::make_unique<ChildProcess>(TROCAR_RCM_CONTROLLER_EXE, std::vector<std::string>{"--lcm-url", url_},
+                                          log_path("rcm_controller_" + tag));
+  };
+  auto controller = start_controller("first");
+  ASSERT_TRUE(pump_until([&] { return commands_ > 10 && controller_heartbeats_ > 0; }, kStartTimeout))
+      << "no joint commands / controller heartbeat\n"
+      << controller->log();
+  // Whatever start-up latched (a slow start can look like a stale input), clear it: from here on
+  // the controller is known alive, so the verdict must be OK.
+  ASSERT_TRUE(pump_until(
+      [this] {
+        if (safety_.state == safety_t::STATE_OK) return true;
+        publish_safety_command(safety_command_t::REQUEST_CLEAR);
+        pump_until([] { return false; }, 0.1);
+        return safety_.state == safety_t::STATE_OK;
+      },
+      kStartTimeout))
+      << "state " << int(safety_.state) << ": " << safety_.reason;
+
+  const ExitStatus killed = controller->stop(SIGKILL, kStopTimeout);
+  EXPECT_EQ(killed.signal, SIGKILL);
+  ASSERT_TRUE(pump_until([this] { return safety_.state == safety_t::STATE_STOP; }, 5.0)) << safety_.reason;
+  EXPECT_TRUE(safety_.latched);
+  EXPECT_EQ(safety_.cause, safety_t::CAUSE_STALE_INPUT);
+  EXPECT_NE(safety_.reason.find("controller lost"), std::string::npos) << safety_.reason;
+  EXPECT_TRUE(pump_until([this] { return heartbeat_.find("safety=stop cause=stale_input") != std::string::npos; }, 3.0))
+      << heartbeat_;
+
+  // Still lost: a clear is refused and counted.
+  publish_safety_command(safety_command_t::REQUEST_CLEAR);
+  EXPECT_TRUE(pump_until([this] { return heartbeat_.find("clears_refused=1") != std::string::npos; }, 3.0))
+      << heartbeat_;
+  EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
+
+  // A controller is back: the latch stays until a clear, which is then accepted.
+  const int commands_before = commands_;
+  controller = start_controller("second");
+  ASSERT_TRUE(pump_until([&] { return commands_ > commands_before + 10; }, kStartTimeout)) << controller->log();
+  EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
+  ASSERT_TRUE(pump_until(
+      [this] {
+        publish_safety_command(safety_command_t::REQUEST_CLEAR);
+        pump_until([] { return false; }, 0.1);
+        return safety_.state == safety_t::STATE_OK;
+      },
+      kStartTimeout))
+      << safety_.reason;
+  EXPECT_FALSE(safety_.latched);
+
+  const ExitStatus stopped = controller->stop(SIGTERM, kStopTimeout);
+  EXPECT_TRUE(stopped.exited);
+  EXPECT_EQ(stopped.code, 0);
   const ExitStatus exit = monitor_->stop(SIGTERM, kStopTimeout);
   EXPECT_TRUE(exit.exited);
   EXPECT_EQ(exit.code, 0);

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdint>
 #include <functional>
+#include <iostream>
 #include <lcm/lcm-cpp.hpp>
 #include <memory>
 #include <numbers>
@@ -78,6 +79,7 @@ class RcmControllerProcess : public testing::Test {
     ++states_;
   }
   void on_command(const lcm::ReceiveBuffer*, const std::string&, const joint_command_t* msg) {
+    if (commands_ > 0 && msg->seq != command_.seq + 1) ++seq_gaps_;
     command_ = *msg;
     ++commands_;
     if (msg->mode != joint_command_t::MODE_HOLD) ++non_hold_commands_;
@@ -106,6 +108,7 @@ class RcmControllerProcess : public testing::Test {
   std::string controller_heartbeat_;
   int64_t states_ = 0;
   int64_t commands_ = 0;
+  int64_t seq_gaps_ = 0;  // commands whose seq is not the previous one + 1
   int64_t non_hold_commands_ = 0;
   int64_t statuses_ = 0;
 };
@@ -118,8 +121,20 @@ TEST_F(RcmControllerProcess, StartsInHoldCommandsFlowAndTheArmHolds) {
   ASSERT_TRUE(pump_until([this] { return commands_ > 0 && state_.command_seq >= 0; }, kStartTimeout));
   EXPECT_EQ(command_.mode, joint_command_t::MODE_HOLD);
   const int64_t before = commands_;
+  const int64_t seq_before = command_.seq;
+  const double start = monotonic_s();
+  seq_gaps_ = 0;
   pump_for(1.0);
-  EXPECT_GT(commands_ - before, 100);  // 500 Hz nominal: only says the stream flows, the rate is benchmarked
+  // Independent of speed: commands kept arriving, and every one received follows the previous by
+  // exactly one seq (the stream is one writer's, nothing lost or reordered on the host). The rate
+  // itself is benchmarked (docs/benchmarks.md), only printed here.
+  const int64_t received = commands_ - before;
+  std::cout << "[ info ] " << received << " commands in " << monotonic_s() - start << " s ("
+            << static_cast<double>(received) / (monotonic_s() - start) << " /s; 500 Hz nominal)\n";
+  EXPECT_GE(received, 2);
+  EXPECT_GT(command_.seq, seq_before);
+  EXPECT_EQ(seq_gaps_, 0);
+  EXPECT_EQ(command_.seq - seq_before, received);
   EXPECT_EQ(non_hold_commands_, 0);
   EXPECT_LT(distance(state_.positions, initial), kHoldTol);
   EXPECT_LT(distance(command_.positions, initial), kHoldTol);

@@ -44,8 +44,10 @@ const JointVector& approach_pose() {
 
 class DistanceMonitorTest : public testing::Test {
  protected:
-  void make(DistanceMonitorConfig config = {}) {
-    if (!config.incision) config.incision = load_scenario(kScenario).incision;
+  //! A monitor with `config`; the report scenario's incision unless config has one or
+  //! `default_incision` is false.
+  void make(DistanceMonitorConfig config = {}, bool default_incision = true) {
+    if (!config.incision && default_incision) config.incision = load_scenario(kScenario).incision;
     service::ServiceOptions options;
     options.lcm_url = "memq://";
     config.apply_prefix(options);
@@ -105,7 +107,13 @@ class DistanceMonitorTest : public testing::Test {
     return msg;
   }
 
-  void send_incision(const Ring& ring) {
+  void send_incision(const Ring& ring) { send_incision(incision(ring)); }
+  void send_incision(const incision_t& msg) {
+    node().publish("TROCAR_INCISION", msg);
+    node().handle_pending();
+  }
+  //! `ring` as an incision_t stamped now with the next seq.
+  incision_t incision(const Ring& ring) {
     incision_t msg{};
     msg.utime = clock_.wall_utime();
     msg.seq = incision_seq_++;
@@ -115,14 +123,14 @@ class DistanceMonitorTest : public testing::Test {
     }
     msg.radius = ring.radius;
     msg.tube_radius = ring.tube_radius;
-    node().publish("TROCAR_INCISION", msg);
-    node().handle_pending();
+    return msg;
   }
 
-  void send_safety_command(int8_t request) {
+  //! Sends a safety command stamped now + `age_offset` [us] with the next seq (or `seq` if >= 0).
+  void send_safety_command(int8_t request, int64_t age_offset = 0, int64_t seq = -1) {
     safety_command_t msg{};
-    msg.utime = clock_.wall_utime();
-    msg.seq = safety_command_seq_++;
+    msg.utime = clock_.wall_utime() + age_offset;
+    msg.seq = seq >= 0 ? seq : safety_command_seq_++;
     msg.request = request;
     msg.who = "distance_monitor_test";
     msg.reason = "test";
@@ -399,6 +407,177 @@ TEST_F(DistanceMonitorTest, SafetyIsPublishedAtItsFixedRate) {
   const int before = safeties_;
   run(approach_pose(), 100);  // 1 s at 20 Hz
   EXPECT_NEAR(safeties_ - before, 20, 1);
+}
+
+TEST_F(DistanceMonitorTest, WithoutAnIncisionTheVerdictIsAWarnNeverOk) {
+  make({}, /*default_incision=*/false);
+  ASSERT_FALSE(monitor_->ring().has_value());
+  run(approach_pose(), 50);
+  EXPECT_EQ(safety_.state, safety_t::STATE_WARN) << safety_.reason;
+  EXPECT_EQ(safety_.cause, safety_t::CAUSE_STALE_INPUT);
+  EXPECT_FALSE(safety_.latched);
+  EXPECT_TRUE(contains(safety_.reason, "no incision known: clearance not evaluated")) << safety_.reason;
+  EXPECT_TRUE(contains(safety_.reason, "TROCAR_INCISION")) << safety_.reason;
+  EXPECT_EQ(clearances_, 0);  // nothing to measure against
+  EXPECT_EQ(monitor_->states_evaluated(), 50);
+
+  // The joint limits are still watched: a joint outside them is a STOP even without a ring.
+  JointVector q = approach_pose();
+  q[0] = lab_arm().joints[0].q_max + 0.01;
+  run(q, 1);
+  EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
+  EXPECT_EQ(safety_.cause, safety_t::CAUSE_JOINT_LIMIT);
+
+  // An incision arrives: clearance is evaluated, and the latch clears to OK.
+  const IncisionSpec spec = load_scenario(kScenario).incision;
+  send_incision(make_ring(spec.center, spec.rotation, spec.radius, spec.tube_radius));
+  run(approach_pose(), 3);
+  send_safety_command(safety_command_t::REQUEST_CLEAR);
+  EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+  EXPECT_GT(clearances_, 0);
+}
+
+TEST_F(DistanceMonitorTest, IncisionMakeRingRefusesIsRejectedCountedAndChangesNothing) {
+  make();
+  run(approach_pose(), 3);
+  ASSERT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+  const Ring before = *monitor_->ring();
+  const Ring on_link = ring_on_link(approach_pose(), 4);  // would be a STOP if applied
+
+  // tube_radius >= radius: a torus that is not a ring. make_ring throws; the monitor must not.
+  incision_t thick = incision(on_link);
+  thick.tube_radius = thick.radius;
+  send_incision(thick);
+  thick = incision(on_link);
+  thick.tube_radius = 2.0 * thick.radius;
+  send_incision(thick);
+  // A reflection (det -1) and a radius of 0.
+  incision_t mirrored = incision(on_link);
+  for (int j = 0; j < 3; ++j) mirrored.rotation[6 + j] = -mirrored.rotation[6 + j];
+  send_incision(mirrored);
+  incision_t flat = incision(on_link);
+  flat.radius = 0.0;
+  send_incision(flat);
+  run(approach_pose(), 3);
+  EXPECT_EQ(node().rejected("TROCAR_INCISION", Reject::kOutOfRange), 4);
+  EXPECT_EQ(node().accepted("TROCAR_INCISION"), 0);
+  EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+  EXPECT_TRUE(monitor_->ring()->center.isApprox(before.center));
+  EXPECT_EQ(monitor_->ring()->tube_radius, before.tube_radius);
+
+  // Latched (operator stop): the same bad incisions neither clear nor change the latch.
+  send_safety_command(safety_command_t::REQUEST_STOP);
+  ASSERT_EQ(safety_.state, safety_t::STATE_STOP);
+  const int64_t latched_at = safety_.latched_utime;
+  thick = incision(on_link);
+  thick.tube_radius = 1.5 * thick.radius;
+  send_incision(thick);
+  run(approach_pose(), 3);
+  EXPECT_EQ(node().rejected("TROCAR_INCISION", Reject::kOutOfRange), 5);
+  EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
+  EXPECT_TRUE(safety_.latched);
+  EXPECT_EQ(safety_.cause, safety_t::CAUSE_OPERATOR);
+  EXPECT_EQ(safety_.latched_utime, latched_at);
+  EXPECT_TRUE(contains(monitor_->status(), "TROCAR_INCISION.out_of_range=5")) << monitor_->status();
+
+  // A bad incision is not an order point either: a valid one stamped before it still applies.
+  send_safety_command(safety_command_t::REQUEST_CLEAR);
+  ASSERT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+  incision_t earlier = incision(ring_far_away());
+  earlier.utime = thick.utime - 1;
+  earlier.seq = 0;
+  send_incision(earlier);
+  run(approach_pose(), 2);
+  EXPECT_EQ(node().accepted("TROCAR_INCISION"), 1);
+  EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+}
+
+TEST_F(DistanceMonitorTest, StaleReplayedOrMalformedClearsDoNotReleaseALatch) {
+  make();
+  run(approach_pose(), 3);
+  send_safety_command(safety_command_t::REQUEST_CLEAR);  // nothing latched: accepted, no effect
+  const int64_t old_clear_seq = safety_command_seq_ - 1;
+  const int64_t old_clear_utime = clock_.wall_utime();
+  ASSERT_EQ(safety_.state, safety_t::STATE_OK);
+  run(approach_pose(), 1);
+  send_safety_command(safety_command_t::REQUEST_STOP);
+  ASSERT_EQ(safety_.state, safety_t::STATE_STOP);
+  ASSERT_EQ(safety_.cause, safety_t::CAUSE_OPERATOR);
+
+  // The old clear again (a replay): not newer than the stop.
+  safety_command_t replay{};
+  replay.utime = old_clear_utime;
+  replay.seq = old_clear_seq;
+  replay.request = safety_command_t::REQUEST_CLEAR;
+  replay.who = "replay";
+  node().publish("TROCAR_SAFETY_COMMAND", replay);
+  node().handle_pending();
+  // A clear stamped 2 s ago (stuck sender), one from 2 s ahead, an unknown request, garbage.
+  send_safety_command(safety_command_t::REQUEST_CLEAR, -2'000 * kMs);
+  send_safety_command(safety_command_t::REQUEST_CLEAR, +2'000 * kMs);
+  send_safety_command(7);
+  const unsigned char garbage[] = {0x01, 0x02, 0x03};
+  node().publish_raw("TROCAR_SAFETY_COMMAND", garbage, sizeof garbage);
+  run(approach_pose(), 5);
+  EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
+  EXPECT_TRUE(safety_.latched);
+  EXPECT_EQ(safety_.cause, safety_t::CAUSE_OPERATOR);
+  EXPECT_EQ(node().rejected("TROCAR_SAFETY_COMMAND", Reject::kOutOfOrder), 1);
+  EXPECT_EQ(node().rejected("TROCAR_SAFETY_COMMAND", Reject::kStale), 1);
+  EXPECT_EQ(node().rejected("TROCAR_SAFETY_COMMAND", Reject::kOutOfRange), 2);
+  EXPECT_EQ(node().rejected("TROCAR_SAFETY_COMMAND", Reject::kUndecodable), 1);
+  EXPECT_EQ(monitor_->clears_refused(), 0);  // refused by validation, not by the condition
+
+  // The first cause stays latched: a clearance stop on top does not replace it.
+  send_incision(ring_on_link(approach_pose(), 4));
+  run(approach_pose(), 2);
+  EXPECT_EQ(safety_.cause, safety_t::CAUSE_OPERATOR);
+  send_safety_command(safety_command_t::REQUEST_CLEAR);  // refused: the clearance stop holds
+  EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
+  EXPECT_EQ(monitor_->clears_refused(), 1);
+  send_incision(ring_far_away());
+  run(approach_pose(), 2);
+  EXPECT_EQ(safety_.state, safety_t::STATE_STOP);  // still latched until a valid, fresh clear
+  send_safety_command(safety_command_t::REQUEST_CLEAR);
+  EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+  EXPECT_FALSE(safety_.latched);
+}
+
+TEST_F(DistanceMonitorTest, StaleOrNonFiniteControllerHeartbeatsDoNotKeepTheControllerAlive) {
+  make();
+  heartbeat_t hb{};
+  hb.service = "rcm_controller";
+  hb.pid = 1;
+  hb.state = "running";
+  hb.period = 0.05;
+  hb.utime = clock_.wall_utime();
+  hb.seq = 0;
+  node().publish("TROCAR_HEARTBEAT", hb);
+  run(approach_pose(), 5);
+  ASSERT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+  // From now on only bad heartbeats: a replay of the first, one stamped 2 s ago, NaN and inf
+  // periods, a zero period. None counts: 3 periods later the controller is lost.
+  node().publish("TROCAR_HEARTBEAT", hb);
+  heartbeat_t old = hb;
+  old.seq = 1;
+  old.utime = clock_.wall_utime() - 2'000 * kMs;
+  node().publish("TROCAR_HEARTBEAT", old);
+  heartbeat_t bad = hb;
+  bad.seq = 2;
+  bad.utime = clock_.wall_utime();
+  bad.period = std::numeric_limits<double>::quiet_NaN();
+  node().publish("TROCAR_HEARTBEAT", bad);
+  bad.period = std::numeric_limits<double>::infinity();
+  node().publish("TROCAR_HEARTBEAT", bad);
+  bad.period = 0.0;
+  node().publish("TROCAR_HEARTBEAT", bad);
+  run(approach_pose(), 15);
+  EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
+  EXPECT_TRUE(contains(safety_.reason, "controller lost: no rcm_controller heartbeat")) << safety_.reason;
+  EXPECT_EQ(node().rejected("TROCAR_HEARTBEAT", Reject::kOutOfOrder), 1);
+  EXPECT_EQ(node().rejected("TROCAR_HEARTBEAT", Reject::kStale), 1);
+  EXPECT_EQ(node().rejected("TROCAR_HEARTBEAT", Reject::kNonFinite), 2);
+  EXPECT_EQ(node().rejected("TROCAR_HEARTBEAT", Reject::kOutOfRange), 1);
 }
 
 TEST(DistanceMonitorConfig, RejectsBadValuesNamingTheField) {

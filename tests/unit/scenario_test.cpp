@@ -62,5 +62,85 @@ TEST(Scenario, RunWithWrongVuSizeNamesTheRun) {
   }
 }
 
+
+// A minimal scenario with `extra` appended (runs, steps, incision motion).
+std::string with(const std::string& extra, const std::string& incision_extra = "") {
+  return write_temp("arm: x.yaml\nunits: {length: cm, angle: deg}\nstart: [0]\n"
+                    "incision: {center: [0,0,0], rotation: [[1,0,0],[0,1,0],[0,0,1]], radius: 1" +
+                    incision_extra + "}\nruns:\n  - {v_u: [1, 0, 0, 0], duration: 3}\n" + extra);
+}
+
+void expect_error(const std::string& path, const std::string& part) {
+  try {
+    load_scenario(path);
+    FAIL() << "expected ConfigError containing " << part;
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find(part), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find(path), std::string::npos) << e.what();
+  }
+}
+
+TEST(Scenario, WithoutStepsTheDefaultIsApproachThenEachRunAndAReturn) {
+  const Scenario s = load_scenario(scenario_path("report.yaml"));
+  EXPECT_FALSE(s.steps_from_file);
+  ASSERT_EQ(s.steps.size(), 9u);
+  EXPECT_EQ(s.steps[0].kind, StepKind::kApproach);
+  for (int k = 0; k < 4; ++k) {
+    const ScenarioStep& run = s.steps[static_cast<std::size_t>(1 + 2 * k)];
+    EXPECT_EQ(run.kind, StepKind::kRun);
+    EXPECT_EQ(run.run_index, k);
+    EXPECT_TRUE(run.v_u.isApprox(s.runs[static_cast<std::size_t>(k)].v_u, kTol));
+    EXPECT_NEAR(run.duration, 3.0, kTol);
+    EXPECT_EQ(s.steps[static_cast<std::size_t>(2 + 2 * k)].kind, StepKind::kReturn);
+  }
+  EXPECT_FALSE(s.incision.motion.moving());
+}
+
+TEST(Scenario, StepsAreReadInSiUnits) {
+  const Scenario s = load_scenario(with(
+      "steps:\n  - approach\n  - insert: {depth: 2, speed: 0.5}\n  - run: 0\n"
+      "  - move: {v_u: [-1, 0, 0.1, 0], duration: 1.5}\n  - hold: {duration: 2}\n  - return\n"));
+  EXPECT_TRUE(s.steps_from_file);
+  ASSERT_EQ(s.steps.size(), 6u);
+  EXPECT_EQ(s.steps[1].kind, StepKind::kInsert);
+  EXPECT_NEAR(s.steps[1].depth, 0.02, kTol);
+  EXPECT_NEAR(s.steps[1].speed, 0.005, kTol);
+  EXPECT_EQ(s.steps[2].run_index, 0);
+  EXPECT_NEAR(s.steps[2].v_u[0], 0.01, kTol);
+  EXPECT_EQ(s.steps[3].kind, StepKind::kMove);
+  EXPECT_TRUE(s.steps[3].v_u.isApprox(Eigen::Vector4d(-0.01, 0, 0.1, 0), kTol));
+  EXPECT_NEAR(s.steps[3].duration, 1.5, kTol);
+  EXPECT_EQ(s.steps[4].kind, StepKind::kHold);
+  EXPECT_EQ(s.steps[5].kind, StepKind::kReturn);
+  EXPECT_STREQ(to_string(s.steps[5].kind), "return");
+}
+
+TEST(Scenario, BreathingMotionIsNormalisedAndInSiUnits) {
+  const Scenario s = load_scenario(scenario_path("breathing.yaml"));
+  ASSERT_TRUE(s.incision.motion.moving());
+  EXPECT_NEAR(s.incision.motion.amplitude, 0.005, kTol);
+  EXPECT_NEAR(s.incision.motion.frequency, 0.25, kTol);
+  EXPECT_TRUE(s.incision.motion.direction.isApprox(Eigen::Vector3d::UnitZ(), kTol));
+  EXPECT_NEAR(s.incision.motion.offset(1.0).z(), 0.005, kTol);  // sin(π/2) at t = 1 s
+  EXPECT_NEAR(s.incision.motion.velocity(0.0).z(), 0.005 * 2 * std::numbers::pi * 0.25, kTol);
+  EXPECT_EQ(s.steps.size(), 9u);
+  const Scenario d = load_scenario(with("", ", motion: {amplitude: 1, frequency: 0.5, direction: [0, 3, 4]}"));
+  EXPECT_TRUE(d.incision.motion.direction.isApprox(Eigen::Vector3d(0, 0.6, 0.8), kTol));
+}
+
+TEST(Scenario, StepErrorsNameTheFieldTheValueAndTheExpectation) {
+  expect_error(with("steps: [approach, {run: 3}]\n"), "steps[1].run: '3': expected a 0-based index into runs (0..0)");
+  expect_error(with("steps: [approach, {insert: {depth: 2, speed: 0}}]\n"), "steps[1].insert.speed: '0': expected > 0");
+  expect_error(with("steps: [approach, {insert: {depth: 2}}]\n"), "steps[1].insert.speed: missing or not a number");
+  expect_error(with("steps: [approach, {move: {v_u: [1, 0], duration: 1}}]\n"), "steps[1].move.v_u: expected a list of 4 numbers");
+  expect_error(with("steps: [approach, {hold: {duration: 1, speed: 2}}]\n"), "steps[1].hold.speed: unknown key");
+  expect_error(with("steps: [approach, jump]\n"), "steps[1]: unknown step 'jump'");
+  expect_error(with("steps: [{run: 0}]\n"), "steps[0]: run before any approach");
+  expect_error(with("steps: []\n"), "steps: []: expected a non-empty list");
+  expect_error(with("", ", motion: {amplitude: 1, frequency: 0}"), "incision.motion.frequency: '0': expected in (0, 10]");
+  expect_error(with("", ", motion: {amplitude: 1, frequency: 1, direction: [0, 0, 0]}"),
+               "incision.motion.direction: [0, 0, 0]: expected a nonzero vector");
+}
+
 }  // namespace
 }  // namespace trocar

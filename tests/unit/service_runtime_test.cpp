@@ -175,6 +175,32 @@ TEST(Validation, IncisionRotationMustBeARotation) {
   EXPECT_EQ(check_incision(msg).reason, Reject::kNonFinite);
 }
 
+// make_ring() (common/distance) rejects tube_radius >= radius and accepts any rotation orthonormal
+// within 1e-6 with det > 0; check_incision must accept and reject the same messages.
+TEST(Validation, IncisionBoundsAreTheOnesMakeRingEnforces) {
+  incision_t msg{};
+  const double identity[9] = {1, 0, 0, 0, 1, 0, 0, 0, 1};
+  std::copy(identity, identity + 9, msg.rotation);
+  msg.radius = 0.045;
+  msg.tube_radius = 0.045;  // as thick as the ring: no hole
+  Verdict v = check_incision(msg);
+  EXPECT_EQ(v.reason, Reject::kOutOfRange);
+  EXPECT_TRUE(contains(v.what(), "tube_radius = 0.045 m: expected 0 <= tube_radius < radius = 0.045 m")) << v.what();
+  msg.tube_radius = 0.05;
+  EXPECT_EQ(check_incision(msg).reason, Reject::kOutOfRange);
+  msg.tube_radius = 0.0449;
+  EXPECT_TRUE(check_incision(msg).ok());
+  msg.radius = -0.01;
+  msg.tube_radius = 0.0;
+  EXPECT_TRUE(contains(check_incision(msg).what(), "radius = -0.01 m: expected > 0"));
+  msg.radius = 0.045;
+  // (1 + 4.9e-7) I: R^T R within 1e-6 of I, det = 1 + 1.47e-6 (make_ring accepts it).
+  for (int i = 0; i < 3; ++i) msg.rotation[4 * i] = 1.0 + 4.9e-7;
+  EXPECT_TRUE(check_incision(msg).ok()) << check_incision(msg).what();
+  for (int i = 0; i < 3; ++i) msg.rotation[4 * i] = 1.0 + 5.1e-7;  // R^T R off by 1.02e-6
+  EXPECT_EQ(check_incision(msg).reason, Reject::kOutOfRange);
+}
+
 TEST(Validation, PlanTimesMustStartAtZeroAndIncrease) {
   const ArmModel arm = lab_arm();
   plan_t msg{};

@@ -9,12 +9,11 @@
 #include <iomanip>
 #include <iostream>
 #include <limits>
-#include <random>
 
+#include "trocar/approach_planner.hpp"
 #include "trocar/clearance.hpp"
 #include "trocar/error.hpp"
 #include "trocar/kinematics.hpp"
-#include "trocar/pose_ik.hpp"
 #include "trocar/rcm_law.hpp"
 #include "trocar/scenario.hpp"
 
@@ -22,115 +21,32 @@ namespace trocar {
 namespace {
 
 constexpr double kInf = std::numeric_limits<double>::infinity();
-constexpr int kPathSamples = 200;     // joint-space samples from the start to the stand-off pose
-constexpr int kAdvanceSamples = 100;  // tool-tip samples of the straight advance along the ring axis
-constexpr int kIkStarts = 16;
 
-double clearance_at(const Kinematics& kin, const Ring& ring, const JointVector& q) {
-  ArmFrames frames;
-  if (kin.forward(q, frames) != Status::kOk) return -kInf;
-  ArmCapsules capsules;
-  kin.capsules(frames, capsules);
-  ArmClearance clearance;
-  if (arm_clearance(capsules, ring, clearance) != Status::kOk) return -kInf;
-  return clearance.clearance;
+ApproachSettings approach_settings(const Scenario& scenario) {
+  ApproachSettings settings;
+  settings.standoff = scenario.standoff;
+  settings.clearance_margin = scenario.clearance_margin;
+  return settings;
 }
 
-// Tool tip at `tip` with the tool along `axis`, seeded by `seed`; true when within tolerance and limits.
-bool solve_along_axis(const PoseIk& ik, const Eigen::Vector3d& tip, const Eigen::Vector3d& axis,
-                      const JointVector& seed, PoseIkResult& result) {
-  ik.solve_axis(AxisTarget{tip, axis}, seed, result);
-  return result.ok;
-}
-
-// Straight advance of the tool tip along the axis from `from_depth` to `to_depth` (relative to the ring
-// centre, negative = outside), each step seeded by the last; returns false when a step fails.
-bool advance(const Kinematics& kin, const PoseIk& ik, const Ring& ring, double from_depth, double to_depth, int steps,
-             JointVector& q, PoseIkResult& last, double* min_clearance) {
-  const Eigen::Vector3d axis = ring.rotation.col(2);
-  for (int k = 1; k <= steps; ++k) {
-    const double depth = from_depth + (to_depth - from_depth) * k / steps;
-    if (!solve_along_axis(ik, ring.center + depth * axis, axis, q, last)) return false;
-    q = last.q;
-    if (min_clearance) *min_clearance = std::min(*min_clearance, clearance_at(kin, ring, q));
-  }
-  return true;
-}
-
-// `run_margin(q)` is the smallest joint margin the scenario's runs reach from approach pose q [rad].
-template <typename RunMargin>
-ApproachSummary plan_approach(const Kinematics& kin, const Ring& ring, const Scenario& scenario,
-                              const RunMargin& run_margin, JointVector& q_out) {
+// The demo's figures of the shared approach plan (common/planning), which the planner process runs too.
+ApproachSummary summarise(const ApproachPlanner& planner, const ApproachPlan& plan) {
   ApproachSummary summary;
-  const Eigen::Vector3d axis = ring.rotation.col(2);
-  PoseIkOptions options;
-  options.time_limit = 0.05;
-  options.position_tolerance = 1e-10;  // the RCM runs start from this pose: leave them no initial error
-  options.rotation_tolerance = 1e-10;
-  const PoseIk ik(kin, options);
-  const ArmModel& model = kin.model();
-
-  // 1. Candidate stand-off poses on the ring axis from several seeds; keep the one whose stand-off,
-  //    approach and every run from it stay farthest from the joint limits (the roll about the tool
-  //    axis is free and decides where the pivots go), among those clear of the ring by the margin.
-  std::vector<JointVector> seeds = {scenario.start, model.mid_range()};
-  std::mt19937 rng(20261213);
-  for (int k = 0; k < kIkStarts; ++k) {
-    JointVector seed(kin.dof());
-    for (int i = 0; i < kin.dof(); ++i) {
-      seed[i] = std::uniform_real_distribution<double>(model.joints[static_cast<std::size_t>(i)].q_min,
-                                                       model.joints[static_cast<std::size_t>(i)].q_max)(rng);
-    }
-    seeds.push_back(seed);
-  }
-  double best_score = -kInf;
-  JointVector best_standoff;
-  PoseIkResult step;
-  for (const JointVector& seed : seeds) {
-    if (!solve_along_axis(ik, ring.center - scenario.standoff * axis, axis, seed, step)) continue;
-    JointVector q = step.q;
-    if (clearance_at(kin, ring, q) < scenario.clearance_margin) continue;
-    double score = min_joint_margin(model, q);
-    if (!advance(kin, ik, ring, -scenario.standoff, 0.0, 10, q, step, nullptr)) continue;
-    score = std::min({score, min_joint_margin(model, q), run_margin(q)});
-    if (score > best_score) {
-      best_score = score;
-      best_standoff = step.q;
-      solve_along_axis(ik, ring.center - scenario.standoff * axis, axis, seed, step);
-      best_standoff = step.q;
-    }
-  }
-  summary.min_clearance = kInf;
-  if (best_standoff.size() == 0) {
-    // Nothing reachable: report the best residual for the final target itself.
-    ik.solve_axis(AxisTarget{ring.center, axis}, scenario.start, step);
-    summary.position_error = step.position_error;
-    summary.rotation_error = step.rotation_error;
-    summary.q.assign(step.q.data(), step.q.data() + step.q.size());
-    q_out = step.q;
-    return summary;
-  }
-  summary.standoff_clearance = clearance_at(kin, ring, best_standoff);
-
-  // 2. Joint-space path from the start to the stand-off pose, every sample checked with the exact distance.
-  for (int k = 0; k <= kPathSamples; ++k) {
-    const double s = static_cast<double>(k) / kPathSamples;
-    const JointVector q = (1.0 - s) * scenario.start + s * best_standoff;
-    summary.min_clearance = std::min(summary.min_clearance, clearance_at(kin, ring, q));
-  }
-
-  // 3. Straight advance of the tool tip along the ring axis to the ring centre.
-  JointVector q = best_standoff;
-  summary.reachable = advance(kin, ik, ring, -scenario.standoff, 0.0, kAdvanceSamples, q, step, &summary.min_clearance);
-  summary.position_error = step.position_error;
-  summary.rotation_error = step.rotation_error;
-  summary.q.assign(q.data(), q.data() + q.size());
-  q_out = q;
+  summary.reachable = plan.ok;
+  summary.failure = plan.failure;
+  summary.route = plan.route;
+  summary.position_error = plan.position_error;
+  summary.rotation_error = plan.rotation_error;
+  summary.min_clearance = plan.ok ? plan.min_clearance : kInf;
+  summary.standoff_clearance = plan.ok ? planner.clearance(plan.standoff) : 0.0;
+  summary.duration = plan.trajectory.duration();
+  summary.points = plan.trajectory.size();
+  summary.q.assign(plan.goal.data(), plan.goal.data() + plan.goal.size());
   return summary;
 }
 
-RunSummary run_rcm(const Kinematics& kin, const RcmLaw& law, const Ring& ring, const JointVector& q_start,
-                   const RunSpec& spec, const ExperimentOptions& options) {
+RunSummary run_rcm(const Kinematics& kin, const ApproachPlanner& planner, const RcmLaw& law, const Ring& ring,
+                   const JointVector& q_start, const RunSpec& spec, const ExperimentOptions& options) {
   RunSummary run;
   run.v_u = spec.v_u;
   run.min_clearance = kInf;
@@ -161,7 +77,7 @@ RunSummary run_rcm(const Kinematics& kin, const RcmLaw& law, const Ring& ring, c
   for (int i = 0; i <= steps; ++i) {
     kin.forward(q, frames);
     const RcmState state = compute_rcm_state(frames, ring.center);
-    const double clearance = clearance_at(kin, ring, q);
+    const double clearance = planner.clearance(q);
     const double margin = min_joint_margin(kin.model(), q);
     if (i == 0) run.depth_start = state.depth;
     run.depth_end = state.depth;
@@ -210,6 +126,10 @@ nlohmann::json to_json(const ExperimentSummary& summary, const std::string& log)
             {"position_error_m", summary.approach.position_error},
             {"rotation_error_rad", summary.approach.rotation_error},
             {"min_clearance_m", summary.approach.min_clearance},
+            {"route", summary.approach.route},
+            {"plan_duration_s", summary.approach.duration},
+            {"plan_points", summary.approach.points},
+            {"failure", summary.approach.failure},
             {"q_rad", summary.approach.q}}},
           {"runs", runs},
           {"log", log.empty() ? nlohmann::json(nullptr) : nlohmann::json(log)}};
@@ -229,20 +149,13 @@ ExperimentSummary run_experiment(const ExperimentOptions& options) {
   }
   const Ring ring = make_ring(scenario.incision.center, scenario.incision.rotation, scenario.incision.radius,
                               scenario.incision.tube_radius);
-  JointVector q_approach;
   const RcmLaw law(kin.model());
-  ExperimentOptions coarse = options;
-  coarse.control_rate = 50.0;  // enough to see where the joints go, 20× cheaper
-  auto run_margin = [&](const JointVector& q) {
-    double margin = kInf;
-    for (const RunSpec& spec : scenario.runs) {
-      margin = std::min(margin, run_rcm(kin, law, ring, q, spec, coarse).min_joint_margin);
-    }
-    return margin;
-  };
-  summary.approach = plan_approach(kin, ring, scenario, run_margin, q_approach);
-  if (!summary.approach.reachable) return summary;
-  for (const RunSpec& spec : scenario.runs) summary.runs.push_back(run_rcm(kin, law, ring, q_approach, spec, options));
+  const ApproachPlanner planner(kin, ring, approach_settings(scenario));
+  // The runs score the candidate approach poses (their joint margins), as in trocar-planner.
+  const ApproachPlan plan = planner.plan(scenario.start, scenario.runs);
+  summary.approach = summarise(planner, plan);
+  if (!plan.ok) return summary;
+  for (const RunSpec& spec : scenario.runs) summary.runs.push_back(run_rcm(kin, planner, law, ring, plan.goal, spec, options));
   return summary;
 }
 
@@ -255,6 +168,12 @@ int run_experiment(const ExperimentOptions& options, std::ostream& out) {
   out << "approach: " << (a.reachable ? "reached" : "NOT REACHABLE") << "  position error " << a.position_error
       << " m  axis error " << a.rotation_error << " rad  min clearance ";
   if (std::isfinite(a.min_clearance)) out << a.min_clearance << " m\n"; else out << "n/a (no path)\n";
+  if (a.reachable) {
+    out << "  route " << a.route << ", " << a.points << " plan points over " << std::fixed << std::setprecision(2)
+        << a.duration << " s\n" << std::scientific << std::setprecision(2);
+  } else if (!a.failure.empty()) {
+    out << "  " << a.failure << "\n";
+  }
   // Rounding noise would print as "-0.0000".
   auto shown = [](double x) { return std::abs(x) < 5e-9 ? 0.0 : x; };
   if (!a.reachable) {

@@ -39,6 +39,10 @@ struct ApproachSummary {
   double rotation_error = 0.0;     //!< tool axis to ring axis angle at the approach pose [rad]
   double min_clearance = 0.0;      //!< smallest clearance along the whole approach path [m]
   double standoff_clearance = 0.0; //!< clearance at the stand-off pose [m]
+  double duration = 0.0;           //!< duration of the timed approach plan [s]
+  int points = 0;                  //!< points of the timed approach plan [-]
+  std::string route;               //!< "direct" or the via points the path takes
+  std::string failure;             //!< why the approach failed, empty when reachable
   std::vector<double> q;           //!< approach pose [rad]
 };
 

@@ -1,12 +1,27 @@
 // `trocar`: the project's command line. Subcommands parse their flags, validate, and hand over to a
-// class that tests drive directly (QueryProcessor, run_experiment).
+// class or function that tests drive directly (QueryProcessor, run_system_demo, run_experiment, run_up, run_status,
+// run_safety_command, run_teleop); see docs/cli.md.
 #include <CLI/CLI.hpp>
 
 #include <iostream>
 
 #include "experiment.hpp"
 #include "query.hpp"
+#include "safety_command.hpp"
+#include "status.hpp"
+#include "system_commands.hpp"
+#include "system_demo.hpp"
+#include "teleop.hpp"
 #include "trocar/error.hpp"
+
+namespace {
+
+void add_lcm_flags(CLI::App* app, std::string& url, std::string& prefix) {
+  app->add_option("--lcm-url", url, "LCM URL; default: $LCM_DEFAULT_URL if set, else udpm://239.255.76.67:7667?ttl=0");
+  app->add_option("--channel-prefix", prefix, "prefix of every channel name (letters, digits, '_')");
+}
+
+}  // namespace
 
 int main(int argc, char** argv) {
   CLI::App app{"trocar: software Remote Center of Motion control for a robot arm holding a surgical tool"};
@@ -15,13 +30,75 @@ int main(int argc, char** argv) {
   auto* query = app.add_subcommand("query", "Answer JSON-lines requests on stdin (fk, jacobian, segment_circle, "
                                             "clearance, ik); one JSON line out per line in, SI units");
 
-  trocar::ExperimentOptions demo_options;
+  trocar::SystemDemoOptions demo_options;
   demo_options.scenario = std::string(TROCAR_SOURCE_DIR) + "/config/scenarios/report.yaml";
-  auto* demo = app.add_subcommand("demo", "Run the report's experiment: approach to the incision, then the four "
-                                          "v_u runs under the RCM law; prints a table and writes summary.json");
+  bool no_record = false;
+  auto* demo = app.add_subcommand("demo", "Run a scenario on the whole system: start lcm-logger and every service, "
+                                          "let the planner run the approach and the v_u runs, print a table and "
+                                          "write summary.json, stop everything");
   demo->add_option("--scenario", demo_options.scenario, "scenario YAML")->check(CLI::ExistingFile)->capture_default_str();
   demo->add_option("--arm", demo_options.arm_override, "arm YAML replacing the scenario's arm")->check(CLI::ExistingFile);
-  demo->add_option("--out", demo_options.out_dir, "directory for summary.json")->capture_default_str();
+  demo->add_option("--out", demo_options.out_dir, "directory for summary.json, the recording and run/ (logs)")
+      ->capture_default_str();
+  demo->add_option("--lcm-url", demo_options.lcm_url,
+                   "LCM URL; default: $LCM_DEFAULT_URL if set, else udpm://239.255.76.67:7667?ttl=0");
+  demo->add_option("--arm-backend", demo_options.arm_backend, "what stands in for the arm")
+      ->check(CLI::IsMember({"sim"}))
+      ->capture_default_str();
+  demo->add_option("--bin-dir", demo_options.bin_dir, "where the service executables are (default: beside trocar)");
+  demo->add_option("--timeout", demo_options.timeout, "give up after this long, 0 = from the scenario [s]")
+      ->capture_default_str();
+  demo->add_flag("--no-record", no_record, "do not record with lcm-logger");
+  demo->add_flag("--kinematic", demo_options.kinematic,
+                 "no processes: integrate the RCM law in this process on the kinematic model (exact, no servo model)");
+
+  trocar::UpOptions up_options;
+  up_options.scenario = std::string(TROCAR_SOURCE_DIR) + "/config/scenarios/report.yaml";
+  bool no_planner = false;
+  auto* up = app.add_subcommand("up", "Start arm sim, distance monitor, controller and planner as background "
+                                      "processes; wait until each says running");
+  add_lcm_flags(up, up_options.lcm_url, up_options.channel_prefix);
+  up->add_option("--run-dir", up_options.run_dir, "services.json and logs/ go here")->capture_default_str();
+  up->add_option("--scenario", up_options.scenario, "scenario YAML")->check(CLI::ExistingFile)->capture_default_str();
+  up->add_option("--arm", up_options.arm, "arm YAML (default: the scenario's)")->check(CLI::ExistingFile);
+  up->add_flag("--no-planner", no_planner, "do not start trocar-planner");
+  up->add_option("--record", up_options.record_dir, "record every channel with lcm-logger into this directory");
+  up->add_option("--bin-dir", up_options.bin_dir, "where the service executables are (default: beside trocar)");
+  up->add_option("--timeout", up_options.timeout, "every service must say running within this [s]")
+      ->capture_default_str();
+
+  trocar::DownOptions down_options;
+  auto* down = app.add_subcommand("down", "Stop the services `trocar up` started (SIGTERM, then SIGKILL)");
+  down->add_option("--run-dir", down_options.run_dir, "run dir given to `trocar up`")->capture_default_str();
+  down->add_option("--timeout", down_options.timeout, "SIGKILL after this, per service [s]")->capture_default_str();
+
+  trocar::StatusOptions status_options;
+  auto* status = app.add_subcommand("status", "Listen to heartbeats, controller, safety, clearance and scenario "
+                                              "status; print a table; exit 0 when every expected service is alive");
+  add_lcm_flags(status, status_options.lcm_url, status_options.channel_prefix);
+  status->add_option("--run-dir", status_options.run_dir, "run dir of `trocar up` (PIDs)")->capture_default_str();
+  status->add_option("--listen", status_options.listen, "listen this long [s]")->capture_default_str();
+
+  trocar::SafetyCommandOptions safety_options;
+  auto* safety = app.add_subcommand("safety", "Clear a latched safety stop, or latch an operator stop");
+  safety->require_subcommand(1);
+  add_lcm_flags(safety, safety_options.lcm_url, safety_options.channel_prefix);
+  safety->add_option("--who", safety_options.who, "requester (default trocar-cli:$USER)");
+  safety->add_option("--reason", safety_options.reason, "free text, logged by the monitor");
+  safety->add_option("--timeout", safety_options.timeout, "wait this long for TROCAR_SAFETY [s]")->capture_default_str();
+  safety->add_subcommand("clear", "Request REQUEST_CLEAR; exit 0 once a verdict is not latched")->fallthrough();
+  auto* safety_stop = safety->add_subcommand("stop", "Request REQUEST_STOP; exit 0 once the stop is latched");
+  safety_stop->fallthrough();  // `trocar safety stop --reason ...`: the flags belong to `safety`
+
+  trocar::TeleopOptions teleop_options;
+  auto* teleop = app.add_subcommand("teleop", "Keyboard control of v_u (tool_motion_t); keys read from lines when "
+                                              "stdin is not a terminal");
+  add_lcm_flags(teleop, teleop_options.lcm_url, teleop_options.channel_prefix);
+  teleop->add_option("--speed", teleop_options.speed, "insertion speed of w/s [m/s]")->capture_default_str();
+  teleop->add_option("--rate", teleop_options.rate, "rate of the rotation keys [rad/s]")->capture_default_str();
+  teleop->add_option("--release", teleop_options.release, "a motion stops this long after its last key [s]")
+      ->capture_default_str();
+  teleop->add_option("--publish-rate", teleop_options.publish_rate, "tool_motion_t rate [Hz]")->capture_default_str();
 
   CLI11_PARSE(app, argc, argv);
   try {
@@ -30,7 +107,26 @@ int main(int argc, char** argv) {
       processor.run(std::cin, std::cout);
       return 0;
     }
-    if (demo->parsed()) return trocar::run_experiment(demo_options, std::cout);
+    if (demo->parsed()) {
+      demo_options.record = !no_record;
+      if (!demo_options.kinematic) return trocar::run_system_demo(demo_options, std::cout);
+      trocar::ExperimentOptions kinematic;
+      kinematic.scenario = demo_options.scenario;
+      kinematic.arm_override = demo_options.arm_override;
+      kinematic.out_dir = demo_options.out_dir;
+      return trocar::run_experiment(kinematic, std::cout);
+    }
+    if (up->parsed()) {
+      up_options.planner = !no_planner;
+      return trocar::run_up(up_options, std::cout);
+    }
+    if (down->parsed()) return trocar::run_down(down_options, std::cout);
+    if (status->parsed()) return trocar::run_status(status_options, std::cout);
+    if (safety->parsed()) {
+      safety_options.stop = safety_stop->parsed();
+      return trocar::run_safety_command(safety_options, std::cout);
+    }
+    if (teleop->parsed()) return trocar::run_teleop(teleop_options, std::cout);
   } catch (const trocar::Error& e) {
     std::cerr << "trocar: " << e.what() << '\n';
     return 2;

@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <filesystem>
+#include <initializer_list>
 #include <numbers>
 
 #include "trocar/error.hpp"
@@ -37,7 +38,154 @@ std::vector<double> numbers(const YAML::Node& node, std::size_t expected, const 
   return out;
 }
 
+std::string text_of(const YAML::Node& node) {
+  if (node.IsScalar()) return "'" + node.Scalar() + "'";
+  YAML::Emitter out;
+  out << YAML::Flow << node;
+  return out.c_str();
+}
+
+// `node` must be a map holding only `allowed` keys.
+void check_keys(const YAML::Node& node, std::initializer_list<const char*> allowed, const std::string& source,
+                const std::string& field) {
+  if (!node.IsMap()) fail(source, field, text_of(node) + " is not a map (expected {" + [&] {
+    std::string keys;
+    for (const char* key : allowed) keys += (keys.empty() ? "" : ", ") + std::string(key) + ": ..";
+    return keys;
+  }() + "})");
+  for (const auto& item : node) {
+    const std::string key = item.first.as<std::string>();
+    bool known = false;
+    for (const char* a : allowed) known = known || key == a;
+    if (!known) {
+      std::string keys;
+      for (const char* a : allowed) keys += (keys.empty() ? "" : ", ") + std::string(a);
+      fail(source, field + "." + key, "unknown key (expected one of: " + keys + ")");
+    }
+  }
+}
+
+IncisionMotion parse_motion(const YAML::Node& node, double length, const std::string& source) {
+  const std::string field = "incision.motion";
+  check_keys(node, {"amplitude", "frequency", "direction"}, source, field);
+  IncisionMotion motion;
+  motion.amplitude = length * number(node["amplitude"], source, field + ".amplitude");
+  if (motion.amplitude < 0) fail(source, field + ".amplitude", text_of(node["amplitude"]) + ": expected >= 0");
+  motion.frequency = number(node["frequency"], source, field + ".frequency");
+  if (motion.frequency <= 0 || motion.frequency > 10) {
+    fail(source, field + ".frequency", text_of(node["frequency"]) + ": expected in (0, 10] [Hz]");
+  }
+  if (node["direction"]) {
+    const auto d = numbers(node["direction"], 3, source, field + ".direction");
+    const Eigen::Vector3d direction(d[0], d[1], d[2]);
+    if (direction.norm() < 1e-9) fail(source, field + ".direction", text_of(node["direction"]) + ": expected a nonzero vector");
+    motion.direction = direction.normalized();
+  }
+  return motion;
+}
+
+ScenarioStep parse_step(const YAML::Node& node, std::size_t index, const Scenario& scenario, double length) {
+  const std::string& source = scenario.source;
+  const std::string field = "steps[" + std::to_string(index) + "]";
+  const char* expected =
+      "expected approach, return, {insert: {depth, speed}}, {run: K}, {move: {v_u: [4], duration}} or {hold: {duration}}";
+  std::string kind;
+  YAML::Node body;
+  if (node.IsScalar()) {
+    kind = node.Scalar();
+  } else if (node.IsMap() && node.size() == 1) {
+    kind = node.begin()->first.as<std::string>();
+    body = node.begin()->second;
+  } else {
+    fail(source, field, text_of(node) + ": " + expected);
+  }
+  ScenarioStep step;
+  const std::string sub = field + "." + kind;
+  if (kind == "approach" || kind == "return") {
+    if (body && !body.IsNull() && !(body.IsMap() && body.size() == 0)) {
+      fail(source, sub, text_of(body) + ": takes no parameters (write just '" + kind + "')");
+    }
+    step.kind = kind == "approach" ? StepKind::kApproach : StepKind::kReturn;
+  } else if (kind == "insert") {
+    check_keys(body, {"depth", "speed"}, source, sub);
+    step.kind = StepKind::kInsert;
+    step.depth = length * number(body["depth"], source, sub + ".depth");
+    step.speed = length * number(body["speed"], source, sub + ".speed");
+    if (step.speed <= 0) fail(source, sub + ".speed", text_of(body["speed"]) + ": expected > 0 [length/s]");
+  } else if (kind == "run") {
+    step.kind = StepKind::kRun;
+    const double k = number(body, source, sub);
+    if (k != std::floor(k) || k < 0 || k >= static_cast<double>(scenario.runs.size())) {
+      fail(source, sub, text_of(body) + ": expected a 0-based index into runs (0.." +
+                            std::to_string(static_cast<int>(scenario.runs.size()) - 1) + ")");
+    }
+    step.run_index = static_cast<int>(k);
+    step.v_u = scenario.runs[static_cast<std::size_t>(k)].v_u;
+    step.duration = scenario.runs[static_cast<std::size_t>(k)].duration;
+  } else if (kind == "move") {
+    check_keys(body, {"v_u", "duration"}, source, sub);
+    step.kind = StepKind::kMove;
+    const auto v = numbers(body["v_u"], 4, source, sub + ".v_u");
+    step.v_u = Eigen::Vector4d(length * v[0], v[1], v[2], v[3]);
+    step.duration = number(body["duration"], source, sub + ".duration");
+    if (step.duration <= 0) fail(source, sub + ".duration", text_of(body["duration"]) + ": expected > 0 [s]");
+  } else if (kind == "hold") {
+    check_keys(body, {"duration"}, source, sub);
+    step.kind = StepKind::kHold;
+    step.duration = number(body["duration"], source, sub + ".duration");
+    if (step.duration <= 0) fail(source, sub + ".duration", text_of(body["duration"]) + ": expected > 0 [s]");
+  } else {
+    fail(source, field, "unknown step '" + kind + "': " + expected);
+  }
+  return step;
+}
+
 }  // namespace
+
+const char* to_string(StepKind kind) {
+  switch (kind) {
+    case StepKind::kApproach:
+      return "approach";
+    case StepKind::kInsert:
+      return "insert";
+    case StepKind::kRun:
+      return "run";
+    case StepKind::kMove:
+      return "move";
+    case StepKind::kHold:
+      return "hold";
+    case StepKind::kReturn:
+      return "return";
+  }
+  return "unknown";
+}
+
+Eigen::Vector3d IncisionMotion::offset(double t) const {
+  if (!moving()) return Eigen::Vector3d::Zero();
+  return amplitude * std::sin(2.0 * std::numbers::pi * frequency * t) * direction;
+}
+
+Eigen::Vector3d IncisionMotion::velocity(double t) const {
+  if (!moving()) return Eigen::Vector3d::Zero();
+  const double w = 2.0 * std::numbers::pi * frequency;
+  return amplitude * w * std::cos(w * t) * direction;
+}
+
+std::vector<ScenarioStep> default_steps(const std::vector<RunSpec>& runs) {
+  std::vector<ScenarioStep> steps(1);  // approach
+  for (std::size_t k = 0; k < runs.size(); ++k) {
+    ScenarioStep run;
+    run.kind = StepKind::kRun;
+    run.run_index = static_cast<int>(k);
+    run.v_u = runs[k].v_u;
+    run.duration = runs[k].duration;
+    steps.push_back(run);
+    ScenarioStep back;
+    back.kind = StepKind::kReturn;
+    steps.push_back(back);
+  }
+  return steps;
+}
 
 Scenario load_scenario(const std::string& path) {
   YAML::Node root;
@@ -95,6 +243,7 @@ Scenario load_scenario(const std::string& path) {
   if (scenario.incision.tube_radius < 0 || scenario.incision.tube_radius >= scenario.incision.radius) {
     fail(path, "incision.tube_radius", "expected 0 <= tube_radius < radius");
   }
+  if (const YAML::Node motion = incision["motion"]) scenario.incision.motion = parse_motion(motion, length, path);
 
   if (const YAML::Node approach = root["approach"]) {
     if (approach["standoff"]) scenario.standoff = length * number(approach["standoff"], path, "approach.standoff");
@@ -114,6 +263,28 @@ Scenario load_scenario(const std::string& path) {
     run.duration = number(runs[i]["duration"], path, field + ".duration");
     if (run.duration <= 0) fail(path, field + ".duration", "expected > 0 [s]");
     scenario.runs.push_back(run);
+  }
+
+  const YAML::Node steps = root["steps"];
+  if (!steps) {
+    scenario.steps = default_steps(scenario.runs);
+    return scenario;
+  }
+  if (!steps.IsSequence() || steps.size() == 0) {
+    fail(path, "steps", text_of(steps) + ": expected a non-empty list of steps");
+  }
+  scenario.steps_from_file = true;
+  bool approached = false;
+  for (std::size_t i = 0; i < steps.size(); ++i) {
+    ScenarioStep step = parse_step(steps[i], i, scenario, length);
+    const bool needs_rcm = step.kind == StepKind::kInsert || step.kind == StepKind::kRun ||
+                           step.kind == StepKind::kMove || step.kind == StepKind::kReturn;
+    if (needs_rcm && !approached) {
+      fail(path, "steps[" + std::to_string(i) + "]",
+           std::string(to_string(step.kind)) + " before any approach: expected an approach step first (it runs under RCM)");
+    }
+    approached = approached || step.kind == StepKind::kApproach;
+    scenario.steps.push_back(step);
   }
   return scenario;
 }

@@ -140,9 +140,12 @@ Verdict check_incision(const incision_t& msg) {
   if (!(msg.radius > 0.0)) {
     return Verdict::reject(Reject::kOutOfRange, "radius = %g m: expected > 0", msg.radius);
   }
-  if (!(msg.tube_radius >= 0.0)) {
-    return Verdict::reject(Reject::kOutOfRange, "tube_radius = %g m: expected >= 0",
-                           msg.tube_radius);
+  // Same bounds as make_ring() (common/distance), which the monitor builds from this message: a
+  // tube as thick as the ring leaves no hole, and the monitor would fail on what passed here.
+  if (!(msg.tube_radius >= 0.0 && msg.tube_radius < msg.radius)) {
+    return Verdict::reject(Reject::kOutOfRange,
+                           "tube_radius = %g m: expected 0 <= tube_radius < radius = %g m",
+                           msg.tube_radius, msg.radius);
   }
   // R^T R = I, columns are rotation[3*i + j] over i.
   for (int a = 0; a < 3; ++a) {
@@ -160,8 +163,12 @@ Verdict check_incision(const incision_t& msg) {
   const double* r = msg.rotation;
   const double det = r[0] * (r[4] * r[8] - r[5] * r[7]) - r[1] * (r[3] * r[8] - r[5] * r[6]) +
                      r[2] * (r[3] * r[7] - r[4] * r[6]);
-  if (std::abs(det - 1.0) > kRotationTolerance) {
-    return Verdict::reject(Reject::kOutOfRange, "rotation determinant = %.9g: expected +1", det);
+  // Orthonormal within the tolerance leaves det = ±(1 ± 1.5e-6): the sign is what tells a
+  // reflection, as in make_ring(); |det - 1| <= 1e-6 would reject rotations make_ring() accepts.
+  if (!(det > 0.0)) {
+    return Verdict::reject(Reject::kOutOfRange,
+                           "rotation determinant = %.9g: expected +1 (a rotation, not a reflection)",
+                           det);
   }
   return Verdict::accept();
 }

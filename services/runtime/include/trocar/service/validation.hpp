@@ -86,7 +86,8 @@ Verdict check_joint_command(const joint_command_t& msg, const ArmModel& arm,
 //! joint beyond its limit is a fact the monitor must see (use check_joint_limits to test it).
 Verdict check_joint_state(const joint_state_t& msg, const ArmModel& arm);
 
-//! Incision: finite, radius > 0, tube_radius >= 0, rotation orthonormal with det +1 (within 1e-6).
+//! Incision: finite, radius > 0, 0 <= tube_radius < radius, rotation orthonormal within 1e-6
+//! (max |R^T R - I|) with det > 0: the same bounds as make_ring() in common/distance.
 Verdict check_incision(const incision_t& msg);
 
 //! Tool motion: finite; speed bounds are the receiver's configuration, not checked here.

@@ -1,0 +1,304 @@
+// The whole system as users run it, every service its own process over UDP multicast (a unique
+// port per test):
+//  - `trocar demo` runs the report scenario on lab_arm with the default servo model and its
+//    summary.json meets the bounds (approach 0.5 mm / 0.5 deg, max |x_c| < 0.5 mm per run,
+//    no joint beyond its limits, clearance above the monitor's stop threshold, no safety stop);
+//  - an incision pose published onto the moving arm latches a stop, the controller holds and the
+//    arm stands still, and a clear is refused while the arm is still inside the ring.
+#include <gtest/gtest.h>
+#include <signal.h>
+
+#include <algorithm>
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <iostream>
+#include <lcm/lcm-cpp.hpp>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <numbers>
+#include <string>
+#include <vector>
+
+#include "process.hpp"
+#include "trocar/arm_model.hpp"
+#include "trocar/controller_request_t.hpp"
+#include "trocar/heartbeat_t.hpp"
+#include "trocar/incision_t.hpp"
+#include "trocar/joint_command_t.hpp"
+#include "trocar/joint_state_t.hpp"
+#include "trocar/kinematics.hpp"
+#include "trocar/plan_t.hpp"
+#include "trocar/rcm_status_t.hpp"
+#include "trocar/safety_command_t.hpp"
+#include "trocar/safety_t.hpp"
+
+namespace trocar::integration {
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr double kDeg = std::numbers::pi / 180.0;
+constexpr double kApproachPositionTol = 0.5e-3;  // the bound [m]
+constexpr double kApproachAxisTol = 0.5 * kDeg;  // the bound [rad]
+constexpr double kRcmTol = 0.5e-3;               // the bound on every run's max |x_c| [m]
+constexpr double kMonitorClearanceStop = 0.002;  // trocar-distance-monitor's default stop threshold [m]
+
+const std::string kSource = TROCAR_SOURCE_DIR;
+
+std::string log_path(const std::string& what) {
+  const auto* info = testing::UnitTest::GetInstance()->current_test_info();
+  return std::string(TROCAR_TEST_LOG_DIR) + "/system_" + info->name() + "_" + what + ".log";
+}
+
+TEST(SystemDemo, ReportScenarioOnLabArmMeetsTheBoundsWithTheDefaultServoModel) {
+  const fs::path out = fs::path(TROCAR_TEST_LOG_DIR) / "system_demo_out";
+  fs::remove_all(out);
+  ChildProcess demo(TROCAR_EXE,
+                    {"demo", "--lcm-url", udpm_url(unique_port()), "--out", out.string(), "--scenario",
+                     kSource + "/config/scenarios/report.yaml"},
+                    log_path("demo"));
+  const ExitStatus exit = demo.wait(540.0);
+  std::cout << demo.log();
+  ASSERT_TRUE(exit.exited) << "demo did not finish";
+  EXPECT_EQ(exit.code, 0);
+
+  std::ifstream file(out / "summary.json");
+  ASSERT_TRUE(file) << "no summary.json in " << out;
+  const nlohmann::json summary = nlohmann::json::parse(file);
+  EXPECT_EQ(summary["arm"], "lab_arm");
+  EXPECT_EQ(summary["outcome"], "done") << summary["detail"];
+  const nlohmann::json& approach = summary["approach"];
+  ASSERT_TRUE(approach.is_object());
+  EXPECT_LT(approach["position_error_m"].get<double>(), kApproachPositionTol);
+  EXPECT_LT(approach["rotation_error_rad"].get<double>(), kApproachAxisTol);
+  EXPECT_GT(approach["min_clearance_m"].get<double>(), kMonitorClearanceStop);
+  ASSERT_EQ(summary["runs"].size(), 4u);
+  for (const nlohmann::json& run : summary["runs"]) {
+    SCOPED_TRACE(run["v_u"].dump());
+    EXPECT_LT(run["max_rcm_error_m"].get<double>(), kRcmTol);
+    EXPECT_GT(run["min_clearance_m"].get<double>(), kMonitorClearanceStop);
+    EXPECT_GT(run["min_joint_margin_rad"].get<double>(), 0.0);
+    EXPECT_EQ(run["safety_stops"].get<int>(), 0);
+    EXPECT_GT(run["samples"].get<int>(), 100);
+    // 1 cm/s for 3 s: the tool goes 3 cm deeper (servo lag and timing leave a few mm).
+    EXPECT_NEAR(run["depth_end_m"].get<double>() - run["depth_start_m"].get<double>(), 0.03, 0.005);
+  }
+  for (const nlohmann::json& step : summary["steps"]) {
+    SCOPED_TRACE(step["kind"].get<std::string>() + " " + std::to_string(step["index"].get<int>()));
+    EXPECT_EQ(step["result"], "done");
+    EXPECT_GT(step["min_clearance_m"].get<double>(), kMonitorClearanceStop);
+    EXPECT_GT(step["min_joint_margin_rad"].get<double>(), 0.0);
+  }
+  EXPECT_EQ(summary["safety_stops"].get<int>(), 0);
+  EXPECT_EQ(summary["max_joint_limit_excess_rad"].get<double>(), 0.0);
+  ASSERT_TRUE(summary["log"].is_string());
+  const fs::path recording = summary["log"].get<std::string>();
+  ASSERT_TRUE(fs::exists(recording)) << recording;
+  EXPECT_GT(fs::file_size(recording), 100'000u) << "the recording holds every channel of a minute-long run";
+}
+
+// The arm follows a slow plan when an incision is published whose ring passes through its forearm.
+class IncisionOntoTheArm : public testing::Test {
+ protected:
+  void SetUp() override {
+    url_ = udpm_url(unique_port());
+    lcm_ = std::make_unique<lcm::LCM>(url_);
+    ASSERT_TRUE(lcm_->good()) << url_;
+    lcm_->subscribe("TROCAR_JOINT_STATE", &IncisionOntoTheArm::on_state, this);
+    lcm_->subscribe("TROCAR_JOINT_COMMAND", &IncisionOntoTheArm::on_command, this);
+    lcm_->subscribe("TROCAR_RCM_STATUS", &IncisionOntoTheArm::on_status, this);
+    lcm_->subscribe("TROCAR_SAFETY", &IncisionOntoTheArm::on_safety, this);
+    lcm_->subscribe("TROCAR_HEARTBEAT", &IncisionOntoTheArm::on_heartbeat, this);
+  }
+  void TearDown() override {
+    if (HasFailure()) {
+      for (auto* p : {sim_.get(), monitor_.get(), controller_.get()}) {
+        if (p) std::cerr << "--- " << p->log_path() << " ---\n" << p->log();
+      }
+    }
+  }
+
+  bool pump_until(const std::function<bool()>& pred, double timeout_s) {
+    const double deadline = monotonic_s() + timeout_s;
+    while (monotonic_s() < deadline) {
+      lcm_->handleTimeout(5);
+      if (pred()) return true;
+    }
+    return pred();
+  }
+  void pump_for(double seconds) { pump_until([] { return false; }, seconds); }
+
+  void on_state(const lcm::ReceiveBuffer*, const std::string&, const joint_state_t* msg) {
+    state_ = *msg;
+    ++states_;
+    if (watching_) {
+      for (std::size_t i = 0; i < msg->positions.size() && i < watch_start_.size(); ++i) {
+        max_motion_ = std::max(max_motion_, std::abs(msg->positions[i] - watch_start_[i]));
+      }
+    }
+  }
+  void on_command(const lcm::ReceiveBuffer*, const std::string&, const joint_command_t* msg) {
+    command_ = *msg;
+    ++commands_;
+  }
+  void on_status(const lcm::ReceiveBuffer*, const std::string&, const rcm_status_t* msg) { status_ = *msg; }
+  void on_safety(const lcm::ReceiveBuffer*, const std::string&, const safety_t* msg) {
+    safety_ = *msg;
+    ++safeties_;
+  }
+  void on_heartbeat(const lcm::ReceiveBuffer*, const std::string&, const heartbeat_t* msg) {
+    if (msg->state.rfind("running", 0) == 0) running_.push_back(msg->service);
+  }
+  bool is_running(const std::string& service) const {
+    return std::find(running_.begin(), running_.end(), service) != running_.end();
+  }
+
+  std::string url_;
+  std::unique_ptr<lcm::LCM> lcm_;
+  std::unique_ptr<ChildProcess> sim_, monitor_, controller_;
+  joint_state_t state_{};
+  joint_command_t command_{};
+  rcm_status_t status_{};
+  safety_t safety_{};
+  std::vector<std::string> running_;
+  int64_t states_ = 0, commands_ = 0, safeties_ = 0;
+  bool watching_ = false;
+  std::vector<double> watch_start_;
+  double max_motion_ = 0.0;
+};
+
+TEST_F(IncisionOntoTheArm, LatchesAStopTheControllerHoldsAndTheArmStandsStill) {
+  const std::string arm_path = kSource + "/config/arms/lab_arm.yaml";
+  const std::string scenario = kSource + "/config/scenarios/report.yaml";
+  const std::string start = "5,75,20,45,-30,45";  // the report's start [deg], clear of the scenario's ring
+  sim_ = std::make_unique<ChildProcess>(TROCAR_ARM_SIM_EXE,
+                                        std::vector<std::string>{"--lcm-url", url_, "--arm", arm_path,
+                                                                 "--initial-deg", start},
+                                        log_path("arm_sim"));
+  ASSERT_TRUE(pump_until([this] { return is_running("arm_sim"); }, 10.0));
+  monitor_ = std::make_unique<ChildProcess>(
+      TROCAR_DISTANCE_MONITOR_EXE, std::vector<std::string>{"--lcm-url", url_, "--arm", arm_path, "--scenario", scenario},
+      log_path("monitor"));
+  ASSERT_TRUE(pump_until([this] { return is_running("distance_monitor"); }, 10.0));
+  controller_ = std::make_unique<ChildProcess>(
+      TROCAR_RCM_CONTROLLER_EXE,
+      std::vector<std::string>{"--lcm-url", url_, "--arm", arm_path, "--scenario", scenario}, log_path("controller"));
+  ASSERT_TRUE(pump_until([this] { return is_running("rcm_controller") && commands_ > 0; }, 10.0));
+  ASSERT_TRUE(pump_until([this] { return safeties_ > 0 && safety_.state != safety_t::STATE_STOP; }, 5.0))
+      << "safety before the test: " << safety_.reason;
+
+  // A slow plan: joint 1 turns 30 deg in 6 s (5 deg/s, well inside lab_arm's 60 deg/s).
+  const std::vector<double> q0 = state_.positions;
+  const int dof = static_cast<int>(q0.size());
+  plan_t plan{};
+  plan.utime = wall_utime();
+  plan.seq = 1;
+  plan.name = "slow turn";
+  plan.joint_state_seq = state_.seq;
+  plan.num_points = 2;
+  plan.num_joints = dof;
+  plan.time_from_start = {0.0, 6.0};
+  plan.num_values = 2 * dof;
+  for (int k = 0; k < 2; ++k) {
+    for (int i = 0; i < dof; ++i) {
+      plan.positions.push_back(q0[static_cast<std::size_t>(i)] + (i == 0 && k == 1 ? 30.0 * kDeg : 0.0));
+      plan.velocities.push_back(i == 0 ? 5.0 * kDeg : 0.0);
+    }
+  }
+  lcm_->publish("TROCAR_PLAN", &plan);
+  pump_for(0.2);
+  controller_request_t track{};
+  track.utime = wall_utime();
+  track.seq = 1;
+  track.mode = controller_request_t::MODE_TRACK;
+  track.plan_seq = plan.seq;
+  track.time_scale = 1.0;
+  track.who = "system_test";
+  lcm_->publish("TROCAR_CONTROLLER_REQUEST", &track);
+  ASSERT_TRUE(pump_until([this] { return status_.mode == rcm_status_t::MODE_TRACK; }, 3.0)) << "TRACK not entered";
+  ASSERT_TRUE(pump_until([this, &q0] { return std::abs(state_.positions[0] - q0[0]) > 5.0 * kDeg; }, 5.0))
+      << "the arm does not follow the plan";
+
+  // The ring, radius 3 cm, is put around the forearm (link 3) at the arm's current pose: its
+  // circle passes through the middle of the link's axis, so the clearance is negative.
+  const Kinematics kin(load_arm_model(arm_path));
+  JointVector q(dof);
+  for (int i = 0; i < dof; ++i) q[i] = state_.positions[static_cast<std::size_t>(i)];
+  ArmFrames frames;
+  ASSERT_EQ(kin.forward(q, frames), Status::kOk);
+  ArmCapsules capsules;
+  kin.capsules(frames, capsules);
+  const Capsule* forearm = nullptr;
+  for (int k = 0; k < capsules.count; ++k) {
+    const Capsule& c = capsules.items[static_cast<std::size_t>(k)];
+    if ((c.p1 - c.p0).norm() > 0.04 && (forearm == nullptr || c.link < forearm->link)) {
+      if (c.link >= 3) forearm = &c;
+    }
+  }
+  ASSERT_NE(forearm, nullptr);
+  const Eigen::Vector3d mid = 0.5 * (forearm->p0 + forearm->p1);
+  const Eigen::Vector3d axis = (forearm->p1 - forearm->p0).normalized();
+  const Eigen::Vector3d side = axis.unitOrthogonal();
+  const double radius = 0.03;
+  const Eigen::Vector3d centre = mid + radius * side;
+  Eigen::Matrix3d rotation;
+  rotation.col(0) = side;
+  rotation.col(1) = axis.cross(side);
+  rotation.col(2) = axis;
+  incision_t incision{};
+  incision.utime = wall_utime();
+  incision.seq = 1;
+  for (int i = 0; i < 3; ++i) {
+    incision.centre[i] = centre[i];
+    for (int j = 0; j < 3; ++j) incision.rotation[3 * i + j] = rotation(i, j);
+  }
+  incision.radius = radius;
+  incision.tube_radius = 0.002;
+  lcm_->publish("TROCAR_INCISION", &incision);
+
+  ASSERT_TRUE(pump_until([this] { return safety_.state == safety_t::STATE_STOP && safety_.latched; }, 3.0))
+      << "no stop; safety: " << safety_.reason;
+  EXPECT_EQ(safety_.cause, safety_t::CAUSE_CLEARANCE) << safety_.reason;
+  ASSERT_TRUE(pump_until([this] { return command_.mode == joint_command_t::MODE_HOLD; }, 1.0));
+  EXPECT_TRUE(pump_until([this] { return status_.mode == rcm_status_t::MODE_HOLD; }, 1.0));
+  pump_for(0.5);  // the servo lag settles (time constant 0.02 s)
+
+  watch_start_ = state_.positions;
+  max_motion_ = 0.0;
+  watching_ = true;
+  const int64_t states_before = states_;
+  pump_for(2.0);
+  watching_ = false;
+  EXPECT_GT(states_ - states_before, 10);
+  EXPECT_LT(max_motion_, 1e-9) << "the arm moved after the stop";
+  EXPECT_GT(std::abs(state_.positions[0] - q0[0]), 5.0 * kDeg);
+  EXPECT_LT(std::abs(state_.positions[0] - q0[0]), 30.0 * kDeg - 1e-3) << "the plan went on to its end";
+
+  // A clear is refused while the arm is still inside the ring: the stop stays latched.
+  safety_command_t clear{};
+  clear.utime = wall_utime();
+  clear.seq = 1;
+  clear.request = safety_command_t::REQUEST_CLEAR;
+  clear.who = "system_test";
+  clear.reason = "try to clear while the ring is around the forearm";
+  lcm_->publish("TROCAR_SAFETY_COMMAND", &clear);
+  pump_for(0.5);
+  EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
+  EXPECT_TRUE(safety_.latched);
+  // And a TRACK request is refused: the mode stays HOLD.
+  track.utime = wall_utime();
+  track.seq = 2;
+  lcm_->publish("TROCAR_CONTROLLER_REQUEST", &track);
+  pump_for(0.5);
+  EXPECT_EQ(status_.mode, rcm_status_t::MODE_HOLD);
+  EXPECT_TRUE(sim_->running() && monitor_->running() && controller_->running());
+  for (auto* p : {controller_.get(), monitor_.get(), sim_.get()}) {
+    const ExitStatus exit = p->stop(SIGTERM, 2.0);
+    EXPECT_TRUE(exit.exited && exit.code == 0) << p->log_path();
+  }
+}
+
+}  // namespace
+}  // namespace trocar::integration

@@ -1,0 +1,294 @@
+// Supervisor: start, liveness, start-up failure reports, stop order and escalation, run-dir round
+// trip, orphan-free destruction. Children are /bin/sleep and /bin/sh scripts; every wait has a
+// generous timeout and nothing asserts how long anything took.
+#include "supervisor.hpp"
+
+#include <gtest/gtest.h>
+#include <signal.h>
+#include <sys/wait.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <sstream>
+#include <string>
+
+#include "trocar/error.hpp"
+
+namespace trocar {
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr double kWaitTimeout = 20.0;  // [s] generous: shared, noisy machine
+
+double now_s() {
+  timespec ts{};
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return static_cast<double>(ts.tv_sec) + static_cast<double>(ts.tv_nsec) * 1e-9;
+}
+
+bool wait_until(const std::function<bool()>& condition, double timeout_s = kWaitTimeout) {
+  const double end = now_s() + timeout_s;
+  while (now_s() < end) {
+    if (condition()) return true;
+    usleep(5000);
+  }
+  return condition();
+}
+
+std::string read_file(const fs::path& path) {
+  std::ifstream in(path);
+  std::ostringstream out;
+  out << in.rdbuf();
+  return out.str();
+}
+
+class SupervisorTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    char pattern[] = "/tmp/trocar-supervisor-test-XXXXXX";
+    ASSERT_NE(mkdtemp(pattern), nullptr);
+    base_ = pattern;
+    run_dir_ = (base_ / "run").string();
+  }
+  void TearDown() override {
+    std::error_code ec;
+    fs::remove_all(base_, ec);
+  }
+  //! A shell script that prints "ready" once its TERM trap is installed.
+  static ServiceSpec script(const std::string& name, const std::string& body) {
+    return {name, "/bin/sh", {"-c", body}};
+  }
+  bool log_says(const Supervisor& s, const std::string& name, const std::string& text) {
+    for (const ServiceRecord& r : s.services()) {
+      if (r.name == name) return read_file(r.log_path).find(text) != std::string::npos;
+    }
+    return false;
+  }
+
+  fs::path base_;
+  std::string run_dir_;
+};
+
+TEST_F(SupervisorTest, StartedProcessIsAliveRecordedAndStoppedBySigterm) {
+  Supervisor supervisor(run_dir_);
+  const pid_t pid = supervisor.start({"sleeper", "/bin/sleep", {"60"}});
+  ASSERT_GT(pid, 0);
+  EXPECT_TRUE(supervisor.alive("sleeper"));
+  EXPECT_EQ(getpgid(pid), pid) << "the service leads its own process group (setsid)";
+  EXPECT_EQ(getsid(pid), pid);
+
+  const std::vector<ServiceRecord> records = Supervisor::read_run_dir(run_dir_);
+  ASSERT_EQ(records.size(), 1U);
+  EXPECT_EQ(records[0].name, "sleeper");
+  EXPECT_EQ(records[0].pid, pid);
+  EXPECT_EQ(records[0].executable, "/bin/sleep");
+  EXPECT_EQ(records[0].args, std::vector<std::string>{"60"});
+  EXPECT_EQ(records[0].log_path, (fs::path(run_dir_) / "logs" / "sleeper.log").string());
+  EXPECT_GT(records[0].start_utime, 0);
+  EXPECT_FALSE(records[0].start_time.empty());
+  EXPECT_TRUE(Supervisor::record_alive(records[0]));
+
+  const std::vector<ServiceExit> exits = supervisor.stop_all(kWaitTimeout);
+  ASSERT_EQ(exits.size(), 1U);
+  EXPECT_TRUE(exits[0].was_running);
+  EXPECT_FALSE(exits[0].exited);
+  EXPECT_EQ(exits[0].signal, SIGTERM);
+  EXPECT_FALSE(exits[0].killed);
+  EXPECT_NE(exits[0].describe().find("killed by SIGTERM"), std::string::npos) << exits[0].describe();
+  EXPECT_FALSE(Supervisor::record_alive(records[0]));
+  EXPECT_FALSE(fs::exists(fs::path(run_dir_) / "services.json"));
+  EXPECT_TRUE(supervisor.services().empty());
+}
+
+TEST_F(SupervisorTest, OutputGoesToTheLogAndStdinIsEmpty) {
+  Supervisor supervisor(run_dir_);
+  supervisor.start(script("talker", "echo out; echo err >&2; read line || echo stdin-eof; sleep 60"));
+  ASSERT_TRUE(wait_until([&] { return log_says(supervisor, "talker", "stdin-eof"); }));
+  const std::string log = read_file(supervisor.services()[0].log_path);
+  EXPECT_NE(log.find("out"), std::string::npos);
+  EXPECT_NE(log.find("err"), std::string::npos);
+}
+
+TEST_F(SupervisorTest, ProcessIgnoringSigtermIsKilledAfterTheTimeout) {
+  Supervisor supervisor(run_dir_);
+  supervisor.start(script("stubborn", "trap '' TERM; echo ready; while :; do sleep 0.05; done"));
+  ASSERT_TRUE(wait_until([&] { return log_says(supervisor, "stubborn", "ready"); }));
+  const std::vector<ServiceExit> exits = supervisor.stop_all(0.3);
+  ASSERT_EQ(exits.size(), 1U);
+  EXPECT_TRUE(exits[0].killed);
+  EXPECT_EQ(exits[0].signal, SIGKILL);
+  EXPECT_NE(exits[0].describe().find("killed by SIGKILL after the timeout"), std::string::npos) << exits[0].describe();
+}
+
+TEST_F(SupervisorTest, StopAllStopsInReverseStartOrder) {
+  const std::string order = (base_ / "order").string();
+  Supervisor supervisor(run_dir_);
+  for (const char* name : {"first", "second", "third"}) {
+    supervisor.start(script(name, std::string("trap 'echo ") + name + " >> " + order +
+                                      "; exit 0' TERM; echo ready; while :; do sleep 0.05; done"));
+  }
+  for (const char* name : {"first", "second", "third"}) {
+    ASSERT_TRUE(wait_until([&] { return log_says(supervisor, name, "ready"); })) << name;
+  }
+  const std::vector<ServiceExit> exits = supervisor.stop_all(kWaitTimeout);
+  ASSERT_EQ(exits.size(), 3U);
+  EXPECT_EQ(exits[0].name, "third");
+  EXPECT_EQ(exits[2].name, "first");
+  for (const ServiceExit& e : exits) {
+    EXPECT_TRUE(e.exited) << e.name << ": " << e.describe();
+    EXPECT_EQ(e.code, 0) << e.name;
+  }
+  EXPECT_EQ(read_file(order), "third\nsecond\nfirst\n");
+}
+
+TEST_F(SupervisorTest, ProcessDyingAtStartUpIsReportedWithTheTailOfItsLog) {
+  Supervisor supervisor(run_dir_);
+  supervisor.start({"good", "/bin/sleep", {"60"}});
+  supervisor.start(script("broken", "echo 'trocar-x: joint 3 limit min 2.1 > max 1.9'; exit 2"));
+  ASSERT_TRUE(wait_until([&] { return !supervisor.alive("broken"); }));
+  try {
+    supervisor.check_running();
+    FAIL() << "check_running did not throw";
+  } catch (const Error& e) {
+    const std::string what = e.what();
+    EXPECT_NE(what.find("service broken"), std::string::npos) << what;
+    EXPECT_NE(what.find("exited with code 2"), std::string::npos) << what;
+    EXPECT_NE(what.find("joint 3 limit min 2.1 > max 1.9"), std::string::npos) << what;
+    EXPECT_NE(what.find("broken.log"), std::string::npos) << what;
+  }
+  const auto status = supervisor.exit_status("broken");
+  ASSERT_TRUE(status.has_value());
+  EXPECT_TRUE(status->exited);
+  EXPECT_EQ(status->code, 2);
+  EXPECT_FALSE(supervisor.exit_status("good").has_value());
+
+  const std::vector<ServiceExit> exits = supervisor.stop_all(kWaitTimeout);
+  ASSERT_EQ(exits.size(), 2U);
+  EXPECT_EQ(exits[0].name, "broken");
+  EXPECT_FALSE(exits[0].was_running);
+  EXPECT_NE(exits[0].describe().find("had already ended: exited with code 2"), std::string::npos)
+      << exits[0].describe();
+  EXPECT_TRUE(exits[1].was_running);
+}
+
+TEST_F(SupervisorTest, MissingExecutablesAndBadNamesAreRefusedByName) {
+  Supervisor supervisor(run_dir_);
+  try {
+    supervisor.start({"ghost", "/nonexistent/trocar-ghost", {}});
+    FAIL() << "start did not throw";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("/nonexistent/trocar-ghost"), std::string::npos) << e.what();
+  }
+  try {
+    supervisor.start({"ghost", "trocar-no-such-executable", {}});
+    FAIL() << "start did not throw";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("trocar-no-such-executable' for service ghost not found on $PATH"),
+              std::string::npos)
+        << e.what();
+  }
+  EXPECT_THROW(supervisor.start({"bad name", "/bin/sleep", {"1"}}), Error);
+  EXPECT_THROW(supervisor.start({"", "/bin/sleep", {"1"}}), Error);
+  supervisor.start({"once", "sleep", {"60"}});  // a bare name is looked up on $PATH
+  EXPECT_THROW(supervisor.start({"once", "/bin/sleep", {"60"}}), Error);
+  EXPECT_THROW(supervisor.alive("never-started"), Error);
+  EXPECT_EQ(supervisor.services().size(), 1U);
+}
+
+TEST_F(SupervisorTest, DestructorLeavesNoOrphans) {
+  pid_t pid = -1;
+  {
+    Supervisor supervisor(run_dir_);
+    pid = supervisor.start({"sleeper", "/bin/sleep", {"60"}});
+    ASSERT_EQ(kill(pid, 0), 0);
+  }
+  EXPECT_EQ(kill(pid, 0), -1) << "the destructor stopped and reaped the child";
+  EXPECT_EQ(errno, ESRCH);
+}
+
+TEST_F(SupervisorTest, DetachedServicesSurviveAndBlockTheRunDirUntilStoppedFromOutside) {
+  pid_t pid = -1;
+  {
+    Supervisor supervisor(run_dir_);
+    pid = supervisor.start({"sleeper", "/bin/sleep", {"60"}});
+    EXPECT_THROW(Supervisor second(run_dir_), Error) << "the run dir is locked while a supervisor uses it";
+    supervisor.detach();
+  }
+  ASSERT_EQ(kill(pid, 0), 0) << "a detached service outlives its supervisor";
+  try {
+    Supervisor again(run_dir_);
+    FAIL() << "a run dir with live services was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("has running services: sleeper (pid " + std::to_string(pid)),
+              std::string::npos)
+        << e.what();
+  }
+  const std::vector<ServiceExit> exits = Supervisor::stop_run_dir(run_dir_, kWaitTimeout);
+  ASSERT_EQ(exits.size(), 1U);
+  EXPECT_TRUE(exits[0].gone);
+  EXPECT_TRUE(exits[0].was_running);
+  EXPECT_FALSE(exits[0].status_known);
+  EXPECT_NE(exits[0].describe().find("stopped after SIGTERM"), std::string::npos) << exits[0].describe();
+  EXPECT_FALSE(fs::exists(fs::path(run_dir_) / "services.json"));
+  int wstatus = 0;
+  EXPECT_EQ(waitpid(pid, &wstatus, 0), pid);  // it was this test's child: reap the zombie
+  EXPECT_TRUE(WIFSIGNALED(wstatus));
+  Supervisor fresh(run_dir_);  // usable again
+  EXPECT_TRUE(fresh.services().empty());
+}
+
+TEST_F(SupervisorTest, RunDirRoundTripAndCorruptFiles) {
+  EXPECT_TRUE(Supervisor::read_run_dir(run_dir_).empty()) << "no services.json: nothing recorded";
+  {
+    Supervisor supervisor(run_dir_);
+    supervisor.start({"a", "/bin/sleep", {"60"}});
+    supervisor.start({"b", "/bin/sh", {"-c", "sleep 60"}});
+    const std::vector<ServiceRecord> live = supervisor.services();
+    const std::vector<ServiceRecord> read = Supervisor::read_run_dir(run_dir_);
+    ASSERT_EQ(read.size(), 2U);
+    for (std::size_t i = 0; i < read.size(); ++i) {
+      EXPECT_EQ(read[i].name, live[i].name);
+      EXPECT_EQ(read[i].pid, live[i].pid);
+      EXPECT_EQ(read[i].executable, live[i].executable);
+      EXPECT_EQ(read[i].args, live[i].args);
+      EXPECT_EQ(read[i].start_utime, live[i].start_utime);
+      EXPECT_EQ(read[i].log_path, live[i].log_path);
+      EXPECT_EQ(read[i].proc_start_ticks, live[i].proc_start_ticks);
+    }
+    ServiceRecord reused = read[0];
+    reused.proc_start_ticks += 1;  // same pid, another start time: a reused pid is not ours
+    EXPECT_FALSE(Supervisor::record_alive(reused));
+  }
+  std::ofstream(fs::path(run_dir_) / "services.json") << "{ not json";
+  try {
+    Supervisor::read_run_dir(run_dir_);
+    FAIL() << "a corrupt services.json was accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("services.json is not a valid services file"), std::string::npos)
+        << e.what();
+  }
+}
+
+TEST_F(SupervisorTest, RunDirThatCannotBeCreatedIsNamed) {
+  std::ofstream(base_ / "file") << "x";
+  try {
+    Supervisor supervisor((base_ / "file" / "run").string());
+    FAIL() << "constructor did not throw";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("cannot create run dir"), std::string::npos) << e.what();
+  }
+}
+
+TEST(ExecutableDir, IsTheDirectoryOfTheRunningBinary) {
+  const std::string dir = executable_dir();
+  EXPECT_TRUE(fs::exists(fs::path(dir) / "supervisor_test"));
+  EXPECT_EQ(find_on_path("sh").empty(), false);
+  EXPECT_TRUE(find_on_path("trocar-no-such-executable").empty());
+}
+
+}  // namespace
+}  // namespace trocar

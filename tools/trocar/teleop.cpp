@@ -1,0 +1,277 @@
+#include "teleop.hpp"
+
+#include <poll.h>
+#include <signal.h>
+#include <termios.h>
+#include <unistd.h>
+
+#include <cctype>
+#include <cerrno>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <optional>
+#include <ostream>
+
+#include "status.hpp"
+#include "trocar/controller_request_t.hpp"
+#include "trocar/error.hpp"
+#include "trocar/service/clock.hpp"
+#include "trocar/service/lcm_node.hpp"
+#include "trocar/service/stop_signal.hpp"
+#include "trocar/tool_motion_t.hpp"
+
+namespace trocar {
+namespace {
+
+constexpr int kZeroMessages = 3;        // zeros sent after a release, so the controller sees the stop
+constexpr double kRequestCheck = 1.5;   // a mode request not in effect after this is reported [s]
+
+void check_positive(const char* flag, double value, const char* unit) {
+  if (!std::isfinite(value) || value <= 0.0) {
+    throw InvalidArgument(std::string("teleop: ") + flag + " " + std::to_string(value) + " " + unit +
+                          ": expected a finite value > 0");
+  }
+}
+
+//! Raw terminal for its lifetime: no line buffering, no echo; signals (Ctrl-C) still work.
+class RawTerminal {
+ public:
+  explicit RawTerminal(int fd) : fd_(fd) {
+    if (tcgetattr(fd_, &saved_) != 0) throw Error(std::string("teleop: tcgetattr on stdin: ") + std::strerror(errno));
+    termios raw = saved_;
+    raw.c_lflag &= ~static_cast<tcflag_t>(ICANON | ECHO);
+    raw.c_cc[VMIN] = 0;
+    raw.c_cc[VTIME] = 0;
+    if (tcsetattr(fd_, TCSANOW, &raw) != 0) {
+      throw Error(std::string("teleop: tcsetattr on stdin: ") + std::strerror(errno));
+    }
+  }
+  ~RawTerminal() { tcsetattr(fd_, TCSANOW, &saved_); }
+  RawTerminal(const RawTerminal&) = delete;
+  RawTerminal& operator=(const RawTerminal&) = delete;
+
+ private:
+  int fd_;
+  termios saved_{};
+};
+
+extern "C" void on_other_stop_signal(int) { service::request_stop(); }
+
+//! SIGINT/SIGTERM (stop flag) and SIGHUP/SIGQUIT (same) so the loop, and with it the terminal
+//! restore, always runs to its end.
+void install_teleop_signals() {
+  service::install_stop_handlers();
+  struct sigaction action {};
+  action.sa_handler = &on_other_stop_signal;
+  sigemptyset(&action.sa_mask);
+  for (int s : {SIGHUP, SIGQUIT}) sigaction(s, &action, nullptr);
+}
+
+std::string fixed(double value, int decimals) {
+  if (std::isnan(value)) return "?";  // the controller's "not known yet"
+  char text[64];
+  std::snprintf(text, sizeof text, "%.*f", decimals, value);
+  return text;
+}
+
+std::string status_line(const SystemMonitor& monitor, const std::array<double, 4>& v_u) {
+  std::string line;
+  const auto& rcm = monitor.rcm_status();
+  if (rcm) {
+    line += "mode " + mode_name(rcm->mode) + "  depth " + fixed(rcm->insertion_depth * 1e3, 1) + " mm  |x_c| " +
+            fixed(rcm->x_c_norm * 1e3, 2) + " mm";
+  } else {
+    line += "mode ?  depth ?  |x_c| ?";
+  }
+  const auto& clearance = monitor.clearance();
+  line += "  clearance " + (clearance ? fixed(clearance->min_clearance * 1e3, 1) + " mm" : std::string("?"));
+  const auto& safety = monitor.safety();
+  line += "  safety " + (safety ? safety_state_name(safety->state) + (safety->latched ? "(latched)" : "")
+                                : std::string("?"));
+  line += "  v_u [" + fixed(v_u[0] * 1e3, 1) + " mm/s " + fixed(v_u[1], 2) + " " + fixed(v_u[2], 2) + " " +
+          fixed(v_u[3], 2) + " rad/s]";
+  return line;
+}
+
+}  // namespace
+
+TeleopKeys::TeleopKeys(double speed, double rate, double release_s)
+    : speed_(speed), rate_(rate), release_s_(release_s) {
+  check_positive("--speed", speed, "m/s");
+  check_positive("--rate", rate, "rad/s");
+  check_positive("--release", release_s, "s");
+}
+
+TeleopAction TeleopKeys::on_key(char key, double now_s) {
+  int axis = -1;
+  double sign = 1.0;
+  switch (std::tolower(static_cast<unsigned char>(key))) {
+    case 'w': axis = 0; break;
+    case 's': axis = 0; sign = -1.0; break;
+    case 'i': axis = 1; break;
+    case 'k': axis = 1; sign = -1.0; break;
+    case 'j': axis = 2; break;
+    case 'l': axis = 2; sign = -1.0; break;
+    case 'u': axis = 3; break;
+    case 'o': axis = 3; sign = -1.0; break;
+    case ' ':
+      value_.fill(0.0);
+      return TeleopAction::kStop;
+    case 'r': return TeleopAction::kRequestRcm;
+    case 'h': return TeleopAction::kRequestHold;
+    case 'q':
+      value_.fill(0.0);
+      return TeleopAction::kQuit;
+    case '?': return TeleopAction::kHelp;
+    default: return TeleopAction::kNone;
+  }
+  value_[static_cast<std::size_t>(axis)] = sign * (axis == 0 ? speed_ : rate_);
+  last_key_[static_cast<std::size_t>(axis)] = now_s;
+  return TeleopAction::kMotion;
+}
+
+std::array<double, 4> TeleopKeys::v_u(double now_s) const {
+  std::array<double, 4> out{};
+  for (std::size_t i = 0; i < out.size(); ++i) {
+    out[i] = now_s - last_key_[i] <= release_s_ ? value_[i] : 0.0;
+  }
+  return out;
+}
+
+bool TeleopKeys::active(double now_s) const {
+  for (double v : v_u(now_s)) {
+    if (v != 0.0) return true;
+  }
+  return false;
+}
+
+std::string TeleopKeys::help() {
+  return "keys: w/s insert/retract   i/k rotate about a_t +/-   j/l about o_t +/-   u/o about n_t (roll) +/-\n"
+         "      space stop   r request RCM mode   h request HOLD   ? this help   q quit\n"
+         "      (a motion lasts while its key repeats; it stops by itself shortly after the key is released)\n";
+}
+
+int run_teleop(const TeleopOptions& options, std::ostream& out) {
+  TeleopKeys keys(options.speed, options.rate, options.release);
+  check_positive("--publish-rate", options.publish_rate, "Hz");
+  if (options.publish_rate > 200.0) {
+    throw InvalidArgument("teleop: --publish-rate " + fixed(options.publish_rate, 1) + " Hz: expected at most 200 Hz");
+  }
+  const SystemChannels channels = SystemChannels::with_prefix(options.channel_prefix);
+  service::SystemClock clock;
+  service::LcmNode node(options.lcm_url, clock);
+  SystemMonitor monitor(node, channels, clock);
+
+  const bool tty = isatty(STDIN_FILENO) == 1;
+  install_teleop_signals();
+  std::optional<RawTerminal> raw;
+  if (tty) raw.emplace(STDIN_FILENO);
+  const char* eol = tty ? "\r\n" : "\n";
+
+  out << "trocar teleop on " << node.url() << ": publishing " << channels.tool_motion << " at "
+      << fixed(options.publish_rate, 0) << " Hz while a key is active (speed " << fixed(options.speed * 1e3, 1)
+      << " mm/s, rate " << fixed(options.rate, 2) << " rad/s)\n"
+      << TeleopKeys::help() << std::flush;
+
+  tool_motion_t motion{};
+  controller_request_t request{};
+  int zeros_left = 0;
+  std::optional<int8_t> pending_mode;
+  double pending_since = 0.0;
+  const int64_t period_ns = static_cast<int64_t>(1e9 / options.publish_rate);
+  int64_t next_tick = service::monotonic_ns();
+  double last_status = -1.0;
+  bool quit = false;
+  bool input_open = true;
+  auto now_s = [] { return static_cast<double>(service::monotonic_ns()) * 1e-9; };
+  auto message = [&](const std::string& text) {
+    if (tty) out << "\r\x1b[K";
+    out << text << eol << std::flush;
+  };
+  auto send_request = [&](int8_t mode) {
+    request.utime = clock.wall_utime();
+    request.mode = mode;
+    request.plan_seq = -1;
+    request.time_scale = 1.0;
+    request.rcm_gain = 0.0;
+    request.who = "trocar-cli:teleop";
+    node.publish(channels.controller_request, request);
+    ++request.seq;
+    pending_mode = mode;
+    pending_since = now_s();
+    message("requested " + mode_name(mode) + " on " + channels.controller_request);
+  };
+
+  while (!quit && !service::stop_requested()) {
+    pollfd fds[2] = {{node.lcm().getFileno(), POLLIN, 0}, {STDIN_FILENO, POLLIN, 0}};
+    const int64_t wait_ns = std::max<int64_t>(0, next_tick - service::monotonic_ns());
+    const int ready = ::poll(fds, input_open ? 2 : 1, static_cast<int>(wait_ns / 1'000'000));
+    if (ready < 0 && errno != EINTR) throw Error(std::string("teleop: poll: ") + std::strerror(errno));
+    if (ready > 0 && (fds[0].revents & POLLIN) != 0) node.handle_pending();
+    if (ready > 0 && input_open && (fds[1].revents & (POLLIN | POLLHUP)) != 0) {
+      char buffer[64];
+      const ssize_t n = ::read(STDIN_FILENO, buffer, sizeof buffer);
+      if (n == 0 && !tty) {
+        input_open = false;  // end of piped input: stop and leave
+        quit = true;
+      }
+      for (ssize_t i = 0; i < n; ++i) {
+        if (buffer[i] == '\n' || buffer[i] == '\r') continue;
+        switch (keys.on_key(buffer[i], now_s())) {
+          case TeleopAction::kStop: message("stop"); break;
+          case TeleopAction::kRequestRcm: send_request(controller_request_t::MODE_RCM); break;
+          case TeleopAction::kRequestHold: send_request(controller_request_t::MODE_HOLD); break;
+          case TeleopAction::kQuit: quit = true; break;
+          case TeleopAction::kHelp: message(TeleopKeys::help()); break;
+          case TeleopAction::kMotion:
+          case TeleopAction::kNone: break;
+        }
+      }
+    }
+    if (service::monotonic_ns() < next_tick && !quit) continue;
+    next_tick += period_ns;
+    if (next_tick < service::monotonic_ns()) next_tick = service::monotonic_ns() + period_ns;  // no catch-up burst
+
+    const double t = now_s();
+    const std::array<double, 4> v_u = quit ? std::array<double, 4>{} : keys.v_u(t);
+    const bool active = quit ? false : keys.active(t);
+    if (active) zeros_left = kZeroMessages;
+    if (active || zeros_left > 0 || quit) {
+      motion.utime = clock.wall_utime();
+      motion.insertion_speed = v_u[0];
+      for (int i = 0; i < 3; ++i) motion.angular_velocity[i] = v_u[static_cast<std::size_t>(i) + 1];
+      node.publish(channels.tool_motion, motion);
+      ++motion.seq;
+      if (!active && zeros_left > 0) --zeros_left;
+    }
+    if (pending_mode && t - pending_since > kRequestCheck) {
+      const auto& rcm = monitor.rcm_status();
+      if (!rcm) {
+        message("no TROCAR_RCM_STATUS heard: is trocar-rcm-controller running?");
+      } else if (rcm->mode != *pending_mode) {
+        message("controller stayed in " + mode_name(rcm->mode) + " (request for " + mode_name(*pending_mode) +
+                " refused; RCM needs |x_c| < 1 mm, i.e. the tool at the incision, and no safety stop)");
+      } else {
+        message("controller in " + mode_name(rcm->mode));
+      }
+      pending_mode.reset();
+    }
+    if (tty) {
+      out << "\r\x1b[K" << status_line(monitor, v_u) << std::flush;
+    } else if (t - last_status >= 1.0) {
+      out << status_line(monitor, v_u) << "\n" << std::flush;
+      last_status = t;
+    }
+  }
+  motion.utime = clock.wall_utime();  // leave with v_u = 0, whatever ended the loop
+  motion.insertion_speed = 0.0;
+  for (double& w : motion.angular_velocity) w = 0.0;
+  node.publish(channels.tool_motion, motion);
+  ++motion.seq;
+  if (tty) out << "\r\n";
+  out << "teleop: sent " << motion.seq << " tool_motion_t, " << request.seq << " controller_request_t\n";
+  return 0;
+}
+
+}  // namespace trocar
