@@ -11,6 +11,8 @@ packages=(
   googletest libgtest-dev libgmock-dev libbenchmark-dev
   gcc-avr avr-libc arduino-mk arduino-core-avr simavr libsimavr-dev libelf-dev libserialport-dev
   clang libclang-rt-14-dev
+  gnuplot-nox
+  default-jre xvfb xauth x11-apps netpbm  # lcm-spy needs a JRE with its X toolkit; its test: Xvfb, xwd, netpbm
 )
 
 missing=()

@@ -4,7 +4,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <limits>
 #include <sstream>
 #include <utility>
 
@@ -148,11 +147,12 @@ DistanceMonitor::DistanceMonitor(ArmModel arm, DistanceMonitorConfig config, con
       kin_(arm_),
       node_(options.lcm_url, clock),
       heartbeat_(node_, config_.heartbeat_channel, kDistanceMonitorService, options.heartbeat_rate, clock),
-      state_gate_(to_us(config_.stale_timeout)),
-      command_gate_(to_us(config_.command_stale_timeout)),
-      incision_gate_(to_us(kIncisionMaxAge)),
-      safety_command_gate_(to_us(kSafetyCommandMaxAge)),
-      controller_hb_gate_(to_us(kHeartbeatMaxAge)),
+      // max_age 0 = no age check: a replay's utimes are as old as the recording.
+      state_gate_(config_.replay ? 0 : to_us(config_.stale_timeout)),
+      command_gate_(config_.replay ? 0 : to_us(config_.command_stale_timeout)),
+      incision_gate_(config_.replay ? 0 : to_us(kIncisionMaxAge)),
+      safety_command_gate_(to_us(kSafetyCommandMaxAge)),  // an operator's command is live, replay or not
+      controller_hb_gate_(config_.replay ? 0 : to_us(kHeartbeatMaxAge)),
       start_time_(clock.now()),
       safety_period_us_(to_us(1.0 / config_.safety_rate)) {
   if (config_.incision) ring_ = ring_from(*config_.incision);
@@ -192,6 +192,9 @@ DistanceMonitor::DistanceMonitor(ArmModel arm, DistanceMonitorConfig config, con
       arm_.name, dof, node_.url(), config_.state_channel, config_.clearance_channel, config_.safety_channel,
       config_.clearance_stop, config_.clearance_warn, config_.joint_limit_tolerance, config_.stale_timeout,
       config_.command_stale_timeout);
+  if (config_.replay) {
+    spdlog::warn("replay mode: input ages are not checked; this monitor must not guard a live arm");
+  }
   if (ring_) {
     spdlog::info("ring centre ({:.4f}, {:.4f}, {:.4f}) m, radius {} m, tube {} m", ring_->center.x(), ring_->center.y(),
                  ring_->center.z(), ring_->radius, ring_->tube_radius);

@@ -44,6 +44,9 @@ struct DistanceMonitorConfig {
   std::string controller_service = "rcm_controller";
   double safety_rate = 20.0;  //!< safety_t publish rate (also on every change) [Hz]
   double loop_rate = 100.0;   //!< rate of the timeout checks [Hz]
+  //! Replay of a recording (lcm-logplayer): message utimes are the recording's, so their age is not
+  //! checked (order still is); stale inputs are judged by arrival time as always. Analysis only.
+  bool replay = false;
   //! Incision ring until an incision_t arrives; empty = none (no clearance until a message).
   std::optional<IncisionSpec> incision;
   std::string state_channel = "TROCAR_JOINT_STATE";              //!< joint_state_t input

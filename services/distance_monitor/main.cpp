@@ -42,6 +42,9 @@ int main(int argc, char** argv) {
                  "service whose heartbeat is watched (missing 3 periods = controller lost)")
       ->capture_default_str();
   app.add_option("--safety-rate", config.safety_rate, "safety_t publish rate [Hz]")->capture_default_str();
+  app.add_flag("--replay", config.replay,
+               "inputs come from lcm-logplayer: do not reject them for their (recorded) age; analysis only, never "
+               "as the safety monitor of a live arm");
   config.state_channel.clear();
   config.command_channel.clear();
   config.incision_channel.clear();

@@ -131,11 +131,11 @@ RcmController::RcmController(ArmModel arm, const IncisionSpec& incision, RcmCont
       heartbeat_(node_, config_.heartbeat_channel, kRcmControllerService, options.heartbeat_rate, clock),
       dof_(arm_.dof()),
       state_gate_(to_us(config_.state_timeout)),
-      incision_gate_(0),
+      incision_gate_(1'000'000),  // a replayed or delayed pose older than 1 s is stale, as in the monitor
       tool_gate_(to_us(config_.tool_motion_timeout)),
-      plan_gate_(0),
+      plan_gate_(1'000'000),
       request_gate_(1'000'000),
-      safety_gate_(0),
+      safety_gate_(1'000'000),  // an old STATE_OK replayed at start-up must not enable motion
       incision_point_(incision.center),
       status_period_us_(to_us(1.0 / config_.status_rate)),
       period_ns_(static_cast<int64_t>(std::llround(1e9 / config_.rate))) {

@@ -88,3 +88,63 @@ trocar_add_integration_test(system_test system_test.cpp TIMEOUT 600
 trocar_add_integration_test(system_cli_test system_cli_test.cpp
                             SERVICES trocar trocar_arm_sim trocar_distance_monitor trocar_rcm_controller
                             LIBS trocar::cli trocar::service trocar::lcmtypes)
+# Issue 4: a recorded run replayed with lcm-logplayer into a fresh distance monitor, and lcm-spy
+# (`trocar spy`) under Xvfb against a running system.
+find_program(TROCAR_LCM_LOGGER lcm-logger DOC "LCM logger (liblcm-bin)")
+find_program(TROCAR_LCM_LOGPLAYER lcm-logplayer DOC "LCM log player (liblcm-bin)")
+if(TROCAR_LCM_LOGGER AND TROCAR_LCM_LOGPLAYER)
+  trocar_add_integration_test(replay_test replay_test.cpp TIMEOUT 180
+                              SERVICES trocar_arm_sim trocar_rcm_controller trocar_distance_monitor
+                              LIBS trocar::lcmtypes trocar::service)
+  target_compile_definitions(replay_test PRIVATE TROCAR_LCM_LOGGER="${TROCAR_LCM_LOGGER}"
+                             TROCAR_LCM_LOGPLAYER="${TROCAR_LCM_LOGPLAYER}")
+else()
+  message(STATUS "trocar: lcm-logger or lcm-logplayer not found (package liblcm-bin); skipping replay_test")
+endif()
+# lcm-spy under Xvfb: needs the types jar, a JDK for the probe plugin, Xvfb, xwd and netpbm.
+find_program(TROCAR_XVFB Xvfb DOC "virtual X server (package xvfb)")
+find_program(TROCAR_XWD xwd DOC "X window dump (package x11-apps)")
+find_program(TROCAR_XWDTOPNM xwdtopnm DOC "netpbm")
+find_program(TROCAR_PNMCUT pnmcut DOC "netpbm")
+find_program(TROCAR_PNMTOPNG pnmtopng DOC "netpbm")
+if(TARGET trocar_lcmtypes_java AND TROCAR_XVFB AND TROCAR_XWD AND TROCAR_XWDTOPNM AND TROCAR_PNMCUT
+   AND TROCAR_PNMTOPNG)
+  set(spy_probe_src ${CMAKE_CURRENT_SOURCE_DIR}/spy_probe/TrocarSpyProbe.java)
+  set(spy_probe_classes ${CMAKE_CURRENT_BINARY_DIR}/spy_probe/classes)
+  set(spy_probe_jar ${CMAKE_CURRENT_BINARY_DIR}/spy_probe/trocar_spy_probe.jar)
+  add_custom_command(
+    OUTPUT ${spy_probe_jar}
+    COMMAND ${CMAKE_COMMAND} -E rm -rf ${spy_probe_classes}
+    COMMAND ${CMAKE_COMMAND} -E make_directory ${spy_probe_classes}
+    COMMAND ${Java_JAVAC_EXECUTABLE} -encoding UTF-8 -classpath ${LCM_JAR} -d ${spy_probe_classes} ${spy_probe_src}
+    COMMAND ${Java_JAR_EXECUTABLE} cf ${spy_probe_jar} -C ${spy_probe_classes} .
+    DEPENDS ${spy_probe_src}
+    COMMENT "javac + jar: the lcm-spy probe plugin of spy_test"
+    VERBATIM)
+  add_custom_target(trocar_spy_probe_jar DEPENDS ${spy_probe_jar})
+  trocar_add_integration_test(spy_test spy_test.cpp TIMEOUT 240
+                              SERVICES trocar trocar_arm_sim trocar_rcm_controller trocar_distance_monitor
+                              LIBS trocar::lcmtypes)
+  add_dependencies(spy_test trocar_spy_probe_jar trocar_lcmtypes_java)
+  target_compile_definitions(spy_test PRIVATE TROCAR_SPY_PROBE_JAR="${spy_probe_jar}" TROCAR_XVFB="${TROCAR_XVFB}"
+                             TROCAR_XWD="${TROCAR_XWD}" TROCAR_XWDTOPNM="${TROCAR_XWDTOPNM}"
+                             TROCAR_PNMCUT="${TROCAR_PNMCUT}" TROCAR_PNMTOPNG="${TROCAR_PNMTOPNG}")
+else()
+  message(STATUS "trocar: skipping spy_test (needs trocar_lcmtypes.jar, Xvfb, xwd, netpbm: scripts/setup.sh)")
+endif()
+
+# `trocar log` on a real lcm-logger recording of trocar-arm-sim (docs/logs.md).
+if(TROCAR_LCM_LOGGER)
+  trocar_add_integration_test(log_export_integration_test log_export_integration_test.cpp
+                              SERVICES trocar_arm_sim LIBS trocar::logtools)
+  target_compile_definitions(log_export_integration_test PRIVATE TROCAR_LCM_LOGGER="${TROCAR_LCM_LOGGER}")
+endif()
+# trocar-bridge against the firmware ELF in simavr over the harness pty (hardware_bridge/bridge, issue 5).
+if(TARGET trocar-firmware-sim AND TARGET trocar_firmware_uno)
+  trocar_add_integration_test(bridge_firmware_test bridge_firmware_test.cpp TIMEOUT 180 SERVICES trocar_bridge
+                              LIBS trocar::bridge trocar::lcmtypes nlohmann_json::nlohmann_json)
+  get_target_property(trocar_bridge_test_elf trocar_firmware_uno TROCAR_ELF)
+  target_compile_definitions(bridge_firmware_test PRIVATE TROCAR_FIRMWARE_SIM="$<TARGET_FILE:trocar-firmware-sim>"
+                             TROCAR_FIRMWARE_UNO_ELF="${trocar_bridge_test_elf}")
+  add_dependencies(bridge_firmware_test trocar-firmware-sim trocar_firmware_uno)
+endif()

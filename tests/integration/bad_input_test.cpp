@@ -647,9 +647,8 @@ TEST_F(BadInput, EveryKindOnEverySubscribedChannelIsRejectedCountedAndNotApplied
     m.utime -= kMs;
     send(ch, m, "out_of_order", {{kMonitor, {"out_of_order", "stale"}}});
     m.utime = reference.utime - kHour;
-    // The monitor rejects an incision older than 1 s as stale; the controller (no age limit on
-    // this channel) as not newer than the reference.
-    send(ch, m, "out_of_order", {{kMonitor, {"stale"}}});
+    // Both the monitor and the controller reject an incision older than 1 s as stale.
+    send(ch, m, "stale");
   }
 
   // TROCAR_TOOL_MOTION: rcm_controller.
@@ -769,8 +768,8 @@ TEST_F(BadInput, EveryKindOnEverySubscribedChannelIsRejectedCountedAndNotApplied
     m.utime += kHour;
     send(ch, m, "out_of_range");
     m = safety();
-    m.utime -= kHour;  // older than the monitor's stream
-    send(ch, m, "out_of_order");
+    m.utime -= kHour;  // older than 1 s: a replayed verdict
+    send(ch, m, "stale");
   }
 
   // TROCAR_SAFETY_COMMAND: distance_monitor. Every injected command is a STOP request.
@@ -896,12 +895,9 @@ TEST_F(BadInput, JointStateBeyondTheLimitsIsRejectedByTheControllerAndAStopForTh
   EXPECT_TRUE(all_running());
 }
 
-// Cases rcm_controller gets wrong today: applied instead of rejected. Disabled so CI stays green
-// until the controller changes; run with --gtest_also_run_disabled_tests to see them fail.
-TEST_F(BadInput, DISABLED_ControllerRejectsAStaleFirstIncisionAndPlan) {
+// The first incision and plan a controller receives are held to the same 1 s age limit as later ones.
+TEST_F(BadInput, ControllerRejectsAStaleFirstIncisionAndPlan) {
   snapshot();
-  // The first incision and the first plan are accepted however old (FreshnessGate max_age 0); the
-  // monitor rejects an incision older than 1 s.
   incision_t old_incision = incision(bad_seq());
   old_incision.utime -= kHour;
   send("TROCAR_INCISION", old_incision, "stale");

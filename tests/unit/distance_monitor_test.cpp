@@ -204,6 +204,41 @@ TEST_F(DistanceMonitorTest, ReportApproachPoseIsOkWithClearancePublished) {
   EXPECT_GE(safeties_, 2);  // initial verdict, change to OK, 20 Hz
 }
 
+TEST_F(DistanceMonitorTest, ReplayModeEvaluatesRecordedStatesHoweverOldAndStillChecksTheirOrder) {
+  DistanceMonitorConfig config;
+  config.replay = true;
+  make(config);
+  constexpr int64_t kDay = 86'400'000'000;  // a recording made yesterday [us]
+  for (int k = 0; k < 3; ++k) {
+    clock_.advance(kStep);
+    joint_state_t msg = state(approach_pose());
+    msg.utime -= kDay;
+    node().publish("TROCAR_JOINT_STATE", msg);
+    node().handle_pending();
+    monitor_->tick();
+    node().handle_pending();
+  }
+  EXPECT_EQ(clearances_, 3);
+  EXPECT_EQ(clearance_.joint_state_seq, state_seq_ - 1);
+  EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+  joint_state_t replayed = state(approach_pose());
+  replayed.utime -= 2 * kDay;  // older than the last one: out of order, replay or not
+  node().publish("TROCAR_JOINT_STATE", replayed);
+  node().handle_pending();
+  EXPECT_EQ(node().rejected("TROCAR_JOINT_STATE", service::Reject::kOutOfOrder), 1);
+  EXPECT_EQ(clearances_, 3);
+}
+
+TEST_F(DistanceMonitorTest, WithoutReplayModeARecordedStateIsStale) {
+  make();
+  joint_state_t msg = state(approach_pose());
+  msg.utime -= 86'400'000'000;
+  node().publish("TROCAR_JOINT_STATE", msg);
+  node().handle_pending();
+  EXPECT_EQ(node().rejected("TROCAR_JOINT_STATE", service::Reject::kStale), 1);
+  EXPECT_EQ(clearances_, 0);
+}
+
 TEST_F(DistanceMonitorTest, ClearanceBetweenTheThresholdsIsAWarnAndBelowStopIsALatchedStop) {
   make();
   run(approach_pose(), 1);

@@ -191,6 +191,7 @@ struct Settings {
   std::string echo_exe;
   std::string log_dir;
   int fifo_priority = 0;  // > 0: children run under chrt -f <priority>
+  int rounds = 3;         // latency rounds; each runs every case once, in a rotated order
   std::string arm_path;
   std::string scenario_path;
 };
@@ -511,6 +512,10 @@ int main(int argc, char** argv) {
     app.add_option("--rate", settings.rate, "joint state rate = controller rate [Hz]")
         ->check(CLI::Range(1.0, 1000.0))
         ->capture_default_str();
+    app.add_option("--rounds", settings.rounds,
+                   "latency rounds, each running every case once in a rotated order, so that echo and controller "
+                   "are measured side by side (default 3, quick 1)")
+        ->check(CLI::Range(1, 20));
     app.add_flag("--quick", quick, "1 s latency windows, 2 s overrun window (smoke run)");
     app.add_flag("--json", json_out, "print one JSON object instead of the table");
     app.add_option("--port", port, "udpm port (default: derived from the pid)")->check(CLI::Range(1024, 65535));
@@ -527,6 +532,7 @@ int main(int argc, char** argv) {
     CLI11_PARSE(app, argc, argv);
     if (quick && latency_opt->count() == 0) settings.latency_duration = 1.0;
     if (quick && duration_opt->count() == 0) settings.overrun_duration = 2.0;
+    if (quick && app.count("--rounds") == 0) settings.rounds = 1;
     if (port == 0) port = 20000 + static_cast<int>((getpid() * 4 + 3) % 40000);
     settings.url = "udpm://239.255.76.67:" + std::to_string(port) + "?ttl=0";
     if (settings.log_dir.empty()) settings.log_dir = "/tmp/trocar-latency-bench-" + std::to_string(getpid());
@@ -598,11 +604,35 @@ int main(int argc, char** argv) {
       if (!r.ok) std::cout << "   FAILED: " << r.error;
       std::cout << "\n";
     };
-    double echo_p99 = NAN;
-    double echo_p50 = NAN;
-    for (const Spec& spec : specs) {
-      const CaseResult r = run_case(settings, spec.kind, pose.q, scenario, spec.name, settings.latency_duration);
-      all_ok = all_ok && r.ok;
+    // Round r runs the cases starting at spec r % n, so no case always meets the same moment of a
+    // shared machine's load; ratios are taken within a round (echo and controller seconds apart)
+    // and the median over rounds is reported with every round's value.
+    std::vector<std::vector<CaseResult>> results(specs.size());
+    for (int round = 0; round < settings.rounds; ++round) {
+      for (std::size_t k = 0; k < specs.size(); ++k) {
+        const std::size_t i = (k + static_cast<std::size_t>(round)) % specs.size();
+        const Spec& spec = specs[i];
+        const std::string tag = spec.name + (settings.rounds > 1 ? "_r" + std::to_string(round + 1) : "");
+        CaseResult r = run_case(settings, spec.kind, pose.q, scenario, tag, settings.latency_duration);
+        all_ok = all_ok && r.ok;
+        row(spec.title + (settings.rounds > 1 ? " #" + std::to_string(round + 1) : ""), r);
+        results[i].push_back(std::move(r));
+      }
+    }
+    auto median = [](std::vector<double> v) {
+      v.erase(std::remove_if(v.begin(), v.end(), [](double x) { return !std::isfinite(x); }), v.end());
+      if (v.empty()) return static_cast<double>(NAN);
+      std::sort(v.begin(), v.end());
+      return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
+    };
+    for (std::size_t i = 0; i < specs.size(); ++i) {
+      const Spec& spec = specs[i];
+      // The round with the median p99 stands for the case; every round is listed too.
+      std::vector<std::size_t> order(results[i].size());
+      for (std::size_t k = 0; k < order.size(); ++k) order[k] = k;
+      std::sort(order.begin(), order.end(),
+                [&](std::size_t a, std::size_t b) { return results[i][a].latency.p99 < results[i][b].latency.p99; });
+      const CaseResult& r = results[i][order[order.size() / 2]];
       json j = to_json(r.latency);
       j["ok"] = r.ok;
       if (!r.ok) j["error"] = r.error;
@@ -612,18 +642,21 @@ int main(int argc, char** argv) {
         j["cycle_max_us"] = r.cycle_max_us;
         j["slow_steps"] = r.slow_steps;
       }
+      j["rounds"] = json::array();
+      for (const CaseResult& each : results[i]) j["rounds"].push_back(to_json(each.latency));
       out["latency"][spec.name] = j;
-      row(spec.title, r);
-      if (spec.kind == Kind::kEcho) {
-        echo_p99 = r.latency.p99;
-        echo_p50 = r.latency.p50;
-      } else {
-        const double ratio99 = r.latency.p99 / echo_p99;
-        const double ratio50 = r.latency.p50 / echo_p50;
-        out["ratios"]["p99_" + spec.name + "_over_echo"] = std::isfinite(ratio99) ? json(ratio99) : json(nullptr);
-        out["ratios"]["p50_" + spec.name + "_over_echo"] = std::isfinite(ratio50) ? json(ratio50) : json(nullptr);
-        out["goals"]["p99_" + spec.name + "_le_1.5x_echo"] = std::isfinite(ratio99) && ratio99 <= 1.5;
+      if (spec.kind == Kind::kEcho) continue;
+      std::vector<double> ratio99, ratio50;
+      for (std::size_t round = 0; round < results[i].size(); ++round) {
+        ratio99.push_back(results[i][round].latency.p99 / results[0][round].latency.p99);
+        ratio50.push_back(results[i][round].latency.p50 / results[0][round].latency.p50);
       }
+      const double r99 = median(ratio99);
+      const double r50 = median(ratio50);
+      out["ratios"]["p99_" + spec.name + "_over_echo"] = std::isfinite(r99) ? json(r99) : json(nullptr);
+      out["ratios"]["p50_" + spec.name + "_over_echo"] = std::isfinite(r50) ? json(r50) : json(nullptr);
+      out["ratios"]["p99_" + spec.name + "_over_echo_per_round"] = ratio99;
+      out["goals"]["p99_" + spec.name + "_le_1.5x_echo"] = std::isfinite(r99) && r99 <= 1.5;
     }
     const CaseResult over =
         run_case(settings, Kind::kOverrun, pose.q, scenario, "controller_overrun", settings.overrun_duration);
@@ -656,7 +689,7 @@ int main(int argc, char** argv) {
                 << (out["ratios"]["p99_controller_rcm_over_echo"].is_number()
                         ? us(out["ratios"]["p99_controller_rcm_over_echo"].get<double>() * 100) + " %"
                         : "-")
-                << " (goal <= 150 %)\n  overruns (rate trigger, RCM, " << settings.overrun_duration
+                << " (goal <= 150 %; median over " << settings.rounds << " round(s), each ratio within one round)\n  overruns (rate trigger, RCM, " << settings.overrun_duration
                 << " s): " << over.overruns << " of " << over.cycles
                 << " cycles = " << (std::isfinite(percent) ? std::to_string(percent) : std::string("-"))
                 << " % (goal < 0.1 %); steps longer than a period " << over.slow_steps << ", longest step "

@@ -29,3 +29,26 @@ target_link_libraries(trocar_cli PUBLIC trocar::service PRIVATE trocar::model)
 target_sources(trocar_demo PRIVATE system_demo.cpp)
 target_link_libraries(trocar_demo PRIVATE trocar::cli trocar::model)
 target_link_libraries(trocar PRIVATE trocar::demo)
+# `trocar record` (lcm-logger on a running system) and `trocar spy` (lcm-spy with the types jar).
+target_sources(trocar_cli PRIVATE record.cpp spy.cpp)
+set_source_files_properties(spy.cpp PROPERTIES COMPILE_DEFINITIONS TROCAR_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+# `trocar log info|export|plot|reanalyze` (docs/logs.md): the reader/export library in tools/logtools
+# and the subcommands here; `trocar demo` calls plot_log() after writing summary.json.
+add_subdirectory(${CMAKE_CURRENT_SOURCE_DIR}/../logtools ${CMAKE_CURRENT_BINARY_DIR}/logtools)
+add_library(trocar_log_cli STATIC log_command.cpp log_plot.cpp log_reanalyze.cpp)
+add_library(trocar::log_cli ALIAS trocar_log_cli)
+target_include_directories(trocar_log_cli PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_features(trocar_log_cli PUBLIC cxx_std_20)
+target_compile_definitions(trocar_log_cli PRIVATE TROCAR_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_link_libraries(trocar_log_cli PUBLIC trocar::logtools PRIVATE trocar::kinematics trocar::distance trocar::rcm
+                      trocar::model CLI11::CLI11 nlohmann_json::nlohmann_json)
+trocar_set_warnings(trocar_log_cli)
+target_link_libraries(trocar PRIVATE trocar::log_cli)
+target_link_libraries(trocar_demo PRIVATE trocar::log_cli)
+# Export throughput vs `cat` (docs/benchmarks.md, "trocar log export"); not run by the tests.
+add_executable(trocar_log_bench ${CMAKE_CURRENT_SOURCE_DIR}/../logtools/bench/log_export_bench.cpp)
+target_link_libraries(trocar_log_bench PRIVATE trocar::logtools)
+trocar_set_warnings(trocar_log_bench)
+# `trocar calibrate` (issue 5): jogs the servos through the bridge protocol, writes config/calibration/*.yaml.
+target_sources(trocar_cli PRIVATE calibrate.cpp)
+target_link_libraries(trocar_cli PRIVATE trocar::bridge CLI11::CLI11)

@@ -5,9 +5,13 @@
 
 #include <iostream>
 
+#include "calibrate.hpp"
 #include "experiment.hpp"
+#include "log_command.hpp"
 #include "query.hpp"
+#include "record.hpp"
 #include "safety_command.hpp"
+#include "spy.hpp"
 #include "status.hpp"
 #include "system_commands.hpp"
 #include "system_demo.hpp"
@@ -49,6 +53,14 @@ int main(int argc, char** argv) {
   demo->add_option("--timeout", demo_options.timeout, "give up after this long, 0 = from the scenario [s]")
       ->capture_default_str();
   demo->add_flag("--no-record", no_record, "do not record with lcm-logger");
+  bool no_realtime = false;
+  demo->add_flag("--no-realtime", no_realtime,
+                 "run arm sim, monitor and controller at normal priority (default: SCHED_FIFO 20 when allowed)");
+  demo->add_option("--record-dir", demo_options.record_dir,
+                   "directory of the recording trocar-demo-YYYYmmdd-HHMMSS.lcm (default: --out)");
+  bool no_plots = false;  // `trocar log plot` after the summary (docs/logs.md)
+  demo->add_flag("--no-plots", no_plots, "do not plot the recording (trocar log plot) at the end");
+  trocar::LogCommand log_command(app);  // `trocar log info|export|plot|reanalyze`
   demo->add_flag("--kinematic", demo_options.kinematic,
                  "no processes: integrate the RCM law in this process on the kinematic model (exact, no servo model)");
 
@@ -100,6 +112,27 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   teleop->add_option("--publish-rate", teleop_options.publish_rate, "tool_motion_t rate [Hz]")->capture_default_str();
 
+  // Issue 4: record a running system, lcm-spy with the project's types (record.hpp, spy.hpp).
+  trocar::RecordOptions record_options;
+  auto* record = app.add_subcommand("record", "Record a running system with lcm-logger into "
+                                              "DIR/trocar-YYYYmmdd-HHMMSS.lcm until Ctrl-C or --duration");
+  record->add_option("--lcm-url", record_options.lcm_url,
+                     "LCM URL; default: $LCM_DEFAULT_URL if set, else udpm://239.255.76.67:7667?ttl=0");
+  record->add_option("--out", record_options.out_dir, "directory of the recording")->capture_default_str();
+  record->add_option("--duration", record_options.duration, "stop after this long, 0 = until Ctrl-C [s]")
+      ->capture_default_str();
+  trocar::SpyOptions spy_options;
+  auto* spy = app.add_subcommand("spy", "Open lcm-spy with trocar's message types (java, lcm.jar, jchart2d.jar, "
+                                        "build/share/java/trocar_lcmtypes.jar)");
+  spy->add_option("--lcm-url", spy_options.lcm_url,
+                  "LCM URL; default: $LCM_DEFAULT_URL if set, else udpm://239.255.76.67:7667?ttl=0");
+  spy->add_option("--types-jar", spy_options.types_jar, "trocar_lcmtypes.jar to use instead of the one found");
+  spy->add_flag("--print-command", spy_options.print_command, "print the java command line and exit");
+
+  // trocar calibrate (issue 5, tools/trocar/calibrate.cpp): runs from its own callback, exit code via CLI11.
+  trocar::CalibrateOptions calibrate_options;
+  trocar::add_calibrate_command(app, calibrate_options, std::string(TROCAR_SOURCE_DIR) + "/config/calibration/lab_arm.yaml");
+
   CLI11_PARSE(app, argc, argv);
   try {
     if (query->parsed()) {
@@ -109,6 +142,8 @@ int main(int argc, char** argv) {
     }
     if (demo->parsed()) {
       demo_options.record = !no_record;
+      demo_options.realtime = !no_realtime;
+      demo_options.plots = !no_plots;
       if (!demo_options.kinematic) return trocar::run_system_demo(demo_options, std::cout);
       trocar::ExperimentOptions kinematic;
       kinematic.scenario = demo_options.scenario;
@@ -127,6 +162,9 @@ int main(int argc, char** argv) {
       return trocar::run_safety_command(safety_options, std::cout);
     }
     if (teleop->parsed()) return trocar::run_teleop(teleop_options, std::cout);
+    if (log_command.parsed()) return log_command.run(std::cout, std::cerr);
+    if (record->parsed()) return trocar::run_record(record_options, std::cout);
+    if (spy->parsed()) return trocar::run_spy(spy_options, std::cout);
   } catch (const trocar::Error& e) {
     std::cerr << "trocar: " << e.what() << '\n';
     return 2;

@@ -185,24 +185,28 @@ std::string summary_json(const ObservedScenario& observed, const std::string& ar
   nlohmann::json approach = nullptr;
   nlohmann::json runs = nlohmann::json::array();
   nlohmann::json steps = nlohmann::json::array();
+  // The figures every step has; a run is a `move` step of a scenario run, listed again under "runs".
+  auto figures = [](const StepFigures& s) {
+    return nlohmann::json{{"v_u", {s.v_u[0], s.v_u[1], s.v_u[2], s.v_u[3]}},
+                          {"duration_s", s.duration},
+                          {"max_rcm_error_m", s.max_rcm_error},
+                          {"rms_rcm_error_m", s.rms_rcm_error},
+                          {"min_clearance_m", figure(s.min_clearance)},
+                          {"depth_start_m", s.depth_start},
+                          {"depth_end_m", s.depth_end},
+                          {"min_joint_margin_rad", figure(s.min_joint_margin)},
+                          {"safety_stops", s.safety_stops},
+                          {"samples", s.samples},
+                          {"result", s.result}};
+  };
   for (const StepFigures& s : observed.steps) {
-    const nlohmann::json v_u = {s.v_u[0], s.v_u[1], s.v_u[2], s.v_u[3]};
-    steps.push_back({{"index", s.index},
-                     {"kind", s.kind},
-                     {"run_index", s.run_index},
-                     {"v_u", v_u},
-                     {"result", s.result},
-                     {"duration_s", s.duration},
-                     {"samples", s.samples},
-                     {"max_rcm_error_m", s.max_rcm_error},
-                     {"rms_rcm_error_m", s.rms_rcm_error},
-                     {"min_clearance_m", figure(s.min_clearance)},
-                     {"depth_start_m", s.depth_start},
-                     {"depth_end_m", s.depth_end},
-                     {"min_joint_margin_rad", figure(s.min_joint_margin)},
-                     {"final_position_error_m", s.position_error},
-                     {"final_rotation_error_rad", s.rotation_error},
-                     {"safety_stops", s.safety_stops}});
+    nlohmann::json step = figures(s);
+    step["index"] = s.index;
+    step["kind"] = s.kind;
+    step["run_index"] = s.run_index;
+    step["final_position_error_m"] = s.position_error;
+    step["final_rotation_error_rad"] = s.rotation_error;
+    steps.push_back(step);
     if (s.kind == "approach" && approach.is_null()) {
       approach = {{"position_error_m", s.position_error},
                   {"rotation_error_rad", s.rotation_error},
@@ -211,19 +215,7 @@ std::string summary_json(const ObservedScenario& observed, const std::string& ar
                   {"duration_s", s.duration},
                   {"result", s.result}};
     }
-    if (s.kind == "move" && s.run_index >= 0) {
-      runs.push_back({{"v_u", v_u},
-                      {"duration_s", s.duration},
-                      {"max_rcm_error_m", s.max_rcm_error},
-                      {"rms_rcm_error_m", s.rms_rcm_error},
-                      {"min_clearance_m", figure(s.min_clearance)},
-                      {"depth_start_m", s.depth_start},
-                      {"depth_end_m", s.depth_end},
-                      {"min_joint_margin_rad", figure(s.min_joint_margin)},
-                      {"safety_stops", s.safety_stops},
-                      {"samples", s.samples},
-                      {"result", s.result}});
-    }
+    if (s.kind == "move" && s.run_index >= 0) runs.push_back(figures(s));
   }
   const nlohmann::json summary = {{"arm", arm_name},
                                   {"scenario", observed.scenario},

@@ -1,6 +1,7 @@
 #include "supervisor.hpp"
 
 #include <fcntl.h>
+#include <sched.h>
 #include <signal.h>
 #include <spawn.h>
 #include <sys/file.h>
@@ -272,6 +273,17 @@ pid_t Supervisor::start(const ServiceSpec& spec) {
     throw Error("supervisor: cannot start " + spec.name + " (" + record.executable + "): " + std::strerror(rc));
   }
   record.pid = pid;
+  if (spec.realtime_priority > 0) {
+    // Set from here rather than in the child: a refusal (no CAP_SYS_NICE, RLIMIT_RTPRIO) must not
+    // stop the service from starting. SCHED_RESET_ON_FORK keeps helpers it spawns at normal priority.
+    sched_param param{};
+    param.sched_priority = std::clamp(spec.realtime_priority, 1, 99);
+    if (sched_setscheduler(pid, SCHED_FIFO | SCHED_RESET_ON_FORK, &param) == 0) {
+      record.scheduling = "SCHED_FIFO " + std::to_string(param.sched_priority);
+    } else {
+      record.scheduling = std::string("normal (SCHED_FIFO refused: ") + std::strerror(errno) + ")";
+    }
+  }
   record.start_utime = wall_utime();
   record.start_time = local_time_text(record.start_utime);
   char state = 0;

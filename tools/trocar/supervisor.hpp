@@ -18,6 +18,9 @@ struct ServiceSpec {
   std::string name;               //!< unique within a run dir; the log is logs/<name>.log
   std::string executable;         //!< path, or a bare name looked up on $PATH (as a shell does)
   std::vector<std::string> args;  //!< arguments after argv[0]
+  //! > 0: run under SCHED_FIFO with this priority (1..99) when the system allows it, so that a
+  //! loaded machine does not starve a control loop; 0 = normal scheduling [-].
+  int realtime_priority = 0;
 };
 
 //! A started process as services.json records it.
@@ -30,6 +33,8 @@ struct ServiceRecord {
   std::string start_time;         //!< the same, local time as text ("2024-05-01 12:00:00")
   std::string log_path;           //!< file receiving its stdout and stderr
   int64_t proc_start_ticks = -1;  //!< /proc/<pid>/stat start time, tells a reused pid apart [ticks]
+  //! "normal", "SCHED_FIFO <priority>", or why the requested real-time priority was not applied.
+  std::string scheduling = "normal";
 };
 
 //! How a process ended (or that it did not).

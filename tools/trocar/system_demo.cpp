@@ -14,6 +14,7 @@
 #include <sstream>
 #include <vector>
 
+#include "log_plot.hpp"
 #include "scenario_observer.hpp"
 #include "supervisor.hpp"
 #include "trocar/arm_model.hpp"
@@ -29,6 +30,8 @@ namespace trocar {
 namespace {
 
 namespace fs = std::filesystem;
+
+constexpr int kDemoRealtimePriority = 20;  // SCHED_FIFO priority of the demo's control loops [-]
 
 std::string joined(const JointVector& q) {
   std::ostringstream s;
@@ -58,7 +61,7 @@ double shown(double x) { return std::abs(x) < 5e-9 ? 0.0 : x; }
 std::string step_line(const StepFigures& s, int num_steps) {
   std::ostringstream line;
   line << "step " << s.index + 1 << "/" << num_steps << " " << s.kind;
-  if (s.run_index >= 0) line << " (run " << s.run_index + 1 << ", v_u " << v_u_text(s.v_u) << ")";
+  if (s.run_index >= 0) line << " (run " << s.run_index + 1 << ")";
   return line.str();
 }
 
@@ -70,6 +73,7 @@ std::string step_figures(const StepFigures& s) {
   if (s.kind == "approach") {
     line << "tip error " << s.position_error << " m, axis error " << s.rotation_error << " rad";
   } else {
+    if (s.v_u.squaredNorm() > 0.0) line << "v_u " << v_u_text(s.v_u) << ", ";
     line << "max|x_c| " << s.max_rcm_error << " m, depth " << std::fixed << std::setprecision(4)
          << shown(s.depth_start) << " -> " << shown(s.depth_end) << " m";
   }
@@ -135,7 +139,11 @@ int run_system_demo(const SystemDemoOptions& options, std::ostream& out) {
   }
   fs::create_directories(options.out_dir);
   const fs::path out_dir = fs::absolute(options.out_dir);
-  const std::string log_path = options.record ? (out_dir / ("trocar-demo-" + timestamp() + ".lcm")).string() : "";
+  // --record-dir: the recording's directory, default the out dir; one timestamped file per run.
+  const fs::path record_dir = options.record_dir.empty() ? out_dir : fs::absolute(options.record_dir);
+  if (options.record) fs::create_directories(record_dir);
+  const std::string log_path =
+      options.record ? (record_dir / ("trocar-demo-" + timestamp() + ".lcm")).string() : "";
 
   // Timeout: the runs and their returns, plus the approach and every hand-over, generously.
   double planned = 0.0;
@@ -174,14 +182,22 @@ int run_system_demo(const SystemDemoOptions& options, std::ostream& out) {
                     (out_dir / "run" / "logs" / (spec.name + ".log")).string());
       }
     }
-    out << "  " << spec.name << " running\n" << std::flush;
+    std::string scheduling;
+    for (const ServiceRecord& r : supervisor.services()) {
+      if (r.name == spec.name) scheduling = r.scheduling;
+    }
+    out << "  " << spec.name << " running (" << scheduling << ")\n" << std::flush;
   };
+  // The three fixed-rate loops get a real-time priority when the system allows it: on a shared
+  // two-core machine a compiler can otherwise hold one off its CPU for longer than the 0.1-0.2 s
+  // stale timeouts, and the monitor rightly stops the arm. The planner plans at normal priority.
+  const int priority = options.realtime ? kDemoRealtimePriority : 0;
   start_and_wait({"arm_sim", (fs::path(bin) / "trocar-arm-sim").string(),
-                  {url_flag, "--arm", arm_path, "--initial-rad", joined(scenario.start)}});
+                  {url_flag, "--arm", arm_path, "--initial-rad", joined(scenario.start)}, priority});
   start_and_wait({"distance_monitor", (fs::path(bin) / "trocar-distance-monitor").string(),
-                  {url_flag, "--arm", arm_path, "--scenario", scenario.source}});
+                  {url_flag, "--arm", arm_path, "--scenario", scenario.source}, priority});
   start_and_wait({"rcm_controller", (fs::path(bin) / "trocar-rcm-controller").string(),
-                  {url_flag, "--arm", arm_path, "--scenario", scenario.source}});
+                  {url_flag, "--arm", arm_path, "--scenario", scenario.source}, priority});
   supervisor.start({"planner", (fs::path(bin) / "trocar-planner").string(),
                     {url_flag, "--arm", arm_path, "--scenario", scenario.source, "--exit-when-done"}});
   out << "\n";
@@ -222,11 +238,18 @@ int run_system_demo(const SystemDemoOptions& options, std::ostream& out) {
       failure = "timed out after " + std::to_string(static_cast<int>(timeout)) + " s";
       break;
     }
+    std::string gone;
     for (const char* name : {"arm_sim", "distance_monitor", "rcm_controller", "planner"}) {
-      if (!supervisor.alive(name)) failure = std::string(name) + " exited early; see its log in " +
-                                             (out_dir / "run" / "logs").string();
+      if (!supervisor.alive(name)) gone = name;
     }
-    if (!failure.empty()) break;
+    if (!gone.empty()) {
+      // The planner exits right after its last status: give that datagram time to arrive.
+      const auto drain_until = std::chrono::steady_clock::now() + std::chrono::seconds(1);
+      while (!observer.finished() && std::chrono::steady_clock::now() < drain_until) node.handle_timeout(20);
+      if (observer.finished()) continue;
+      failure = gone + " exited before the scenario ended; see its log in " + (out_dir / "run" / "logs").string();
+      break;
+    }
   }
   supervisor.stop_all(5.0);
   if (!failure.empty()) out << "demo stopped: " << failure << "\n";
@@ -238,6 +261,21 @@ int run_system_demo(const SystemDemoOptions& options, std::ostream& out) {
   file << summary_json(observer.observed(), arm.name, log_path);
   out << "\nsummary: " << summary_path << "\n";
   if (!log_path.empty()) out << "recording: " << log_path << "\n";
+
+  // Figures of the recording (`trocar log plot`, docs/logs.md); a plotting problem is reported, not fatal.
+  if (!log_path.empty() && options.plots) {
+    file.close();
+    try {
+      LogPlotOptions plot;
+      plot.log = log_path;
+      plot.out_dir = (out_dir / "plots").string();
+      plot.arm = arm_path;
+      plot.summary = summary_path;
+      plot_log(plot, out);
+    } catch (const Error& e) {
+      out << "plots: not made: " << e.what() << "\n";
+    }
+  }
   return failure.empty() && observer.succeeded() ? 0 : 1;
 }
 

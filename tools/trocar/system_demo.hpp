@@ -19,6 +19,9 @@ struct SystemDemoOptions {
   std::string bin_dir;              //!< where the service executables are, empty = beside `trocar`
   double timeout = 0.0;             //!< give up after this long, <= 0 = from the scenario's length [s]
   bool record = true;               //!< record every channel with lcm-logger
+  bool plots = true;                //!< plot the recording at the end (trocar log plot into <out>/plots)
+  std::string record_dir;           //!< directory of the recording, empty = out_dir
+  bool realtime = true;             //!< arm sim, monitor and controller under SCHED_FIFO when allowed
   bool kinematic = false;           //!< run the in-process kinematic experiment instead (no processes)
 };
 

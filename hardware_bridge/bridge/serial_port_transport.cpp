@@ -1,0 +1,159 @@
+#include "serial_port_transport.hpp"
+
+#include <libserialport.h>
+#include <poll.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstdlib>
+
+namespace trocar::bridge {
+namespace {
+
+std::string last_error() {
+  char* msg = sp_last_error_message();
+  std::string out = msg != nullptr ? msg : "unknown error";
+  sp_free_error_message(msg);
+  return out;
+}
+
+}  // namespace
+
+std::vector<UsbId> default_arduino_ids() { return {{0x2341, -1}, {0x2a03, -1}, {0x1a86, -1}, {0x0403, -1}}; }
+
+std::optional<UsbId> parse_usb_id(const std::string& text) {
+  auto hex = [](const std::string& s) -> std::optional<int> {
+    if (s.empty() || s.size() > 4) return std::nullopt;
+    char* end = nullptr;
+    const long v = std::strtol(s.c_str(), &end, 16);
+    if (end == nullptr || *end != '\0' || v < 0) return std::nullopt;
+    return static_cast<int>(v);
+  };
+  const auto colon = text.find(':');
+  const auto vid = hex(text.substr(0, colon));
+  if (!vid) return std::nullopt;
+  UsbId id{*vid, -1};
+  if (colon != std::string::npos) {
+    const auto pid = hex(text.substr(colon + 1));
+    if (!pid) return std::nullopt;
+    id.pid = *pid;
+  }
+  return id;
+}
+
+std::vector<PortInfo> list_ports() {
+  std::vector<PortInfo> out;
+  sp_port** ports = nullptr;
+  if (sp_list_ports(&ports) != SP_OK) return out;
+  for (sp_port** p = ports; *p != nullptr; ++p) {
+    PortInfo info;
+    const char* name = sp_get_port_name(*p);
+    info.name = name != nullptr ? name : "";
+    const char* description = sp_get_port_description(*p);
+    info.description = description != nullptr ? description : "";
+    if (sp_get_port_transport(*p) == SP_TRANSPORT_USB) {
+      info.usb = true;
+      sp_get_port_usb_vid_pid(*p, &info.vid, &info.pid);
+      const char* serial = sp_get_port_usb_serial(*p);
+      info.serial = serial != nullptr ? serial : "";
+    }
+    out.push_back(std::move(info));
+  }
+  sp_free_port_list(ports);
+  return out;
+}
+
+std::optional<PortInfo> find_port(const std::vector<PortInfo>& ports, const std::vector<UsbId>& ids) {
+  for (const UsbId& id : ids) {
+    for (const PortInfo& p : ports) {
+      if (p.usb && p.vid == id.vid && (id.pid < 0 || p.pid == id.pid)) return p;
+    }
+  }
+  return std::nullopt;
+}
+
+SerialPortTransport::SerialPortTransport(std::string port, int baud, std::vector<UsbId> ids)
+    : requested_(std::move(port)), current_(requested_), baud_(baud), ids_(std::move(ids)) {}
+
+SerialPortTransport::~SerialPortTransport() { close(); }
+
+bool SerialPortTransport::open(std::string& error) {
+  close();
+  std::string name = requested_;
+  if (requested_ == "auto") {
+    const auto found = find_port(list_ports(), ids_);
+    if (!found) {
+      error = "port auto: no USB serial port with a matching vendor/product id (see --list-ports, --usb-id)";
+      return false;
+    }
+    name = found->name;
+  }
+  current_ = name;
+  sp_port* port = nullptr;
+  if (sp_get_port_by_name(name.c_str(), &port) != SP_OK) {
+    error = "libserialport: no port " + name + ": " + last_error();
+    return false;
+  }
+  if (sp_open(port, SP_MODE_READ_WRITE) != SP_OK) {
+    error = "libserialport: cannot open " + name + ": " + last_error();
+    sp_free_port(port);
+    return false;
+  }
+  const bool configured = sp_set_baudrate(port, baud_) == SP_OK && sp_set_bits(port, 8) == SP_OK &&
+                          sp_set_parity(port, SP_PARITY_NONE) == SP_OK && sp_set_stopbits(port, 1) == SP_OK &&
+                          sp_set_flowcontrol(port, SP_FLOWCONTROL_NONE) == SP_OK;
+  if (!configured) {
+    error = "libserialport: cannot configure " + name + " for " + std::to_string(baud_) + " baud 8N1: " + last_error();
+    sp_close(port);
+    sp_free_port(port);
+    return false;
+  }
+  sp_flush(port, SP_BUF_BOTH);
+  int fd = -1;
+  if (sp_get_port_handle(port, &fd) != SP_OK) fd = -1;
+  port_ = port;
+  fd_ = fd;
+  return true;
+}
+
+void SerialPortTransport::close() {
+  if (port_ != nullptr) {
+    sp_close(port_);
+    sp_free_port(port_);
+  }
+  port_ = nullptr;
+  fd_ = -1;
+}
+
+IoStatus SerialPortTransport::read(std::span<std::uint8_t> out, std::size_t& n) {
+  n = 0;
+  if (port_ == nullptr) return IoStatus::kHangup;
+  bool hangup = false;
+  if (fd_ >= 0) {
+    pollfd pfd{fd_, POLLIN, 0};
+    if (::poll(&pfd, 1, 0) > 0) {
+      if ((pfd.revents & POLLNVAL) != 0) return IoStatus::kHangup;
+      hangup = (pfd.revents & (POLLHUP | POLLERR)) != 0;
+      if ((pfd.revents & POLLIN) == 0) return hangup ? IoStatus::kHangup : IoStatus::kOk;
+    } else {
+      return IoStatus::kOk;
+    }
+  }
+  const sp_return got = sp_nonblocking_read(port_, out.data(), out.size());
+  if (got > 0) {
+    n = static_cast<std::size_t>(got);
+    return IoStatus::kOk;
+  }
+  // Readable with nothing to read is EOF; a USB device unplugged fails the read (EIO).
+  if (got == 0) return fd_ >= 0 || hangup ? IoStatus::kHangup : IoStatus::kOk;
+  return IoStatus::kHangup;
+}
+
+IoStatus SerialPortTransport::write(std::span<const std::uint8_t> bytes) {
+  if (port_ == nullptr) return IoStatus::kHangup;
+  const sp_return put = sp_blocking_write(port_, bytes.data(), bytes.size(), 20);
+  if (put < 0) return IoStatus::kHangup;
+  return static_cast<std::size_t>(put) == bytes.size() ? IoStatus::kOk : IoStatus::kError;
+}
+
+}  // namespace trocar::bridge

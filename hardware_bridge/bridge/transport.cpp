@@ -1,0 +1,130 @@
+#include "transport.hpp"
+
+#include <fcntl.h>
+#include <poll.h>
+#include <termios.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+
+namespace trocar::bridge {
+namespace {
+
+speed_t to_speed(int baud) {
+  switch (baud) {
+    case 9600: return B9600;
+    case 19200: return B19200;
+    case 38400: return B38400;
+    case 57600: return B57600;
+    case 115200: return B115200;
+    case 230400: return B230400;
+    case 460800: return B460800;
+    case 500000: return B500000;
+    case 921600: return B921600;
+    case 1000000: return B1000000;
+    case 2000000: return B2000000;
+    case 4000000: return B4000000;
+    default: return B0;
+  }
+}
+
+bool is_hangup_errno(int e) { return e == EIO || e == ENXIO || e == ENODEV || e == EPIPE || e == EBADF; }
+
+}  // namespace
+
+const char* to_string(IoStatus status) {
+  switch (status) {
+    case IoStatus::kOk: return "ok";
+    case IoStatus::kHangup: return "hangup";
+    case IoStatus::kError: return "error";
+  }
+  return "unknown";
+}
+
+bool is_supported_baud(int baud) { return to_speed(baud) != B0; }
+
+TermiosTransport::TermiosTransport(std::string path, int baud) : path_(std::move(path)), baud_(baud) {}
+
+TermiosTransport::~TermiosTransport() { close(); }
+
+bool TermiosTransport::open(std::string& error) {
+  close();
+  const int fd = ::open(path_.c_str(), O_RDWR | O_NOCTTY | O_NONBLOCK | O_CLOEXEC);
+  if (fd < 0) {
+    error = "cannot open " + path_ + ": " + std::strerror(errno);
+    return false;
+  }
+  termios tio{};
+  if (::tcgetattr(fd, &tio) != 0) {
+    error = path_ + " is not a terminal (tcgetattr: " + std::strerror(errno) + ")";
+    ::close(fd);
+    return false;
+  }
+  ::cfmakeraw(&tio);
+  tio.c_cflag |= CLOCAL | CREAD;
+  tio.c_cflag &= ~static_cast<tcflag_t>(CRTSCTS | CSTOPB);
+  tio.c_cc[VMIN] = 0;
+  tio.c_cc[VTIME] = 0;
+  const speed_t speed = to_speed(baud_);
+  ::cfsetispeed(&tio, speed);
+  ::cfsetospeed(&tio, speed);
+  if (::tcsetattr(fd, TCSANOW, &tio) != 0) {
+    error = "cannot configure " + path_ + " (tcsetattr: " + std::strerror(errno) + ")";
+    ::close(fd);
+    return false;
+  }
+  ::tcflush(fd, TCIOFLUSH);
+  fd_ = fd;
+  return true;
+}
+
+void TermiosTransport::close() {
+  if (fd_ >= 0) ::close(fd_);
+  fd_ = -1;
+}
+
+IoStatus TermiosTransport::read(std::span<std::uint8_t> out, std::size_t& n) {
+  n = 0;
+  if (fd_ < 0) return IoStatus::kHangup;
+  pollfd pfd{fd_, POLLIN, 0};
+  const int ready = ::poll(&pfd, 1, 0);
+  if (ready < 0) return errno == EINTR ? IoStatus::kOk : IoStatus::kError;
+  if (ready == 0) return IoStatus::kOk;
+  if ((pfd.revents & POLLNVAL) != 0) return IoStatus::kHangup;
+  // Data still pending beside a hang-up is read first; the next call reports the hang-up.
+  const ssize_t got = ::read(fd_, out.data(), out.size());
+  if (got > 0) {
+    n = static_cast<std::size_t>(got);
+    return IoStatus::kOk;
+  }
+  if (got == 0) return IoStatus::kHangup;  // readable but nothing: EOF (VMIN = 0 never returns 0 otherwise)
+  if (errno == EAGAIN || errno == EINTR) {
+    return (pfd.revents & (POLLHUP | POLLERR)) != 0 ? IoStatus::kHangup : IoStatus::kOk;
+  }
+  return is_hangup_errno(errno) ? IoStatus::kHangup : IoStatus::kError;
+}
+
+IoStatus TermiosTransport::write(std::span<const std::uint8_t> bytes) {
+  if (fd_ < 0) return IoStatus::kHangup;
+  std::size_t done = 0;
+  int waits = 0;
+  while (done < bytes.size()) {
+    const ssize_t put = ::write(fd_, bytes.data() + done, bytes.size() - done);
+    if (put > 0) {
+      done += static_cast<std::size_t>(put);
+      continue;
+    }
+    if (put < 0 && (errno == EAGAIN || errno == EINTR)) {
+      if (++waits > 20) return IoStatus::kError;  // 20 ms without room: the line is stuck
+      pollfd pfd{fd_, POLLOUT, 0};
+      ::poll(&pfd, 1, 1);
+      if ((pfd.revents & (POLLHUP | POLLERR | POLLNVAL)) != 0) return IoStatus::kHangup;
+      continue;
+    }
+    return put < 0 && !is_hangup_errno(errno) ? IoStatus::kError : IoStatus::kHangup;
+  }
+  return IoStatus::kOk;
+}
+
+}  // namespace trocar::bridge

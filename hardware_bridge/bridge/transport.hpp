@@ -1,0 +1,76 @@
+#pragma once
+
+// Byte transports between trocar-bridge and the firmware: one interface, two implementations —
+// TermiosTransport (plain termios: pseudo-terminals of trocar-firmware-sim, and any tty) and
+// SerialPortTransport (libserialport: real USB serial devices, port discovery by VID/PID; it cannot
+// open ptys, ARCHITECTURE §4). Non-blocking; read/write never throw and never allocate.
+
+#include <cstddef>
+#include <cstdint>
+#include <span>
+#include <string>
+
+namespace trocar::bridge {
+
+//! Outcome of a transport operation.
+enum class IoStatus {
+  kOk,      //!< done (possibly 0 bytes: nothing pending / nothing accepted)
+  kHangup,  //!< the port vanished: EOF, POLLHUP, EIO, ENXIO, device removed; close and reopen later
+  kError,   //!< another failure; treated like a hang-up by the bridge
+};
+
+//! Name of an IoStatus: "ok", "hangup", "error".
+const char* to_string(IoStatus status);
+
+//! A byte stream to the firmware that can be opened, lost and reopened.
+class Transport {
+ public:
+  virtual ~Transport() = default;
+
+  //! Opens the port (resolving "auto" again on every call). Returns false with `error` set
+  //! (naming the port and the reason) when it cannot be opened now; never throws.
+  virtual bool open(std::string& error) = 0;
+  //! Closes the port; a no-op when closed.
+  virtual void close() = 0;
+  //! True between a successful open() and close().
+  virtual bool is_open() const = 0;
+  //! The file descriptor to poll for input, -1 when closed or not pollable.
+  virtual int poll_fd() const = 0;
+  //! Reads what is pending (never blocks) into `out`; `n` = bytes read.
+  virtual IoStatus read(std::span<std::uint8_t> out, std::size_t& n) = 0;
+  //! Writes all of `bytes` (waits at most a few ms for room); kHangup when the port vanished.
+  virtual IoStatus write(std::span<const std::uint8_t> bytes) = 0;
+  //! The port in use or requested, e.g. "/dev/ttyACM0", for status messages.
+  virtual const std::string& port() const = 0;
+};
+
+//! Serial line over plain termios: raw 8N1, no flow control, `baud` (a standard rate; ptys ignore
+//! it). Hang-up detection: poll() POLLHUP/POLLERR/POLLNVAL, read() returning 0 (EOF) or failing
+//! with EIO/ENXIO/ENODEV, write() failing with EIO/ENXIO/ENODEV/EPIPE.
+class TermiosTransport final : public Transport {
+ public:
+  //! A transport for `path` (a tty, a pty slave or a symlink to one, e.g. trocar-firmware-sim's
+  //! --pty-link) at `baud` [baud]. Opens nothing yet.
+  TermiosTransport(std::string path, int baud);
+  ~TermiosTransport() override;
+  TermiosTransport(const TermiosTransport&) = delete;
+  TermiosTransport& operator=(const TermiosTransport&) = delete;
+
+  bool open(std::string& error) override;
+  void close() override;
+  bool is_open() const override { return fd_ >= 0; }
+  int poll_fd() const override { return fd_; }
+  IoStatus read(std::span<std::uint8_t> out, std::size_t& n) override;
+  IoStatus write(std::span<const std::uint8_t> bytes) override;
+  const std::string& port() const override { return path_; }
+
+ private:
+  std::string path_;
+  int baud_;
+  int fd_ = -1;
+};
+
+//! True when `baud` is a rate termios supports here (9600 ... 4000000).
+bool is_supported_baud(int baud);
+
+}  // namespace trocar::bridge

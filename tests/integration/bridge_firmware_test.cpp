@@ -1,0 +1,418 @@
+// trocar-bridge against the real firmware ELF in simavr (trocar-firmware-sim), over the harness's
+// pseudo-terminal: LCM joint commands become calibrated pulses on all six pins within 1 µs; a killed
+// bridge leaves the pulses held and the firmware in FAULT after its watchdog (measured in simulated
+// time); a restarted bridge moves nothing until re-armed; garbage on the line moves nothing; a
+// vanished pty takes the link down and the bridge recovers when it returns.
+//
+// Real processes, real time: RUN_SERIAL, generous timeouts, no timing assertion except the
+// watchdog's ±20 %, taken from the firmware's clock and the harness's simulated time.
+#include <fcntl.h>
+#include <gtest/gtest.h>
+#include <poll.h>
+#include <signal.h>
+#include <termios.h>
+#include <unistd.h>
+
+#include <cmath>
+#include <filesystem>
+#include <fstream>
+#include <functional>
+#include <iostream>
+#include <lcm/lcm-cpp.hpp>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "calibration.hpp"
+#include "process.hpp"
+#include "trocar/bridge/protocol.hpp"
+#include "trocar/bridge_status_t.hpp"
+#include "trocar/heartbeat_t.hpp"
+#include "trocar/joint_command_t.hpp"
+#include "trocar/joint_state_t.hpp"
+#include "trocar/safety_command_t.hpp"
+#include "trocar/safety_t.hpp"
+
+namespace {
+
+using trocar::integration::ChildProcess;
+using trocar::integration::monotonic_s;
+using trocar::integration::wall_utime;
+using trocar::bridge::Pulses;
+namespace wire = trocar::wire;
+
+constexpr double kPulseTolUs = 1.0;    // commanded (calibrated) vs measured pulse width
+constexpr double kWatchdogMs = 250.0;  // firmware default, the bridge's --watchdog-ms default
+constexpr double kWatchdogTol = 0.20;  // ±20 %
+constexpr double kReportPeriod = 0.01; // harness report period [s]: resolution of the last-command time
+constexpr int kSettled = 20;           // consecutive reports (0.2 s, every pin seen) all within tolerance
+
+const std::string kSource = TROCAR_SOURCE_DIR;
+const std::string kCalibration = kSource + "/config/calibration/lab_arm.yaml";
+
+std::string log_path(const std::string& name) { return std::string(TROCAR_TEST_LOG_DIR) + "/bridge_firmware_" + name + ".log"; }
+
+//! The harness process and its JSON lines, read back from its log file (stdout and stderr).
+class Harness {
+ public:
+  Harness(const std::string& link, const std::string& name) : log_(log_path(name)) {
+    std::filesystem::remove(link);
+    process_ = std::make_unique<ChildProcess>(TROCAR_FIRMWARE_SIM,
+                                              std::vector<std::string>{TROCAR_FIRMWARE_UNO_ELF, "--pty-link", link,
+                                                                       "--report-period", std::to_string(kReportPeriod)},
+                                              log_);
+    const double t0 = monotonic_s();
+    while (monotonic_s() - t0 < 20.0) {
+      poll_lines();
+      if (ready_) return;
+      usleep(10'000);
+    }
+    throw std::runtime_error("trocar-firmware-sim did not start: " + process_->log());
+  }
+  ~Harness() { stop(); }
+  void stop() {
+    if (process_) process_->stop(SIGTERM, 5.0);
+    process_.reset();
+  }
+  //! Parses the lines appended since the last call; returns the new "pulses" reports.
+  std::vector<nlohmann::json> poll_lines() {
+    std::vector<nlohmann::json> out;
+    std::ifstream in(log_);
+    in.seekg(static_cast<std::streamoff>(offset_));
+    std::string line;
+    while (std::getline(in, line)) {
+      if (in.eof()) break;  // partial last line: read it next time
+      offset_ += line.size() + 1;
+      auto j = nlohmann::json::parse(line, nullptr, false);
+      if (j.is_discarded() || !j.is_object() || !j.contains("event")) continue;
+      if (j["event"] == "ready") ready_ = true;
+      if (j["event"] == "pulses") {
+        reports_.push_back(j);
+        out.push_back(j);
+      }
+    }
+    return out;
+  }
+  const std::vector<nlohmann::json>& reports() const { return reports_; }
+
+ private:
+  std::string log_;
+  std::unique_ptr<ChildProcess> process_;
+  std::size_t offset_ = 0;
+  bool ready_ = false;
+  std::vector<nlohmann::json> reports_;
+};
+
+//! Largest |measured - expected| over one report, every pulse of every pin that had one (a 10 ms
+//! report holds half of a 20 ms servo frame); sets bit i of `seen` for each pin with pulses.
+double report_error(const nlohmann::json& r, const Pulses& expected, unsigned& seen) {
+  double worst = 0.0;
+  for (std::size_t i = 0; i < expected.size(); ++i) {
+    if (r["count"][i].get<int>() == 0) continue;
+    seen |= 1u << i;
+    worst = std::max(worst, std::abs(r["min_us"][i].get<double>() - expected[i]));
+    worst = std::max(worst, std::abs(r["max_us"][i].get<double>() - expected[i]));
+  }
+  return worst;
+}
+
+bool no_pulses(const nlohmann::json& r) {
+  for (std::size_t i = 0; i < 6; ++i) {
+    if (r["count"][i].get<int>() != 0) return false;
+  }
+  return true;
+}
+
+//! The test's side of LCM: the controller (joint commands), the monitor (safety OK) and the
+//! operator (REQUEST_CLEAR), plus what the bridge publishes.
+class Rig {
+ public:
+  Rig() : url_(trocar::integration::udpm_url(trocar::integration::unique_port())), lcm_(url_) {
+    lcm_.subscribe("TROCAR_BRIDGE_STATUS", &Rig::on_status, this);
+    lcm_.subscribe("TROCAR_JOINT_STATE", &Rig::on_state, this);
+    lcm_.subscribe("TROCAR_HEARTBEAT", &Rig::on_heartbeat, this);
+    calibration_ = trocar::bridge::load_calibration(kCalibration);
+  }
+  const std::string& url() const { return url_; }
+
+  //! trocar-bridge on `link`, logging to `name`.
+  std::unique_ptr<ChildProcess> start_bridge(const std::string& link, const std::string& name, bool auto_arm) {
+    std::vector<std::string> args = {"--port", link, "--transport", "termios", "--lcm-url", url_,
+                                     "--calibration", kCalibration, "--log-level", "debug"};
+    if (auto_arm) args.push_back("--auto-arm");
+    return std::make_unique<ChildProcess>(TROCAR_BRIDGE_EXE, args, log_path(name));
+  }
+
+  Pulses set_pose(const std::vector<double>& q) {
+    pose_ = q;
+    Pulses p{};
+    EXPECT_EQ(calibration_.to_pulses(q.data(), p), trocar::bridge::MapStatus::kOk);
+    return p;
+  }
+  void request_clear() {
+    trocar::safety_command_t c{};
+    c.utime = wall_utime();
+    c.seq = clear_seq_++;
+    c.request = trocar::safety_command_t::REQUEST_CLEAR;
+    c.who = "bridge_firmware_test";
+    c.reason = "re-arm";
+    lcm_.publish("TROCAR_SAFETY_COMMAND", &c);
+  }
+  //! Publishes command + safety OK every 20 ms and handles LCM until `done()` or `timeout` [s].
+  bool pump_until(const std::function<bool()>& done, double timeout) {
+    const double t0 = monotonic_s();
+    while (monotonic_s() - t0 < timeout) {
+      const double now = monotonic_s();
+      if (now - last_publish_ >= 0.02) {
+        last_publish_ = now;
+        publish();
+      }
+      lcm_.handleTimeout(5);
+      if (done()) return true;
+    }
+    return false;
+  }
+  //! Pumps until kSettled consecutive reports are within kPulseTolUs of `expected`; returns the
+  //! largest error over them.
+  std::optional<double> wait_settled(Harness& h, const Pulses& expected, double timeout) {
+    int good = 0;
+    unsigned seen = 0;
+    double worst = 0.0;
+    const bool ok = pump_until(
+        [&] {
+          for (const auto& r : h.poll_lines()) {
+            const double e = report_error(r, expected, seen);
+            if (e <= kPulseTolUs) {
+              worst = std::max(worst, e);
+              ++good;
+            } else {
+              good = 0;
+              seen = 0;
+              worst = 0.0;
+            }
+          }
+          return good >= kSettled && seen == 0x3Fu;
+        },
+        timeout);
+    if (!ok) return std::nullopt;
+    return worst;
+  }
+
+  std::optional<trocar::bridge_status_t> status;
+  std::optional<trocar::joint_state_t> state;
+  std::string bridge_heartbeat;
+  bool publishing = true;
+
+ private:
+  void publish() {
+    if (!publishing) return;
+    trocar::safety_t s{};
+    s.utime = wall_utime();
+    s.seq = safety_seq_++;
+    s.state = trocar::safety_t::STATE_OK;
+    s.source = "distance_monitor";
+    lcm_.publish("TROCAR_SAFETY", &s);
+    trocar::joint_command_t c{};
+    c.utime = wall_utime();
+    c.seq = command_seq_++;
+    c.mode = trocar::joint_command_t::MODE_TRACK;
+    c.num_joints = 6;
+    c.positions = pose_;
+    c.velocities.assign(6, 0.0);
+    lcm_.publish("TROCAR_JOINT_COMMAND", &c);
+  }
+  void on_status(const lcm::ReceiveBuffer*, const std::string&, const trocar::bridge_status_t* m) { status = *m; }
+  void on_state(const lcm::ReceiveBuffer*, const std::string&, const trocar::joint_state_t* m) { state = *m; }
+  void on_heartbeat(const lcm::ReceiveBuffer*, const std::string&, const trocar::heartbeat_t* m) {
+    if (m->service == "bridge") bridge_heartbeat = m->state;
+  }
+
+  std::string url_;
+  lcm::LCM lcm_;
+  trocar::bridge::Calibration calibration_;
+  std::vector<double> pose_ = {0, 1.0, 1.0, 0, -0.5, 1.5};
+  double last_publish_ = 0.0;
+  int64_t safety_seq_ = 0, command_seq_ = 0, clear_seq_ = 0;
+};
+
+//! A raw connection to the harness pty beside (or instead of) the bridge.
+class RawLink {
+ public:
+  explicit RawLink(const std::string& path) {
+    fd_ = ::open(path.c_str(), O_RDWR | O_NOCTTY | O_NONBLOCK | O_CLOEXEC);
+    if (fd_ < 0) throw std::runtime_error("cannot open " + path);
+    termios tio{};
+    tcgetattr(fd_, &tio);
+    cfmakeraw(&tio);
+    tcsetattr(fd_, TCSANOW, &tio);
+  }
+  ~RawLink() { ::close(fd_); }
+  RawLink(const RawLink&) = delete;
+  RawLink& operator=(const RawLink&) = delete;
+  void write_bytes(const std::vector<std::uint8_t>& b) { ASSERT_EQ(::write(fd_, b.data(), b.size()), static_cast<ssize_t>(b.size())); }
+  //! The first status packet with state `state` within `timeout` [s].
+  std::optional<wire::StatusBody> wait_state(wire::ArmState state, double timeout) {
+    const double t0 = monotonic_s();
+    while (monotonic_s() - t0 < timeout) {
+      pollfd pfd{fd_, POLLIN, 0};
+      if (::poll(&pfd, 1, 10) <= 0) continue;
+      std::uint8_t buf[256];
+      const ssize_t n = ::read(fd_, buf, sizeof(buf));
+      if (n <= 0) continue;
+      std::optional<wire::StatusBody> found;
+      trocar::bridge::feed(acc_, std::span<const std::uint8_t>(buf, static_cast<std::size_t>(n)),
+                           [&](wire::Status s, const wire::Packet& p) {
+                             if (s == wire::Status::kOk && p.type == wire::PacketType::kStatus && p.status.state == state)
+                               found = p.status;
+                           });
+      if (found) return found;
+    }
+    return std::nullopt;
+  }
+
+ private:
+  int fd_ = -1;
+  wire::FrameAccumulator acc_;
+};
+
+const std::vector<double> kPoseA = {0.3, 0.8, 1.4, -0.6, -0.9, 2.2};
+const std::vector<double> kPoseB = {-0.7, 1.6, 0.4, 0.9, 0.3, 0.6};
+
+std::string unique_link(const std::string& name) {
+  return "/tmp/trocar-bridge-test-" + std::to_string(getpid()) + "-" + name;
+}
+
+TEST(BridgeFirmware, JointCommandsOnLcmBecomeTheCalibratedPulsesOnAllSixPins) {
+  const std::string link = unique_link("pulses");
+  Harness harness(link, "pulses_harness");
+  Rig rig;
+  auto bridge = rig.start_bridge(link, "pulses_bridge", true);
+  const Pulses a = rig.set_pose(kPoseA);
+  const auto err_a = rig.wait_settled(harness, a, 20.0);
+  ASSERT_TRUE(err_a) << bridge->log();
+  const Pulses b = rig.set_pose(kPoseB);  // up to 630 us away: 0.32 s at 2000 us/s
+  const auto err_b = rig.wait_settled(harness, b, 20.0);
+  ASSERT_TRUE(err_b) << bridge->log();
+  std::cout << "[ figures  ] pulse error, worst over " << kSettled << " reports x 6 pins: pose A " << *err_a
+            << " us, pose B " << *err_b << " us\n";
+  ASSERT_TRUE(rig.pump_until([&] { return rig.state && std::abs(rig.state->positions[0] - kPoseB[0]) < 0.01; }, 5.0));
+  const trocar::bridge::Calibration cal = trocar::bridge::load_calibration(kCalibration);
+  for (std::size_t i = 0; i < 6; ++i) {
+    EXPECT_NEAR(rig.state->positions[i], cal.to_angle(static_cast<int>(i), b[i]), 1e-9) << "joint " << i + 1;
+  }
+  EXPECT_EQ(rig.state->names[5], "joint6");
+  ASSERT_TRUE(rig.pump_until([&] { return rig.status && rig.status->round_trip_time > 0; }, 5.0));
+  EXPECT_EQ(rig.status->link_state, trocar::bridge_status_t::LINK_CONNECTED);
+  std::cout << "[ figures  ] round trip command -> status: last " << rig.status->round_trip_time * 1e3 << " ms, max "
+            << rig.status->round_trip_time_max * 1e3 << " ms\n";
+  EXPECT_EQ(bridge->stop(SIGTERM, 5.0).code, 0);
+}
+
+TEST(BridgeFirmware, KilledBridgeHoldsPulsesFaultsAfterTheWatchdogAndARestartMovesNothingUntilReArmed) {
+  const std::string link = unique_link("kill");
+  Harness harness(link, "kill_harness");
+  Rig rig;
+  auto bridge = rig.start_bridge(link, "kill_bridge_1", true);
+  const Pulses a = rig.set_pose(kPoseA);
+  ASSERT_TRUE(rig.wait_settled(harness, a, 20.0)) << bridge->log();
+  bridge->stop(SIGKILL, 5.0);  // no disarm: the firmware's watchdog must act
+  RawLink observer(link);      // listens only: the unsolicited FAULT status
+  const auto fault = observer.wait_state(wire::ArmState::kFault, 3.0);
+  ASSERT_TRUE(fault) << "no FAULT status after the bridge died";
+  EXPECT_EQ(fault->fault, wire::FaultReason::kWatchdog);
+  // Last command: the last report whose UART byte count grew (the observer writes nothing).
+  harness.poll_lines();
+  const auto& reports = harness.reports();
+  double last_in_s = -1.0;
+  for (std::size_t i = reports.size() - 1; i > 0; --i) {
+    if (reports[i]["uart_bytes_in"].get<long>() != reports[i - 1]["uart_bytes_in"].get<long>()) {
+      last_in_s = reports[i]["sim_time_s"].get<double>() - kReportPeriod / 2;
+      break;
+    }
+  }
+  ASSERT_GT(last_in_s, 0.0);
+  const double watchdog_ms = fault->uptime_ms - last_in_s * 1e3;
+  std::cout << "[ figures  ] watchdog: FAULT " << watchdog_ms << " ms (simulated time, ±" << kReportPeriod * 500
+            << " ms) after the last command of the killed bridge\n";
+  EXPECT_NEAR(watchdog_ms, kWatchdogMs, kWatchdogMs * kWatchdogTol);
+  ASSERT_TRUE(rig.wait_settled(harness, a, 5.0)) << "pulses not held after the bridge died";
+
+  // A restarted bridge (even with --auto-arm) moves nothing: the firmware is in FAULT.
+  rig.status.reset();
+  auto second = rig.start_bridge(link, "kill_bridge_2", true);
+  rig.set_pose(kPoseB);
+  ASSERT_TRUE(rig.pump_until([&] { return rig.status && rig.status->link_state == trocar::bridge_status_t::LINK_CONNECTED; }, 10.0));
+  ASSERT_TRUE(rig.wait_settled(harness, a, 10.0)) << "the restarted bridge moved a servo without a re-arm";
+  rig.pump_until([] { return false; }, 1.0);
+  ASSERT_TRUE(rig.wait_settled(harness, a, 5.0)) << "the restarted bridge moved a servo without a re-arm";
+  EXPECT_NE(rig.bridge_heartbeat.find("armed=no"), std::string::npos) << rig.bridge_heartbeat;
+  rig.request_clear();
+  const Pulses b = rig.set_pose(kPoseB);
+  ASSERT_TRUE(rig.wait_settled(harness, b, 20.0)) << second->log();
+  EXPECT_EQ(second->stop(SIGTERM, 5.0).code, 0);
+}
+
+TEST(BridgeFirmware, GarbageOnTheLineChangesNoPulse) {
+  const std::string link = unique_link("garbage");
+  Harness harness(link, "garbage_harness");
+  Rig rig;
+  auto bridge = rig.start_bridge(link, "garbage_bridge", true);
+  const Pulses a = rig.set_pose(kPoseA);
+  ASSERT_TRUE(rig.wait_settled(harness, a, 20.0)) << bridge->log();
+  {
+    RawLink noise(link);  // a second writer on the line: its bytes reach the firmware between the bridge's frames
+    std::mt19937 rng(11);
+    const double t0 = monotonic_s();
+    while (monotonic_s() - t0 < 1.0) {
+      std::vector<std::uint8_t> junk = {0x00};
+      const std::size_t n = 1 + rng() % 40;
+      for (std::size_t i = 0; i < n; ++i) junk.push_back(static_cast<std::uint8_t>(rng()));
+      junk.push_back(0x00);
+      noise.write_bytes(junk);
+      rig.pump_until([] { return false; }, 0.015);
+    }
+  }
+  harness.poll_lines();
+  const auto held = rig.wait_settled(harness, a, 5.0);
+  ASSERT_TRUE(held) << "garbage moved a servo";
+  ASSERT_TRUE(rig.pump_until([&] { return rig.status && rig.status->framing_errors + rig.status->crc_errors > 0; }, 5.0));
+  std::cout << "[ figures  ] after 1 s of garbage: bridge_status crc_errors " << rig.status->crc_errors
+            << ", framing_errors " << rig.status->framing_errors << "; pulses within " << *held << " us\n";
+  EXPECT_NE(rig.bridge_heartbeat.find("armed=yes"), std::string::npos) << rig.bridge_heartbeat;
+  EXPECT_EQ(bridge->stop(SIGTERM, 5.0).code, 0);
+}
+
+TEST(BridgeFirmware, ClosingThePseudoTerminalTakesTheLinkDownAndTheBridgeRecoversWhenItReturns) {
+  const std::string link = unique_link("hangup");
+  auto harness = std::make_unique<Harness>(link, "hangup_harness_1");
+  Rig rig;
+  auto bridge = rig.start_bridge(link, "hangup_bridge", true);
+  const Pulses a = rig.set_pose(kPoseA);
+  ASSERT_TRUE(rig.wait_settled(*harness, a, 20.0)) << bridge->log();
+  harness->stop();  // the master side closes, the link path disappears
+  ASSERT_TRUE(rig.pump_until(
+      [&] { return rig.status && rig.status->link_state == trocar::bridge_status_t::LINK_DISCONNECTED; }, 10.0))
+      << bridge->log();
+  rig.pump_until([] { return false; }, 1.0);  // retries with backoff meanwhile
+  ASSERT_TRUE(bridge->running());
+  harness = std::make_unique<Harness>(link, "hangup_harness_2");  // a new pty behind the same link path
+  const double t_back = monotonic_s();
+  ASSERT_TRUE(rig.pump_until(
+      [&] { return rig.status && rig.status->link_state == trocar::bridge_status_t::LINK_CONNECTED; }, 15.0))
+      << bridge->log();
+  const double reconnect_s = monotonic_s() - t_back;
+  EXPECT_GE(rig.status->reconnects, 1);
+  std::cout << "[ figures  ] reconnect: link connected " << reconnect_s * 1e3
+            << " ms after the pty returned (backoff <= 2 s)\n";
+  // Fresh firmware, not re-armed: no pulses at all until asked.
+  rig.pump_until([] { return false; }, 1.0);
+  for (const auto& r : harness->poll_lines()) ASSERT_TRUE(no_pulses(r)) << r.dump();
+  rig.request_clear();
+  ASSERT_TRUE(rig.wait_settled(*harness, a, 20.0)) << bridge->log();
+  EXPECT_EQ(bridge->stop(SIGTERM, 5.0).code, 0);
+}
+
+}  // namespace

@@ -1,0 +1,14 @@
+# trocar::logtools — streaming reader of lcm-logger files, checked decode of the trocar types,
+# and the passes behind `trocar log info` and `trocar log export` (see docs/logs.md).
+add_library(trocar_logtools
+  src/log_reader.cpp
+  src/log_types.cpp
+  src/log_info.cpp
+  src/log_export.cpp)
+add_library(trocar::logtools ALIAS trocar_logtools)
+target_include_directories(trocar_logtools PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_compile_features(trocar_logtools PUBLIC cxx_std_20)
+# log_types.hpp includes the generated message types; the decode guard and JSON stay private.
+target_link_libraries(trocar_logtools PUBLIC trocar::lcmtypes trocar::model PRIVATE trocar::service
+                      nlohmann_json::nlohmann_json)
+trocar_set_warnings(trocar_logtools)

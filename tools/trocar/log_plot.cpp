@@ -1,0 +1,438 @@
+#include "log_plot.hpp"
+
+#include <spawn.h>
+#include <sys/wait.h>
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <nlohmann/json.hpp>
+
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <iomanip>
+#include <ostream>
+#include <sstream>
+
+#include "trocar/arm_model.hpp"
+#include "trocar/error.hpp"
+#include "trocar/log_reader.hpp"
+#include "trocar/log_types.hpp"
+#include "trocar/scenario.hpp"
+
+extern char** environ;
+
+namespace trocar {
+namespace {
+
+namespace fs = std::filesystem;
+
+constexpr double kRadToDeg = 180.0 / M_PI;
+
+// One scenario step as the recording shows it.
+struct StepSpan {
+  int index = -1;
+  std::string kind;
+  int run_index = -1;
+  double v_u[4] = {0, 0, 0, 0};
+  double start_s = 0.0;
+  double end_s = -1.0;  // < 0 while open
+};
+
+std::string v_u_label(const double* v) {
+  std::ostringstream s;
+  s << std::setprecision(3) << "v_u [" << v[0] << ", " << v[1] << ", " << v[2] << ", " << v[3] << "]";
+  return s.str();
+}
+
+std::string step_title(const StepSpan& s) {
+  std::ostringstream t;
+  t << "step " << s.index + 1 << " " << s.kind;
+  if (s.kind == "move" || s.kind == "insert" || s.run_index >= 0) t << ", " << v_u_label(s.v_u);
+  return t.str();
+}
+
+// Data file writer: whitespace-separated, NaN for gaps.
+class DataFile {
+ public:
+  explicit DataFile(const fs::path& path) : path_(path), out_(path) {
+    if (!out_) throw Error("log plot: cannot write " + path.string());
+    out_ << std::setprecision(9);
+  }
+  std::ofstream& out() { return out_; }
+  int64_t rows = 0;
+
+ private:
+  fs::path path_;
+  std::ofstream out_;
+};
+
+std::string html_escape(const std::string& s) {
+  std::string out;
+  for (char c : s) {
+    if (c == '<') out += "&lt;";
+    else if (c == '>') out += "&gt;";
+    else if (c == '&') out += "&amp;";
+    else out += c;
+  }
+  return out;
+}
+
+std::string quoted(const std::string& s) {
+  std::string out = "'";
+  for (char c : s) out += c == '\'' ? std::string("''") : std::string(1, c);
+  return out + "'";
+}
+
+std::string summary_html(const fs::path& summary_path) {
+  std::ifstream in(summary_path);
+  if (!in) return "";
+  nlohmann::json j;
+  try {
+    in >> j;
+  } catch (const std::exception& e) {
+    return "<p>summary.json could not be read: " + html_escape(e.what()) + "</p>\n";
+  }
+  std::ostringstream h;
+  auto num = [](const nlohmann::json& v, double scale = 1.0, int precision = 3) {
+    if (!v.is_number()) return std::string("–");
+    std::ostringstream s;
+    s << std::setprecision(precision) << v.get<double>() * scale;
+    return s.str();
+  };
+  h << "<h2>summary.json</h2>\n<p>arm <b>" << html_escape(j.value("arm", "")) << "</b>, scenario <b>"
+    << html_escape(j.value("scenario", "")) << "</b>: " << html_escape(j.value("outcome", "")) << " ("
+    << html_escape(j.value("detail", "")) << "), joint states " << j.value("joint_states", 0) << ", safety stops "
+    << j.value("safety_stops", 0) << "</p>\n";
+  if (j.contains("approach") && j["approach"].is_object()) {
+    const auto& a = j["approach"];
+    h << "<p>approach: position error " << num(a["position_error_m"], 1e3) << " mm, axis error "
+      << num(a["rotation_error_rad"]) << " rad, min clearance " << num(a["min_clearance_m"], 1e3)
+      << " mm, joint margin " << num(a["min_joint_margin_rad"]) << " rad (" << html_escape(a.value("result", ""))
+      << ")</p>\n";
+  }
+  h << "<table border=1 cellpadding=4><tr><th>step</th><th>kind</th><th>v_u</th><th>result</th><th>duration s</th>"
+       "<th>max |x_c| mm</th><th>rms |x_c| mm</th><th>min clearance mm</th><th>depth start → end mm</th>"
+       "<th>joint margin rad</th><th>stops</th></tr>\n";
+  if (j.contains("steps")) {
+    for (const auto& s : j["steps"]) {
+      std::ostringstream v;
+      v << "[";
+      if (s.contains("v_u")) {
+        for (std::size_t i = 0; i < s["v_u"].size(); ++i) v << (i ? ", " : "") << s["v_u"][i].get<double>();
+      }
+      v << "]";
+      h << "<tr><td>" << s.value("index", -1) + 1 << "</td><td>" << html_escape(s.value("kind", "")) << "</td><td>"
+        << v.str() << "</td><td>" << html_escape(s.value("result", "")) << "</td><td>" << num(s["duration_s"])
+        << "</td><td>" << num(s["max_rcm_error_m"], 1e3) << "</td><td>" << num(s["rms_rcm_error_m"], 1e3)
+        << "</td><td>" << num(s["min_clearance_m"], 1e3) << "</td><td>" << num(s["depth_start_m"], 1e3) << " → "
+        << num(s["depth_end_m"], 1e3) << "</td><td>" << num(s["min_joint_margin_rad"]) << "</td><td>"
+        << s.value("safety_stops", 0) << "</td></tr>\n";
+    }
+  }
+  h << "</table>\n";
+  return h.str();
+}
+
+}  // namespace
+
+namespace detail {
+
+void run_gnuplot(const std::string& gnuplot, const std::string& script, const std::string& dir) {
+  const std::string log_path = (fs::path(dir) / "gnuplot.log").string();
+  posix_spawn_file_actions_t actions;
+  posix_spawn_file_actions_init(&actions);
+  posix_spawn_file_actions_addopen(&actions, 1, log_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
+  posix_spawn_file_actions_adddup2(&actions, 1, 2);
+  posix_spawn_file_actions_addopen(&actions, 0, "/dev/null", O_RDONLY, 0);
+  std::vector<std::string> args = {gnuplot, script};
+  std::vector<char*> argv;
+  for (std::string& a : args) argv.push_back(a.data());
+  argv.push_back(nullptr);
+  pid_t pid = -1;
+  // gnuplot resolves the script's relative output names against its working directory: the
+  // script starts with `cd` to `dir`, so the spawn needs no chdir.
+  const int rc = posix_spawnp(&pid, gnuplot.c_str(), &actions, nullptr, argv.data(), environ);
+  posix_spawn_file_actions_destroy(&actions);
+  if (rc != 0) {
+    throw Error("log plot: cannot run '" + gnuplot + "': " + std::strerror(rc) +
+                "; install gnuplot-nox (scripts/setup.sh) or pass --gnuplot");
+  }
+  int status = 0;
+  while (waitpid(pid, &status, 0) < 0 && errno == EINTR) {
+  }
+  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) {
+    std::ifstream in(log_path);
+    std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    if (text.size() > 800) text = "..." + text.substr(text.size() - 800);
+    throw Error("log plot: gnuplot " + script + " failed (exit status " +
+                std::to_string(WIFEXITED(status) ? WEXITSTATUS(status) : -1) + "): " + text);
+  }
+}
+
+std::string png_and_svg(const std::string& name, const std::string& commands, int width, int height) {
+  std::ostringstream s;
+  s << "set terminal pngcairo size " << width << "," << height << " font 'sans,10' noenhanced\nset output '" << name
+    << ".png'\n" << commands << "\nset terminal svg size " << width << "," << height
+    << " font 'sans,10' noenhanced background '#ffffff'\nset output '" << name << ".svg'\nreplot\nset output\nreset\n";
+  return s.str();
+}
+
+}  // namespace detail
+
+std::string default_arm_for(const std::string& scenario_name, const std::string& source_dir) {
+  const fs::path scenario = fs::path(source_dir) / "config" / "scenarios" / (scenario_name + ".yaml");
+  if (!scenario_name.empty() && fs::exists(scenario)) {
+    try {
+      return load_scenario(scenario.string()).arm_path;
+    } catch (const Error&) {
+      // fall back to the default arm
+    }
+  }
+  return (fs::path(source_dir) / "config" / "arms" / "lab_arm.yaml").string();
+}
+
+LogPlotResult plot_log(const LogPlotOptions& options, std::ostream& out) {
+  const fs::path dir = fs::absolute(options.out_dir);
+  fs::create_directories(dir);
+  DataFile clearance(dir / "clearance.dat");
+  DataFile rcm(dir / "rcm.dat");
+  DataFile joints(dir / "joints.dat");
+  DataFile commands(dir / "commands.dat");
+  clearance.out() << "# time_s min_clearance_m joint_limit_metric min_joint_margin_rad step\n";
+  rcm.out() << "# time_s x_c_norm_m insertion_depth_m mode step\n";
+  joints.out() << "# time_s q_0.. [rad] step\n";
+  commands.out() << "# time_s q_cmd_0.. [rad] step\n";
+
+  std::vector<StepSpan> steps;
+  int current = -1;  // index into steps, -1 = between steps
+  std::string scenario_name;
+  int num_joints = 0;
+  int64_t first_utime = 0;
+  int64_t events = 0;
+  double last_s = 0.0;
+  scenario_status_t scenario_msg{};
+  clearance_t clearance_msg{};
+  rcm_status_t rcm_msg{};
+  joint_state_t state_msg{};
+  joint_command_t command_msg{};
+  log::LogReader reader(options.log);
+  log::LogEvent ev;
+  while (reader.next(ev)) {
+    if (events++ == 0) first_utime = ev.utime;
+    const double t = 1e-6 * static_cast<double>(ev.utime - first_utime);
+    last_s = t;
+    const log::TypeId type = log::find_type(ev.data, ev.size);
+    const int step_index = current >= 0 ? steps[static_cast<std::size_t>(current)].index : -1;
+    if (type == log::type_id_of<scenario_status_t>()) {
+      scenario_status_t& m = scenario_msg;
+      if (log::decode_checked(ev.data, ev.size, m) != log::DecodeError::kNone) continue;
+      scenario_name = m.scenario;
+      const bool terminal = m.state == scenario_status_t::STATE_DONE || m.state == scenario_status_t::STATE_FAILED ||
+                            m.state == scenario_status_t::STATE_ABORTED;
+      if (m.state == scenario_status_t::STATE_RUNNING && m.step_index >= 0 && m.step_index != step_index) {
+        if (current >= 0) steps[static_cast<std::size_t>(current)].end_s = t;
+        StepSpan s;
+        s.index = m.step_index;
+        s.kind = m.step_kind;
+        s.run_index = m.run_index;
+        s.start_s = t;
+        steps.push_back(s);
+        current = static_cast<int>(steps.size()) - 1;
+      }
+      if (current >= 0 && m.step_index == steps[static_cast<std::size_t>(current)].index) {
+        StepSpan& s = steps[static_cast<std::size_t>(current)];
+        if (m.v_u[0] != 0 || m.v_u[1] != 0 || m.v_u[2] != 0 || m.v_u[3] != 0) std::copy(m.v_u, m.v_u + 4, s.v_u);
+      }
+      if (terminal && current >= 0) {
+        steps[static_cast<std::size_t>(current)].end_s = t;
+        current = -1;
+      }
+    } else if (type == log::type_id_of<clearance_t>() && ev.channel.ends_with("TROCAR_CLEARANCE")) {
+      clearance_t& m = clearance_msg;
+      if (log::decode_checked(ev.data, ev.size, m) != log::DecodeError::kNone) continue;
+      clearance.out() << t << ' ' << m.min_clearance << ' ' << m.joint_limit_metric << ' ' << m.min_joint_margin << ' '
+                      << step_index << '\n';
+      ++clearance.rows;
+    } else if (type == log::type_id_of<rcm_status_t>()) {
+      rcm_status_t& m = rcm_msg;
+      if (log::decode_checked(ev.data, ev.size, m) != log::DecodeError::kNone) continue;
+      rcm.out() << t << ' ' << m.x_c_norm << ' ' << m.insertion_depth << ' ' << int{m.mode} << ' ' << step_index << '\n';
+      ++rcm.rows;
+    } else if (type == log::type_id_of<joint_state_t>()) {
+      joint_state_t& m = state_msg;
+      if (log::decode_checked(ev.data, ev.size, m) != log::DecodeError::kNone) continue;
+      if (num_joints == 0) num_joints = m.num_joints;
+      if (m.num_joints != num_joints) continue;
+      joints.out() << t;
+      for (double q : m.positions) joints.out() << ' ' << q;
+      joints.out() << ' ' << step_index << '\n';
+      ++joints.rows;
+    } else if (type == log::type_id_of<joint_command_t>()) {
+      joint_command_t& m = command_msg;
+      if (log::decode_checked(ev.data, ev.size, m) != log::DecodeError::kNone) continue;
+      if (num_joints != 0 && m.num_joints != num_joints) continue;
+      commands.out() << t;
+      for (double q : m.positions) commands.out() << ' ' << q;
+      commands.out() << ' ' << step_index << '\n';
+      ++commands.rows;
+    }
+  }
+  if (current >= 0) steps[static_cast<std::size_t>(current)].end_s = last_s;
+  for (DataFile* f : {&clearance, &rcm, &joints, &commands}) f->out().flush();
+
+  // Arm for the joint limits.
+  std::string arm_path = options.arm.empty() ? default_arm_for(scenario_name, TROCAR_SOURCE_DIR) : options.arm;
+  ArmModel arm = load_arm_model(arm_path);
+  const bool limits = arm.dof() == num_joints;
+  if (!limits && num_joints > 0) {
+    out << "log plot: arm " << arm.name << " (" << arm_path << ") has " << arm.dof() << " joints, the recording "
+        << num_joints << "; joint limits not drawn\n";
+  }
+
+  // The gnuplot script.
+  std::ostringstream gp;
+  gp << "cd " << quoted(dir.string()) << "\nset datafile missing 'nan'\nset grid\nset key outside right top\n";
+  std::vector<std::string> names;
+  auto figure = [&](const std::string& name, const std::string& commands_text, int w = 1000, int h = 600) {
+    gp << detail::png_and_svg(name, commands_text, w, h);
+    names.push_back(name);
+  };
+  // `rcm_only`: the approach brings the tool to the incision from far away, so its ‖x_c‖ (tens of
+  // centimetres) would flatten the RCM steps' tenths of a millimetre; it has its own figure.
+  auto per_step = [&](const std::string& file, const std::string& column, bool rcm_only = false) {
+    std::ostringstream p;
+    bool first = true;
+    for (const StepSpan& s : steps) {
+      if (s.kind == "hold") continue;
+      if (rcm_only && s.kind == "approach") continue;
+      p << (first ? "plot " : ", ") << quoted(file) << " using (column(5)==" << s.index << " ? $1-" << std::setprecision(9)
+        << s.start_s << " : NaN):(" << column << ") with lines lw 1.5 title " << quoted(step_title(s));
+      first = false;
+    }
+    return first ? std::string() : p.str();
+  };
+  auto step_marks = [&] {
+    std::ostringstream p;
+    for (const StepSpan& s : steps) {
+      p << "set arrow from " << s.start_s << ", graph 0 to " << s.start_s << ", graph 1 nohead dt 3 lc rgb '#888888'\n";
+      p << "set label " << quoted(std::to_string(s.index + 1) + " " + s.kind) << " at " << s.start_s
+        << ", graph 0.97 offset 0.3,0 font ',8'\n";
+    }
+    return p.str();
+  };
+  if (clearance.rows > 0) {
+    const std::string steps_plot = per_step("clearance.dat", "$2*1000");
+    if (!steps_plot.empty()) {
+      figure("clearance_steps", "NF=5\nset title 'Link-ring clearance per scenario step (TROCAR_CLEARANCE)'\n"
+                                "set xlabel 'time since step start [s]'\nset ylabel 'min clearance [mm]'\n" +
+                                    steps_plot);
+    }
+    figure("clearance", "set title 'Minimum link-ring clearance (TROCAR_CLEARANCE)'\nset xlabel 'time [s]'\n"
+                        "set ylabel 'min clearance [mm]'\n" + step_marks() +
+                        "plot 'clearance.dat' using 1:($2*1000) with lines lw 1.5 title 'min clearance'");
+  }
+  if (rcm.rows > 0) {
+    const std::string steps_plot = per_step("rcm.dat", "$2*1000", true);
+    if (!steps_plot.empty()) {
+      figure("rcm_error_steps", "NF=5\nset title 'RCM error ||x_c|| per RCM step (TROCAR_RCM_STATUS)'\n"
+                                "set xlabel 'time since step start [s]'\nset ylabel '||x_c|| [mm]'\n" +
+                                    steps_plot);
+    }
+    figure("rcm_error", "set title 'RCM error ||x_c|| (TROCAR_RCM_STATUS)'\nset xlabel 'time [s]'\n"
+                        "set ylabel '||x_c|| [mm]'\n" + step_marks() +
+                        "plot 'rcm.dat' using 1:($2*1000) with lines lw 1.5 title '||x_c||'");
+    figure("insertion_depth", "set title 'Insertion depth n_t^T r (TROCAR_RCM_STATUS)'\nset xlabel 'time [s]'\n"
+                              "set ylabel 'depth [mm]'\n" + step_marks() +
+                              "plot 'rcm.dat' using 1:($3*1000) with lines lw 1.5 title 'depth'");
+  }
+  if (joints.rows > 0 && num_joints > 0) {
+    const int cols = num_joints > 4 ? 3 : 2;
+    const int rows = (num_joints + cols - 1) / cols;
+    std::ostringstream lim;
+    std::ostringstream cmd;
+    lim << "set multiplot layout " << rows << "," << cols << " title 'Joint angles and limits (TROCAR_JOINT_STATE)'\n";
+    cmd << "set multiplot layout " << rows << "," << cols
+        << " title 'Commanded (TROCAR_JOINT_COMMAND) and measured (TROCAR_JOINT_STATE) joints'\n";
+    for (int j = 0; j < num_joints; ++j) {
+      const int col = j + 2;
+      lim << "set title 'joint " << j + 1 << "'\nset xlabel 'time [s]'\nset ylabel 'deg'\nset key bottom right\n";
+      lim << "plot 'joints.dat' using 1:($" << col << "*" << kRadToDeg << ") with lines lw 1.5 title 'q'";
+      if (limits) {
+        const JointModel& jm = arm.joints[static_cast<std::size_t>(j)];
+        lim << ", " << jm.q_min * kRadToDeg << " with lines dt 2 lc rgb 'red' title 'min', " << jm.q_max * kRadToDeg
+            << " with lines dt 2 lc rgb 'red' title 'max'";
+      }
+      lim << "\n";
+      cmd << "set title 'joint " << j + 1 << "'\nset xlabel 'time [s]'\nset ylabel 'deg'\nset key bottom right\n";
+      cmd << "plot 'joints.dat' using 1:($" << col << "*" << kRadToDeg << ") with lines lw 1.5 title 'measured'";
+      if (commands.rows > 0) {
+        cmd << ", 'commands.dat' using 1:($" << col << "*" << kRadToDeg << ") with lines dt 2 title 'commanded'";
+      }
+      cmd << "\n";
+    }
+    lim << "unset multiplot";
+    cmd << "unset multiplot";
+    // Multiplots cannot be `replot`ed: write each terminal's copy in full.
+    for (const auto& [name, text] : {std::pair<std::string, std::string>{"joint_limits", lim.str()},
+                                     std::pair<std::string, std::string>{"joint_commands", cmd.str()}}) {
+      gp << "set terminal pngcairo size 1200,800 font 'sans,9' noenhanced\nset output '" << name << ".png'\n" << text
+         << "\nset terminal svg size 1200,800 font 'sans,9' noenhanced background '#ffffff'\nset output '" << name << ".svg'\n"
+         << text << "\nset output\nreset\n";
+      names.push_back(name);
+    }
+  }
+  const std::string script = (dir / "plots.gp").string();
+  {
+    std::ofstream s(script);
+    s << gp.str();
+    if (!s) throw Error("log plot: cannot write " + script);
+  }
+  LogPlotResult result;
+  result.damage_count = reader.damage_count();
+  result.steps = static_cast<int>(steps.size());
+  if (names.empty()) {
+    out << "log plot: " << options.log << " has no clearance, RCM status or joint state messages: no figures\n";
+  } else {
+    detail::run_gnuplot(options.gnuplot, script, dir.string());
+  }
+  for (const std::string& n : names) {
+    for (const char* ext : {".png", ".svg"}) {
+      const fs::path f = dir / (n + ext);
+      if (!fs::exists(f) || fs::file_size(f) == 0) throw Error("log plot: gnuplot did not write " + f.string());
+      result.figures.push_back(f.string());
+    }
+  }
+
+  // index.html
+  fs::path summary = options.summary;
+  if (summary.empty()) summary = fs::path(options.log).parent_path() / "summary.json";
+  std::ostringstream html;
+  html << "<!DOCTYPE html>\n<html><head><meta charset=\"utf-8\"><title>trocar log " << html_escape(options.log)
+       << "</title></head>\n<body style=\"font-family:sans-serif\">\n<h1>" << html_escape(fs::path(options.log).filename().string())
+       << "</h1>\n<p>" << events << " events, " << std::fixed << std::setprecision(1) << last_s << " s, scenario "
+       << html_escape(scenario_name.empty() ? "(none)" : scenario_name) << ", arm " << html_escape(arm.name) << " ("
+       << html_escape(arm_path) << "), " << reader.damage_count() << " damaged region(s)</p>\n";
+  html << "<h2>steps</h2>\n<ul>\n";
+  for (const StepSpan& s : steps) {
+    html << "<li>" << html_escape(step_title(s)) << ": " << std::setprecision(2) << s.start_s << " – " << s.end_s
+         << " s</li>\n";
+  }
+  html << "</ul>\n";
+  if (fs::exists(summary)) html << summary_html(summary);
+  for (const std::string& n : names) {
+    html << "<h2>" << n << "</h2>\n<p><a href=\"" << n << ".svg\"><img src=\"" << n << ".png\" alt=\"" << n
+         << "\"></a></p>\n";
+  }
+  html << "</body></html>\n";
+  result.index_html = (dir / "index.html").string();
+  std::ofstream index(result.index_html);
+  index << html.str();
+  if (!index) throw Error("log plot: cannot write " + result.index_html);
+  out << "plots: " << names.size() << " figures (PNG + SVG) and " << result.index_html << "\n";
+  for (const log::LogDamage& d : reader.damage()) out << "log plot: " << options.log << ": " << d.describe() << "\n";
+  return result;
+}
+
+}  // namespace trocar
