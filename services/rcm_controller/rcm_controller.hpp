@@ -64,7 +64,9 @@ service::Verdict check_plan_speed(const plan_t& plan, const ArmModel& arm, doubl
 struct RcmControllerConfig {
   double rate = 500.0;                                 //!< control rate, (0, 1000] [Hz]
   double status_rate = 50.0;                           //!< rcm_status_t rate, <= rate [Hz]
-  double state_timeout = 0.1;                          //!< joint state older than this is stale: hold [s]
+  //! Joint state older than this is stale: hold. 10 periods of a 50 Hz servo bridge, so that the
+  //! jitter of a serial status loop does not drop a real arm out of RCM [s].
+  double state_timeout = 0.2;
   double tool_motion_timeout = 0.2;                    //!< tool motion older than this counts as v_u = 0 [s]
   double rcm_entry_tolerance = 1e-3;                   //!< RCM is entered only when ‖x_c‖ is below this [m]
   double limit_band = 5.0 * std::numbers::pi / 180.0;  //!< speed falls linearly to 0 in this band [rad]

@@ -84,6 +84,11 @@ trocar_add_integration_test(planner_integration_test planner_integration_test.cp
 trocar_add_integration_test(system_test system_test.cpp TIMEOUT 600
                             SERVICES trocar trocar_arm_sim trocar_rcm_controller trocar_distance_monitor trocar_planner
                             LIBS trocar::kinematics trocar::model trocar::lcmtypes nlohmann_json::nlohmann_json)
+# ... and the same demo on the firmware in simavr through trocar-bridge (--arm-backend firmware-sim).
+if(TARGET trocar-firmware-sim AND TARGET trocar_firmware_uno AND TARGET trocar_bridge)
+  add_dependencies(system_test trocar-firmware-sim trocar_firmware_uno trocar_bridge)
+  target_compile_definitions(system_test PRIVATE TROCAR_HAVE_FIRMWARE_SIM=1)
+endif()
 # The `trocar` system subcommands (up, status, safety, teleop, down) against the real services.
 trocar_add_integration_test(system_cli_test system_cli_test.cpp
                             SERVICES trocar trocar_arm_sim trocar_distance_monitor trocar_rcm_controller

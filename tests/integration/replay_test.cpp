@@ -38,9 +38,6 @@ constexpr double kDeg = std::numbers::pi / 180.0;
 constexpr double kClearanceTol = 1e-9;       // replayed vs recorded clearance [m]
 constexpr double kMinClearanceChange = 1e-3;  // the recorded run must move the arm this much nearer/farther [m]
 constexpr double kPlanDuration = 3.0;        // joint 1 turns 20 deg in this time [s]
-// The replayed states are older than the monitor's default 0.2 s freshness bound by the time they
-// arrive (record, stop, read, replay), so the fresh monitor gets its largest stale timeout.
-constexpr const char* kReplayStaleTimeout = "60";
 
 const std::string kSource = TROCAR_SOURCE_DIR;
 
@@ -242,8 +239,8 @@ TEST_F(Replay, AFreshMonitorFedTheRecordedJointStatesPublishesTheRecordedClearan
   ASSERT_TRUE(replayed.lcm.good()) << replay_url_;
   fresh_ = std::make_unique<ChildProcess>(
       TROCAR_DISTANCE_MONITOR_EXE,
-      std::vector<std::string>{"--lcm-url", replay_url_, "--arm", arm_path, "--scenario", scenario, "--stale-timeout",
-                               kReplayStaleTimeout},
+      // --replay: the replayed states carry their recording time, older than any freshness bound.
+      std::vector<std::string>{"--lcm-url", replay_url_, "--arm", arm_path, "--scenario", scenario, "--replay"},
       log_path("fresh_monitor"));
   ASSERT_TRUE(pump_until(replayed.lcm, [&] { return replayed.is_running("distance_monitor"); }, 10.0));
   player_ = std::make_unique<ChildProcess>(

@@ -68,6 +68,7 @@ TEST(SystemDemo, ReportScenarioOnLabArmMeetsTheBoundsWithTheDefaultServoModel) {
   ASSERT_TRUE(file) << "no summary.json in " << out;
   const nlohmann::json summary = nlohmann::json::parse(file);
   EXPECT_EQ(summary["arm"], "lab_arm");
+  EXPECT_EQ(summary["arm_backend"], "sim");
   EXPECT_EQ(summary["outcome"], "done") << summary["detail"];
   const nlohmann::json& approach = summary["approach"];
   ASSERT_TRUE(approach.is_object());
@@ -97,6 +98,41 @@ TEST(SystemDemo, ReportScenarioOnLabArmMeetsTheBoundsWithTheDefaultServoModel) {
   const fs::path recording = summary["log"].get<std::string>();
   ASSERT_TRUE(fs::exists(recording)) << recording;
   EXPECT_GT(fs::file_size(recording), 100'000u) << "the recording holds every channel of a minute-long run";
+}
+
+// Issue 5: the same scenario with trocar-bridge driving the real firmware ELF in simavr instead of
+// trocar-arm-sim. The joint state is what the firmware reports applying (whole microseconds, 50 Hz),
+// so the bound on |x_c| is the pulse quantum's, looser than arm_sim's.
+TEST(SystemDemo, ReportScenarioRunsOnTheSimulatedFirmwareThroughTheBridge) {
+#ifndef TROCAR_HAVE_FIRMWARE_SIM
+  GTEST_SKIP() << "firmware, simavr harness or trocar-bridge not built (gcc-avr, simavr: scripts/setup.sh)";
+#endif
+  const fs::path out = fs::path(TROCAR_TEST_LOG_DIR) / "system_demo_firmware_out";
+  fs::remove_all(out);
+  ChildProcess demo(TROCAR_EXE,
+                    {"demo", "--arm-backend", "firmware-sim", "--lcm-url", udpm_url(unique_port()), "--out",
+                     out.string(), "--no-plots", "--scenario", kSource + "/config/scenarios/report.yaml"},
+                    log_path("demo_firmware"));
+  const ExitStatus exit = demo.wait(540.0);
+  std::cout << demo.log();
+  ASSERT_TRUE(exit.exited) << "demo did not finish";
+  EXPECT_EQ(exit.code, 0);
+  std::ifstream file(out / "summary.json");
+  ASSERT_TRUE(file) << "no summary.json in " << out;
+  const nlohmann::json summary = nlohmann::json::parse(file);
+  EXPECT_EQ(summary["outcome"], "done") << summary["detail"];
+  EXPECT_EQ(summary["arm_backend"], "firmware-sim");
+  EXPECT_LT(summary["approach"]["position_error_m"].get<double>(), 1e-3);
+  ASSERT_EQ(summary["runs"].size(), 4u);
+  for (const nlohmann::json& run : summary["runs"]) {
+    SCOPED_TRACE(run["v_u"].dump());
+    EXPECT_LT(run["max_rcm_error_m"].get<double>(), 1e-3);
+    EXPECT_GT(run["min_clearance_m"].get<double>(), kMonitorClearanceStop);
+    EXPECT_GT(run["min_joint_margin_rad"].get<double>(), 0.0);
+    EXPECT_EQ(run["safety_stops"].get<int>(), 0);
+    EXPECT_NEAR(run["depth_end_m"].get<double>() - run["depth_start_m"].get<double>(), 0.03, 0.005);
+  }
+  EXPECT_EQ(summary["max_joint_limit_excess_rad"].get<double>(), 0.0);
 }
 
 // The arm follows a slow plan when an incision is published whose ring passes through its forearm.

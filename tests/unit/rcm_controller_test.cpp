@@ -407,7 +407,8 @@ TEST_F(RcmControllerTest, StaleJointStateSwitchesToHoldAtTheLastCommand) {
     ++ticks;
   }
   EXPECT_EQ(controller_->mode(), ControllerMode::kHold);
-  EXPECT_LE(ticks, 51);  // 0.1 s state timeout at 2 ms per tick, plus the tick that notices it
+  // The state timeout at 2 ms per tick, plus the tick that notices it.
+  EXPECT_LE(ticks, std::lround(controller_->config().state_timeout / 0.002) + 1);
   EXPECT_EQ(last_command_.mode, joint_command_t::MODE_HOLD);
   const JointVector last = controller_->commanded();
   for (int i = 0; i < 100; ++i) step(false);
@@ -740,7 +741,7 @@ TEST_F(RcmControllerTest, StateTriggerWatchdogHoldsAndKeepsCommandingWhenStatesS
     ++ticks;
   }
   EXPECT_EQ(controller_->mode(), ControllerMode::kHold);
-  EXPECT_LE(ticks, 51);  // the 0.1 s state timeout, noticed by the watchdog
+  EXPECT_LE(ticks, std::lround(controller_->config().state_timeout / 0.002) + 1);  // noticed by the watchdog
   const int64_t held = commands_;
   for (int i = 0; i < 10; ++i) step(false);
   EXPECT_EQ(commands_, held + 10);  // hold commands keep flowing at the watchdog rate

@@ -46,11 +46,17 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   demo->add_option("--lcm-url", demo_options.lcm_url,
                    "LCM URL; default: $LCM_DEFAULT_URL if set, else udpm://239.255.76.67:7667?ttl=0");
-  demo->add_option("--arm-backend", demo_options.arm_backend, "what stands in for the arm")
-      ->check(CLI::IsMember({"sim"}))
+  demo_options.calibration = std::string(TROCAR_SOURCE_DIR) + "/config/calibration/lab_arm.yaml";
+  demo->add_option("--arm-backend", demo_options.arm_backend,
+                   "what stands in for the arm: sim (trocar-arm-sim) or firmware-sim (trocar-bridge + the firmware "
+                   "in simavr)")
+      ->check(CLI::IsMember({"sim", "firmware-sim"}))
       ->capture_default_str();
   demo->add_option("--bin-dir", demo_options.bin_dir, "where the service executables are (default: beside trocar)");
   demo->add_option("--timeout", demo_options.timeout, "give up after this long, 0 = from the scenario [s]")
+      ->capture_default_str();
+  demo->add_option("--firmware-elf", demo_options.firmware_elf, "firmware-sim: firmware ELF (default: the build's Uno ELF)");
+  demo->add_option("--calibration", demo_options.calibration, "firmware-sim: servo calibration YAML")
       ->capture_default_str();
   demo->add_flag("--no-record", no_record, "do not record with lcm-logger");
   bool no_realtime = false;

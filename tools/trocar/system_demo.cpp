@@ -2,12 +2,15 @@
 
 #include <unistd.h>
 
+#include <nlohmann/json.hpp>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <ctime>
 #include <filesystem>
 #include <fstream>
+#include <functional>
 #include <iomanip>
 #include <ostream>
 #include <set>
@@ -126,12 +129,30 @@ int run_system_demo(const SystemDemoOptions& options, std::ostream& out) {
                       " joint angles but arm " + arm.name + " (" + arm_path + ") has " +
                       std::to_string(arm.joints.size()) + " joints");
   }
-  if (options.arm_backend != "sim") {
-    throw ConfigError("demo: --arm-backend '" + options.arm_backend + "' is not available; expected 'sim'");
+  if (options.arm_backend != "sim" && options.arm_backend != "firmware-sim") {
+    throw ConfigError("demo: --arm-backend '" + options.arm_backend + "': expected 'sim' or 'firmware-sim'");
   }
+  const bool firmware = options.arm_backend == "firmware-sim";
   const std::string url = service::resolve_lcm_url(options.lcm_url).url;
   const std::string bin = options.bin_dir.empty() ? executable_dir() : options.bin_dir;
-  for (const char* exe : {"trocar-arm-sim", "trocar-distance-monitor", "trocar-rcm-controller", "trocar-planner"}) {
+  std::vector<std::string> executables = {"trocar-distance-monitor", "trocar-rcm-controller", "trocar-planner"};
+  if (firmware) {
+    executables.insert(executables.end(), {"trocar-firmware-sim", "trocar-bridge"});
+  } else {
+    executables.push_back("trocar-arm-sim");
+  }
+  // The firmware ELF the build makes beside bin/ (hardware_bridge/firmware/uno/).
+  const fs::path elf = !options.firmware_elf.empty()
+                           ? fs::path(options.firmware_elf)
+                           : fs::path(bin) / ".." / "hardware_bridge" / "firmware" / "uno" / "trocar_firmware.elf";
+  if (firmware && !fs::exists(elf)) {
+    throw Error("demo: firmware ELF " + elf.lexically_normal().string() +
+                " not found; build it (target trocar_firmware_uno) or pass --firmware-elf");
+  }
+  if (firmware && !fs::exists(options.calibration)) {
+    throw ConfigError("demo: calibration file '" + options.calibration + "' not found (config/calibration/*.yaml)");
+  }
+  for (const std::string& exe : executables) {
     if (access((fs::path(bin) / exe).c_str(), X_OK) != 0) {
       throw Error("demo: executable " + (fs::path(bin) / exe).string() +
                   " not found or not executable; build it with scripts/build.sh");
@@ -170,10 +191,11 @@ int run_system_demo(const SystemDemoOptions& options, std::ostream& out) {
   }
   // Each service starts once the one it listens to runs: the monitor latches a stop when joint
   // states do not come, and the controller needs both.
-  auto start_and_wait = [&](const ServiceSpec& spec) {
+  // `ready` overrides "its heartbeat says running" (the bridge says so before the link is up).
+  auto start_and_wait = [&](const ServiceSpec& spec, const std::function<bool()>& ready = {}) {
     supervisor.start(spec);
     const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(15);
-    while (!running.count(spec.name)) {
+    while (ready ? !ready() : !running.count(spec.name)) {
       node.handle_timeout(20);
       if (service::stop_requested()) throw Error("demo: interrupted while starting " + spec.name);
       if (!supervisor.alive(spec.name) || std::chrono::steady_clock::now() > deadline) {
@@ -192,8 +214,25 @@ int run_system_demo(const SystemDemoOptions& options, std::ostream& out) {
   // two-core machine a compiler can otherwise hold one off its CPU for longer than the 0.1-0.2 s
   // stale timeouts, and the monitor rightly stops the arm. The planner plans at normal priority.
   const int priority = options.realtime ? kDemoRealtimePriority : 0;
-  start_and_wait({"arm_sim", (fs::path(bin) / "trocar-arm-sim").string(),
-                  {url_flag, "--arm", arm_path, "--initial-rad", joined(scenario.start)}, priority});
+  if (firmware) {
+    // The real firmware ELF in simavr, its UART on a pty that trocar-bridge opens with termios; the
+    // bridge publishes the joint state from the pulses the firmware reports applying. The simulator
+    // runs an AVR core in real time and hardly ever sleeps: below the control loops' priority, so
+    // that it never holds one of them off its CPU, and above the rest of the machine.
+    const fs::path pty = out_dir / "run" / "firmware.pty";
+    fs::remove(pty);
+    start_and_wait({"firmware_sim", (fs::path(bin) / "trocar-firmware-sim").string(),
+                    {elf.lexically_normal().string(), "--pty-link", pty.string()}, priority / 2},
+                   [&pty] { return fs::exists(pty); });
+    start_and_wait({"bridge", (fs::path(bin) / "trocar-bridge").string(),
+                    {url_flag, "--port", pty.string(), "--transport", "termios", "--auto-arm", "--arm", arm_path,
+                     "--calibration", options.calibration, "--initial-rad", joined(scenario.start)},
+                    priority},
+                   [&observer] { return observer.observed().joint_states > 0; });
+  } else {
+    start_and_wait({"arm_sim", (fs::path(bin) / "trocar-arm-sim").string(),
+                    {url_flag, "--arm", arm_path, "--initial-rad", joined(scenario.start)}, priority});
+  }
   start_and_wait({"distance_monitor", (fs::path(bin) / "trocar-distance-monitor").string(),
                   {url_flag, "--arm", arm_path, "--scenario", scenario.source}, priority});
   start_and_wait({"rcm_controller", (fs::path(bin) / "trocar-rcm-controller").string(),
@@ -239,8 +278,8 @@ int run_system_demo(const SystemDemoOptions& options, std::ostream& out) {
       break;
     }
     std::string gone;
-    for (const char* name : {"arm_sim", "distance_monitor", "rcm_controller", "planner"}) {
-      if (!supervisor.alive(name)) gone = name;
+    for (const ServiceRecord& r : supervisor.services()) {
+      if (r.name != "lcm-logger" && !supervisor.alive(r.name)) gone = r.name;
     }
     if (!gone.empty()) {
       // The planner exits right after its last status: give that datagram time to arrive.
@@ -258,7 +297,9 @@ int run_system_demo(const SystemDemoOptions& options, std::ostream& out) {
   const std::string summary_path = (out_dir / "summary.json").string();
   std::ofstream file(summary_path);
   if (!file) throw Error("demo: cannot write " + summary_path);
-  file << summary_json(observer.observed(), arm.name, log_path);
+  nlohmann::json summary = nlohmann::json::parse(summary_json(observer.observed(), arm.name, log_path));
+  summary["arm_backend"] = options.arm_backend;
+  file << summary.dump(2) << "\n";
   out << "\nsummary: " << summary_path << "\n";
   if (!log_path.empty()) out << "recording: " << log_path << "\n";
 

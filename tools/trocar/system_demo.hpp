@@ -15,7 +15,11 @@ struct SystemDemoOptions {
   std::string arm_override;         //!< arm YAML replacing the scenario's, empty = the scenario's
   std::string out_dir = "build/demo";  //!< summary.json, the recording and run/ (service logs) go here
   std::string lcm_url;              //!< empty = $LCM_DEFAULT_URL or the default (this host only)
-  std::string arm_backend = "sim";  //!< "sim": trocar-arm-sim stands in for the arm
+  //! "sim": trocar-arm-sim stands in for the arm; "firmware-sim": trocar-bridge driving the real
+  //! firmware ELF in simavr (trocar-firmware-sim) over a pseudo-terminal.
+  std::string arm_backend = "sim";
+  std::string firmware_elf;         //!< firmware-sim: the ELF, empty = the build's Uno ELF beside bin/
+  std::string calibration;          //!< firmware-sim: servo calibration YAML (config/calibration/)
   std::string bin_dir;              //!< where the service executables are, empty = beside `trocar`
   double timeout = 0.0;             //!< give up after this long, <= 0 = from the scenario's length [s]
   bool record = true;               //!< record every channel with lcm-logger
