@@ -19,6 +19,10 @@ using service::Reject;
 using service::Verdict;
 
 constexpr double kRadToDeg = 180.0 / std::numbers::pi;
+// The joint-space move back to the approach pose starts only with the tool this close to the
+// incision point: a few servo quanta of depth, and the controller's default RCM entry tolerance.
+constexpr double kReturnDepthTolerance = 2e-3;  // [m]
+constexpr double kReturnRcmTolerance = 1e-3;    // [m]
 constexpr double kDepthReached = 1e-5;  // an insert whose target is this close is already done [m]
 
 std::string num(double value) {
@@ -467,6 +471,19 @@ void Planner::start_action(int64_t now) {
     case ActionKind::kApproachTrack:
     case ActionKind::kPoseTrack: {
       const bool approach = a.kind == ActionKind::kApproachTrack;
+      if (!approach) {
+        // The retrace is open loop (the controller may have slowed v_u near a limit): a joint-space
+        // move with the tool still in the incision would drag it sideways. Move only when the tool
+        // is back at the incision point, on its axis.
+        const double depth = has_status_ ? rcm_status_.insertion_depth : std::nan("");
+        const double x_c = has_status_ ? rcm_status_.x_c_norm : std::nan("");
+        if (!(std::abs(depth) <= kReturnDepthTolerance && x_c <= kReturnRcmTolerance)) {
+          fail("return: after the retrace the tool is at depth " + num(depth) + " m with |x_c| " + num(x_c) +
+               " m; a joint-space move back needs |depth| <= " + num(kReturnDepthTolerance) + " m and |x_c| <= " +
+               num(kReturnRcmTolerance) + " m");
+          return;
+        }
+      }
       const ApproachPlan plan =
           approach ? planner_.plan(q_meas_, scenario_.runs) : planner_.plan_move(q_meas_, approach_pose_);
       if (!plan.ok) {

@@ -3,6 +3,8 @@
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
+
+#include <numbers>
 #include <iostream>
 #include <string>
 #include <vector>
@@ -56,6 +58,11 @@ int main(int argc, char** argv) {
   app.add_option(
          "--max-incision-jump", config.max_incision_jump,
          "in RCM, an incision centre further than this from the one in use (after its velocity) is rejected [m]")
+      ->capture_default_str();
+  app.add_option_function<double>(
+         "--max-tracking-error-deg", [&config](double deg) { config.max_tracking_error = deg * std::numbers::pi / 180.0; },
+         "TRACK/RCM: a joint further than this from its command is not following [deg] (default 5)");
+  app.add_option("--tracking-timeout", config.tracking_timeout, "not following for this long: HOLD [s]")
       ->capture_default_str();
   std::string trigger = "rate";
   app.add_option("--trigger", trigger,

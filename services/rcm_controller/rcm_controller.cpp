@@ -97,6 +97,8 @@ void RcmControllerConfig::validate() const {
   check_range("max_incision_angular_rate", max_incision_angular_rate, 0.0, 10.0, "rad/s");
   check_range("incision_timeout", incision_timeout, 1e-3, 10.0, "s");
   check_range("max_incision_jump", max_incision_jump, 0.0, 0.1, "m");
+  check_range("max_tracking_error", max_tracking_error, 1e-4, 1.0, "rad");
+  check_range("tracking_timeout", tracking_timeout, 1e-3, 10.0, "s");
   if (safety_source.empty()) {
     throw ConfigError(
         "rcm_controller: safety_source is empty: expected the safety_t.source to obey, e.g. "
@@ -248,7 +250,16 @@ Verdict RcmController::on_incision(const incision_t& msg) {
   }
   // Checked, not admitted yet: a rejected jump must not advance the gate past the incision in use.
   if (v.ok()) v = incision_gate_.check(msg.utime, msg.seq, clock_.wall_utime());
-  if (v.ok() && mode_ == ControllerMode::kRcm) v = check_incision_jump(msg, centre, velocity);
+  if (v.ok() && mode_ == ControllerMode::kRcm) {
+    v = check_incision_jump(msg, centre, velocity);
+    if (!v.ok()) {
+      // The jump is not applied, but pivoting on about a point that is no longer the incision is
+      // worse than stopping: hold, so that the next poses are accepted and a new approach can start.
+      spdlog::error("{}: holding; re-approach the new incision", v.what());
+      enter_hold(state_fresh(clock_.now()) ? q_meas_ : q_cmd_, "incision jumped");
+      return v;
+    }
+  }
   if (!v.ok()) return v;
   incision_gate_.accept(msg.utime, msg.seq);
   incision_point_ = centre;
@@ -384,6 +395,7 @@ Verdict RcmController::on_safety(const safety_t& msg) {
   has_safety_ = true;
   safety_time_ = clock_.now();
   safety_state_ = msg.state;
+  safety_cause_ = msg.cause;
   if (msg.state == safety_t::STATE_STOP) {
     if (!stop_active_) {  // on the transition only: repeated STOPs must not re-anchor the hold
       spdlog::warn("safety stop from '{}': {}; holding", msg.source, msg.reason);
@@ -413,6 +425,11 @@ const char* RcmController::safety_refusal(int64_t now) const {
   if (!config_.require_safety) return nullptr;
   if (!has_safety_) return "no safety_t from the safety source received yet (require_safety)";
   if (!safety_fresh(now)) return "no safety_t from the safety source within safety_timeout (require_safety)";
+  // A WARN for missing input means the monitor is not evaluating the clearance (no incision or no
+  // joint state known to it): it could not stop the arm, so do not start moving it.
+  if (safety_state_ == safety_t::STATE_WARN && safety_cause_ == safety_t::CAUSE_STALE_INPUT) {
+    return "the monitor is not evaluating the clearance (safety WARN, stale input)";
+  }
   return nullptr;
 }
 
@@ -532,6 +549,7 @@ void RcmController::tick() {
       enter_hold(state_fresh(now) ? q_meas_ : q_cmd_, "safety channel silent");
     }
   }
+  check_tracking(now);
   switch (mode_) {
     case ControllerMode::kHold:
       q_cmd_ = hold_;
@@ -551,6 +569,29 @@ void RcmController::tick() {
     publish_status(wall);
   }
   heartbeat_.tick([this] { return status(); });
+}
+
+void RcmController::check_tracking(int64_t now) {
+  // The commanded state runs ahead of an arm that stalls (a blocked joint, a bridge that drops
+  // commands): when it catches up it would sweep the tool sideways through the incision.
+  if (mode_ == ControllerMode::kHold || !state_fresh(now)) {
+    tracking_since_ = -1;
+    return;
+  }
+  int worst = 0;
+  const double error = (q_cmd_ - q_meas_).cwiseAbs().maxCoeff(&worst);
+  if (error <= config_.max_tracking_error) {
+    tracking_since_ = -1;
+    return;
+  }
+  if (tracking_since_ < 0) tracking_since_ = now;
+  if (now - tracking_since_ < to_us(config_.tracking_timeout)) return;
+  ++tracking_faults_;
+  spdlog::error("arm not following: joint {} is {:.3g} rad from its command (bound {:.3g} rad) for {:.3g} s; holding "
+                "where it is",
+                worst + 1, error, config_.max_tracking_error, static_cast<double>(now - tracking_since_) * 1e-6);
+  tracking_since_ = -1;
+  enter_hold(q_meas_, "arm not following");
 }
 
 void RcmController::publish_command(int64_t wall) {
@@ -621,6 +662,7 @@ std::string RcmController::status() const {
   out += " commands=" + std::to_string(command_seq_);
   out += " state_seq=" + std::to_string(state_seq_);
   out += " refused=" + std::to_string(refused_);
+  out += " tracking_faults=" + std::to_string(tracking_faults_);
   out += " overruns=" + std::to_string(overruns_);
   out += " slow_steps=" + std::to_string(slow_steps_);
   out += " cycle_max_us=" + std::to_string(cycle_max_ns_ / 1000);

@@ -84,6 +84,11 @@ struct RcmControllerConfig {
   double max_incision_angular_rate = 1.0;          //!< |incision angular_velocity| above this is rejected [rad/s]
   double incision_timeout = 0.2;    //!< incision velocity older than this counts as 0 (the pose never expires) [s]
   double max_incision_jump = 5e-3;  //!< RCM: centre further than this from the prediction is rejected [m]
+  //! TRACK/RCM: a joint further than this from its command is "not following" [rad]. The servo lag
+  //! at full speed is v_max · τ (lab_arm, arm_sim: 60°/s · 0.02 s = 1.2°).
+  double max_tracking_error = 5.0 * std::numbers::pi / 180.0;
+  //! Not following for longer than this: HOLD where the arm is [s].
+  double tracking_timeout = 0.25;
   ControlTrigger trigger = ControlTrigger::kRate;             //!< what starts a control step
   std::string state_channel = "TROCAR_JOINT_STATE";           //!< joint_state_t input
   std::string command_channel = "TROCAR_JOINT_COMMAND";       //!< joint_command_t output
@@ -135,6 +140,8 @@ class RcmController {
   const RcmState& measured_rcm() const { return measured_rcm_; }
   //! Mode requests refused (wrong mode, safety, no plan, RCM error too large) [count].
   int64_t refused() const { return refused_; }
+  //! Holds because the measured joints stayed too far from the commanded ones [count].
+  int64_t tracking_faults() const { return tracking_faults_; }
   //! Joint commands published [count].
   int64_t commands() const { return command_seq_; }
   //! Control steps run, triggered or by the loop [count].
@@ -166,6 +173,7 @@ class RcmController {
   void step_track(int64_t now);
   void step_rcm(int64_t now, double dt);
   void limit_velocity(JointVector& qd, double dt) const;
+  void check_tracking(int64_t now);
   void publish_command(int64_t wall);
   void publish_status(int64_t wall);
   void update_measured_rcm();
@@ -196,6 +204,9 @@ class RcmController {
   plan_t plan_{};
   bool has_plan_ = false;
   int8_t safety_state_ = safety_t::STATE_OK;
+  int8_t safety_cause_ = safety_t::CAUSE_NONE;
+  int64_t tracking_since_ = -1;  // monotonic time the tracking error first exceeded its bound [us]
+  int64_t tracking_faults_ = 0;  // holds because the arm did not follow [count]
   bool stop_active_ = false;  // a STOP was seen and no OK since
   bool has_safety_ = false;   // a safety_t from safety_source was accepted
   int64_t safety_time_ = 0;   // monotonic receipt time of the last one [us]

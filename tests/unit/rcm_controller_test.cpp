@@ -43,6 +43,7 @@ class RcmControllerTest : public testing::Test {
                                                    [this](const joint_command_t& msg, const service::MessageInfo&) {
                                                      ++commands_;
                                                      last_command_ = msg;
+                                                     if (frozen_) return service::Verdict::accept();
                                                      for (int i = 0; i < arm_.dof(); ++i)
                                                        q_arm_[i] = msg.positions[static_cast<std::size_t>(i)];
                                                      return service::Verdict::accept();
@@ -227,6 +228,7 @@ class RcmControllerTest : public testing::Test {
   int64_t plan_seq_ = 0;
   int64_t steps_ = 0;
   bool monitor_on_ = true;                     // the stand-in monitor publishes at 10 Hz
+  bool frozen_ = false;                        // the stand-in arm ignores its commands
   int8_t monitor_state_ = safety_t::STATE_OK;  // what it publishes
 };
 
@@ -658,15 +660,11 @@ TEST_F(RcmControllerTest, IncisionVelocityExpiresAfterTheTimeoutButItsPoseStays)
   EXPECT_EQ(last_status_.incision_seq, 0);  // the pose is still the one in use
 }
 
-TEST_F(RcmControllerTest, IncisionJumpInRcmIsRejectedButMotionItsVelocityExplainsIsAccepted) {
+TEST_F(RcmControllerTest, IncisionJumpInRcmIsRejectedAndHoldsButMotionItsVelocityExplainsIsAccepted) {
   enter_rcm();
   publish_incision(Eigen::Vector3d(0.003, 0, 0));  // 3 mm: within the 5 mm bound
   EXPECT_EQ(controller_->rejected(Reject::kOutOfRange), 0);
   for (int i = 0; i < 100; ++i) step();
-  publish_incision(Eigen::Vector3d(0.003 + 0.006, 0, 0));  // 6 mm with no velocity: rejected
-  EXPECT_EQ(controller_->rejected(Reject::kOutOfRange), 1);
-  for (int i = 0; i < 30; ++i) step();
-  EXPECT_NEAR(last_status_.incision_point[0], scenario_.incision.center[0] + 0.003, kTol);  // not applied
   // Breathing: 50 Hz, 2 cm/s along z for 0.5 s = 1 cm in total, every message explained by its velocity.
   const Eigen::Vector3d v(0.0, 0.0, 0.02);
   Eigen::Vector3d offset(0.003, 0, 0);
@@ -675,13 +673,61 @@ TEST_F(RcmControllerTest, IncisionJumpInRcmIsRejectedButMotionItsVelocityExplain
     publish_incision(offset, v);
     for (int i = 0; i < 10; ++i) step();
   }
-  EXPECT_EQ(controller_->rejected(Reject::kOutOfRange), 1);
+  EXPECT_EQ(controller_->rejected(Reject::kOutOfRange), 0);
   EXPECT_NEAR(last_status_.incision_point[2], scenario_.incision.center[2] + 0.01, kTol);
   EXPECT_EQ(controller_->mode(), ControllerMode::kRcm);
-  // Out of RCM the same jump is a new incision to approach, not a glitch: accepted.
-  request(controller_request_t::MODE_HOLD);
+  // 6 mm with a velocity that explains none of it: rejected, not applied, and the controller holds
+  // rather than pivot about a point that is no longer the incision.
+  publish_incision(offset + Eigen::Vector3d(0.006, 0, 0), v);
+  EXPECT_EQ(controller_->rejected(Reject::kOutOfRange), 1);
+  EXPECT_EQ(controller_->mode(), ControllerMode::kHold);
+  for (int i = 0; i < 30; ++i) step();
+  EXPECT_NEAR(last_status_.incision_point[0], scenario_.incision.center[0] + 0.003, kTol);  // not applied
+  // Out of RCM the jump is a new incision to approach, not a glitch: accepted.
   publish_incision(offset + Eigen::Vector3d(0.02, 0, 0));
   EXPECT_EQ(controller_->rejected(Reject::kOutOfRange), 1);
+  for (int i = 0; i < 30; ++i) step();
+  EXPECT_NEAR(last_status_.incision_point[0], scenario_.incision.center[0] + 0.023, kTol);
+}
+
+TEST_F(RcmControllerTest, ArmThatStopsFollowingMakesTheControllerHoldWhereItIs) {
+  enter_rcm();
+  frozen_ = true;  // the arm stops following its commands (a blocked joint, a bridge dropping them)
+  const JointVector stuck = q_arm_;
+  int ticks = 0;
+  while (controller_->mode() == ControllerMode::kRcm && ticks < 2000) {
+    publish_tool_motion(0.01, 0.3);
+    step();
+    ++ticks;
+  }
+  EXPECT_EQ(controller_->mode(), ControllerMode::kHold);
+  EXPECT_EQ(controller_->tracking_faults(), 1);
+  // Held where the arm is, not where it was commanded: catching up would sweep the tool sideways.
+  EXPECT_LT((controller_->commanded() - stuck).cwiseAbs().maxCoeff(), 1e-12);
+  // It took the error bound plus the timeout, not longer: at 0.3 rad/s that is well under 2 s.
+  EXPECT_LT(ticks, 1000);
+}
+
+TEST_F(RcmControllerTest, MotionIsRefusedWhileTheMonitorIsNotEvaluatingTheClearance) {
+  q_arm_ = approach_pose();
+  for (int i = 0; i < 5; ++i) step();
+  safety_t warn{};
+  warn.utime = clock_.wall_utime();
+  warn.seq = safety_seq_++;
+  warn.state = safety_t::STATE_WARN;
+  warn.cause = safety_t::CAUSE_STALE_INPUT;
+  warn.reason = "no incision known: clearance not evaluated";
+  warn.source = "distance_monitor";
+  controller_->node().publish("TROCAR_SAFETY", warn);
+  controller_->node().handle_pending();
+  monitor_on_ = false;
+  request(controller_request_t::MODE_RCM);
+  EXPECT_EQ(controller_->mode(), ControllerMode::kHold);
+  EXPECT_EQ(controller_->refused(), 1);
+  monitor_on_ = true;
+  safety(safety_t::STATE_OK);
+  request(controller_request_t::MODE_RCM);
+  EXPECT_EQ(controller_->mode(), ControllerMode::kRcm);
 }
 
 // --- state trigger (task B) ------------------------------------------------------------------------

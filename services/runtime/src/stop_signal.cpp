@@ -24,12 +24,16 @@ void install_stop_handlers() {
   action.sa_handler = &on_stop_signal;
   sigemptyset(&action.sa_mask);
   action.sa_flags = 0;  // no SA_RESTART: ppoll/clock_nanosleep return EINTR
-  for (int signal_number : {SIGINT, SIGTERM}) {
+  // SIGHUP too: a closed terminal or ssh session must stop a service (and `trocar demo`, which then
+  // stops its children) in order, not kill it and leave what it started running.
+  for (int signal_number : {SIGINT, SIGTERM, SIGHUP}) {
     if (sigaction(signal_number, &action, nullptr) != 0) {
       throw Error("stop_signal: sigaction(" + std::to_string(signal_number) +
                   ") failed: " + std::strerror(errno));
     }
   }
+  // A reader that went away (`trocar demo | head`) is an EPIPE on the next write, not a death.
+  std::signal(SIGPIPE, SIG_IGN);
 }
 
 bool stop_requested() { return g_stop != 0; }

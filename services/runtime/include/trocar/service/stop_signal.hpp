@@ -2,8 +2,9 @@
 
 namespace trocar::service {
 
-//! Installs SIGINT and SIGTERM handlers that set a process-wide stop flag (async-signal-safe,
-//! no SA_RESTART, so blocking waits return early with EINTR and the loop sees the flag).
+//! Installs SIGINT, SIGTERM and SIGHUP handlers that set a process-wide stop flag (async-signal-safe,
+//! no SA_RESTART, so blocking waits return early with EINTR and the loop sees the flag), and
+//! ignores SIGPIPE (a write to a closed pipe fails with EPIPE instead).
 //! @throw trocar::Error when sigaction fails.
 void install_stop_handlers();
 
