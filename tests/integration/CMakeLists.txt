@@ -153,3 +153,12 @@ if(TARGET trocar-firmware-sim AND TARGET trocar_firmware_uno)
                              TROCAR_FIRMWARE_UNO_ELF="${trocar_bridge_test_elf}")
   add_dependencies(bridge_firmware_test trocar-firmware-sim trocar_firmware_uno)
 endif()
+# `trocar calibrate` on the firmware ELF in simavr over the harness pty, keys piped on stdin (docs/hardware.md, "Calibration").
+if(TARGET trocar-firmware-sim AND TARGET trocar_firmware_uno)
+  trocar_add_integration_test(calibrate_test calibrate_test.cpp TIMEOUT 180 SERVICES trocar
+                              LIBS trocar::bridge nlohmann_json::nlohmann_json)
+  get_target_property(trocar_calibrate_test_elf trocar_firmware_uno TROCAR_ELF)
+  target_compile_definitions(calibrate_test PRIVATE TROCAR_FIRMWARE_SIM="$<TARGET_FILE:trocar-firmware-sim>"
+                             TROCAR_FIRMWARE_UNO_ELF="${trocar_calibrate_test_elf}")
+  add_dependencies(calibrate_test trocar-firmware-sim trocar_firmware_uno)
+endif()

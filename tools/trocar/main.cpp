@@ -80,9 +80,12 @@ int main(int argc, char** argv) {
   up->add_option("--scenario", up_options.scenario, "scenario YAML")->check(CLI::ExistingFile)->capture_default_str();
   up->add_option("--arm", up_options.arm, "arm YAML (default: the scenario's)")->check(CLI::ExistingFile);
   up->add_flag("--no-planner", no_planner, "do not start trocar-planner");
+  bool up_no_realtime = false;
+  up->add_flag("--no-realtime", up_no_realtime,
+               "run arm sim, monitor and controller at normal priority (default: SCHED_FIFO 20 when allowed)");
   up->add_option("--record", up_options.record_dir, "record every channel with lcm-logger into this directory");
   up->add_option("--bin-dir", up_options.bin_dir, "where the service executables are (default: beside trocar)");
-  up->add_option("--timeout", up_options.timeout, "every service must say running within this [s]")
+  up->add_option("--timeout", up_options.timeout, "each service must say running within this of its start [s]")
       ->capture_default_str();
 
   trocar::DownOptions down_options;
@@ -159,6 +162,7 @@ int main(int argc, char** argv) {
     }
     if (up->parsed()) {
       up_options.planner = !no_planner;
+      up_options.realtime = !up_no_realtime;
       return trocar::run_up(up_options, std::cout);
     }
     if (down->parsed()) return trocar::run_down(down_options, std::cout);

@@ -81,22 +81,26 @@ std::vector<ServiceSpec> up_services(const UpOptions& options, std::vector<std::
     // lcm-logger 1.3.1: -l is rejected, and --increment/--strftime swallow the file name.
     specs.push_back({kLoggerName, logger, {"-i", "-s", "--lcm-url=" + url, dir + "/trocar-%Y%m%d-%H%M%S.lcm"}});
   }
-  auto add = [&](const ServiceBinary& binary, std::vector<std::string> args) {
+  // The three fixed-rate loops, as in `trocar demo`: on a loaded machine a compiler can otherwise
+  // hold one off its CPU for longer than the 0.1-0.2 s stale timeouts. The planner plans at normal
+  // priority.
+  const int priority = options.realtime ? kUpRealtimePriority : 0;
+  auto add = [&](const ServiceBinary& binary, std::vector<std::string> args, int realtime_priority) {
     const std::string path = (fs::path(bin_dir) / binary.executable).string();
     if (!executable_exists(path)) {
       throw Error("up: " + std::string(binary.executable) + " not found in " + bin_dir +
                   ": expected the service beside trocar (build it, or pass --bin-dir)");
     }
     args.insert(args.end(), common.begin(), common.end());
-    specs.push_back({binary.name, path, std::move(args)});
+    specs.push_back({binary.name, path, std::move(args), realtime_priority});
   };
-  add(kArmSim, {"--arm", arm_abs, "--initial-rad", joined(scenario.start)});
-  add(kMonitor, {"--arm", arm_abs, "--scenario", scenario_path});
-  add(kController, {"--arm", arm_abs, "--scenario", scenario_path});
+  add(kArmSim, {"--arm", arm_abs, "--initial-rad", joined(scenario.start)}, priority);
+  add(kMonitor, {"--arm", arm_abs, "--scenario", scenario_path}, priority);
+  add(kController, {"--arm", arm_abs, "--scenario", scenario_path}, priority);
   if (options.planner) {
     const std::string planner = (fs::path(bin_dir) / kPlanner.executable).string();
     if (executable_exists(planner)) {
-      add(kPlanner, {"--arm", arm_abs, "--scenario", scenario_path});
+      add(kPlanner, {"--arm", arm_abs, "--scenario", scenario_path}, 0);
     } else {
       notes.push_back(std::string(kPlanner.executable) + " is not built in " + bin_dir + ": skipped");
     }
@@ -124,45 +128,40 @@ int run_up(const UpOptions& options, std::ostream& out) {
 
   Supervisor supervisor(options.run_dir);  // refuses a run dir whose services are alive
   out << "starting in " << options.run_dir << " on " << node.url() << "\n";
-  for (const ServiceSpec& spec : specs) {
-    const pid_t pid = supervisor.start(spec);
-    char line[64];
-    std::snprintf(line, sizeof line, "  %-18s pid %-8d ", spec.name.c_str(), static_cast<int>(pid));
-    out << line << "log " << supervisor.services().back().log_path << "\n";
-  }
-  out.flush();
-
   auto fail = [&](const std::string& why) {
     out << "up: " << why << "\nstopping what was started:\n";
     for (const ServiceExit& e : supervisor.stop_all()) out << "  " << e.name << ": " << e.describe() << "\n";
     return 1;
   };
-  const double start = static_cast<double>(service::monotonic_ns()) * 1e-9;
-  for (;;) {
-    try {
-      supervisor.check_running();
-    } catch (const Error& e) {
-      return fail(e.what());
-    }
-    std::vector<std::string> waiting;
-    for (const ServiceRecord& r : supervisor.services()) {
-      if (r.name != kLoggerName && !monitor.has_run(r.name, r.pid)) waiting.push_back(r.name);
-    }
-    if (waiting.empty()) break;
-    const double elapsed = static_cast<double>(service::monotonic_ns()) * 1e-9 - start;
-    if (service::stop_requested()) return fail("interrupted while waiting for the services to start");
-    if (elapsed > options.timeout) {
-      std::string names;
-      for (const std::string& n : waiting) {
-        if (!names.empty()) names += ", ";
-        names += n;
+  auto now_s = [] { return static_cast<double>(service::monotonic_ns()) * 1e-9; };
+  const double start = now_s();
+  // One at a time, each once the one before says "running" (from the PID started here): the
+  // monitor latches a stop when no joint state arrives within 0.2 s of its start, and the
+  // controller needs the monitor's verdicts. lcm-logger sends no heartbeat: started first, not waited for.
+  for (const ServiceSpec& spec : specs) {
+    const pid_t pid = supervisor.start(spec);
+    const ServiceRecord record = supervisor.services().back();
+    char line[64];
+    std::snprintf(line, sizeof line, "  %-18s pid %-8d ", spec.name.c_str(), static_cast<int>(pid));
+    out << line << "log " << record.log_path << ", scheduling " << record.scheduling << "\n" << std::flush;
+    if (spec.name == kLoggerName) continue;
+    const double started = now_s();
+    while (!monitor.has_run(spec.name, pid)) {
+      try {
+        supervisor.check_running();
+      } catch (const Error& e) {
+        return fail(e.what());
       }
-      return fail("no \"running\" heartbeat on " + channels.heartbeat + " within " + fixed(options.timeout, 1) +
-                  " s from: " + names + " (see their logs in " + options.run_dir + "/logs)");
+      if (service::stop_requested()) return fail("interrupted while waiting for " + spec.name + " to start");
+      if (now_s() - started > options.timeout) {
+        return fail("no \"running\" heartbeat on " + channels.heartbeat + " from " + spec.name + " within " +
+                    fixed(options.timeout, 1) + " s of its start (see its log " + record.log_path + ")");
+      }
+      node.handle_timeout(50);
     }
-    node.handle_timeout(100);
+    out << "    running after " << fixed(now_s() - started, 1) << " s\n" << std::flush;
   }
-  const double elapsed = static_cast<double>(service::monotonic_ns()) * 1e-9 - start;
+  const double elapsed = now_s() - start;
   out << "up: all services running after " << fixed(elapsed, 1) << " s; `trocar status --run-dir " << options.run_dir
       << "` shows them, `trocar down --run-dir " << options.run_dir << "` stops them\n";
   supervisor.detach();
