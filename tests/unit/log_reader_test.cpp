@@ -409,3 +409,45 @@ TEST(LogExport, ArraysThatGrowLaterGetColumnsForTheLongestInASecondPass) {
   EXPECT_EQ(rows[10][9], "j4");
   EXPECT_EQ(result.channels[0].columns, 18);
 }
+
+TEST(LogExport, ChannelsWithTheSameFileNameKeepTheirOwnFilesInTheSecondPass) {
+  // "A_B" and "A B" both sanitise to A_B.csv; the second gets A_B_.csv, in both passes.
+  std::vector<Event> events;
+  for (int64_t i = 0; i < 6; ++i) {
+    events.push_back({"A_B", kT0 + i * 10'000, encode(state(i, 2))});
+    events.push_back({"A B", kT0 + i * 10'000 + 5'000, encode(state(i, i < 3 ? 2 : 3))});  // grows: 2nd pass
+  }
+  const fs::path dir = temp_dir("same_name");
+  write_file(dir / "s.lcm", serialise(events));
+  log::ExportOptions options;
+  options.out_dir = (dir / "csv").string();
+  const log::ExportResult result = log::export_csv((dir / "s.lcm").string(), options);
+  EXPECT_EQ(result.passes, 2);
+  const auto narrow = read_csv(dir / "csv" / "A_B.csv");
+  const auto wide = read_csv(dir / "csv" / "A_B_.csv");
+  ASSERT_EQ(narrow.size(), 7u);
+  ASSERT_EQ(wide.size(), 7u);
+  EXPECT_EQ(narrow[0].size(), 6u + 3u * 2u);  // A_B never grew
+  EXPECT_EQ(wide[0].size(), 6u + 3u * 3u);    // A B did: rewritten in its own file
+  for (const log::ExportedChannel& c : result.channels) {
+    EXPECT_EQ(fs::path(c.file).filename().string(), c.channel == "A_B" ? "A_B.csv" : "A_B_.csv") << c.channel;
+  }
+}
+
+TEST(LogExport, ChannelsBeyondTheLimitAreCountedNotOpened) {
+  std::vector<Event> events;
+  const int channels = static_cast<int>(log::kMaxExportChannels) + 10;
+  for (int i = 0; i < channels; ++i) {
+    events.push_back({"CH" + std::to_string(i), kT0 + i * 1'000, encode(state(i, 2))});
+  }
+  const fs::path dir = temp_dir("many");
+  write_file(dir / "m.lcm", serialise(events));
+  log::ExportOptions options;
+  options.out_dir = (dir / "csv").string();
+  const log::ExportResult result = log::export_csv((dir / "m.lcm").string(), options);
+  EXPECT_EQ(result.channels.size(), log::kMaxExportChannels);
+  EXPECT_EQ(result.overflow_events, 10);
+  const log::LogInfo info = log::analyze_log((dir / "m.lcm").string());
+  EXPECT_EQ(info.channels.size(), static_cast<std::size_t>(channels));  // info lists up to 4096
+  EXPECT_EQ(info.overflow_events, 0);
+}

@@ -4,7 +4,8 @@ add_library(trocar_logtools
   src/log_reader.cpp
   src/log_types.cpp
   src/log_info.cpp
-  src/log_export.cpp)
+  src/log_export.cpp
+  src/csv_writer.cpp)
 add_library(trocar::logtools ALIAS trocar_logtools)
 target_include_directories(trocar_logtools PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_compile_features(trocar_logtools PUBLIC cxx_std_20)

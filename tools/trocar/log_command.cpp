@@ -118,8 +118,12 @@ int LogCommand::run(std::ostream& out, std::ostream& err) {
       for (const std::string& c : result.unknown_channels) out << " " << c;
       out << "\n";
     }
+    if (result.overflow_events) {
+      err << "trocar log: " << m.file << ": " << result.overflow_events << " event(s) on channels beyond the first "
+          << log::kMaxExportChannels << " not exported\n";
+    }
     print_damage(result.damage, result.damage_count, m.file, err);
-    return result.damage_count > 0 || decode_errors > 0 ? 1 : 0;
+    return result.damage_count > 0 || decode_errors > 0 || result.overflow_events > 0 ? 1 : 0;
   }
   if (m.plot->parsed()) {
     const LogPlotResult result = plot_log(m.plot_options, out);

@@ -5,9 +5,17 @@
 // Makes a log of at least M minutes (default 10) with SOURCE's channel mix and rates by repeating
 // SOURCE's events with their log times shifted by SOURCE's duration (message contents, utime and
 // seq inside the messages are copied unchanged), then, N times (default 3), times `cat LOG >
-// /dev/null` and export_csv(LOG) in the same run. Figures, no assertions.
+// /dev/null`, a plain read(2) of LOG in 1 MiB blocks with a checksum of its 64-bit words, and
+// export_csv(LOG), in the same run, and prints each run and the median and spread of the runs.
+// Figures, no assertions.
 
+#include <fcntl.h>
+#include <unistd.h>
+
+#include <algorithm>
 #include <chrono>
+#include <cstdint>
+#include <cstring>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
@@ -26,6 +34,39 @@ namespace {
 
 double now_s() {
   return std::chrono::duration<double>(std::chrono::steady_clock::now().time_since_epoch()).count();
+}
+
+// Reads `path` with read(2) in 1 MiB blocks and sums its 64-bit words: the least a pass over the
+// file that looks at every byte does.
+uint64_t read_and_checksum(const std::string& path) {
+  const int fd = ::open(path.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return 0;
+  std::vector<uint64_t> block(1u << 17);
+  uint64_t sum = 0;
+  ssize_t got = 0;
+  while ((got = ::read(fd, block.data(), block.size() * sizeof(uint64_t))) > 0) {
+    const auto words = static_cast<std::size_t>(got) / sizeof(uint64_t);
+    for (std::size_t i = 0; i < words; ++i) sum += block[i];
+  }
+  ::close(fd);
+  return sum;
+}
+
+uint64_t directory_bytes(const fs::path& dir) {
+  uint64_t bytes = 0;
+  for (const auto& entry : fs::directory_iterator(dir)) {
+    if (entry.is_regular_file()) bytes += entry.file_size();
+  }
+  return bytes;
+}
+
+// "median (min..max)" of `v`.
+std::string median_spread(std::vector<double> v, int precision) {
+  std::sort(v.begin(), v.end());
+  char text[96];
+  std::snprintf(text, sizeof text, "%.*f (%.*f..%.*f)", precision, v[v.size() / 2], precision, v.front(), precision,
+                v.back());
+  return text;
 }
 
 }  // namespace
@@ -95,18 +136,37 @@ int main(int argc, char** argv) {
             << copies * 1e-6 * static_cast<double>(span) / 60.0 << " min\n";
 
   const std::string cat = "cat '" + big + "' > /dev/null";
+  std::vector<double> cat_mbs, sum_mbs, export_mbs, export_out_mbs, export_events, of_cat, of_sum;
   for (int r = 0; r < runs; ++r) {
     double t = now_s();
     if (std::system(cat.c_str()) != 0) return 1;
     const double raw = now_s() - t;
     t = now_s();
+    const uint64_t checksum = read_and_checksum(big);
+    const double summed = now_s() - t;
+    t = now_s();
     trocar::log::ExportOptions options;
     options.out_dir = (fs::path(work) / "csv").string();
     const trocar::log::ExportResult result = trocar::log::export_csv(big, options);
     const double exp = now_s() - t;
-    std::cout << "run " << r + 1 << ": raw read (cat) " << raw << " s = " << mb / raw << " MB/s; export " << exp
-              << " s = " << static_cast<double>(result.events) / exp << " events/s, " << mb / exp
-              << " MB/s (" << result.passes << " pass(es)) = " << 100.0 * raw / exp << " % of raw\n";
+    const double out_mb = static_cast<double>(directory_bytes(options.out_dir)) / 1e6;
+    cat_mbs.push_back(mb / raw);
+    sum_mbs.push_back(mb / summed);
+    export_mbs.push_back(mb / exp);
+    export_out_mbs.push_back(out_mb / exp);
+    export_events.push_back(static_cast<double>(result.events) / exp);
+    of_cat.push_back(100.0 * raw / exp);
+    of_sum.push_back(100.0 * summed / exp);
+    std::cout << "run " << r + 1 << ": raw read (cat) " << raw << " s = " << mb / raw << " MB/s; read+checksum "
+              << summed << " s = " << mb / summed << " MB/s (sum " << (checksum & 0xFFFF) << "); export " << exp
+              << " s = " << static_cast<double>(result.events) / exp << " events/s, " << mb / exp << " MB/s in, "
+              << out_mb / exp << " MB/s out (" << out_mb << " MB CSV, " << result.passes << " pass(es)) = "
+              << 100.0 * raw / exp << " % of cat, " << 100.0 * summed / exp << " % of read+checksum\n";
   }
+  std::cout << "median (min..max) of " << runs << " runs: cat " << median_spread(cat_mbs, 0) << " MB/s; read+checksum "
+            << median_spread(sum_mbs, 0) << " MB/s; export " << median_spread(export_mbs, 1) << " MB/s in, "
+            << median_spread(export_out_mbs, 1) << " MB/s out, " << median_spread(export_events, 0)
+            << " events/s; export / cat " << median_spread(of_cat, 2) << " %, export / read+checksum "
+            << median_spread(of_sum, 2) << " %\n";
   return 0;
 }

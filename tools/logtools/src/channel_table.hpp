@@ -1,10 +1,12 @@
 #pragma once
 
-// Private helpers of the log tools: a small channel → record table looked up by string_view
-// without allocating (a log has tens of channels, so a linear scan with a last-hit cache wins),
-// and one reusable instance of every message type for decoding into.
+// Private helpers of the log tools: a channel → record table looked up by string_view without
+// allocating (a last-hit cache, then an ordered index), bounded in size, and one reusable instance
+// of every message type for decoding into.
 
 #include <cstddef>
+#include <functional>
+#include <map>
 #include <string>
 #include <string_view>
 #include <tuple>
@@ -17,19 +19,27 @@ namespace trocar::log {
 //! One decoded message of every type, reused across events so their arrays keep their capacity.
 using MessageSet = TypeList;
 
-//! Records of type R keyed by channel name.
+//! Records of type R keyed by channel name, at most `max_channels` of them: a crafted file with
+//! millions of channel names must cost neither quadratic time nor unbounded memory.
 template <typename R>
 class ChannelTable {
  public:
-  //! Index of `channel`, appending a default R (and setting `created`) when it is new.
+  //! Returned by find_or_add() for a new channel when the table is full.
+  static constexpr std::size_t kFull = static_cast<std::size_t>(-1);
+
+  //! A table that holds at most `max_channels` channels.
+  explicit ChannelTable(std::size_t max_channels = 1024) : max_(max_channels) {}
+
+  //! Index of `channel`, appending a default R (and setting `created`) when it is new; kFull when
+  //! it is new and the table already holds max_channels.
   std::size_t find_or_add(std::string_view channel, bool& created) {
     created = false;
     if (last_ < names_.size() && names_[last_] == channel) return last_;
-    for (std::size_t i = 0; i < names_.size(); ++i) {
-      if (names_[i] == channel) return last_ = i;
-    }
+    if (const auto it = index_.find(channel); it != index_.end()) return last_ = it->second;
+    if (names_.size() >= max_) return kFull;
     names_.emplace_back(channel);
     records_.emplace_back();
+    index_.emplace(names_.back(), names_.size() - 1);
     created = true;
     return last_ = names_.size() - 1;
   }
@@ -39,12 +49,16 @@ class ChannelTable {
   const std::string& name(std::size_t i) const { return names_[i]; }
   //! Number of channels.
   std::size_t size() const { return records_.size(); }
+  //! Most channels the table holds.
+  std::size_t max_channels() const { return max_; }
   //! Moves the records out.
   std::vector<R> take() { return std::move(records_); }
 
  private:
+  std::size_t max_;
   std::vector<std::string> names_;
   std::vector<R> records_;
+  std::map<std::string, std::size_t, std::less<>> index_;  // heterogeneous: found by string_view
   std::size_t last_ = 0;
 };
 

@@ -11,6 +11,7 @@
 #include <type_traits>
 
 #include "channel_table.hpp"
+#include "csv_writer.hpp"
 #include "trocar/error.hpp"
 
 namespace trocar::log {
@@ -18,36 +19,29 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// ---- cell formatting (appends to a reused std::string: no allocation once it has grown) ----------
+// ---- cells, formatted in place into the channel's CsvWriter (no allocation, no call per row) ----
 
-void put_number(std::string& out, double x) {
-  char text[32];
-  const auto r = std::to_chars(text, text + sizeof text, x);
-  out.append(text, r.ptr);
-}
-template <typename I>
-void put_integer(std::string& out, I x) {
-  char text[24];
-  const auto r = std::to_chars(text, text + sizeof text, static_cast<int64_t>(x));
-  out.append(text, r.ptr);
-}
-void put_text(std::string& out, const std::string& s) {
-  out.push_back('"');
-  for (char ch : s) {
-    if (ch == '"') out.push_back('"');
-    out.push_back(ch);
-  }
-  out.push_back('"');
-}
+using csv::CsvWriter;
+
 template <typename X>
-void put_value(std::string& out, const X& x) {
+void put_value(CsvWriter& out, const X& x) {
   if constexpr (std::is_same_v<X, std::string>) {
-    put_text(out, x);
-  } else if constexpr (std::is_floating_point_v<X>) {
-    put_number(out, x);
+    out.put_char(',');
+    out.put_quoted(x);
   } else {
-    put_integer(out, x);
+    char* p = out.room(csv::kMaxNumberCell);
+    *p++ = ',';
+    if constexpr (std::is_floating_point_v<X>) {
+      p = csv::put_double(p, x);
+    } else {
+      p = csv::put_int(p, static_cast<int64_t>(x));
+    }
+    out.commit(p);
   }
+}
+void put_integer(std::string& out, int x) {
+  char text[16];
+  out.append(text, csv::put_int(text, x));
 }
 
 // Header row: names, arrays expanded; variable arrays to the layout's sizes.
@@ -86,48 +80,32 @@ struct SizeVisitor {
   template <typename X> void list(const char*, const std::vector<X>& v) { sizes.push_back(static_cast<int>(v.size())); }
 };
 
-// One data row.
+// One data row after its time columns.
 struct RowVisitor {
-  std::string& out;
+  CsvWriter& out;
   const std::vector<int>& layout;
   std::vector<int>& longest;
   std::size_t slot = 0;
-  template <typename X> void value(const char*, const X& x) {
-    out.push_back(',');
-    put_value(out, x);
-  }
-  void text(const char*, const std::string& s) {
-    out.push_back(',');
-    put_text(out, s);
-  }
+  template <typename X> void value(const char*, const X& x) { put_value(out, x); }
+  void text(const char*, const std::string& s) { put_value(out, s); }
   void fixed(const char*, const double* p, int count) {
-    for (int i = 0; i < count; ++i) {
-      out.push_back(',');
-      put_number(out, p[i]);
-    }
+    for (int i = 0; i < count; ++i) put_value(out, p[i]);
   }
   template <typename X> void list(const char*, const std::vector<X>& v) {
     const int n = static_cast<int>(v.size());
     const int columns = layout[slot];
-    for (int i = 0; i < columns; ++i) {
-      out.push_back(',');
-      if (i < n) put_value(out, v[static_cast<std::size_t>(i)]);
-    }
+    const int filled = std::min(n, columns);
+    for (int i = 0; i < filled; ++i) put_value(out, v[static_cast<std::size_t>(i)]);
+    for (int i = filled; i < columns; ++i) out.put_char(',');
     longest[slot] = std::max(longest[slot], n);
     ++slot;
-  }
-};
-
-struct FileCloser {
-  void operator()(std::FILE* f) const {
-    if (f) std::fclose(f);
   }
 };
 
 struct CsvChannel {
   std::string file;
   TypeId type = kUnknownType;
-  std::unique_ptr<std::FILE, FileCloser> out;
+  CsvWriter out;
   std::vector<int> layout;   // columns per variable array
   std::vector<int> longest;  // longest array seen per variable array
   bool sized = false;
@@ -137,28 +115,28 @@ struct CsvChannel {
   int64_t decode_errors = 0;
 };
 
+// A channel the second pass rewrites: its column counts and the file the first pass gave it.
+struct Regrow {
+  std::string channel;
+  std::vector<int> sizes;
+  std::string file;
+};
+
 struct PassResult {
   int64_t events = 0;
+  int64_t overflow = 0;
   int64_t unknown = 0;
   std::set<std::string> unknown_channels;
   std::vector<LogDamage> damage;
   int64_t damage_count = 0;
 };
 
-void write_all(CsvChannel& c, const std::string& text) {
-  if (std::fwrite(text.data(), 1, text.size(), c.out.get()) != text.size()) {
-    throw Error("log export: cannot write " + c.file + ": " + std::strerror(errno));
-  }
-}
-
 // One pass over the log. `layouts` (second pass): the channels to write and their column counts.
 PassResult run_pass(const std::string& path, const fs::path& dir, ChannelTable<CsvChannel>& table,
-                    const std::vector<std::pair<std::string, std::vector<int>>>* layouts, const ProgressFn& progress) {
+                    const std::vector<Regrow>* layouts, const ProgressFn& progress) {
   LogReader reader(path);
   PassResult result;
   MessageSet messages;
-  std::string row;
-  row.reserve(4096);
   std::set<std::string> used_files;
   int64_t first_utime = 0;
   LogEvent ev;
@@ -169,17 +147,22 @@ PassResult run_pass(const std::string& path, const fs::path& dir, ChannelTable<C
     const TypeId type = find_type(ev.data, ev.size);
     bool created = false;
     const std::size_t k = table.find_or_add(ev.channel, created);
+    if (k == ChannelTable<CsvChannel>::kFull) {
+      ++result.overflow;
+      continue;
+    }
     CsvChannel& c = table.at(k);
     if (created) {
       c.type = type;
       if (layouts) {
         c.wanted = false;
-        for (const auto& [name, sizes] : *layouts) {
-          if (name == ev.channel) {
+        for (const Regrow& r : *layouts) {
+          if (r.channel == ev.channel) {
             c.wanted = true;
-            c.layout = sizes;
-            c.longest = sizes;
+            c.layout = r.sizes;
+            c.longest = r.sizes;
             c.sized = true;
+            c.file = r.file;  // the same file as in the first pass, whatever other channels are called
           }
         }
       }
@@ -200,45 +183,39 @@ PassResult run_pass(const std::string& path, const fs::path& dir, ChannelTable<C
         ++c.decode_errors;
         return;
       }
-      if (!c.out) {
-        std::string name = csv_file_name(std::string(ev.channel));
-        while (used_files.count(name)) name.insert(name.size() - 4, "_");
-        used_files.insert(name);
-        c.file = (dir / name).string();
-        c.out.reset(std::fopen(c.file.c_str(), "w"));
-        if (!c.out) throw Error("log export: cannot create " + c.file + ": " + std::strerror(errno));
-        std::setvbuf(c.out.get(), nullptr, _IOFBF, 1 << 16);
+      if (!c.out.is_open()) {
+        if (c.file.empty()) {
+          std::string name = csv_file_name(std::string(ev.channel));
+          while (used_files.count(name)) name.insert(name.size() - 4, "_");
+          used_files.insert(name);
+          c.file = (dir / name).string();
+        }
+        c.out.open(c.file);
         if (!c.sized) {
           SizeVisitor sizes{c.layout};
           fields(msg, sizes);
           c.longest = c.layout;
           c.sized = true;
         }
-        row = "time_s,log_utime";
-        HeaderVisitor header{row, c.layout};
+        std::string header_row = "time_s,log_utime";
+        HeaderVisitor header{header_row, c.layout};
         fields(msg, header);
         c.columns = header.columns + 2;
-        row.push_back('\n');
-        write_all(c, row);
+        header_row.push_back('\n');
+        c.out.put_raw(header_row.data(), header_row.size());
       }
-      row.clear();
-      put_number(row, static_cast<double>(ev.utime - first_utime) / 1e6);
-      row.push_back(',');
-      put_integer(row, ev.utime);
-      RowVisitor visitor{row, c.layout, c.longest};
+      char* p = c.out.room(2 * csv::kMaxNumberCell);
+      p = csv::put_micros_as_seconds(p, ev.utime - first_utime);
+      *p++ = ',';
+      p = csv::put_int(p, ev.utime);
+      c.out.commit(p);
+      RowVisitor visitor{c.out, c.layout, c.longest};
       fields(msg, visitor);
-      row.push_back('\n');
-      write_all(c, row);
+      c.out.put_char('\n');
       ++c.rows;
     });
   }
-  for (std::size_t i = 0; i < table.size(); ++i) {
-    CsvChannel& c = table.at(i);
-    if (c.out) {
-      std::FILE* f = c.out.release();
-      if (std::fclose(f) != 0) throw Error("log export: cannot write " + c.file + ": " + std::strerror(errno));
-    }
-  }
+  for (std::size_t i = 0; i < table.size(); ++i) table.at(i).out.close();
   result.damage = reader.damage();
   result.damage_count = reader.damage_count();
   return result;
@@ -262,11 +239,12 @@ ExportResult export_csv(const std::string& path, const ExportOptions& options) {
   fs::create_directories(dir, ec);
   if (ec) throw Error("log export: cannot create directory " + dir.string() + ": " + ec.message());
 
-  ChannelTable<CsvChannel> first;
+  ChannelTable<CsvChannel> first(kMaxExportChannels);
   const PassResult pass = run_pass(path, dir, first, nullptr, options.progress);
   ExportResult result;
   result.events = pass.events;
   result.unknown_type_events = pass.unknown;
+  result.overflow_events = pass.overflow;
   result.unknown_channels.assign(pass.unknown_channels.begin(), pass.unknown_channels.end());
   result.damage = pass.damage;
   result.damage_count = pass.damage_count;
@@ -275,12 +253,12 @@ ExportResult export_csv(const std::string& path, const ExportOptions& options) {
     result.bytes = fs::file_size(path, size_ec);
   }
 
-  std::vector<std::pair<std::string, std::vector<int>>> regrow;
+  std::vector<Regrow> regrow;
   for (std::size_t i = 0; i < first.size(); ++i) {
     const CsvChannel& c = first.at(i);
-    if (c.longest != c.layout) regrow.emplace_back(first.name(i), c.longest);
+    if (c.longest != c.layout) regrow.push_back({first.name(i), c.longest, c.file});
   }
-  ChannelTable<CsvChannel> second;
+  ChannelTable<CsvChannel> second(kMaxExportChannels);
   if (!regrow.empty()) {
     result.passes = 2;
     run_pass(path, dir, second, &regrow, options.progress);

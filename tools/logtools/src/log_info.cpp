@@ -44,7 +44,7 @@ LogInfo analyze_log(const std::string& path, const ProgressFn& progress) {
   LogInfo info;
   info.path = path;
   info.file_size = reader.file_size();
-  ChannelTable<ChannelInfo> table;
+  ChannelTable<ChannelInfo> table(kMaxInfoChannels);
   std::vector<int64_t> last_seq;
   MessageSet messages;
   LogEvent ev;
@@ -57,6 +57,10 @@ LogInfo analyze_log(const std::string& path, const ProgressFn& progress) {
     const TypeId type = find_type(ev.data, ev.size);
     bool created = false;
     const std::size_t k = table.find_or_add(ev.channel, created);
+    if (k == ChannelTable<ChannelInfo>::kFull) {
+      ++info.overflow_events;
+      continue;
+    }
     ChannelInfo& c = table.at(k);
     if (created) {
       c.channel = std::string(ev.channel);
@@ -121,7 +125,12 @@ void print_info(const LogInfo& info, std::ostream& out) {
       << seconds(info.duration_s()) << " s\n";
   out << "errors    " << info.decode_errors << " decode error(s), " << info.unknown_type_events
       << " event(s) of unknown type, " << info.damage_count << " damaged region(s) (" << info.damaged_bytes
-      << " bytes skipped)\n\n";
+      << " bytes skipped)\n";
+  if (info.overflow_events > 0) {
+    out << "          " << info.overflow_events << " event(s) on channels beyond the first " << kMaxInfoChannels
+        << " (not listed)\n";
+  }
+  out << "\n";
   std::size_t width = 7;
   for (const ChannelInfo& c : info.channels) width = std::max(width, c.channel.size());
   out << std::left << std::setw(static_cast<int>(width)) << "channel" << "  " << std::setw(22) << "type" << std::right
@@ -186,6 +195,7 @@ std::string info_json(const LogInfo& info) {
                             {"duration_s", info.duration_s()},
                             {"channels", channels},
                             {"unknown_type_events", info.unknown_type_events},
+                            {"overflow_events", info.overflow_events},
                             {"decode_errors", info.decode_errors},
                             {"damage_count", info.damage_count},
                             {"damaged_bytes", info.damaged_bytes},

@@ -10,6 +10,7 @@
 // Strings are always double-quoted ("" inside), numbers are written in the shortest form that
 // reads back to the same double (std::to_chars).
 
+#include <cstddef>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -36,12 +37,17 @@ struct ExportedChannel {
 };
 
 //! What export_csv() did.
+//! Most channels exported (one open CSV file and one 256 KiB buffer each); events on further
+//! channels are counted in overflow_events and not exported.
+inline constexpr std::size_t kMaxExportChannels = 256;
+
 struct ExportResult {
   std::vector<ExportedChannel> channels;  //!< sorted by channel name
   int64_t events = 0;                     //!< intact events read in the first pass [count]
   uint64_t bytes = 0;                     //!< file size [bytes]
   int passes = 1;                         //!< 2 when some channel's arrays grew after its first message
   int64_t unknown_type_events = 0;        //!< events of no trocar type, not exported [count]
+  int64_t overflow_events = 0;            //!< events on channels beyond the first kMaxExportChannels [count]
   std::vector<std::string> unknown_channels;  //!< channels of those events
   std::vector<LogDamage> damage;          //!< damaged regions skipped (first pass)
   int64_t damage_count = 0;               //!< damaged regions in all [count]

@@ -4,6 +4,7 @@
 // rate, the largest gap between two messages and the gaps in their `seq`, checks that every
 // message decodes as its type, and collects the damaged regions the reader skipped.
 
+#include <cstddef>
 #include <cstdint>
 #include <functional>
 #include <iosfwd>
@@ -39,6 +40,9 @@ struct ChannelInfo {
 };
 
 //! Everything `trocar log info` reports.
+//! Most distinct channels `trocar log info` lists; events on further channels are only counted.
+inline constexpr std::size_t kMaxInfoChannels = 4096;
+
 struct LogInfo {
   std::string path;                    //!< the file
   uint64_t file_size = 0;              //!< [bytes]
@@ -47,6 +51,7 @@ struct LogInfo {
   int64_t last_utime = 0;              //!< log time of the last event [us]
   std::vector<ChannelInfo> channels;   //!< sorted by channel name
   int64_t unknown_type_events = 0;     //!< events on no trocar type [count]
+  int64_t overflow_events = 0;         //!< events on channels beyond the first kMaxInfoChannels [count]
   int64_t decode_errors = 0;           //!< all channels [count]
   std::vector<LogDamage> damage;       //!< damaged regions (the first LogReaderOptions::max_damage_records)
   int64_t damage_count = 0;            //!< damaged regions in all [count]
