@@ -672,6 +672,10 @@ int Planner::run() {
   while (!service::stop_requested()) {
     loop.wait(&node_);
     if (service::stop_requested()) break;
+    // After a long tick (planning can take a second on a loaded machine) the deadline has passed
+    // and wait() returns at once: read what arrived meanwhile, so that the planner's own busy time
+    // does not look like a lost joint state or controller.
+    node_.handle_pending();
     tick();
     if (config_.exit_when_done && terminal()) break;
   }

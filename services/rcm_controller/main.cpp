@@ -84,6 +84,8 @@ int main(int argc, char** argv) {
       {"--plan-channel", "plan_t input", &config.plan_channel, {}},
       {"--request-channel", "controller_request_t input", &config.request_channel, {}},
       {"--safety-channel", "safety_t input", &config.safety_channel, {}},
+      {"--safety-command-channel", "safety_command_t input (an operator's clear releases a stop)",
+       &config.safety_command_channel, {}},
       {"--status-channel", "rcm_status_t output", &config.status_channel, {}},
       {"--heartbeat-channel", "heartbeat_t output", &config.heartbeat_channel, {}},
   };

@@ -73,7 +73,8 @@ const char* to_string(ControllerMode mode) {
 
 void RcmControllerConfig::apply_prefix(const service::ServiceOptions& options) {
   for (std::string* channel : {&state_channel, &command_channel, &incision_channel, &tool_motion_channel, &plan_channel,
-                               &request_channel, &safety_channel, &status_channel, &heartbeat_channel}) {
+                               &request_channel, &safety_channel, &safety_command_channel, &status_channel,
+                               &heartbeat_channel}) {
     *channel = options.channel(*channel);
   }
 }
@@ -117,7 +118,7 @@ void RcmControllerConfig::validate() const {
   }
   for (const std::string* channel :
        {&state_channel, &command_channel, &incision_channel, &tool_motion_channel, &plan_channel, &request_channel,
-        &safety_channel, &status_channel, &heartbeat_channel}) {
+        &safety_channel, &safety_command_channel, &status_channel, &heartbeat_channel}) {
     if (channel->empty()) throw ConfigError("rcm_controller: a channel name is empty: expected a name");
   }
 }
@@ -170,6 +171,9 @@ RcmController::RcmController(ArmModel arm, const IncisionSpec& incision, RcmCont
       [this](const controller_request_t& m, const service::MessageInfo&) { return on_request(m); });
   node_.subscribe<safety_t>(config_.safety_channel,
                             [this](const safety_t& m, const service::MessageInfo&) { return on_safety(m); });
+  node_.subscribe<safety_command_t>(
+      config_.safety_command_channel,
+      [this](const safety_command_t& m, const service::MessageInfo&) { return on_safety_command(m); });
   spdlog::info("arm {} ({} joints) on {}: state {} -> command {} ({} trigger, {} Hz), status {} at {} Hz; mode hold",
                arm_.name, dof_, node_.url(), config_.state_channel, config_.command_channel, to_string(config_.trigger),
                config_.rate, config_.status_channel, config_.status_rate);
@@ -399,13 +403,35 @@ Verdict RcmController::on_safety(const safety_t& msg) {
   if (msg.state == safety_t::STATE_STOP) {
     if (!stop_active_) {  // on the transition only: repeated STOPs must not re-anchor the hold
       spdlog::warn("safety stop from '{}': {}; holding", msg.source, msg.reason);
+      stop_utime_ = clock_.wall_utime();
+      unreleased_ok_logged_ = false;
       // A stale measurement would be a step back to where the arm was; hold where it was commanded.
       enter_hold(state_fresh(clock_.now()) ? q_meas_ : q_cmd_, "safety stop");
     }
     stop_active_ = true;
   } else if (msg.state == safety_t::STATE_OK && stop_active_) {
-    stop_active_ = false;
-    spdlog::info("safety OK again: mode requests accepted");
+    // A stop is latched until an operator clears it. The monitor latches too, but a monitor that
+    // was restarted starts unlatched: its OK alone must not release the stop.
+    if (last_clear_utime_ >= stop_utime_) {
+      stop_active_ = false;
+      spdlog::info("safety OK after a clear request: mode requests accepted");
+    } else if (!unreleased_ok_logged_) {
+      unreleased_ok_logged_ = true;
+      spdlog::warn("safety OK from '{}' but no REQUEST_CLEAR on {} since the stop (a restarted monitor?): still "
+                   "stopped until `trocar safety clear`",
+                   msg.source, config_.safety_command_channel);
+    }
+  }
+  return v;
+}
+
+Verdict RcmController::on_safety_command(const safety_command_t& msg) {
+  Verdict v = service::check_safety_command(msg);
+  if (v.ok()) v = safety_command_gate_.admit(msg.utime, msg.seq, clock_.wall_utime());
+  if (!v.ok()) return v;
+  if (msg.request == safety_command_t::REQUEST_CLEAR) {
+    last_clear_utime_ = msg.utime;
+    if (stop_active_) spdlog::info("clear request from '{}': released at the monitor's next OK", msg.who);
   }
   return v;
 }
@@ -609,7 +635,8 @@ void RcmController::publish_command(int64_t wall) {
 int64_t RcmController::rejected(Reject reason) const {
   int64_t total = 0;
   for (const std::string* channel : {&config_.state_channel, &config_.incision_channel, &config_.tool_motion_channel,
-                                     &config_.plan_channel, &config_.request_channel, &config_.safety_channel}) {
+                                     &config_.plan_channel, &config_.request_channel, &config_.safety_channel,
+                                     &config_.safety_command_channel}) {
     total += node_.rejected(*channel, reason);
   }
   return total;

@@ -22,6 +22,7 @@
 #include "trocar/plan_t.hpp"
 #include "trocar/rcm_law.hpp"
 #include "trocar/rcm_status_t.hpp"
+#include "trocar/safety_command_t.hpp"
 #include "trocar/safety_t.hpp"
 #include "trocar/scenario.hpp"
 #include "trocar/service/clock.hpp"
@@ -97,6 +98,7 @@ struct RcmControllerConfig {
   std::string plan_channel = "TROCAR_PLAN";                   //!< plan_t input
   std::string request_channel = "TROCAR_CONTROLLER_REQUEST";  //!< controller_request_t input
   std::string safety_channel = "TROCAR_SAFETY";               //!< safety_t input
+  std::string safety_command_channel = "TROCAR_SAFETY_COMMAND";  //!< safety_command_t input (clears)
   std::string status_channel = "TROCAR_RCM_STATUS";           //!< rcm_status_t output
   std::string heartbeat_channel = "TROCAR_HEARTBEAT";         //!< heartbeat_t output
 
@@ -163,6 +165,7 @@ class RcmController {
   service::Verdict on_plan(const plan_t& msg);
   service::Verdict on_request(const controller_request_t& msg);
   service::Verdict on_safety(const safety_t& msg);
+  service::Verdict on_safety_command(const safety_command_t& msg);
   bool state_fresh(int64_t now) const;
   bool safety_fresh(int64_t now) const;
   const char* safety_refusal(int64_t now) const;
@@ -189,6 +192,10 @@ class RcmController {
 
   // inputs
   service::FreshnessGate state_gate_, incision_gate_, tool_gate_, plan_gate_, request_gate_, safety_gate_;
+  service::FreshnessGate safety_command_gate_{1'000'000};
+  int64_t stop_utime_ = 0;         // wall time the current stop began [us]
+  int64_t last_clear_utime_ = -1;  // utime of the last valid REQUEST_CLEAR, -1 = none [us]
+  bool unreleased_ok_logged_ = false;
   JointVector q_meas_;
   int64_t state_seq_ = -1;
   int64_t state_time_ = 0;  // monotonic receipt time [us]

@@ -65,7 +65,7 @@ const std::map<std::string, std::vector<std::string>>& subscriptions() {
       {kArmSim, {"TROCAR_JOINT_COMMAND"}},
       {kController,
        {"TROCAR_JOINT_STATE", "TROCAR_INCISION", "TROCAR_TOOL_MOTION", "TROCAR_PLAN", "TROCAR_CONTROLLER_REQUEST",
-        "TROCAR_SAFETY"}},
+        "TROCAR_SAFETY", "TROCAR_SAFETY_COMMAND"}},
       {kMonitor,
        {"TROCAR_JOINT_STATE", "TROCAR_JOINT_COMMAND", "TROCAR_INCISION", "TROCAR_SAFETY_COMMAND", "TROCAR_HEARTBEAT"}}};
   return table;
@@ -772,7 +772,8 @@ TEST_F(BadInput, EveryKindOnEverySubscribedChannelIsRejectedCountedAndNotApplied
     send(ch, m, "stale");
   }
 
-  // TROCAR_SAFETY_COMMAND: distance_monitor. Every injected command is a STOP request.
+  // TROCAR_SAFETY_COMMAND: distance_monitor and rcm_controller (which takes clears from it). Every
+  // injected command is a STOP request.
   {
     const std::string ch = "TROCAR_SAFETY_COMMAND";
     const int8_t stop = safety_command_t::REQUEST_STOP;

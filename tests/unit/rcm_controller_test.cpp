@@ -119,6 +119,18 @@ class RcmControllerTest : public testing::Test {
     controller_->node().handle_pending();
   }
 
+  //! An operator's REQUEST_CLEAR on TROCAR_SAFETY_COMMAND.
+  void clear() {
+    safety_command_t msg{};
+    msg.utime = clock_.wall_utime();
+    msg.seq = clear_seq_++;
+    msg.request = safety_command_t::REQUEST_CLEAR;
+    msg.who = "test";
+    msg.reason = "cause gone";
+    controller_->node().publish("TROCAR_SAFETY_COMMAND", msg);
+    controller_->node().handle_pending();
+  }
+
   //! The monitor's state changes to `state`: published now, then repeated at 10 Hz by step().
   void safety(int8_t state) {
     monitor_state_ = state;
@@ -224,6 +236,7 @@ class RcmControllerTest : public testing::Test {
   int64_t tool_seq_ = 0;
   int64_t request_seq_ = 0;
   int64_t safety_seq_ = 0;
+  int64_t clear_seq_ = 0;
   int64_t incision_seq_ = 0;
   int64_t plan_seq_ = 0;
   int64_t steps_ = 0;
@@ -330,13 +343,19 @@ TEST_F(RcmControllerTest, SafetyStopHoldsAndRefusesModeChangesUntilOk) {
   safety(safety_t::STATE_WARN);  // not OK yet: still refused
   request(controller_request_t::MODE_RCM);
   EXPECT_EQ(controller_->mode(), ControllerMode::kHold);
+  safety(safety_t::STATE_OK);  // an OK without an operator's clear (a restarted monitor): still stopped
+  step();
+  request(controller_request_t::MODE_RCM);
+  EXPECT_EQ(controller_->mode(), ControllerMode::kHold);
+  EXPECT_EQ(controller_->refused(), 3);
+  clear();
   safety(safety_t::STATE_OK);
   step();
   request(controller_request_t::MODE_RCM);
   EXPECT_EQ(controller_->mode(), ControllerMode::kRcm);
-  EXPECT_EQ(controller_->refused(), 2);
+  EXPECT_EQ(controller_->refused(), 3);
   for (int i = 0; i < 30; ++i) step();
-  EXPECT_EQ(last_status_.rejected_wrong_mode, 2);
+  EXPECT_EQ(last_status_.rejected_wrong_mode, 3);
 }
 
 TEST_F(RcmControllerTest, NonFiniteAndOutOfRangeToolMotionIsRejectedAndNotApplied) {
@@ -573,6 +592,7 @@ TEST_F(RcmControllerTest, SafetyFromAnotherSourceIsRejectedAndCannotClearOrCause
   request(controller_request_t::MODE_RCM);
   EXPECT_EQ(controller_->mode(), ControllerMode::kHold);  // the stop is not cleared by others
   EXPECT_EQ(controller_->rejected(Reject::kOutOfRange), 3);
+  clear();  // the operator's clear, then the monitor's OK
   safety(safety_t::STATE_OK);
   step();
   request(controller_request_t::MODE_RCM);
