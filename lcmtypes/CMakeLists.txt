@@ -50,14 +50,20 @@ endforeach()
 # target, and CMake passes an interface library's dependencies on to everything that links it.
 add_custom_target(trocar_lcmtypes_cpp DEPENDS ${lcm_headers} SOURCES ${lcm_files})
 
-add_library(trocar_lcmtypes INTERFACE)
-add_library(trocar::lcmtypes ALIAS trocar_lcmtypes)
-add_dependencies(trocar_lcmtypes trocar_lcmtypes_cpp)
+# trocar::lcmtypes_headers: the generated types alone. Their encode/decode code is header-only
+# (lcm_coretypes.h), so the pure service cores use them without linking liblcm.
+add_library(trocar_lcmtypes_headers INTERFACE)
+add_library(trocar::lcmtypes_headers ALIAS trocar_lcmtypes_headers)
+add_dependencies(trocar_lcmtypes_headers trocar_lcmtypes_cpp)
 # SYSTEM: the generated code is not ours to fix (C casts, int/size_t mixing), so warnings from it
 # must not fail TROCAR_STRICT builds of the code that includes it.
-target_include_directories(trocar_lcmtypes SYSTEM INTERFACE $<BUILD_INTERFACE:${lcm_cpp_dir}>)
-target_link_libraries(trocar_lcmtypes INTERFACE PkgConfig::LCM)
-target_compile_features(trocar_lcmtypes INTERFACE cxx_std_17)
+target_include_directories(trocar_lcmtypes_headers SYSTEM INTERFACE $<BUILD_INTERFACE:${lcm_cpp_dir}>)
+target_compile_features(trocar_lcmtypes_headers INTERFACE cxx_std_17)
+
+# trocar::lcmtypes: the types plus liblcm, for code that talks to the bus.
+add_library(trocar_lcmtypes INTERFACE)
+add_library(trocar::lcmtypes ALIAS trocar_lcmtypes)
+target_link_libraries(trocar_lcmtypes INTERFACE trocar::lcmtypes_headers PkgConfig::LCM)
 
 # --- Java (lcm-spy, lcm-logplayer-gui) ---------------------------------------------------------
 # Produces ${PROJECT_BINARY_DIR}/share/java/trocar_lcmtypes.jar; put it on CLASSPATH beside

@@ -9,6 +9,7 @@
 #include <sstream>
 #include <utility>
 
+#include "trocar/config_value.hpp"
 #include "trocar/error.hpp"
 #include "trocar/service/rate_loop.hpp"
 #include "trocar/service/stop_signal.hpp"
@@ -18,12 +19,7 @@ namespace {
 
 constexpr double kDegToRad = std::numbers::pi / 180.0;
 
-std::string num(double value) {
-  std::ostringstream out;
-  out.precision(10);
-  out << value;
-  return out.str();
-}
+std::string num(double value) { return config::format(value); }
 
 [[noreturn]] void config_fail(const std::string& field, double value, const std::string& expected) {
   throw ConfigError("arm_sim: " + field + " = " + num(value) + ": expected " + expected);
@@ -33,34 +29,16 @@ std::string num(double value) {
 
 [[noreturn]] void yaml_fail(const std::string& path, const std::string& field,
                             const std::string& what) {
-  throw ConfigError("arm_sim: " + path + ": " + field + ": " + what);
+  config::fail("arm_sim", path, field, what);
 }
 
 double yaml_number(const YAML::Node& node, const std::string& path, const std::string& field) {
-  if (!node.IsScalar()) yaml_fail(path, field, "expected a number");
-  try {
-    std::size_t used = 0;
-    const double value = std::stod(node.Scalar(), &used);
-    if (used != node.Scalar().size()) throw std::invalid_argument("trailing characters");
-    return value;
-  } catch (const std::exception&) {
-    yaml_fail(path, field, "'" + node.Scalar() + "' is not a number");
-  }
+  return config::yaml_number(node, "arm_sim", path, field);
 }
 
 std::vector<double> yaml_numbers(const YAML::Node& node, const std::string& path,
                                  const std::string& field, double scale) {
-  std::vector<double> out;
-  if (node.IsScalar()) {
-    out.push_back(scale * yaml_number(node, path, field));
-  } else if (node.IsSequence()) {
-    for (std::size_t i = 0; i < node.size(); ++i) {
-      out.push_back(scale * yaml_number(node[i], path, field + "[" + std::to_string(i) + "]"));
-    }
-  } else {
-    yaml_fail(path, field, "expected a number or a list of numbers");
-  }
-  return out;
+  return config::yaml_numbers(node, "arm_sim", path, field, 0, scale, true);
 }
 
 // --- dynamics ----------------------------------------------------------------------------------
@@ -208,8 +186,7 @@ void load_arm_sim_config(const std::string& path, ArmSimConfig& config) {
   }
 }
 
-void apply_arm_sim_flags(const ArmSimFlags& flags, const service::ServiceOptions& options,
-                         ArmSimConfig& config) {
+void apply_arm_sim_flags(const ArmSimFlags& flags, ArmSimConfig& config) {
   if (flags.publish_rate) config.publish_rate = *flags.publish_rate;
   if (flags.time_constant) config.time_constant = *flags.time_constant;
   if (!flags.rate_limit_deg_s.empty()) {
@@ -227,12 +204,6 @@ void apply_arm_sim_flags(const ArmSimFlags& flags, const service::ServiceOptions
     for (double q : flags.initial_deg) config.initial.push_back(q * kDegToRad);
   }
   if (!flags.initial_rad.empty()) config.initial = flags.initial_rad;
-  config.command_channel = flags.command_channel.empty() ? options.channel("TROCAR_JOINT_COMMAND")
-                                                         : flags.command_channel;
-  config.state_channel =
-      flags.state_channel.empty() ? options.channel("TROCAR_JOINT_STATE") : flags.state_channel;
-  config.heartbeat_channel = flags.heartbeat_channel.empty() ? options.channel("TROCAR_HEARTBEAT")
-                                                             : flags.heartbeat_channel;
 }
 
 const char* to_string(ArmMotion motion) {

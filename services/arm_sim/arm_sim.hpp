@@ -14,6 +14,7 @@
 #include "trocar/arm_model.hpp"
 #include "trocar/joint_command_t.hpp"
 #include "trocar/joint_state_t.hpp"
+#include "trocar/service/channels.hpp"
 #include "trocar/service/clock.hpp"
 #include "trocar/service/heartbeat.hpp"
 #include "trocar/service/lcm_node.hpp"
@@ -40,9 +41,9 @@ struct ArmSimConfig {
   //! Commands this far past a joint limit are accepted, then clamped to it [rad].
   double limit_tolerance = 1e-6;
   std::vector<double> initial;  //!< start positions; empty = mid-range of every joint [rad]
-  std::string command_channel = "TROCAR_JOINT_COMMAND";  //!< joint_command_t input
-  std::string state_channel = "TROCAR_JOINT_STATE";      //!< joint_state_t output
-  std::string heartbeat_channel = "TROCAR_HEARTBEAT";    //!< heartbeat_t output
+  std::string command_channel = channel::kJointCommand;  //!< joint_command_t input
+  std::string state_channel = channel::kJointState;      //!< joint_state_t output
+  std::string heartbeat_channel = channel::kHeartbeat;   //!< heartbeat_t output
 
   //! Checks every value against `arm` (sizes = dof, rates > 0, initial inside the limits, ...).
   //! @throw trocar::ConfigError naming the field, the value and what was expected.
@@ -64,16 +65,12 @@ struct ArmSimFlags {
   std::optional<double> limit_tolerance_deg;  //!< --limit-tolerance-deg [deg]
   std::vector<double> initial_deg;            //!< --initial-deg [deg]
   std::vector<double> initial_rad;            //!< --initial-rad [rad]
-  std::string command_channel;                //!< --command-channel; empty = prefix + default
-  std::string state_channel;                  //!< --state-channel; empty = prefix + default
-  std::string heartbeat_channel;              //!< --heartbeat-channel; empty = prefix + default
 };
 
-//! Applies `flags` on top of `config` (converted to SI) and names the channels: an explicit
-//! channel flag wins, else options.channel_prefix + the default name.
+//! Applies `flags` on top of `config` (converted to SI); the channels are named by
+//! service::ChannelFlags in main.cpp.
 //! @throw trocar::ConfigError when both --initial-deg and --initial-rad are given.
-void apply_arm_sim_flags(const ArmSimFlags& flags, const service::ServiceOptions& options,
-                         ArmSimConfig& config);
+void apply_arm_sim_flags(const ArmSimFlags& flags, ArmSimConfig& config);
 
 //! What the simulated arm is doing.
 enum class ArmMotion {

@@ -54,12 +54,12 @@ int main(int argc, char** argv) {
                                      "initial joint positions, one per joint [rad]")
                           ->delimiter(',');
   initial_deg->excludes(initial_rad);
-  app.add_option("--command-channel", flags.command_channel,
-                 "joint_command_t input (default <prefix>TROCAR_JOINT_COMMAND)");
-  app.add_option("--state-channel", flags.state_channel,
-                 "joint_state_t output (default <prefix>TROCAR_JOINT_STATE)");
-  app.add_option("--heartbeat-channel", flags.heartbeat_channel,
-                 "heartbeat_t output (default <prefix>TROCAR_HEARTBEAT)");
+  trocar::ArmSimConfig config;
+  trocar::service::ChannelFlags channels;
+  channels.add("--command-channel", "joint_command_t input", &config.command_channel)
+      .add("--state-channel", "joint_state_t output", &config.state_channel)
+      .add("--heartbeat-channel", "heartbeat_t output", &config.heartbeat_channel)
+      .add_to(app);
   trocar::service::add_service_options(app, options);
   CLI11_PARSE(app, argc, argv);
 
@@ -67,9 +67,9 @@ int main(int argc, char** argv) {
     options.validate();
     trocar::service::init_logging(trocar::kArmSimService, options.log_level);
     trocar::ArmModel arm = trocar::load_arm_model(arm_path);
-    trocar::ArmSimConfig config;
     if (!config_path.empty()) trocar::load_arm_sim_config(config_path, config);
-    trocar::apply_arm_sim_flags(flags, options, config);
+    trocar::apply_arm_sim_flags(flags, config);
+    channels.apply(options);
     config.validate(arm);
 
     trocar::service::install_stop_handlers();

@@ -1,5 +1,6 @@
 # One line per unit; keep sorted by library.
 trocar_add_unit_test(arm_model_test arm_model_test.cpp LIBS trocar::model)
+trocar_add_unit_test(config_value_test config_value_test.cpp LIBS trocar::model yaml-cpp)
 trocar_add_unit_test(kinematics_test kinematics_test.cpp LIBS trocar::kinematics)
 trocar_add_unit_test(scenario_test scenario_test.cpp LIBS trocar::model)
 trocar_add_unit_test(lcmtypes_test lcmtypes_test.cpp LIBS trocar::lcmtypes)
@@ -7,7 +8,10 @@ trocar_add_unit_test(segment_circle_test segment_circle_test.cpp LIBS trocar::di
 trocar_add_unit_test(clearance_test clearance_test.cpp LIBS trocar::distance)
 trocar_add_unit_test(report_distance_test report_distance_test.cpp LIBS trocar::distance)
 trocar_add_unit_test(bridge_protocol_test bridge_protocol_test.cpp LIBS trocar::bridge_protocol)
-trocar_add_unit_test(service_runtime_test service_runtime_test.cpp LIBS trocar::service)
+trocar_add_unit_test(service_runtime_test service_runtime_test.cpp LIBS trocar::service CLI11::CLI11)
+trocar_add_unit_test(safety_latch_test safety_latch_test.cpp NO_LCM LIBS trocar::service_core)
+trocar_add_unit_test(incision_guard_test incision_guard_test.cpp NO_LCM LIBS trocar::service_core)
+trocar_add_unit_test(peer_watch_test peer_watch_test.cpp NO_LCM LIBS trocar::service_core)
 trocar_add_unit_test(arm_sim_test arm_sim_test.cpp LIBS trocar::arm_sim)
 trocar_add_unit_test(clik_test clik_test.cpp LIBS trocar::ik)
 trocar_add_unit_test(pose_ik_test pose_ik_test.cpp LIBS trocar::ik)

@@ -428,18 +428,12 @@ TEST(ArmSimConfig, FlagsOverrideTheFileAndConvertUnits) {
   flags.quantum_deg = 0.0;
   flags.rate_limit_deg_s = {10, 20, 30, 40, 50, 60};
   flags.initial_deg = {0, 90, 45, 0, 0, 90};
-  service::ServiceOptions options;
-  options.channel_prefix = "ARM2_";
-  flags.state_channel = "MY_STATE";
-  apply_arm_sim_flags(flags, options, config);
+  apply_arm_sim_flags(flags, config);
   EXPECT_EQ(config.quantum, 0.0);
   EXPECT_NEAR(config.rate_limit[2], 30 * kDeg, kTol);
   EXPECT_NEAR(config.initial[1], 90 * kDeg, kTol);
-  EXPECT_EQ(config.command_channel, "ARM2_TROCAR_JOINT_COMMAND");
-  EXPECT_EQ(config.state_channel, "MY_STATE");
-  EXPECT_EQ(config.heartbeat_channel, "ARM2_TROCAR_HEARTBEAT");
   flags.initial_rad = {0, 1, 1, 0, 0, 1};
-  EXPECT_THROW(apply_arm_sim_flags(flags, options, config), ConfigError);
+  EXPECT_THROW(apply_arm_sim_flags(flags, config), ConfigError);
 }
 
 // --- ArmSimNode over memq:// ------------------------------------------------------------------

@@ -1,5 +1,6 @@
 // trocar::service: validation helpers, freshness gate, decode guards, LcmNode over memq:// with
 // garbage, truncated, negative-length and fuzzed datagrams, heartbeat, clocks, loop, options.
+#include <CLI/CLI.hpp>
 #include <gtest/gtest.h>
 #include <unistd.h>
 
@@ -26,6 +27,7 @@
 #include "trocar/service/heartbeat.hpp"
 #include "trocar/service/lcm_node.hpp"
 #include "trocar/service/logging.hpp"
+#include "trocar/service/channels.hpp"
 #include "trocar/service/options.hpp"
 #include "trocar/service/rate_loop.hpp"
 #include "trocar/service/stop_signal.hpp"
@@ -617,6 +619,27 @@ TEST(ServiceOptions, ValidatesPrefixRateAndLevel) {
   options.heartbeat_rate = 2.0;
   options.log_level = "loud";
   EXPECT_THROW(options.validate(), InvalidArgument);
+}
+
+TEST(ChannelFlags, ExplicitFlagWinsElseThePrefixPlusTheDefault) {
+  std::string state = channel::kJointState;
+  std::string command = channel::kJointCommand;
+  std::string heartbeat = channel::kHeartbeat;
+  ChannelFlags flags;
+  flags.add("--state-channel", "joint_state_t output", &state)
+      .add("--command-channel", "joint_command_t input", &command)
+      .add("--heartbeat-channel", "heartbeat_t output", &heartbeat);
+  CLI::App app("test");
+  ServiceOptions options;
+  add_service_options(app, options);
+  flags.add_to(app);
+  const char* argv[] = {"test", "--channel-prefix", "ARM2_", "--state-channel", "MY_STATE"};
+  app.parse(5, argv);
+  flags.apply(options);
+  EXPECT_EQ(state, "MY_STATE");
+  EXPECT_EQ(command, "ARM2_TROCAR_JOINT_COMMAND");
+  EXPECT_EQ(heartbeat, "ARM2_TROCAR_HEARTBEAT");
+  EXPECT_NE(app.help().find("(default <prefix>TROCAR_JOINT_COMMAND)"), std::string::npos);
 }
 
 TEST(Logging, UnknownLevelIsRejected) {

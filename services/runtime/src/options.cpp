@@ -47,4 +47,19 @@ void add_service_options(CLI::App& app, ServiceOptions& options) {
       ->capture_default_str();
 }
 
+ChannelFlags& ChannelFlags::add(const char* flag, const char* what, std::string* field) {
+  entries_.push_back(Entry{flag, what, field, *field, {}});
+  return *this;
+}
+
+void ChannelFlags::add_to(CLI::App& app) {
+  for (Entry& e : entries_) {
+    app.add_option(e.flag, e.value, std::string(e.what) + " (default <prefix>" + e.default_name + ")");
+  }
+}
+
+void ChannelFlags::apply(const ServiceOptions& options) {
+  for (Entry& e : entries_) *e.field = e.value.empty() ? options.channel(e.default_name) : e.value;
+}
+
 }  // namespace trocar::service

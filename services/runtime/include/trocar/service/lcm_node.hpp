@@ -110,8 +110,6 @@ class LcmNode {
 
   //! Counters of `channel`, or nullptr when nothing subscribed to it.
   const ChannelStats* stats(std::string_view channel) const;
-  //! Counters of every subscribed channel, in subscription order.
-  const std::vector<std::unique_ptr<ChannelStats>>& all_stats() const { return stats_; }
   //! Messages `channel`'s handlers accepted [count].
   int64_t accepted(std::string_view channel) const;
   //! Messages dropped on `channel` for `reason` [count].

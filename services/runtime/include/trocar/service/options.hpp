@@ -2,6 +2,7 @@
 
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "trocar/service/heartbeat.hpp"
 
@@ -27,5 +28,28 @@ struct ServiceOptions {
 
 //! Adds --lcm-url, --channel-prefix, --log-level and --heartbeat-rate to `app`, bound to `options`.
 void add_service_options(CLI::App& app, ServiceOptions& options);
+
+//! The channel flags of one service, the same scheme everywhere: each channel has a flag
+//! (--state-channel, ...); an explicit flag wins, else --channel-prefix + the default name.
+class ChannelFlags {
+ public:
+  //! Declares the channel stored in `field` (which holds its default name, e.g. from
+  //! trocar/service/channels.hpp) under `flag`; `what` says what flows there ("joint_state_t input").
+  ChannelFlags& add(const char* flag, const char* what, std::string* field);
+  //! Adds every declared flag to `app` (call before parsing).
+  void add_to(CLI::App& app);
+  //! Sets every field: the flag's value if given, else options.channel_prefix + the default.
+  void apply(const ServiceOptions& options);
+
+ private:
+  struct Entry {
+    const char* flag;
+    const char* what;
+    std::string* field;
+    std::string default_name;
+    std::string value;
+  };
+  std::vector<Entry> entries_;
+};
 
 }  // namespace trocar::service
