@@ -8,32 +8,22 @@
 #include <set>
 #include <sstream>
 
+#include "trocar/config_value.hpp"
 #include "trocar/error.hpp"
 
 namespace trocar::bridge {
 namespace {
 
-std::string num(double value) {
-  std::ostringstream out;
-  out.precision(10);
-  out << value;
-  return out.str();
-}
+using config::format;
+
+constexpr const char* kComponent = "calibration";
 
 [[noreturn]] void fail(const std::string& source, const std::string& field, const std::string& what) {
-  throw ConfigError("calibration: " + source + ": " + field + ": " + what);
+  config::fail(kComponent, source, field, what);
 }
 
 double number(const YAML::Node& node, const std::string& source, const std::string& field) {
-  if (!node.IsScalar()) fail(source, field, "expected a number");
-  try {
-    std::size_t used = 0;
-    const double value = std::stod(node.Scalar(), &used);
-    if (used != node.Scalar().size()) throw std::invalid_argument("trailing characters");
-    return value;
-  } catch (const std::exception&) {
-    fail(source, field, "'" + node.Scalar() + "' is not a number");
-  }
+  return config::yaml_number(node, kComponent, source, field);
 }
 
 std::string joint_field(int index, const char* field) {
@@ -80,22 +70,22 @@ void Calibration::validate() const {
     const JointCalibration& j = joints[i];
     const int k = static_cast<int>(i);
     if (j.direction != 1 && j.direction != -1) {
-      fail(source, joint_field(k, "direction"), num(j.direction) + ": expected 1 or -1");
+      fail(source, joint_field(k, "direction"), format(j.direction) + ": expected 1 or -1");
     }
     if (!std::isfinite(j.us_per_rad) || j.us_per_rad <= 0.0 || j.us_per_rad > 10000.0) {
-      fail(source, joint_field(k, "us_per_rad"), num(j.us_per_rad) + ": expected a finite value in (0, 10000] us/rad");
+      fail(source, joint_field(k, "us_per_rad"), format(j.us_per_rad) + ": expected a finite value in (0, 10000] us/rad");
     }
     if (!std::isfinite(j.zero_us) || j.zero_us < 0.0 || j.zero_us > 5000.0) {
-      fail(source, joint_field(k, "zero_us"), num(j.zero_us) + ": expected a finite value in [0, 5000] us");
+      fail(source, joint_field(k, "zero_us"), format(j.zero_us) + ": expected a finite value in [0, 5000] us");
     }
     if (j.min_us < wire::kPulseHardMinUs) {
-      fail(source, joint_field(k, "min_us"), num(j.min_us) + ": expected >= 500 us (firmware hard limit)");
+      fail(source, joint_field(k, "min_us"), format(j.min_us) + ": expected >= 500 us (firmware hard limit)");
     }
     if (j.max_us > wire::kPulseHardMaxUs) {
-      fail(source, joint_field(k, "max_us"), num(j.max_us) + ": expected <= 2500 us (firmware hard limit)");
+      fail(source, joint_field(k, "max_us"), format(j.max_us) + ": expected <= 2500 us (firmware hard limit)");
     }
     if (j.min_us >= j.max_us) {
-      fail(source, joint_field(k, "min_us"), num(j.min_us) + ": expected < max_us " + num(j.max_us));
+      fail(source, joint_field(k, "min_us"), format(j.min_us) + ": expected < max_us " + format(j.max_us));
     }
   }
 }
@@ -144,7 +134,7 @@ Calibration parse_calibration(const std::string& yaml_text, const std::string& s
     JointCalibration& out = c.joints[i];
     out.zero_us = number(j["zero_us"], source, joint_field(k, "zero_us"));
     const double direction = number(j["direction"], source, joint_field(k, "direction"));
-    if (direction != 1.0 && direction != -1.0) fail(source, joint_field(k, "direction"), num(direction) + ": expected 1 or -1");
+    if (direction != 1.0 && direction != -1.0) fail(source, joint_field(k, "direction"), format(direction) + ": expected 1 or -1");
     out.direction = static_cast<int>(direction);
     out.us_per_rad = j["us_per_rad"] ? number(j["us_per_rad"], source, joint_field(k, "us_per_rad"))
                                      : number(j["us_per_deg"], source, joint_field(k, "us_per_deg")) * 180.0 /
@@ -152,7 +142,7 @@ Calibration parse_calibration(const std::string& yaml_text, const std::string& s
     for (const char* field : {"min_us", "max_us"}) {
       const double v = number(j[field], source, joint_field(k, field));
       if (v != std::floor(v) || v < 0.0 || v > 65535.0) {
-        fail(source, joint_field(k, field), num(v) + ": expected a whole number of microseconds in [500, 2500]");
+        fail(source, joint_field(k, field), format(v) + ": expected a whole number of microseconds in [500, 2500]");
       }
       (std::string(field) == "min_us" ? out.min_us : out.max_us) = static_cast<std::uint16_t>(v);
     }

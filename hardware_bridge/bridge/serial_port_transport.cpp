@@ -2,10 +2,15 @@
 
 #include <libserialport.h>
 #include <poll.h>
+#include <sys/ioctl.h>
 #include <unistd.h>
 
 #include <cerrno>
+#include <cstdio>
 #include <cstdlib>
+#include <ostream>
+
+#include "trocar/error.hpp"
 
 namespace trocar::bridge {
 namespace {
@@ -41,6 +46,13 @@ std::optional<UsbId> parse_usb_id(const std::string& text) {
   return id;
 }
 
+std::vector<UsbId> usb_ids_from_flag(const std::string& flag) {
+  if (flag.empty()) return default_arduino_ids();
+  const auto id = parse_usb_id(flag);
+  if (!id) throw InvalidArgument("--usb-id '" + flag + "': expected VID or VID:PID in hex, e.g. 2341:0043");
+  return {*id};
+}
+
 std::vector<PortInfo> list_ports() {
   std::vector<PortInfo> out;
   sp_port** ports = nullptr;
@@ -61,6 +73,21 @@ std::vector<PortInfo> list_ports() {
   }
   sp_free_port_list(ports);
   return out;
+}
+
+void print_ports(std::ostream& out) {
+  const auto ports = list_ports();
+  if (ports.empty()) out << "no serial ports found (pseudo-terminals are not listed)\n";
+  for (const PortInfo& p : ports) {
+    char line[256];
+    std::snprintf(line, sizeof line, "%-20s %-32s", p.name.c_str(), p.description.c_str());
+    out << line;
+    if (p.usb) {
+      std::snprintf(line, sizeof line, " usb %04x:%04x %s", p.vid, p.pid, p.serial.c_str());
+      out << line;
+    }
+    out << '\n';
+  }
 }
 
 std::optional<PortInfo> find_port(const std::vector<PortInfo>& ports, const std::vector<UsbId>& ids) {
@@ -89,40 +116,51 @@ bool SerialPortTransport::open(std::string& error) {
     name = found->name;
   }
   current_ = name;
+  const int lock_fd = open_serial_port(name, error);
+  if (lock_fd < 0) return false;
   sp_port* port = nullptr;
   if (sp_get_port_by_name(name.c_str(), &port) != SP_OK) {
     error = "libserialport: no port " + name + ": " + last_error();
+    ::close(lock_fd);
     return false;
   }
   if (sp_open(port, SP_MODE_READ_WRITE) != SP_OK) {
     error = "libserialport: cannot open " + name + ": " + last_error();
     sp_free_port(port);
+    ::close(lock_fd);
     return false;
   }
   const bool configured = sp_set_baudrate(port, baud_) == SP_OK && sp_set_bits(port, 8) == SP_OK &&
                           sp_set_parity(port, SP_PARITY_NONE) == SP_OK && sp_set_stopbits(port, 1) == SP_OK &&
                           sp_set_flowcontrol(port, SP_FLOWCONTROL_NONE) == SP_OK;
-  if (!configured) {
-    error = "libserialport: cannot configure " + name + " for " + std::to_string(baud_) + " baud 8N1: " + last_error();
+  int fd = -1;
+  if (configured && sp_get_port_handle(port, &fd) != SP_OK) fd = -1;
+  if (!configured || fd < 0 || !keep_dtr_and_exclude(fd, name, error)) {
+    if (!configured || fd < 0) {
+      error = "libserialport: cannot configure " + name + " for " + std::to_string(baud_) + " baud 8N1: " + last_error();
+    }
     sp_close(port);
     sp_free_port(port);
+    ::close(lock_fd);
     return false;
   }
   sp_flush(port, SP_BUF_BOTH);
-  int fd = -1;
-  if (sp_get_port_handle(port, &fd) != SP_OK) fd = -1;
   port_ = port;
   fd_ = fd;
+  lock_fd_ = lock_fd;
   return true;
 }
 
 void SerialPortTransport::close() {
   if (port_ != nullptr) {
+    if (fd_ >= 0 && !is_pseudo_terminal(fd_)) ::ioctl(fd_, TIOCNXCL);
     sp_close(port_);
     sp_free_port(port_);
   }
+  if (lock_fd_ >= 0) ::close(lock_fd_);
   port_ = nullptr;
   fd_ = -1;
+  lock_fd_ = -1;
 }
 
 IoStatus SerialPortTransport::read(std::span<std::uint8_t> out, std::size_t& n) {
@@ -154,6 +192,20 @@ IoStatus SerialPortTransport::write(std::span<const std::uint8_t> bytes) {
   const sp_return put = sp_blocking_write(port_, bytes.data(), bytes.size(), 20);
   if (put < 0) return IoStatus::kHangup;
   return static_cast<std::size_t>(put) == bytes.size() ? IoStatus::kOk : IoStatus::kError;
+}
+
+std::unique_ptr<Transport> make_transport(const std::string& port, const std::string& transport, int baud,
+                                          std::vector<UsbId> ids) {
+  if (!is_supported_baud(baud)) {
+    throw InvalidArgument("--baud " + std::to_string(baud) + ": expected a standard rate 9600 .. 4000000");
+  }
+  const bool usb_name = port == "auto" || port.starts_with("/dev/ttyACM") || port.starts_with("/dev/ttyUSB");
+  const bool serialport = transport == "serialport" || (transport == "auto" && usb_name);
+  if (port == "auto" && !serialport) {
+    throw InvalidArgument("--port auto needs --transport serialport (USB discovery)");
+  }
+  if (serialport) return std::make_unique<SerialPortTransport>(port, baud, std::move(ids));
+  return std::make_unique<TermiosTransport>(port, baud);
 }
 
 }  // namespace trocar::bridge

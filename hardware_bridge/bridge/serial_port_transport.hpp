@@ -5,6 +5,8 @@
 // ARCHITECTURE §4): use TermiosTransport for those.
 
 #include <cstdint>
+#include <iosfwd>
+#include <memory>
 #include <optional>
 #include <string>
 #include <vector>
@@ -38,15 +40,24 @@ std::vector<UsbId> default_arduino_ids();
 //! Parses "2341" or "2341:0043" (hex); nullopt when malformed.
 std::optional<UsbId> parse_usb_id(const std::string& text);
 
+//! The ids for --port auto from a --usb-id flag: default_arduino_ids() when `flag` is empty.
+//! @throw trocar::InvalidArgument when `flag` does not parse.
+std::vector<UsbId> usb_ids_from_flag(const std::string& flag);
+
 //! Every serial port libserialport finds (empty when none or on error).
 std::vector<PortInfo> list_ports();
+
+//! Prints list_ports() one per line (name, description, USB id and serial), or that there are none.
+void print_ports(std::ostream& out);
 
 //! The first port matching one of `ids` (in the order of `ids`), nullopt when none.
 std::optional<PortInfo> find_port(const std::vector<PortInfo>& ports, const std::vector<UsbId>& ids);
 
 //! A serial device opened through libserialport, 8N1, no flow control. `port` is a device path or
 //! "auto": find_port() over list_ports() with `ids` on every open(), so a board that comes back
-//! under another name (ttyACM1) is found again.
+//! under another name (ttyACM1) is found again. Exclusive and without hang-up on close as
+//! TermiosTransport: the lock is taken (open_serial_port()) before libserialport touches the line
+//! settings, and HUPCL, which sp_open() sets, is cleared again.
 class SerialPortTransport final : public Transport {
  public:
   //! A transport for `port` (path or "auto") at `baud` [baud]; opens nothing yet.
@@ -70,6 +81,15 @@ class SerialPortTransport final : public Transport {
   std::vector<UsbId> ids_;
   sp_port* port_ = nullptr;
   int fd_ = -1;
+  int lock_fd_ = -1;  // holds the flock() while the port is open
 };
+
+//! The transport for `port` as trocar-bridge and `trocar calibrate` choose it: `transport` is
+//! "serialport" (libserialport), "termios", or "auto" = serialport for port "auto" and
+//! /dev/ttyACM*, /dev/ttyUSB*, termios otherwise (pseudo-terminals). `ids` serve --port auto.
+//! @throw trocar::InvalidArgument for port "auto" with the termios transport, or a `baud` that is
+//! not a standard rate (termios would take B0, which hangs up the line: DTR drops, an Uno resets).
+std::unique_ptr<Transport> make_transport(const std::string& port, const std::string& transport, int baud,
+                                          std::vector<UsbId> ids);
 
 }  // namespace trocar::bridge

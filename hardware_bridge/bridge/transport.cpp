@@ -1,7 +1,13 @@
 #include "transport.hpp"
 
+#include "trocar/types.hpp"
+
 #include <fcntl.h>
 #include <poll.h>
+#include <sys/file.h>
+#include <sys/ioctl.h>
+#include <sys/stat.h>
+#include <sys/sysmacros.h>
 #include <termios.h>
 #include <unistd.h>
 
@@ -34,15 +40,55 @@ bool is_hangup_errno(int e) { return e == EIO || e == ENXIO || e == ENODEV || e 
 }  // namespace
 
 const char* to_string(IoStatus status) {
-  switch (status) {
-    case IoStatus::kOk: return "ok";
-    case IoStatus::kHangup: return "hangup";
-    case IoStatus::kError: return "error";
-  }
-  return "unknown";
+  static constexpr const char* kNames[] = {"ok", "hangup", "error"};  // enum order
+  return trocar::name_in(kNames, status);
 }
 
 bool is_supported_baud(int baud) { return to_speed(baud) != B0; }
+
+int open_serial_port(const std::string& path, std::string& error) {
+  const int fd = ::open(path.c_str(), O_RDWR | O_NOCTTY | O_NONBLOCK | O_CLOEXEC);
+  if (fd < 0) {
+    error = errno == EBUSY ? "serial port " + path + " is in use by another process (opened exclusively): refused"
+                           : "cannot open " + path + ": " + std::strerror(errno);
+    return -1;
+  }
+  if (::flock(fd, LOCK_EX | LOCK_NB) != 0) {
+    const int e = errno;
+    ::close(fd);  // not the last close of the port: the holder's line settings stay as they are
+    error = e == EWOULDBLOCK ? "serial port " + path +
+                                   " is in use by another process (a trocar-bridge or trocar calibrate holds it): "
+                                   "refused"
+                             : "cannot lock " + path + ": " + std::strerror(e);
+    return -1;
+  }
+  return fd;
+}
+
+bool is_pseudo_terminal(int fd) {
+  struct stat st {};
+  if (::fstat(fd, &st) != 0 || !S_ISCHR(st.st_mode)) return false;
+  const unsigned m = major(st.st_rdev);
+  return m >= 136 && m <= 143;  // UNIX98_PTY_SLAVE_MAJOR .. + 7
+}
+
+bool keep_dtr_and_exclude(int fd, const std::string& path, std::string& error) {
+  termios tio{};
+  if (::tcgetattr(fd, &tio) != 0) {
+    error = path + " is not a terminal (tcgetattr: " + std::strerror(errno) + ")";
+    return false;
+  }
+  tio.c_cflag &= ~static_cast<tcflag_t>(HUPCL);
+  if (::tcsetattr(fd, TCSANOW, &tio) != 0) {
+    error = "cannot clear HUPCL on " + path + " (tcsetattr: " + std::strerror(errno) + ")";
+    return false;
+  }
+  if (!is_pseudo_terminal(fd) && ::ioctl(fd, TIOCEXCL) != 0) {
+    error = "cannot open " + path + " exclusively (TIOCEXCL: " + std::strerror(errno) + ")";
+    return false;
+  }
+  return true;
+}
 
 TermiosTransport::TermiosTransport(std::string path, int baud) : path_(std::move(path)), baud_(baud) {}
 
@@ -50,11 +96,8 @@ TermiosTransport::~TermiosTransport() { close(); }
 
 bool TermiosTransport::open(std::string& error) {
   close();
-  const int fd = ::open(path_.c_str(), O_RDWR | O_NOCTTY | O_NONBLOCK | O_CLOEXEC);
-  if (fd < 0) {
-    error = "cannot open " + path_ + ": " + std::strerror(errno);
-    return false;
-  }
+  const int fd = open_serial_port(path_, error);
+  if (fd < 0) return false;
   termios tio{};
   if (::tcgetattr(fd, &tio) != 0) {
     error = path_ + " is not a terminal (tcgetattr: " + std::strerror(errno) + ")";
@@ -63,7 +106,7 @@ bool TermiosTransport::open(std::string& error) {
   }
   ::cfmakeraw(&tio);
   tio.c_cflag |= CLOCAL | CREAD;
-  tio.c_cflag &= ~static_cast<tcflag_t>(CRTSCTS | CSTOPB);
+  tio.c_cflag &= ~static_cast<tcflag_t>(CRTSCTS | CSTOPB | HUPCL);
   tio.c_cc[VMIN] = 0;
   tio.c_cc[VTIME] = 0;
   const speed_t speed = to_speed(baud_);
@@ -74,13 +117,20 @@ bool TermiosTransport::open(std::string& error) {
     ::close(fd);
     return false;
   }
+  if (!keep_dtr_and_exclude(fd, path_, error)) {
+    ::close(fd);
+    return false;
+  }
   ::tcflush(fd, TCIOFLUSH);
   fd_ = fd;
   return true;
 }
 
 void TermiosTransport::close() {
-  if (fd_ >= 0) ::close(fd_);
+  if (fd_ >= 0) {
+    if (!is_pseudo_terminal(fd_)) ::ioctl(fd_, TIOCNXCL);  // others may open it again; the flock goes with the close
+    ::close(fd_);
+  }
   fd_ = -1;
 }
 

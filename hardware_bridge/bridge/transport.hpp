@@ -45,8 +45,9 @@ class Transport {
 };
 
 //! Serial line over plain termios: raw 8N1, no flow control, `baud` (a standard rate; ptys ignore
-//! it). Hang-up detection: poll() POLLHUP/POLLERR/POLLNVAL, read() returning 0 (EOF) or failing
-//! with EIO/ENXIO/ENODEV, write() failing with EIO/ENXIO/ENODEV/EPIPE.
+//! it), opened as open_serial_port() says (exclusive, no hang-up on close, so an Uno is not reset
+//! by a reopen). Hang-up detection: poll() POLLHUP/POLLERR/POLLNVAL, read() returning 0 (EOF) or
+//! failing with EIO/ENXIO/ENODEV, write() failing with EIO/ENXIO/ENODEV/EPIPE.
 class TermiosTransport final : public Transport {
  public:
   //! A transport for `path` (a tty, a pty slave or a symlink to one, e.g. trocar-firmware-sim's
@@ -72,5 +73,22 @@ class TermiosTransport final : public Transport {
 
 //! True when `baud` is a rate termios supports here (9600 ... 4000000).
 bool is_supported_baud(int baud);
+
+//! Opens `path` (O_RDWR, O_NOCTTY, O_NONBLOCK) and takes an exclusive flock() on it, so a second
+//! trocar-bridge or `trocar calibrate` on the same port is refused, root included (TIOCEXCL alone
+//! does not stop root). Touches no termios setting and no modem line before the lock is held.
+//! Returns the descriptor, or -1 with `error` naming the port and the reason ("... is in use ...").
+int open_serial_port(const std::string& path, std::string& error);
+
+//! On an open serial descriptor: clears HUPCL, so closing the port does not drop DTR (an Uno's
+//! auto-reset fires on DTR: with HUPCL every reopen, e.g. a reconnect, would reset the board), and
+//! on a real tty sets TIOCEXCL, so other programs (a serial monitor, avrdude) cannot open it while
+//! we hold it. Not on a pseudo-terminal: there the flag outlives a killed holder (the master keeps
+//! the tty), and the next bridge could never open it again; the flock() covers our own processes.
+//! DTR itself is never pulsed. Returns false with `error` set when the settings cannot be applied.
+bool keep_dtr_and_exclude(int fd, const std::string& path, std::string& error);
+
+//! True when `fd` is the slave side of a Unix98 pseudo-terminal (/dev/pts/N).
+bool is_pseudo_terminal(int fd);
 
 }  // namespace trocar::bridge

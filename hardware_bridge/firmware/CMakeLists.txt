@@ -13,12 +13,12 @@ endif()
 get_filename_component(arduino_mk_dir ${TROCAR_ARDUINO_MK} DIRECTORY)
 
 set(sketch ${CMAKE_CURRENT_SOURCE_DIR}/trocar_firmware)
-set(canonical ${CMAKE_CURRENT_SOURCE_DIR}/../protocol/core)
+# src/trocar_protocol.{h,cpp} is the one copy of the protocol core; the host library
+# (hardware_bridge/protocol) compiles the same files.
 set(sketch_files trocar_firmware.ino firmware_main.h firmware_main.cpp servo_driver.h servo_driver.cpp
-                 servo_supervisor.h servo_supervisor.cpp pin_map.h trocar_protocol.h trocar_protocol.cpp Makefile)
+                 servo_supervisor.h servo_supervisor.cpp pin_map.h src/trocar_protocol.h src/trocar_protocol.cpp
+                 Makefile)
 list(TRANSFORM sketch_files PREPEND ${sketch}/)
-set(copy_check ${CMAKE_COMMAND} -DCANONICAL=${canonical} -DSKETCH=${sketch} -P
-               ${CMAKE_CURRENT_SOURCE_DIR}/check_protocol_copy.cmake)
 
 # trocar_add_firmware(<name> <output dir> <make arguments...>)
 function(trocar_add_firmware name dir)
@@ -26,11 +26,10 @@ function(trocar_add_firmware name dir)
   string(JOIN " " make_args ${ARGN})
   add_custom_command(
     OUTPUT ${out}/trocar_firmware.elf ${out}/trocar_firmware.hex
-    COMMAND ${copy_check}
     # arduino-mk is verbose; keep its output in a log and show it only when the build fails.
     COMMAND sh -c "\"$0\" -C \"$1\" -j4 --no-print-directory ARDMK_DIR=\"$2\" OBJDIR=\"$3\" $4 > \"$3.log\" 2>&1 || { cat \"$3.log\"; exit 1; }"
             ${TROCAR_MAKE} ${sketch} ${arduino_mk_dir} ${out} "${make_args}"
-    DEPENDS ${sketch_files} ${canonical}/trocar_protocol.h ${canonical}/trocar_protocol.cpp
+    DEPENDS ${sketch_files}
     COMMENT "Building the trocar firmware (${dir}) with arduino-mk; log in ${out}.log"
     VERBATIM)
   add_custom_target(${name} DEPENDS ${out}/trocar_firmware.elf ${out}/trocar_firmware.hex)
@@ -40,7 +39,3 @@ endfunction()
 trocar_add_firmware(trocar_firmware_uno uno BOARD_TAG=uno)
 trocar_add_firmware(trocar_firmware_mega mega BOARD_TAG=mega BOARD_SUB=atmega2560)
 add_custom_target(trocar_firmware ALL DEPENDS trocar_firmware_uno trocar_firmware_mega)
-
-if(TROCAR_BUILD_TESTS)
-  add_test(NAME bridge_protocol_firmware_copy_identical COMMAND ${copy_check})
-endif()

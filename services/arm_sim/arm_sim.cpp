@@ -207,12 +207,8 @@ void apply_arm_sim_flags(const ArmSimFlags& flags, ArmSimConfig& config) {
 }
 
 const char* to_string(ArmMotion motion) {
-  switch (motion) {
-    case ArmMotion::kIdle: return "idle";
-    case ArmMotion::kTracking: return "tracking";
-    case ArmMotion::kHolding: return "holding";
-  }
-  return "unknown";
+  static constexpr const char* kNames[] = {"idle", "tracking", "holding"};  // enum order
+  return name_in(kNames, motion);
 }
 
 // --- ArmSim --------------------------------------------------------------------------------------

@@ -7,9 +7,7 @@
 
 #include "arm_sim.hpp"
 #include "trocar/error.hpp"
-#include "trocar/service/clock.hpp"
-#include "trocar/service/logging.hpp"
-#include "trocar/service/stop_signal.hpp"
+#include "trocar/service/service_main.hpp"
 
 int main(int argc, char** argv) {
   CLI::App app{
@@ -63,21 +61,12 @@ int main(int argc, char** argv) {
   trocar::service::add_service_options(app, options);
   CLI11_PARSE(app, argc, argv);
 
-  try {
-    options.validate();
-    trocar::service::init_logging(trocar::kArmSimService, options.log_level);
+  return trocar::service::run_service("trocar-arm-sim", trocar::kArmSimService, options, channels, [&](const trocar::service::Clock& clock) {
     trocar::ArmModel arm = trocar::load_arm_model(arm_path);
     if (!config_path.empty()) trocar::load_arm_sim_config(config_path, config);
     trocar::apply_arm_sim_flags(flags, config);
-    channels.apply(options);
     config.validate(arm);
-
-    trocar::service::install_stop_handlers();
-    trocar::service::SystemClock clock;
     trocar::ArmSimNode node(std::move(arm), std::move(config), options, clock);
     return node.run();
-  } catch (const trocar::Error& e) {
-    std::cerr << "trocar-arm-sim: " << e.what() << '\n';
-    return 2;
-  }
+  });
 }

@@ -1,10 +1,21 @@
-# trocar-planner: approach planner and scenario runner. The logic is a library (trocar::planner_service) so
-# that tests/unit/planner_test.cpp can drive it with a manual clock and memq://.
-add_library(trocar_planner_lib STATIC planner.cpp)
+# trocar-planner: the scenario runner and the approach planning.
+# trocar::scenario_runner — ScenarioRunner, the pure decisions (steps, readiness, what to publish);
+# no LCM: tests/unit/scenario_runner_test.cpp drives it with explicit times.
+add_library(trocar_scenario_runner STATIC scenario_runner.cpp scenario_steps.cpp)
+add_library(trocar::scenario_runner ALIAS trocar_scenario_runner)
+target_include_directories(trocar_scenario_runner PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_features(trocar_scenario_runner PUBLIC cxx_std_20)
+# trocar::planning for the plan types in the public header (ApproachPlan) and plan_for().
+target_link_libraries(trocar_scenario_runner PUBLIC trocar::service_core trocar::model trocar::planning)
+trocar_set_warnings(trocar_scenario_runner)
+
+# trocar::planner_service — PlannerNode: ScenarioRunner on LCM with the planning worker thread;
+# tests/unit/planner_test.cpp drives it with a manual clock and memq://.
+add_library(trocar_planner_lib STATIC planner_node.cpp plan_worker.cpp)
 add_library(trocar::planner_service ALIAS trocar_planner_lib)
 target_include_directories(trocar_planner_lib PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_features(trocar_planner_lib PUBLIC cxx_std_20)
-target_link_libraries(trocar_planner_lib PUBLIC trocar::service trocar::model trocar::kinematics trocar::planning
+target_link_libraries(trocar_planner_lib PUBLIC trocar::scenario_runner trocar::service trocar::planning
                       PRIVATE spdlog::spdlog)
 trocar_set_warnings(trocar_planner_lib)
 

@@ -1,4 +1,5 @@
-// trocar-planner: flags -> validate -> construct -> run. The planner lives in planner.{hpp,cpp}.
+// trocar-planner: flags -> validate -> construct -> run. The decisions are ScenarioRunner
+// (scenario_runner.hpp), the LCM side PlannerNode (planner_node.hpp).
 #include <spdlog/spdlog.h>
 
 #include <CLI/CLI.hpp>
@@ -6,12 +7,10 @@
 #include <numbers>
 #include <string>
 
-#include "planner.hpp"
+#include "planner_node.hpp"
 #include "trocar/error.hpp"
 #include "trocar/scenario.hpp"
-#include "trocar/service/clock.hpp"
-#include "trocar/service/logging.hpp"
-#include "trocar/service/stop_signal.hpp"
+#include "trocar/service/service_main.hpp"
 
 int main(int argc, char** argv) {
   CLI::App app{
@@ -22,13 +21,16 @@ int main(int argc, char** argv) {
   std::string arm_path;
   trocar::PlannerConfig config;
   trocar::service::ServiceOptions options;
-  double settle_tolerance_deg = config.settle_tolerance * 180.0 / std::numbers::pi;
+  trocar::service::ChannelFlags channels;
+  constexpr double kDeg = std::numbers::pi / 180.0;
+  double settle_tolerance_deg = config.runner.settle_tolerance / kDeg;
 
   app.add_option("--scenario", scenario_path, "scenario YAML")->check(CLI::ExistingFile)->capture_default_str();
   app.add_option("--arm", arm_path, "arm model YAML (default: the scenario's arm)")->check(CLI::ExistingFile);
   app.add_flag("--exit-when-done", config.exit_when_done,
                "exit at the end of the scenario: 0 when done, 1 when failed or aborted");
-  app.add_option("--rate", config.rate, "loop, tool motion and moving-incision rate [Hz]")->capture_default_str();
+  app.add_option("--rate", config.runner.rate, "loop, tool motion and moving-incision rate [Hz]")
+      ->capture_default_str();
   app.add_option("--velocity-fraction", config.approach.velocity_fraction,
                  "fraction of the joint speed limits plans may use")
       ->capture_default_str();
@@ -36,28 +38,24 @@ int main(int argc, char** argv) {
       ->capture_default_str();
   app.add_option("--settle-tolerance-deg", settle_tolerance_deg, "a plan's end is reached within this [deg]")
       ->capture_default_str();
-  app.add_option("--settle-timeout", config.settle_timeout, "the arm must settle this long after a plan's end [s]")
+  app.add_option("--settle-timeout", config.runner.settle_timeout,
+                 "the arm must settle this long after a plan's end [s]")
       ->capture_default_str();
-  app.add_option("--start-timeout", config.start_timeout, "fail when not ready after this, 0 = wait forever [s]")
+  app.add_option("--start-timeout", config.runner.start_timeout, "fail when not ready after this, 0 = wait forever [s]")
       ->capture_default_str();
+  app.add_option("--plan-timeout", config.runner.plan_timeout, "a step fails when its plan takes longer [s]")
+      ->capture_default_str();
+  config.declare_channels(channels);
+  channels.add_to(app);
   trocar::service::add_service_options(app, options);
   CLI11_PARSE(app, argc, argv);
 
-  try {
-    options.validate();
-    trocar::service::init_logging(trocar::kPlannerService, options.log_level);
+  return trocar::service::run_service("trocar-planner", trocar::kPlannerService, options, channels, [&](const trocar::service::Clock& clock) {
     const trocar::Scenario scenario = trocar::load_scenario(scenario_path);
     trocar::ArmModel arm = trocar::load_arm_model(arm_path.empty() ? scenario.arm_path : arm_path);
-    config.settle_tolerance = settle_tolerance_deg * std::numbers::pi / 180.0;
-    config.apply_prefix(options);
+    config.runner.settle_tolerance = settle_tolerance_deg * kDeg;
     config.validate();
-
-    trocar::service::install_stop_handlers();
-    trocar::service::SystemClock clock;
-    trocar::Planner planner(std::move(arm), scenario, config, options, clock);
+    trocar::PlannerNode planner(std::move(arm), scenario, config, options, clock);
     return planner.run();
-  } catch (const trocar::Error& e) {
-    std::cerr << "trocar-planner: " << e.what() << '\n';
-    return 2;
-  }
+  });
 }

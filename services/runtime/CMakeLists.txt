@@ -22,6 +22,7 @@ add_library(trocar_service
   src/logging.cpp
   src/options.cpp
   src/rate_loop.cpp
+  src/service_main.cpp
   src/stop_signal.cpp)
 add_library(trocar::service ALIAS trocar_service)
 target_compile_features(trocar_service PUBLIC cxx_std_20)

@@ -7,6 +7,7 @@ include(GoogleTest)
 add_library(trocar_integration_support STATIC process.cpp)
 target_include_directories(trocar_integration_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_features(trocar_integration_support PUBLIC cxx_std_20)
+target_link_libraries(trocar_integration_support PUBLIC trocar::launch_process)  # the one spawning helper
 trocar_set_warnings(trocar_integration_support)
 
 set(TROCAR_TEST_LOG_DIR ${CMAKE_CURRENT_BINARY_DIR}/logs)
@@ -63,7 +64,7 @@ if(TARGET trocar_bench)
   set_tests_properties(trocar_bench_quick PROPERTIES RUN_SERIAL TRUE TIMEOUT 300 LABELS bench
                        PASS_REGULAR_EXPRESSION "\"ratios\"")
 endif()
-trocar_add_integration_test(distance_monitor_integration_test distance_monitor_integration_test.cpp SERVICES trocar_distance_monitor trocar_arm_sim LIBS trocar::kinematics trocar::model trocar::lcmtypes)
+trocar_add_integration_test(distance_monitor_integration_test distance_monitor_integration_test.cpp SERVICES trocar_distance_monitor trocar_arm_sim LIBS trocar::distance trocar::kinematics trocar::model trocar::lcmtypes)
 trocar_add_integration_test(rcm_controller_integration_test rcm_controller_integration_test.cpp SERVICES trocar_rcm_controller trocar_arm_sim LIBS trocar::lcmtypes)
 # distance_monitor_integration_test also kills a real controller ("controller lost").
 add_dependencies(distance_monitor_integration_test trocar_rcm_controller)
@@ -93,6 +94,11 @@ endif()
 trocar_add_integration_test(system_cli_test system_cli_test.cpp
                             SERVICES trocar trocar_arm_sim trocar_distance_monitor trocar_rcm_controller
                             LIBS trocar::cli trocar::service trocar::lcmtypes)
+# ... `trocar up --arm-backend firmware-sim` too.
+if(TARGET trocar-firmware-sim AND TARGET trocar_firmware_uno AND TARGET trocar_bridge)
+  add_dependencies(system_cli_test trocar-firmware-sim trocar_firmware_uno trocar_bridge)
+  target_compile_definitions(system_cli_test PRIVATE TROCAR_HAVE_FIRMWARE_SIM=1)
+endif()
 # Issue 4: a recorded run replayed with lcm-logplayer into a fresh distance monitor, and lcm-spy
 # (`trocar spy`) under Xvfb against a running system.
 find_program(TROCAR_LCM_LOGGER lcm-logger DOC "LCM logger (liblcm-bin)")
@@ -155,7 +161,7 @@ if(TARGET trocar-firmware-sim AND TARGET trocar_firmware_uno)
 endif()
 # `trocar calibrate` on the firmware ELF in simavr over the harness pty, keys piped on stdin (docs/hardware.md, "Calibration").
 if(TARGET trocar-firmware-sim AND TARGET trocar_firmware_uno)
-  trocar_add_integration_test(calibrate_test calibrate_test.cpp TIMEOUT 180 SERVICES trocar
+  trocar_add_integration_test(calibrate_test calibrate_test.cpp TIMEOUT 180 SERVICES trocar trocar_bridge
                               LIBS trocar::bridge nlohmann_json::nlohmann_json)
   get_target_property(trocar_calibrate_test_elf trocar_firmware_uno TROCAR_ELF)
   target_compile_definitions(calibrate_test PRIVATE TROCAR_FIRMWARE_SIM="$<TARGET_FILE:trocar-firmware-sim>"

@@ -2,7 +2,8 @@
 // pseudo-terminal: LCM joint commands become calibrated pulses on all six pins within 1 µs; a killed
 // bridge leaves the pulses held and the firmware in FAULT after its watchdog (measured in simulated
 // time); a restarted bridge moves nothing until re-armed; garbage on the line moves nothing; a
-// vanished pty takes the link down and the bridge recovers when it returns.
+// vanished pty takes the link down and the bridge recovers when it returns; a move is ramped at the
+// joints' speed limit (60 deg/s), on the firmware's pins too.
 //
 // Real processes, real time: RUN_SERIAL, generous timeouts, no timing assertion except the
 // watchdog's ±20 %, taken from the firmware's clock and the harness's simulated time.
@@ -126,8 +127,8 @@ bool no_pulses(const nlohmann::json& r) {
   return true;
 }
 
-//! The test's side of LCM: the controller (joint commands), the monitor (safety OK) and the
-//! operator (REQUEST_CLEAR), plus what the bridge publishes.
+//! The test's side of LCM: the controller (joint commands), the monitor (safety OK, naming the
+//! operator's clear it accepted) and the operator (REQUEST_CLEAR), plus what the bridge publishes.
 class Rig {
  public:
   Rig() : url_(trocar::integration::udpm_url(trocar::integration::unique_port())), lcm_(url_) {
@@ -160,6 +161,8 @@ class Rig {
     c.who = "bridge_firmware_test";
     c.reason = "re-arm";
     lcm_.publish("TROCAR_SAFETY_COMMAND", &c);
+    accepted_clear_utime_ = c.utime;  // the monitor accepts it: its verdicts name it from now on
+    accepted_clear_seq_ = c.seq;
   }
   //! Publishes command + safety OK every 20 ms and handles LCM until `done()` or `timeout` [s].
   bool pump_until(const std::function<bool()>& done, double timeout) {
@@ -214,6 +217,8 @@ class Rig {
     s.seq = safety_seq_++;
     s.state = trocar::safety_t::STATE_OK;
     s.source = "distance_monitor";
+    s.clear_utime = accepted_clear_utime_;
+    s.clear_seq = accepted_clear_seq_;
     lcm_.publish("TROCAR_SAFETY", &s);
     trocar::joint_command_t c{};
     c.utime = wall_utime();
@@ -236,6 +241,7 @@ class Rig {
   std::vector<double> pose_ = {0, 1.0, 1.0, 0, -0.5, 1.5};
   double last_publish_ = 0.0;
   int64_t safety_seq_ = 0, command_seq_ = 0, clear_seq_ = 0;
+  int64_t accepted_clear_utime_ = 0, accepted_clear_seq_ = -1;
 };
 
 //! A raw connection to the harness pty beside (or instead of) the bridge.
@@ -293,7 +299,7 @@ TEST(BridgeFirmware, JointCommandsOnLcmBecomeTheCalibratedPulsesOnAllSixPins) {
   const Pulses a = rig.set_pose(kPoseA);
   const auto err_a = rig.wait_settled(harness, a, 20.0);
   ASSERT_TRUE(err_a) << bridge->log();
-  const Pulses b = rig.set_pose(kPoseB);  // up to 630 us away: 0.32 s at 2000 us/s
+  const Pulses b = rig.set_pose(kPoseB);  // up to 630 us away: 1.9 s at 333 us/s
   const auto err_b = rig.wait_settled(harness, b, 20.0);
   ASSERT_TRUE(err_b) << bridge->log();
   std::cout << "[ figures  ] pulse error, worst over " << kSettled << " reports x 6 pins: pose A " << *err_a
@@ -308,6 +314,46 @@ TEST(BridgeFirmware, JointCommandsOnLcmBecomeTheCalibratedPulsesOnAllSixPins) {
   EXPECT_EQ(rig.status->link_state, trocar::bridge_status_t::LINK_CONNECTED);
   std::cout << "[ figures  ] round trip command -> status: last " << rig.status->round_trip_time * 1e3 << " ms, max "
             << rig.status->round_trip_time_max * 1e3 << " ms\n";
+  EXPECT_EQ(bridge->stop(SIGTERM, 5.0).code, 0);
+}
+
+// Finding: the firmware slewed at 2000 us/s (~360 deg/s), six times the joints' 60 deg/s, and the
+// bridge sent a far target whole. Measured on the pins: the pulse rate over every 0.1 s window.
+TEST(BridgeFirmware, AMoveIsRampedAtTheJointSpeedLimitOnThePins) {
+  constexpr double kLimitUsPerS = 60.0 * 3.14159265358979 / 180.0 * 318.3098862;  // 333.3
+  constexpr int kWindow = 10;                                                     // reports = 0.1 s
+  constexpr double kFrameUs = kLimitUsPerS * 0.02;  // a 20 ms servo frame's step: window quantisation
+  const std::string link = unique_link("ramp");
+  Harness harness(link, "ramp_harness");
+  Rig rig;
+  auto bridge = rig.start_bridge(link, "ramp_bridge", true);
+  const Pulses a = rig.set_pose(kPoseA);
+  ASSERT_TRUE(rig.wait_settled(harness, a, 20.0)) << bridge->log();
+  harness.poll_lines();
+  const std::size_t from = harness.reports().size();
+  const Pulses b = rig.set_pose(kPoseB);
+  const double t0 = monotonic_s();
+  ASSERT_TRUE(rig.wait_settled(harness, b, 20.0)) << bridge->log();
+  const double took = monotonic_s() - t0 - kSettled * kReportPeriod;
+  const auto& r = harness.reports();
+  double largest_move = 0.0;  // [us]
+  for (std::size_t i = 0; i < 6; ++i) {
+    largest_move = std::max(largest_move, std::abs(static_cast<double>(b[i]) - static_cast<double>(a[i])));
+  }
+  double worst = 0.0;  // largest |change| of a pin's pulse over a window [us]
+  for (std::size_t k = from + kWindow; k < r.size(); ++k) {
+    for (std::size_t i = 0; i < 6; ++i) {
+      const auto& now = r[k]["pulse_us"][i];
+      const auto& then = r[k - kWindow]["pulse_us"][i];
+      if (!now.is_number() || !then.is_number()) continue;
+      worst = std::max(worst, std::abs(now.get<double>() - then.get<double>()));
+    }
+  }
+  const double window_s = kWindow * kReportPeriod;
+  std::cout << "[ figures  ] ramp A -> B (largest move " << largest_move << " us): " << took << " s; largest pulse change over " << window_s << " s: " << worst
+            << " us (limit " << kLimitUsPerS * window_s << " us + one frame " << kFrameUs << " us)\n";
+  EXPECT_LE(worst, kLimitUsPerS * window_s + kFrameUs + kPulseTolUs);
+  EXPECT_GE(took, largest_move / kLimitUsPerS * 0.9) << "faster than the speed limit";
   EXPECT_EQ(bridge->stop(SIGTERM, 5.0).code, 0);
 }
 
@@ -363,7 +409,9 @@ TEST(BridgeFirmware, GarbageOnTheLineChangesNoPulse) {
   const Pulses a = rig.set_pose(kPoseA);
   ASSERT_TRUE(rig.wait_settled(harness, a, 20.0)) << bridge->log();
   {
-    RawLink noise(link);  // a second writer on the line: its bytes reach the firmware between the bridge's frames
+    // A second writer on the line: its bytes reach the firmware between the bridge's frames. The
+    // bridge's flock() does not stop a plain open (TIOCEXCL, which would, is not used on a pty).
+    RawLink noise(link);
     std::mt19937 rng(11);
     const double t0 = monotonic_s();
     while (monotonic_s() - t0 < 1.0) {

@@ -2,7 +2,8 @@
 // harness's pseudo-terminal, with keys on stdin (line mode): a jog moves the measured pulse on that
 // joint's pin by the jog amount within 1 µs; zero, direction and limits set with keys are exactly
 // what the written YAML holds, read back with trocar-bridge's own loader; a bad key, a pulse outside
-// the firmware's range or limits in the wrong order give a clear message and write nothing.
+// the firmware's range or limits in the wrong order give a clear message and write nothing; while a
+// trocar-bridge holds the port, calibrate is refused naming it.
 //
 // Real processes, real time: RUN_SERIAL, generous timeouts, no timing assertion. Keys go through a
 // FIFO, so the test waits for the firmware's pulses between keys instead of sleeping.
@@ -294,6 +295,29 @@ TEST(Calibrate, ABadKeyAPulseOutsideTheFirmwareRangeOrInvertedLimitsSayWhyAndWri
   std::string output;
   run_with_keys(harness, dir.path(), "min_above_max_again", "2\ng 1800\nn\nw\n", dir.path() / "x.yaml", output);
   EXPECT_NE(output.find("not written: calibration: " + (dir.path() / "x.yaml").string()), std::string::npos) << output;
+}
+
+// Finding: nothing stopped `trocar calibrate` from opening the port a running bridge drives.
+TEST(Calibrate, IsRefusedNamingThePortWhileABridgeHoldsIt) {
+  TempDir dir;
+  Harness harness(dir.path());
+  ChildProcess bridge(TROCAR_BRIDGE_EXE,
+                      {"--port", harness.link(), "--transport", "termios", "--lcm-url", "memq://", "--calibration",
+                       kFrom},
+                      (dir.path() / "bridge.log").string());
+  const double t0 = monotonic_s();
+  while (bridge.log().find("link connected") == std::string::npos && monotonic_s() - t0 < kTimeout) usleep(10'000);
+  ASSERT_NE(bridge.log().find("link connected"), std::string::npos) << bridge.log();
+  const fs::path out = dir.path() / "refused.yaml";
+  std::string output;
+  const ExitStatus s = run_with_keys(harness, dir.path(), "refused", "q\n", out, output);
+  ASSERT_TRUE(s.exited) << output;
+  EXPECT_EQ(s.code, 2) << output;
+  EXPECT_NE(output.find("serial port " + harness.link() + " is in use"), std::string::npos) << output;
+  EXPECT_FALSE(fs::exists(out));
+  usleep(300'000);
+  EXPECT_EQ(bridge.log().find("link lost"), std::string::npos) << "the bridge's link was disturbed\n" << bridge.log();
+  EXPECT_EQ(bridge.stop(SIGTERM, 5.0).code, 0) << bridge.log();
 }
 
 TEST(Calibrate, HelpListsTheFlags) {

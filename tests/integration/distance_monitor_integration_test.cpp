@@ -1,10 +1,13 @@
 // The real trocar-distance-monitor and trocar-arm-sim over UDP multicast (a unique port per test):
-// clearance on every joint state, an incision placed onto the arm latches a STOP, a clear after the
-// incision moved away releases it; garbage is counted; a killed trocar-rcm-controller is reported
-// lost (STOP) until one is back and a clear arrives; clean exit on SIGTERM.
+// clearance on every joint state, an incision walked onto the arm latches a STOP, a clear after it
+// walked away releases it and is named in the next verdict, an incision that jumps is rejected
+// and stops; garbage is counted; a killed trocar-rcm-controller is reported lost (STOP) until one
+// is back and a clear arrives; clean exit on SIGTERM.
 #include <gtest/gtest.h>
 #include <signal.h>
 
+#include <algorithm>
+#include <cmath>
 #include <functional>
 #include <lcm/lcm-cpp.hpp>
 #include <limits>
@@ -14,6 +17,7 @@
 
 #include "process.hpp"
 #include "trocar/arm_model.hpp"
+#include "trocar/clearance.hpp"
 #include "trocar/clearance_t.hpp"
 #include "trocar/heartbeat_t.hpp"
 #include "trocar/incision_t.hpp"
@@ -29,6 +33,12 @@ namespace {
 constexpr double kStartTimeout = 5.0;  // process start + multicast join [s]
 constexpr double kStopTimeout = 1.0;   // SIGTERM to exit [s]
 constexpr double kRingRadius = 0.045;  // [m]
+constexpr double kTubeRadius = 0.001;  // [m]
+// The first test lets the incision move at 1 m/s and 0.1 m at once; it walks the ring 0.02 m per
+// 50 ms (0.4 m/s), so that late or bunched datagrams stay within the bound.
+constexpr double kWalkStep = 0.02;    // [m]
+constexpr double kWalkPeriod = 0.05;  // [s]
+constexpr double kAway = 0.15;        // distance of the ring from where it touches link 4 [m]
 
 class DistanceMonitorProcess : public testing::Test {
  protected:
@@ -42,13 +52,15 @@ class DistanceMonitorProcess : public testing::Test {
     lcm_->subscribe("TROCAR_SAFETY", &DistanceMonitorProcess::on_safety, this);
     lcm_->subscribe("TROCAR_HEARTBEAT", &DistanceMonitorProcess::on_heartbeat, this);
     lcm_->subscribe("TROCAR_JOINT_COMMAND", &DistanceMonitorProcess::on_command, this);
-    const std::string log_dir =
-        std::string(TROCAR_TEST_LOG_DIR) + "/" + testing::UnitTest::GetInstance()->current_test_info()->name();
     sim_ = std::make_unique<ChildProcess>(TROCAR_ARM_SIM_EXE, std::vector<std::string>{"--lcm-url", url_},
-                                          log_dir + ".arm_sim.log");
+                                          log_path("arm_sim"));
     ASSERT_TRUE(pump_until([this] { return states_ > 0; }, kStartTimeout)) << "no joint state";
-    monitor_ = std::make_unique<ChildProcess>(TROCAR_DISTANCE_MONITOR_EXE, std::vector<std::string>{"--lcm-url", url_},
-                                              log_dir + ".distance_monitor.log");
+  }
+
+  //! Starts the monitor on url_ with `flags` besides --lcm-url.
+  void start_monitor(std::vector<std::string> flags = {}) {
+    flags.insert(flags.begin(), {"--lcm-url", url_});
+    monitor_ = std::make_unique<ChildProcess>(TROCAR_DISTANCE_MONITOR_EXE, flags, log_path("distance_monitor"));
   }
 
   void TearDown() override {
@@ -65,21 +77,67 @@ class DistanceMonitorProcess : public testing::Test {
     return pred();
   }
 
-  //! Publishes an incision whose ring (axis along z) has its core circle through `point`, or
-  //! 2 m away from it when `far`.
-  void publish_incision(const Eigen::Vector3d& point, bool far) {
+  //! The ring (axis along z) whose core circle passes through `point`, moved by `offset`.
+  static Ring ring_through(const Eigen::Vector3d& point, const Eigen::Vector3d& offset = Eigen::Vector3d::Zero()) {
+    return make_ring(point - kRingRadius * Eigen::Vector3d::UnitX() + offset, Eigen::Matrix3d::Identity(), kRingRadius,
+                     kTubeRadius);
+  }
+
+  void publish_incision(const Ring& ring) {
     incision_t msg{};
     msg.utime = wall_utime();
     msg.seq = incision_seq_++;
-    Eigen::Vector3d centre = point - kRingRadius * Eigen::Vector3d::UnitX();
-    if (far) centre += Eigen::Vector3d(2.0, 2.0, 2.0);
     for (int i = 0; i < 3; ++i) {
-      msg.centre[i] = centre[i];
-      msg.rotation[4 * i] = 1.0;  // identity
+      msg.centre[i] = ring.center[i];
+      for (int j = 0; j < 3; ++j) msg.rotation[3 * i + j] = ring.rotation(i, j);
     }
-    msg.radius = kRingRadius;
-    msg.tube_radius = 0.001;
+    msg.radius = ring.radius;
+    msg.tube_radius = ring.tube_radius;
     lcm_->publish("TROCAR_INCISION", &msg);
+  }
+
+  //! Moves the ring from `from` to `to` in steps of kWalkStep every kWalkPeriod.
+  void walk_incision(const Ring& from, const Ring& to) {
+    const Eigen::Vector3d delta = to.center - from.center;
+    const int steps = std::max(1, static_cast<int>(std::ceil(delta.norm() / kWalkStep)));
+    Ring ring = from;
+    for (int k = 1; k <= steps; ++k) {
+      ring.center = from.center + delta * (static_cast<double>(k) / steps);
+      publish_incision(ring);
+      pump_until([] { return false; }, kWalkPeriod);
+    }
+  }
+
+  //! Capsules of the arm at its current joint state.
+  ArmCapsules capsules() {
+    const Kinematics kin(arm_);
+    JointVector q(arm_.dof());
+    for (int i = 0; i < arm_.dof(); ++i) q[i] = state_.positions[static_cast<std::size_t>(i)];
+    ArmFrames frames;
+    EXPECT_EQ(kin.forward(q, frames), Status::kOk);
+    ArmCapsules out;
+    kin.capsules(frames, out);
+    return out;
+  }
+
+  //! Of the six axis directions, the offset of kAway that takes the ring through `point` farthest
+  //! from the arm.
+  Eigen::Vector3d away_offset(const Eigen::Vector3d& point) {
+    const ArmCapsules arm = capsules();
+    Eigen::Vector3d best = Eigen::Vector3d::Zero();
+    double best_clearance = -INFINITY;
+    for (int axis = 0; axis < 3; ++axis) {
+      for (double sign : {-1.0, 1.0}) {
+        const Eigen::Vector3d offset = sign * kAway * Eigen::Vector3d::Unit(axis);
+        ArmClearance c;
+        if (arm_clearance(arm, ring_through(point, offset), c) == Status::kOk && c.clearance > best_clearance) {
+          best_clearance = c.clearance;
+          best = offset;
+        }
+      }
+    }
+    EXPECT_GT(best_clearance, 0.01) << "no direction takes the ring clear of the arm";
+    return best;
   }
 
   void publish_safety_command(int8_t request) {
@@ -94,15 +152,9 @@ class DistanceMonitorProcess : public testing::Test {
 
   //! Middle of link 4's first capsule at the arm's current joint state.
   Eigen::Vector3d link_point() {
-    const Kinematics kin(arm_);
-    JointVector q(arm_.dof());
-    for (int i = 0; i < arm_.dof(); ++i) q[i] = state_.positions[static_cast<std::size_t>(i)];
-    ArmFrames frames;
-    EXPECT_EQ(kin.forward(q, frames), Status::kOk);
-    ArmCapsules capsules;
-    kin.capsules(frames, capsules);
-    for (int k = 0; k < capsules.count; ++k) {
-      const Capsule& c = capsules.items[static_cast<std::size_t>(k)];
+    const ArmCapsules arm = capsules();
+    for (int k = 0; k < arm.count; ++k) {
+      const Capsule& c = arm.items[static_cast<std::size_t>(k)];
       if (c.link == 4) return 0.5 * (c.p0 + c.p1);
     }
     ADD_FAILURE() << "link 4 has no capsule";
@@ -151,37 +203,45 @@ class DistanceMonitorProcess : public testing::Test {
   int64_t command_seq_ = 0;
 };
 
-TEST_F(DistanceMonitorProcess, IncisionOnTheArmLatchesAStopThatAClearReleasesOnceMovedAway) {
+TEST_F(DistanceMonitorProcess, IncisionWalkedOntoTheArmLatchesAStopThatAClearReleasesOnceWalkedAway) {
+  // No configured ring: the first incision_t is taken wherever it is, later ones within the bounds.
+  start_monitor({"--scenario", "", "--max-incision-speed", "1", "--max-incision-jump", "0.1"});
+  ASSERT_TRUE(pump_until([this] { return safeties_ > 0; }, kStartTimeout)) << "no safety_t";
+  EXPECT_EQ(clearances_, 0);  // nothing to measure against yet
+  const Eigen::Vector3d point = link_point();
+  const Ring on_link = ring_through(point);
+  const Ring away = ring_through(point, away_offset(point));
+  publish_incision(away);
   ASSERT_TRUE(pump_until([this] { return clearances_ > 10; }, kStartTimeout)) << "no clearance_t";
   EXPECT_EQ(clearance_.num_links, 7);
   EXPECT_EQ(clearance_.num_joints, 6);
+  EXPECT_GT(clearance_.min_clearance, 0.01);
 
-  // Start from a known OK: the ring far away, and any start-up latch cleared.
-  const Eigen::Vector3d point = link_point();
-  publish_incision(point, /*far=*/true);
-  pump_until([] { return false; }, 0.1);
+  // Start from a known OK: any start-up latch cleared, the clear named in the verdict.
   publish_safety_command(safety_command_t::REQUEST_CLEAR);
   ASSERT_TRUE(pump_until([this] { return safety_.state == safety_t::STATE_OK; }, 2.0))
       << "state " << int(safety_.state) << ": " << safety_.reason;
-  EXPECT_GT(clearance_.min_clearance, 1.0);
+  EXPECT_EQ(safety_.clear_seq, command_seq_ - 1);
 
-  publish_incision(point, /*far=*/false);
+  walk_incision(away, on_link);
   ASSERT_TRUE(pump_until([this] { return safety_.state == safety_t::STATE_STOP; }, 2.0));
   EXPECT_TRUE(safety_.latched);
-  EXPECT_EQ(safety_.cause, safety_t::CAUSE_CLEARANCE);
+  EXPECT_EQ(safety_.cause, safety_t::CAUSE_CLEARANCE) << safety_.reason;
   EXPECT_NE(safety_.reason.find("below stop threshold"), std::string::npos) << safety_.reason;
-  EXPECT_LT(clearance_.min_clearance, 0.0);
+  ASSERT_TRUE(pump_until([this] { return clearance_.min_clearance < 0.0; }, 2.0)) << clearance_.min_clearance;
 
-  // Moved away: still latched until the clear.
-  publish_incision(point, /*far=*/true);
-  ASSERT_TRUE(pump_until([this] { return clearance_.min_clearance > 1.0; }, 2.0));
+  // Walked away: still latched until the clear.
+  walk_incision(on_link, away);
+  ASSERT_TRUE(pump_until([this] { return clearance_.min_clearance > 0.01; }, 2.0));
   pump_until([] { return false; }, 0.2);
   EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
   EXPECT_TRUE(safety_.latched);
+  EXPECT_NE(heartbeat_.find("incisions_bounded=0"), std::string::npos) << heartbeat_;
 
   publish_safety_command(safety_command_t::REQUEST_CLEAR);
   ASSERT_TRUE(pump_until([this] { return safety_.state == safety_t::STATE_OK; }, 2.0)) << safety_.reason;
   EXPECT_FALSE(safety_.latched);
+  EXPECT_EQ(safety_.clear_seq, command_seq_ - 1);
 
   // Garbage on an input is counted, not fatal.
   const std::vector<uint8_t> garbage = {0xde, 0xad, 0xbe, 0xef, 1, 2, 3};
@@ -190,6 +250,19 @@ TEST_F(DistanceMonitorProcess, IncisionOnTheArmLatchesAStopThatAClearReleasesOnc
       << heartbeat_;
   EXPECT_EQ(safety_.state, safety_t::STATE_OK);
 
+  // Onto the arm in one jump (0.15 m > 0.1 m): not followed, counted, and a STOP of its own.
+  publish_incision(on_link);
+  ASSERT_TRUE(pump_until([this] { return safety_.state == safety_t::STATE_STOP; }, 2.0));
+  EXPECT_EQ(safety_.cause, safety_t::CAUSE_INCISION) << safety_.reason;
+  EXPECT_TRUE(pump_until(
+      [this] {
+        return heartbeat_.find("incisions_bounded=1") != std::string::npos &&
+               heartbeat_.find("TROCAR_INCISION.out_of_range=1") != std::string::npos;
+      },
+      3.0))
+      << heartbeat_;
+  EXPECT_GT(clearance_.min_clearance, 0.01);  // still measured against the ring in use
+
   const ExitStatus exit = monitor_->stop(SIGTERM, kStopTimeout);
   EXPECT_FALSE(exit.timed_out);
   EXPECT_TRUE(exit.exited);
@@ -197,6 +270,7 @@ TEST_F(DistanceMonitorProcess, IncisionOnTheArmLatchesAStopThatAClearReleasesOnc
 }
 
 TEST_F(DistanceMonitorProcess, BadInputOnEveryChannelIsCountedAndDoesNotCrashIt) {
+  start_monitor();
   ASSERT_TRUE(pump_until([this] { return clearances_ > 10; }, kStartTimeout)) << "no clearance_t";
   joint_state_t nan_state = state_;
   nan_state.utime = wall_utime();
@@ -241,6 +315,7 @@ TEST_F(DistanceMonitorProcess, KilledControllerIsReportedLostUntilOneIsBackAndAC
     return std::make_unique<ChildProcess>(TROCAR_RCM_CONTROLLER_EXE, std::vector<std::string>{"--lcm-url", url_},
                                           log_path("rcm_controller_" + tag));
   };
+  start_monitor();
   auto controller = start_controller("first");
   ASSERT_TRUE(pump_until([&] { return commands_ > 10 && controller_heartbeats_ > 0; }, kStartTimeout))
       << "no joint commands / controller heartbeat\n"

@@ -1,7 +1,8 @@
 #pragma once
 
 // Helpers for integration tests that start real trocar processes: spawn with arguments and
-// output captured to a file, stop with a signal and check the exit, and a unique LCM URL per test.
+// output captured to a file (trocar::launch::Process), stop with a signal and check the exit,
+// and a unique LCM URL per test.
 
 #include <sys/types.h>
 
@@ -9,6 +10,8 @@
 #include <string>
 #include <utility>
 #include <vector>
+
+#include "trocar/launch/process.hpp"
 
 namespace trocar::integration {
 
@@ -21,8 +24,9 @@ struct ExitStatus {
   double seconds = 0.0;    //!< time from the stop request (or wait start) to the end [s]
 };
 
-//! A process started with posix_spawn; stdout and stderr go to a log file. The destructor
-//! SIGKILLs and reaps it if it is still running, so a failing test never leaks a service.
+//! A process started with launch::Process in a process group of its own; stdout and stderr go to
+//! a log file. It is SIGKILLed when the test process dies, and the destructor SIGKILLs its group
+//! and reaps it if it is still running, so a failing test never leaks a service.
 class ChildProcess {
  public:
   //! Starts `path` with `args` (argv[0] is path), `extra_env` ("NAME=value") added to the
@@ -34,11 +38,12 @@ class ChildProcess {
   ChildProcess(const ChildProcess&) = delete;
   ChildProcess& operator=(const ChildProcess&) = delete;
 
-  //! Process id.
+  //! Process id (= its process group id).
   pid_t pid() const { return pid_; }
   //! True while the process has not ended (reaps it when it has).
   bool running();
-  //! Sends `signal_number` and waits up to `timeout_s` [s] for the end (SIGKILL after that).
+  //! Sends `signal_number` (to its process group) and waits up to `timeout_s` [s] for the end
+  //! (SIGKILL after that).
   ExitStatus stop(int signal_number, double timeout_s);
   //! Waits up to `timeout_s` [s] for the process to end by itself (SIGKILL after that).
   ExitStatus wait(double timeout_s);
@@ -48,11 +53,8 @@ class ChildProcess {
   const std::string& log_path() const { return log_path_; }
 
  private:
-  ExitStatus wait_from(int64_t start_ns, double timeout_s);
-
+  launch::Process process_;
   pid_t pid_ = -1;
-  bool reaped_ = false;
-  ExitStatus status_{};
   std::string log_path_;
 };
 

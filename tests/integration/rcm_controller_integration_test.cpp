@@ -1,6 +1,7 @@
 // The real trocar-rcm-controller and trocar-arm-sim over UDP multicast (a unique port per test):
 // start-up in HOLD with commands flowing and the arm holding; a killed controller leaves the arm
-// holding; a restarted controller resumes in HOLD; garbage on every input channel is counted.
+// holding; a restarted controller resumes in HOLD; garbage on every input channel is counted; an
+// operator's stop on the bus latches the controller by itself (no monitor running).
 #include <gtest/gtest.h>
 #include <signal.h>
 
@@ -20,6 +21,8 @@
 #include "trocar/joint_command_t.hpp"
 #include "trocar/joint_state_t.hpp"
 #include "trocar/rcm_status_t.hpp"
+#include "trocar/safety_command_t.hpp"
+#include "trocar/safety_t.hpp"
 
 namespace trocar::integration {
 namespace {
@@ -197,6 +200,29 @@ TEST_F(RcmControllerProcess, GarbageOnEveryInputChannelIsCountedAndNothingCrashe
   EXPECT_TRUE(controller_->running());
   EXPECT_EQ(status_.mode, rcm_status_t::MODE_HOLD);
   EXPECT_LT(distance(command_.positions, held), 1e-12);
+  const ExitStatus exit = controller_->stop(SIGTERM, kStopTimeout);
+  EXPECT_TRUE(exit.exited && exit.code == 0);
+}
+
+TEST_F(RcmControllerProcess, OperatorStopOnTheBusLatchesTheControllerWithoutAMonitor) {
+  start_sim();
+  ASSERT_TRUE(pump_until([this] { return states_ > 0; }, kStartTimeout));
+  start_controller("stop");
+  ASSERT_TRUE(pump_until([this] { return statuses_ > 0; }, kStartTimeout));
+  EXPECT_FALSE(status_.stop_latched);
+  safety_command_t stop{};
+  stop.utime = wall_utime();
+  stop.request = safety_command_t::REQUEST_STOP;
+  stop.who = "integration-test";
+  stop.reason = "operator stop";
+  lcm_->publish("TROCAR_SAFETY_COMMAND", &stop);
+  ASSERT_TRUE(pump_until([this] { return status_.stop_latched; }, 2.0)) << controller_heartbeat_;
+  EXPECT_EQ(status_.stop_cause, safety_t::CAUSE_OPERATOR);
+  EXPECT_NE(status_.stop_reason.find("integration-test"), std::string::npos) << status_.stop_reason;
+  EXPECT_EQ(status_.safety_state, safety_t::STATE_STOP);
+  EXPECT_EQ(command_.mode, joint_command_t::MODE_HOLD);
+  EXPECT_TRUE(pump_until([this] { return controller_heartbeat_.find("stop=operator") != std::string::npos; }, 3.0))
+      << controller_heartbeat_;
   const ExitStatus exit = controller_->stop(SIGTERM, kStopTimeout);
   EXPECT_TRUE(exit.exited && exit.code == 0);
 }

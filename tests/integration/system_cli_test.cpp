@@ -1,6 +1,9 @@
 // The `trocar` system subcommands end to end: `up --no-planner` on a unique port and run dir,
-// `status`, `safety stop` / `safety clear`, `teleop` with keys piped in, `down`. Timeouts are
-// generous and nothing asserts how long anything took (shared, noisy machine).
+// `status`, `safety stop` / `safety clear`, `teleop` with keys piped in, `down`; `up` refusing a
+// bus where another system runs; `status --run-dir` on the bus recorded there; `up
+// --arm-backend firmware-sim`; and `safety stop|clear` against stand-in participants of the stop
+// latch (a monitor that drops a request, a controller that never latches or never releases).
+// Timeouts are generous and nothing asserts how long anything took (shared, noisy machine).
 #include <gtest/gtest.h>
 #include <signal.h>
 #include <stdlib.h>
@@ -10,8 +13,14 @@
 #include <string>
 #include <vector>
 
+#include <lcm/lcm-cpp.hpp>
+
 #include "process.hpp"
-#include "supervisor.hpp"
+#include "trocar/heartbeat_t.hpp"
+#include "trocar/launch/supervisor.hpp"
+#include "trocar/rcm_status_t.hpp"
+#include "trocar/safety_command_t.hpp"
+#include "trocar/safety_t.hpp"
 #include "trocar/service/clock.hpp"
 #include "trocar/service/lcm_node.hpp"
 #include "trocar/tool_motion_t.hpp"
@@ -20,8 +29,106 @@ namespace trocar::integration {
 namespace {
 
 namespace fs = std::filesystem;
+using launch::ServiceRecord;
+using launch::Supervisor;
 
 constexpr double kCommandTimeout = 60.0;  // [s] for any one `trocar` invocation
+constexpr int32_t kMonitorPid = 5000;     // pids the stand-ins announce in their heartbeats
+constexpr int32_t kControllerPid = 5001;
+
+//! Stand-in participants of the stop latch on one URL: a distance monitor (safety_t at 10 Hz)
+//! and, when `controller`, an rcm_controller (rcm_status_t at 20 Hz), both with heartbeats.
+struct FakeLatch {
+  // The monitor:
+  int stops_to_drop = 0;  //!< REQUEST_STOPs it ignores before latching on the next
+  bool monitor_latched = false;
+  bool accepts_clear = true;  //!< false: a clear is refused (the cause persists)
+  // The controller:
+  bool controller = true;
+  bool controller_latches = true;   //!< latches on an operator's REQUEST_STOP
+  bool controller_releases = true;  //!< releases on a monitor verdict naming a clear it saw
+  bool controller_latched = false;
+
+  int64_t stops = 0, clears = 0;  // requests received [count]
+  int64_t clear_utime = 0, clear_seq = -1, controller_clear_seq = -1;
+
+  explicit FakeLatch(const std::string& url) : lcm_(url) {
+    lcm_.subscribe("TROCAR_SAFETY_COMMAND", &FakeLatch::on_command, this);
+  }
+  void on_command(const lcm::ReceiveBuffer*, const std::string&, const safety_command_t* msg) {
+    if (msg->request == safety_command_t::REQUEST_STOP) {
+      ++stops;
+      if (stops > stops_to_drop) monitor_latched = true;
+      if (controller_latches) controller_latched = true;
+    } else {
+      ++clears;
+      controller_clear_seq = msg->seq;  // the controller remembers the clear it received
+      if (accepts_clear) {
+        monitor_latched = false;
+        clear_utime = msg->utime;
+        clear_seq = msg->seq;
+      }
+    }
+  }
+  //! Runs the participants until `child` ends.
+  void serve(ChildProcess& child) {
+    double next_safety = 0.0, next_status = 0.0, next_heartbeat = 0.0;
+    while (child.running()) {
+      lcm_.handleTimeout(5);
+      const double now = monotonic_s();
+      if (now >= next_heartbeat) {
+        heartbeat("distance_monitor", kMonitorPid);
+        if (controller) heartbeat("rcm_controller", kControllerPid);
+        next_heartbeat = now + 0.5;
+      }
+      if (now >= next_safety) {
+        safety_t s{};
+        s.utime = wall_utime();
+        s.seq = seq_++;
+        s.state = monitor_latched ? safety_t::STATE_STOP : safety_t::STATE_OK;
+        s.latched = monitor_latched;
+        s.cause = monitor_latched ? safety_t::CAUSE_OPERATOR : safety_t::CAUSE_NONE;
+        s.reason = monitor_latched ? "operator stop" : "";
+        s.source = "distance_monitor";
+        s.clear_utime = clear_utime;
+        s.clear_seq = clear_seq;
+        lcm_.publish("TROCAR_SAFETY", &s);
+        // A follower releases on a verdict naming the clear it saw itself.
+        if (controller_releases && !monitor_latched && clear_seq >= 0 && clear_seq == controller_clear_seq) {
+          controller_latched = false;
+        }
+        next_safety = now + 0.1;
+      }
+      if (controller && now >= next_status) {
+        rcm_status_t r{};
+        r.utime = wall_utime();
+        r.seq = seq_++;
+        r.mode = rcm_status_t::MODE_HOLD;
+        r.safety_state = monitor_latched ? safety_t::STATE_STOP : safety_t::STATE_OK;
+        r.stop_latched = controller_latched;
+        r.stop_cause = controller_latched ? safety_t::CAUSE_OPERATOR : safety_t::CAUSE_NONE;
+        r.stop_reason = controller_latched ? "operator stop" : "";
+        lcm_.publish("TROCAR_RCM_STATUS", &r);
+        next_status = now + 0.05;
+      }
+    }
+  }
+
+ private:
+  void heartbeat(const char* service, int32_t pid) {
+    heartbeat_t hb{};
+    hb.utime = wall_utime();
+    hb.seq = seq_++;
+    hb.service = service;
+    hb.pid = pid;
+    hb.state = "running";
+    hb.period = 0.5;
+    lcm_.publish("TROCAR_HEARTBEAT", &hb);
+  }
+
+  lcm::LCM lcm_;
+  int64_t seq_ = 0;
+};
 
 class SystemCliTest : public ::testing::Test {
  protected:
@@ -46,8 +153,19 @@ class SystemCliTest : public ::testing::Test {
     }
   }
   //! Runs `trocar args...` to its end; output in <base>/<label>.log.
-  ExitStatus trocar(const std::string& label, const std::vector<std::string>& args, std::string& output) {
+  ExitStatus trocar(const std::string& label, const std::vector<std::string>& args, std::string& output,
+                    const std::vector<std::string>& env = {}) {
+    ChildProcess child(TROCAR_EXE, args, (base_ / (label + ".log")).string(), env);
+    const ExitStatus status = child.wait(kCommandTimeout);
+    output = child.log();
+    return status;
+  }
+  //! Runs `trocar safety args... --lcm-url URL` against the stand-ins in `fake`.
+  ExitStatus safety(FakeLatch& fake, const std::string& label, std::vector<std::string> args, std::string& output) {
+    args.insert(args.begin(), "safety");
+    args.insert(args.end(), {"--lcm-url", url_});
     ChildProcess child(TROCAR_EXE, args, (base_ / (label + ".log")).string());
+    fake.serve(child);
     const ExitStatus status = child.wait(kCommandTimeout);
     output = child.log();
     return status;
@@ -88,10 +206,16 @@ TEST_F(SystemCliTest, UpStatusSafetyTeleopDown) {
   EXPECT_TRUE(s.exited && s.code == 0) << out;
   EXPECT_NE(out.find("stop latched"), std::string::npos) << out;
   EXPECT_NE(out.find("system_cli_test"), std::string::npos) << out;
+  EXPECT_NE(out.find("rcm_controller (pid " + std::to_string(records[2].pid) + "): stop latched"), std::string::npos)
+      << "the controller shows its own latch\n"
+      << out;
 
   s = trocar("safety-clear", {"safety", "clear", "--lcm-url", url_, "--who", "system_cli_test"}, out);
   EXPECT_TRUE(s.exited && s.code == 0) << out;
   EXPECT_NE(out.find("cleared"), std::string::npos) << out;
+  EXPECT_NE(out.find("distance_monitor (pid " + std::to_string(records[1].pid) + ") accepted the clear"),
+            std::string::npos)
+      << out;
 
   {
     // Listen to the tool motion channel while teleop gets keys through a pipe.
@@ -156,6 +280,110 @@ TEST_F(SystemCliTest, UpNamesAServiceThatDiesAtStartUpAndStopsTheOthers) {
   EXPECT_NE(out.find("joint 2 outside its limits"), std::string::npos) << "the tail of its log\n" << out;
   EXPECT_NE(out.find("stopping what was started"), std::string::npos) << out;
   EXPECT_FALSE(fs::exists(fs::path(run_dir_) / "services.json")) << "everything it started was stopped";
+}
+
+TEST_F(SystemCliTest, UpRefusesToStartWhenAnotherSystemsHeartbeatsAreOnItsUrlAndNamesThem) {
+  FakeLatch other(url_);  // "another system": a monitor and a controller already on the URL
+  ChildProcess up(TROCAR_EXE, {"up", "--no-planner", "--lcm-url", url_, "--run-dir", run_dir_},
+                  (base_ / "up-beside.log").string());
+  other.serve(up);
+  const ExitStatus s = up.wait(kCommandTimeout);
+  const std::string out = up.log();
+  EXPECT_TRUE(s.exited && s.code == 2) << out;
+  EXPECT_NE(out.find("another trocar system is on " + url_), std::string::npos) << out;
+  EXPECT_NE(out.find("distance_monitor (pid 5000)"), std::string::npos) << out;
+  EXPECT_NE(out.find("rcm_controller (pid 5001)"), std::string::npos) << out;
+  EXPECT_TRUE(Supervisor::read_run_dir(run_dir_).empty()) << "nothing was started";
+}
+
+TEST_F(SystemCliTest, StatusOfARunDirListensOnTheBusItsSystemWasStartedOn) {
+  std::string out;
+  ExitStatus s = trocar(
+      "up-prefixed", {"up", "--no-planner", "--lcm-url", url_, "--channel-prefix", "CLI_", "--run-dir", run_dir_}, out);
+  ASSERT_TRUE(s.exited && s.code == 0) << out;
+  // Neither the URL nor the prefix on the command line; $LCM_DEFAULT_URL names another bus.
+  const std::string elsewhere = "LCM_DEFAULT_URL=" + udpm_url(unique_port());
+  s = trocar("status-run-dir", {"status", "--run-dir", run_dir_, "--listen", "3"}, out, {elsewhere});
+  EXPECT_TRUE(s.exited && s.code == 0) << out;
+  EXPECT_NE(out.find("on " + url_ + " (channel prefix CLI_)"), std::string::npos) << out;
+  EXPECT_NE(out.find("all expected services alive"), std::string::npos) << out;
+  EXPECT_NE(out.find("controller  mode HOLD"), std::string::npos) << out;
+  s = trocar("down-prefixed", {"down", "--run-dir", run_dir_}, out);
+  EXPECT_TRUE(s.exited && s.code == 0) << out;
+}
+
+TEST_F(SystemCliTest, UpStartsTheFirmwareBackendThroughTheBridge) {
+#ifndef TROCAR_HAVE_FIRMWARE_SIM
+  GTEST_SKIP() << "firmware, simavr harness or trocar-bridge not built (gcc-avr, simavr: scripts/setup.sh)";
+#endif
+  std::string out;
+  ExitStatus s =
+      trocar("up-firmware",
+             {"up", "--no-planner", "--arm-backend", "firmware-sim", "--lcm-url", url_, "--run-dir", run_dir_}, out);
+  ASSERT_TRUE(s.exited && s.code == 0) << out;
+  std::vector<std::string> names;
+  for (const ServiceRecord& r : Supervisor::read_run_dir(run_dir_)) names.push_back(r.name);
+  EXPECT_EQ(names, (std::vector<std::string>{"firmware_sim", "bridge", "distance_monitor", "rcm_controller"}));
+  s = trocar("status-firmware", {"status", "--run-dir", run_dir_, "--listen", "3"}, out);
+  EXPECT_TRUE(s.exited && s.code == 0) << out;
+  EXPECT_NE(out.find("bridge      armed, link connected"), std::string::npos) << out;
+  s = trocar("down-firmware", {"down", "--run-dir", run_dir_}, out);
+  EXPECT_TRUE(s.exited && s.code == 0) << out;
+}
+
+TEST_F(SystemCliTest, SafetyStopRepeatsTheRequestUntilTheMonitorShowsTheStopLatched) {
+  FakeLatch fake(url_);
+  fake.stops_to_drop = 2;  // two requests lost (or ignored): only the third one latches
+  std::string out;
+  const ExitStatus s = safety(fake, "stop-repeated", {"stop", "--reason", "lost requests"}, out);
+  EXPECT_TRUE(s.exited && s.code == 0) << out;
+  EXPECT_GE(fake.stops, 3) << out;
+  EXPECT_NE(out.find("stop latched"), std::string::npos) << out;
+  EXPECT_NE(out.find("rcm_controller (pid 5001): stop latched"), std::string::npos) << out;
+}
+
+TEST_F(SystemCliTest, SafetyStopNamesTheControllerThatDoesNotShowItsStopLatched) {
+  FakeLatch fake(url_);
+  fake.controller_latches = false;
+  std::string out;
+  const ExitStatus s = safety(fake, "stop-unlatched", {"stop", "--timeout", "1.5"}, out);
+  EXPECT_TRUE(s.exited && s.code == 1) << out;
+  EXPECT_NE(out.find("stop NOT latched"), std::string::npos) << out;
+  EXPECT_NE(out.find("by: rcm_controller (pid 5001) (its TROCAR_RCM_STATUS says not latched)"), std::string::npos)
+      << out;
+  EXPECT_GT(fake.stops, 2) << "repeated while the controller did not latch";
+}
+
+TEST_F(SystemCliTest, SafetyClearReportsWhetherTheMonitorAcceptedItAndTheControllerReleased) {
+  std::string out;
+  {
+    FakeLatch fake(url_);
+    fake.monitor_latched = fake.controller_latched = true;
+    const ExitStatus s = safety(fake, "clear-accepted", {"clear"}, out);
+    EXPECT_TRUE(s.exited && s.code == 0) << out;
+    EXPECT_NE(out.find("cleared (was STOP (latched), cause operator"), std::string::npos) << out;
+    EXPECT_NE(out.find("distance_monitor (pid 5000) accepted the clear"), std::string::npos) << out;
+    EXPECT_NE(out.find("rcm_controller (pid 5001): released its stop"), std::string::npos) << out;
+    EXPECT_EQ(fake.clears, 1) << "a clear is one deliberate request, never repeated";
+  }
+  {
+    FakeLatch fake(url_);
+    fake.monitor_latched = fake.controller_latched = true;
+    fake.accepts_clear = false;
+    const ExitStatus s = safety(fake, "clear-refused", {"clear", "--timeout", "1.5"}, out);
+    EXPECT_TRUE(s.exited && s.code == 1) << out;
+    EXPECT_NE(out.find("clear refused by distance_monitor (pid 5000)"), std::string::npos) << out;
+  }
+  {
+    FakeLatch fake(url_);
+    fake.monitor_latched = fake.controller_latched = true;
+    fake.controller_releases = false;
+    const ExitStatus s = safety(fake, "clear-not-released", {"clear", "--timeout", "1.5"}, out);
+    EXPECT_TRUE(s.exited && s.code == 1) << out;
+    EXPECT_NE(out.find("distance_monitor (pid 5000) accepted the clear"), std::string::npos) << out;
+    EXPECT_NE(out.find("rcm_controller (pid 5001): STILL LATCHED, stop latched, cause operator"), std::string::npos)
+        << out;
+  }
 }
 
 }  // namespace

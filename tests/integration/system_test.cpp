@@ -3,8 +3,11 @@
 //  - `trocar demo` runs the report scenario on lab_arm with the default servo model and its
 //    summary.json meets the issue's bounds (approach 0.5 mm / 0.5 deg, max |x_c| < 0.5 mm per run,
 //    no joint beyond its limits, clearance above the monitor's stop threshold, no safety stop);
-//  - an incision pose published onto the moving arm latches a stop, the controller holds and the
-//    arm stands still, and a clear is refused while the arm is still inside the ring.
+//  - without --lcm-url it runs on a bus of its own, so two demos at once both meet them, and a
+//    system on the default URL never hears it;
+//  - an incision walked onto the moving arm (within the monitor's motion bounds) latches a stop,
+//    the controller holds and the arm stands still, and a clear is refused while the arm is still
+//    inside the ring.
 #include <gtest/gtest.h>
 #include <signal.h>
 
@@ -30,6 +33,7 @@
 #include "trocar/joint_state_t.hpp"
 #include "trocar/kinematics.hpp"
 #include "trocar/plan_t.hpp"
+#include "trocar/scenario.hpp"
 #include "trocar/rcm_status_t.hpp"
 #include "trocar/safety_command_t.hpp"
 #include "trocar/safety_t.hpp"
@@ -44,6 +48,8 @@ constexpr double kApproachPositionTol = 0.5e-3;  // the issue's bound [m]
 constexpr double kApproachAxisTol = 0.5 * kDeg;  // the issue's bound [rad]
 constexpr double kRcmTol = 0.5e-3;               // the issue's bound on every run's max |x_c| [m]
 constexpr double kMonitorClearanceStop = 0.002;  // trocar-distance-monitor's default stop threshold [m]
+constexpr double kIncisionStep = 0.09;        // incision centre step, under the monitor's 0.1 m jump bound [m]
+constexpr double kIncisionStepPeriod = 0.12;  // between steps: refills that bound at 1 m/s [s]
 
 const std::string kSource = TROCAR_SOURCE_DIR;
 
@@ -52,21 +58,8 @@ std::string log_path(const std::string& what) {
   return std::string(TROCAR_TEST_LOG_DIR) + "/system_" + info->name() + "_" + what + ".log";
 }
 
-TEST(SystemDemo, ReportScenarioOnLabArmMeetsTheBoundsWithTheDefaultServoModel) {
-  const fs::path out = fs::path(TROCAR_TEST_LOG_DIR) / "system_demo_out";
-  fs::remove_all(out);
-  ChildProcess demo(TROCAR_EXE,
-                    {"demo", "--lcm-url", udpm_url(unique_port()), "--out", out.string(), "--scenario",
-                     kSource + "/config/scenarios/report.yaml"},
-                    log_path("demo"));
-  const ExitStatus exit = demo.wait(540.0);
-  std::cout << demo.log();
-  ASSERT_TRUE(exit.exited) << "demo did not finish";
-  EXPECT_EQ(exit.code, 0);
-
-  std::ifstream file(out / "summary.json");
-  ASSERT_TRUE(file) << "no summary.json in " << out;
-  const nlohmann::json summary = nlohmann::json::parse(file);
+//! The issue's bounds on a report-scenario summary.json of the default servo model.
+void expect_report_bounds(const nlohmann::json& summary) {
   EXPECT_EQ(summary["arm"], "lab_arm");
   EXPECT_EQ(summary["arm_backend"], "sim");
   EXPECT_EQ(summary["outcome"], "done") << summary["detail"];
@@ -94,10 +87,107 @@ TEST(SystemDemo, ReportScenarioOnLabArmMeetsTheBoundsWithTheDefaultServoModel) {
   }
   EXPECT_EQ(summary["safety_stops"].get<int>(), 0);
   EXPECT_EQ(summary["max_joint_limit_excess_rad"].get<double>(), 0.0);
+}
+
+nlohmann::json read_summary(const fs::path& out) {
+  std::ifstream file(out / "summary.json");
+  if (!file) return nullptr;
+  return nlohmann::json::parse(file);
+}
+
+TEST(SystemDemo, ReportScenarioOnLabArmMeetsTheBoundsWithTheDefaultServoModel) {
+  const fs::path out = fs::path(TROCAR_TEST_LOG_DIR) / "system_demo_out";
+  fs::remove_all(out);
+  ChildProcess demo(TROCAR_EXE,
+                    {"demo", "--lcm-url", udpm_url(unique_port()), "--out", out.string(), "--scenario",
+                     kSource + "/config/scenarios/report.yaml"},
+                    log_path("demo"));
+  const ExitStatus exit = demo.wait(540.0);
+  std::cout << demo.log();
+  ASSERT_TRUE(exit.exited) << "demo did not finish";
+  EXPECT_EQ(exit.code, 0);
+
+  const nlohmann::json summary = read_summary(out);
+  ASSERT_FALSE(summary.is_null()) << "no summary.json in " << out;
+  expect_report_bounds(summary);
   ASSERT_TRUE(summary["log"].is_string());
   const fs::path recording = summary["log"].get<std::string>();
   ASSERT_TRUE(fs::exists(recording)) << recording;
   EXPECT_GT(fs::file_size(recording), 100'000u) << "the recording holds every channel of a minute-long run";
+}
+
+// Without --lcm-url the demo runs on a bus of its own: another system on the default URL (here
+// $LCM_DEFAULT_URL, which `trocar up` would use) never hears it, and it never hears that system.
+TEST(SystemDemo, RunsOnABusOfItsOwnNotOnTheDefaultUrlWhereAnotherSystemRuns) {
+  const std::string default_url = udpm_url(unique_port());
+  lcm::LCM other(default_url);
+  ASSERT_TRUE(other.good());
+  std::vector<std::string> heard;  // heartbeats on the default URL that are not the stand-in's
+  struct Listener {
+    std::vector<std::string>* heard;
+    void on(const lcm::ReceiveBuffer*, const std::string&, const heartbeat_t* msg) {
+      if (msg->pid != 4242) heard->push_back(msg->service + " (pid " + std::to_string(msg->pid) + ")");
+    }
+  } listener{&heard};
+  other.subscribe("TROCAR_HEARTBEAT", &Listener::on, &listener);
+  const fs::path out = fs::path(TROCAR_TEST_LOG_DIR) / "system_demo_own_bus_out";
+  fs::remove_all(out);
+  ChildProcess demo(TROCAR_EXE,
+                    {"demo", "--out", out.string(), "--no-record", "--no-plots", "--scenario",
+                     kSource + "/config/scenarios/report.yaml"},
+                    log_path("demo_own_bus"), {"LCM_DEFAULT_URL=" + default_url});
+  // "Another system" on the default URL: a controller's heartbeat, as `trocar up` would have.
+  heartbeat_t hb{};
+  hb.service = "rcm_controller";
+  hb.pid = 4242;
+  hb.state = "running";
+  hb.period = 0.5;
+  const double deadline = monotonic_s() + 120.0;
+  double next = 0.0;
+  while (demo.running() && monotonic_s() < deadline && demo.log().find("planner running") == std::string::npos) {
+    if (monotonic_s() >= next) {
+      hb.utime = wall_utime();
+      ++hb.seq;
+      other.publish("TROCAR_HEARTBEAT", &hb);
+      next = monotonic_s() + 0.2;
+    }
+    other.handleTimeout(20);
+  }
+  for (int i = 0; i < 50; ++i) other.handleTimeout(20);  // its heartbeats keep coming for 1 s more
+  const std::string log = demo.log();
+  const ExitStatus exit = demo.stop(SIGINT, 30.0);
+  std::cout << log;
+  EXPECT_NE(log.find("planner running"), std::string::npos) << "every service started beside the other system";
+  EXPECT_EQ(log.find("LCM " + default_url), std::string::npos) << "the demo used the default URL";
+  EXPECT_NE(log.find("(a bus of its own)"), std::string::npos);
+  EXPECT_TRUE(heard.empty()) << "the demo's services were heard on the default URL: " << heard.front();
+  EXPECT_TRUE(exit.exited) << "the demo stops on SIGINT";
+}
+
+// Two demos started at once, each on its own bus, both finish with their normal figures.
+TEST(SystemDemo, TwoDemosStartedAtOnceBothFinishWithTheirNormalFigures) {
+  const std::string default_url = "LCM_DEFAULT_URL=" + udpm_url(unique_port());  // one "default" for both
+  std::vector<fs::path> outs;
+  std::vector<std::unique_ptr<ChildProcess>> demos;
+  for (const char* name : {"first", "second"}) {
+    outs.push_back(fs::path(TROCAR_TEST_LOG_DIR) / (std::string("system_demo_two_") + name));
+    fs::remove_all(outs.back());
+    demos.push_back(std::make_unique<ChildProcess>(
+        TROCAR_EXE,
+        std::vector<std::string>{"demo", "--out", outs.back().string(), "--no-plots", "--scenario",
+                                 kSource + "/config/scenarios/report.yaml"},
+        log_path(std::string("demo_") + name), std::vector<std::string>{default_url}));
+  }
+  for (std::size_t i = 0; i < demos.size(); ++i) {
+    SCOPED_TRACE(outs[i].string());
+    const ExitStatus exit = demos[i]->wait(540.0);
+    std::cout << demos[i]->log();
+    ASSERT_TRUE(exit.exited) << "demo did not finish";
+    EXPECT_EQ(exit.code, 0);
+    const nlohmann::json summary = read_summary(outs[i]);
+    ASSERT_FALSE(summary.is_null()) << "no summary.json";
+    expect_report_bounds(summary);
+  }
 }
 
 // Issue 5: the same scenario with trocar-bridge driving the real firmware ELF in simavr instead of
@@ -164,7 +254,9 @@ class IncisionOntoTheArm : public testing::Test {
     }
     return pred();
   }
-  void pump_for(double seconds) { pump_until([] { return false; }, seconds); }
+  void pump_for(double seconds) {
+    pump_until([] { return false; }, seconds);
+  }
 
   void on_state(const lcm::ReceiveBuffer*, const std::string&, const joint_state_t* msg) {
     state_ = *msg;
@@ -209,18 +301,20 @@ TEST_F(IncisionOntoTheArm, LatchesAStopTheControllerHoldsAndTheArmStandsStill) {
   const std::string arm_path = kSource + "/config/arms/lab_arm.yaml";
   const std::string scenario = kSource + "/config/scenarios/report.yaml";
   const std::string start = "5,75,20,45,-30,45";  // the report's start [deg], clear of the scenario's ring
-  sim_ = std::make_unique<ChildProcess>(TROCAR_ARM_SIM_EXE,
-                                        std::vector<std::string>{"--lcm-url", url_, "--arm", arm_path,
-                                                                 "--initial-deg", start},
-                                        log_path("arm_sim"));
+  sim_ = std::make_unique<ChildProcess>(
+      TROCAR_ARM_SIM_EXE, std::vector<std::string>{"--lcm-url", url_, "--arm", arm_path, "--initial-deg", start},
+      log_path("arm_sim"));
   ASSERT_TRUE(pump_until([this] { return is_running("arm_sim"); }, 10.0));
   monitor_ = std::make_unique<ChildProcess>(
-      TROCAR_DISTANCE_MONITOR_EXE, std::vector<std::string>{"--lcm-url", url_, "--arm", arm_path, "--scenario", scenario},
+      // The ring is walked onto the arm within 0.4 s: the bounds on the incision's motion widest.
+      TROCAR_DISTANCE_MONITOR_EXE,
+      std::vector<std::string>{"--lcm-url", url_, "--arm", arm_path, "--scenario", scenario, "--max-incision-jump",
+                               "0.1", "--max-incision-speed", "1"},
       log_path("monitor"));
   ASSERT_TRUE(pump_until([this] { return is_running("distance_monitor"); }, 10.0));
   controller_ = std::make_unique<ChildProcess>(
-      TROCAR_RCM_CONTROLLER_EXE,
-      std::vector<std::string>{"--lcm-url", url_, "--arm", arm_path, "--scenario", scenario}, log_path("controller"));
+      TROCAR_RCM_CONTROLLER_EXE, std::vector<std::string>{"--lcm-url", url_, "--arm", arm_path, "--scenario", scenario},
+      log_path("controller"));
   ASSERT_TRUE(pump_until([this] { return is_running("rcm_controller") && commands_ > 0; }, 10.0));
   ASSERT_TRUE(pump_until([this] { return safeties_ > 0 && safety_.state != safety_t::STATE_STOP; }, 5.0))
       << "safety before the test: " << safety_.reason;
@@ -283,16 +377,24 @@ TEST_F(IncisionOntoTheArm, LatchesAStopTheControllerHoldsAndTheArmStandsStill) {
   rotation.col(0) = side;
   rotation.col(1) = axis.cross(side);
   rotation.col(2) = axis;
+  // The monitor bounds the incision's motion (max_incision_jump at once, max_incision_speed over
+  // receive time): the ring is walked from the scenario's incision in steps inside those bounds.
+  const Eigen::Vector3d from = load_scenario(scenario).incision.center;
+  const int steps = std::max(1, static_cast<int>(std::ceil((centre - from).norm() / kIncisionStep)));
   incision_t incision{};
-  incision.utime = wall_utime();
-  incision.seq = 1;
-  for (int i = 0; i < 3; ++i) {
-    incision.centre[i] = centre[i];
-    for (int j = 0; j < 3; ++j) incision.rotation[3 * i + j] = rotation(i, j);
+  for (int k = 1; k <= steps; ++k) {
+    const Eigen::Vector3d c = from + (centre - from) * (static_cast<double>(k) / steps);
+    incision.utime = wall_utime();
+    incision.seq = k;
+    for (int i = 0; i < 3; ++i) {
+      incision.centre[i] = c[i];
+      for (int j = 0; j < 3; ++j) incision.rotation[3 * i + j] = rotation(i, j);
+    }
+    incision.radius = radius;
+    incision.tube_radius = 0.002;
+    lcm_->publish("TROCAR_INCISION", &incision);
+    if (k < steps) pump_for(kIncisionStepPeriod);
   }
-  incision.radius = radius;
-  incision.tube_radius = 0.002;
-  lcm_->publish("TROCAR_INCISION", &incision);
 
   ASSERT_TRUE(pump_until([this] { return safety_.state == safety_t::STATE_STOP && safety_.latched; }, 3.0))
       << "no stop; safety: " << safety_.reason;

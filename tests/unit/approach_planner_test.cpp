@@ -16,22 +16,15 @@
 namespace trocar {
 namespace {
 
-constexpr double kDeg = std::numbers::pi / 180.0;
 constexpr double kGoalTol = 1e-6;        // the bound on the approach pose error [m] / [rad]
 constexpr double kSpeedTol = 1e-9;       // plan slopes may reach the speed bound, not exceed it [rad/s]
 
 struct Fixture {
   Scenario scenario = load_scenario(std::string(TROCAR_SOURCE_DIR) + "/config/scenarios/report.yaml");
   Kinematics kin{load_arm_model(scenario.arm_path)};
-  Ring ring = make_ring(scenario.incision.center, scenario.incision.rotation, scenario.incision.radius,
-                        scenario.incision.tube_radius);
-  ApproachSettings settings = [this] {
-    ApproachSettings s;
-    s.standoff = scenario.standoff;
-    s.clearance_margin = scenario.clearance_margin;
-    return s;
-  }();
-  ApproachPlanner planner{kin, ring, settings};
+  Ring ring = make_ring(scenario.incision);
+  ApproachPlanner planner = ApproachPlanner::for_scenario(kin, scenario);
+  ApproachSettings settings = planner.settings();
 };
 
 // Every property the controller and the safety monitor rely on.
@@ -146,12 +139,8 @@ TEST(ApproachPlanner, AStartWhoseStraightPathCrossesTheRingTakesAViaPoint) {
 
 TEST(ApproachPlanner, ReportArmAsPrintedCannotReachTheReportRingAndSaysWhy) {
   const Scenario scenario = load_scenario(std::string(TROCAR_SOURCE_DIR) + "/config/scenarios/report_verbatim.yaml");
-  const Kinematics kin(load_arm_model(scenario.arm_path));
-  ApproachSettings s;
-  s.standoff = scenario.standoff;
-  s.clearance_margin = scenario.clearance_margin;
-  const ApproachPlanner planner(
-      kin, make_ring(scenario.incision.center, scenario.incision.rotation, scenario.incision.radius, scenario.incision.tube_radius), s);
+  const ApproachPlanner planner =
+      ApproachPlanner::for_scenario(Kinematics(load_arm_model(scenario.arm_path)), scenario);
   const ApproachPlan plan = planner.plan(scenario.start);
   EXPECT_FALSE(plan.ok);
   EXPECT_NE(plan.failure.find("no approach pose"), std::string::npos) << plan.failure;
@@ -181,12 +170,8 @@ TEST(ApproachPlanner, ShortMoveStaysInsideTheSpeedBoundWithSmoothEnds) {
 TEST(ApproachPlanner, InvalidSettingNamesTheFieldAndTheRange) {
   ApproachSettings s;
   s.velocity_fraction = 1.5;
-  try {
-    s.validate();
-    FAIL() << "expected ConfigError";
-  } catch (const ConfigError& e) {
-    EXPECT_NE(std::string(e.what()).find("velocity_fraction = 1.5"), std::string::npos) << e.what();
-  }
+  const std::string message = thrown_message<ConfigError>([&] { s.validate(); });
+  EXPECT_NE(message.find("velocity_fraction = 1.5"), std::string::npos) << message;
 }
 
 }  // namespace

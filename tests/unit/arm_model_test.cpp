@@ -4,7 +4,7 @@
 
 #include "test_support.hpp"
 
-#include <numbers>
+#include <initializer_list>
 #include <string>
 
 #include "trocar/error.hpp"
@@ -12,21 +12,16 @@
 namespace trocar {
 namespace {
 
-using test::arm_path;
-using test::case_count;
-using test::random_q;
-
 constexpr double kTol = 1e-12;
-constexpr double kDeg = std::numbers::pi / 180.0;
 
 std::string expect_config_error(const std::string& yaml) {
-  try {
-    parse_arm_model(yaml, "test.yaml");
-  } catch (const ConfigError& e) {
-    return e.what();
-  }
-  ADD_FAILURE() << "expected a ConfigError for:\n" << yaml;
-  return {};
+  return thrown_message<ConfigError>([&] { parse_arm_model(yaml, "test.yaml"); });
+}
+
+// A model whose only joint is `joint` (a YAML flow map) must fail with a message holding every one of `parts`.
+void expect_joint_error(const std::string& joint, std::initializer_list<const char*> parts) {
+  const std::string message = expect_config_error("convention: standard\njoints:\n  - " + joint + "\n");
+  for (const char* part : parts) EXPECT_NE(message.find(part), std::string::npos) << message;
 }
 
 constexpr const char* kMinimal = R"(
@@ -76,44 +71,22 @@ TEST(ArmModel, ReportArmKeepsTheTableAsPrinted) {
 }
 
 TEST(ArmModel, MissingFileNamesThePath) {
-  try {
-    load_arm_model("/nonexistent/arm.yaml");
-    FAIL() << "expected ConfigError";
-  } catch (const ConfigError& e) {
-    EXPECT_NE(std::string(e.what()).find("/nonexistent/arm.yaml"), std::string::npos) << e.what();
-  }
+  const std::string message = thrown_message<ConfigError>([] { load_arm_model("/nonexistent/arm.yaml"); });
+  EXPECT_NE(message.find("/nonexistent/arm.yaml"), std::string::npos) << message;
 }
 
 TEST(ArmModel, InvertedLimitsNameJointValuesAndExpectation) {
-  const std::string message = expect_config_error(R"(
-convention: standard
-joints:
-  - {a: 0, alpha: 0, d: 0.1, limits: [2.1, 1.9]}
-)");
-  EXPECT_NE(message.find("test.yaml"), std::string::npos) << message;
-  EXPECT_NE(message.find("joints[0] (joint 1).limits"), std::string::npos) << message;
-  EXPECT_NE(message.find("min 2.1 >= max 1.9"), std::string::npos) << message;
-  EXPECT_NE(message.find("expected min < max"), std::string::npos) << message;
+  expect_joint_error("{a: 0, alpha: 0, d: 0.1, limits: [2.1, 1.9]}",
+                     {"test.yaml", "joints[0] (joint 1).limits", "min 2.1 >= max 1.9", "expected min < max"});
 }
 
 TEST(ArmModel, NonNumericFieldIsRejectedWithItsText) {
-  const std::string message = expect_config_error(R"(
-convention: standard
-joints:
-  - {a: zero, alpha: 0, d: 0.1, limits: [-1, 1]}
-)");
-  EXPECT_NE(message.find("joints[0].a"), std::string::npos) << message;
-  EXPECT_NE(message.find("'zero' is not a number"), std::string::npos) << message;
+  expect_joint_error("{a: zero, alpha: 0, d: 0.1, limits: [-1, 1]}", {"joints[0].a", "'zero' is not a number"});
 }
 
 TEST(ArmModel, MisspelledKeyIsRejectedRatherThanIgnored) {
-  const std::string message = expect_config_error(R"(
-convention: standard
-joints:
-  - {a: 0, alpha: 0, d: 0.1, limits: [-1, 1], link_raduis: 0.02}
-)");
-  EXPECT_NE(message.find("joints[0].link_raduis"), std::string::npos) << message;
-  EXPECT_NE(message.find("unknown key"), std::string::npos) << message;
+  expect_joint_error("{a: 0, alpha: 0, d: 0.1, limits: [-1, 1], link_raduis: 0.02}",
+                     {"joints[0].link_raduis", "unknown key"});
 }
 
 TEST(ArmModel, UnknownConventionAndUnitsAreRejected) {

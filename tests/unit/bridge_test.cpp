@@ -1,9 +1,13 @@
-// Bridge (trocar-bridge's logic) over memq:// with a ManualClock and a fake transport whose far end
-// is a small model of the firmware's protocol rules (pong, config, arm/disarm, commands, FAULT).
+// Bridge (trocar-bridge's node around BridgeCore) over memq:// with a ManualClock and a fake transport
+// whose far end is a small model of the firmware's protocol rules (pong, config, arm/disarm, commands
+// applied at once, FAULT, reset). The test plays the controller, the monitor (whose verdicts name the
+// clear it accepted) and the operator.
 #include "bridge.hpp"
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <deque>
 #include <memory>
 #include <numbers>
@@ -35,6 +39,7 @@ struct FakeFirmware {
   std::deque<std::uint8_t> to_host;
   wire::FrameAccumulator acc;
   int commands = 0, holds = 0, arms = 0, disarms = 0, opens = 0;
+  std::vector<Pulses> moves;  // pulses of every command applied, in order
 
   void reply_status(const wire::Packet& req, wire::RequestResult result, bool unsolicited = false) {
     wire::Packet p{};
@@ -97,6 +102,7 @@ struct FakeFirmware {
             ++commands;
             for (int i = 0; i < 6; ++i) applied[static_cast<std::size_t>(i)] = p.command.pulse_us[i];
             outputs = true;
+            moves.push_back(applied);
           }
         }
         if ((p.command.flags & wire::kCommandFlagRequestStatus) != 0) {
@@ -115,6 +121,13 @@ struct FakeFirmware {
     wire::Packet none{};
     none.type = wire::PacketType::kCommand;
     reply_status(none, wire::RequestResult::kOk, true);
+  }
+  //! The board resets with the port open: disarmed, no pulses, clock from zero.
+  void reset() {
+    state = wire::ArmState::kDisarmed;
+    outputs = false;
+    applied = {};
+    uptime_ms = 0;
   }
   int count(wire::PacketType type) const {
     int n = 0;
@@ -162,6 +175,12 @@ class FakeTransport final : public Transport {
   std::string port_ = "/dev/fake";
 };
 
+const std::vector<double> kPoseA = {0.1, 1.0, 0.5, -0.2, -0.3, 1.5};
+const std::vector<double> kPoseB = {-0.4, 0.6, 1.2, 0.3, 0.2, 0.5};
+// lab_arm: every joint 60 deg/s x 318.31 us/rad = 333.3 us/s, 6.7 us per 20 ms period.
+constexpr double kStepLimitUs = 60.0 * std::numbers::pi / 180.0 * 318.3098862 * 0.02 + 1.0;  // + rounding
+constexpr int kSettle = 60;  // periods to ramp between any two poses used here (<= 223 us)
+
 class BridgeTest : public ::testing::Test {
  protected:
   void make(BridgeConfig config = {}) {
@@ -178,6 +197,14 @@ class BridgeTest : public ::testing::Test {
       return service::Verdict::accept();
     });
   }
+  //! --auto-arm (and `config`), then armed and settled at kPoseA.
+  void make_armed_at_a(BridgeConfig config = {}) {
+    config.auto_arm = true;
+    make(config);
+    run_commanded(kPoseA, kSettle);
+    ASSERT_TRUE(bridge_->armed());
+    ASSERT_EQ(fw_.applied, expected(kPoseA));
+  }
   //! One servo period: LCM in, serial in, tick, serial in (the answers), LCM out.
   void step(int n = 1) {
     for (int i = 0; i < n; ++i) {
@@ -190,13 +217,18 @@ class BridgeTest : public ::testing::Test {
       bridge_->node().handle_pending();
     }
   }
-  void publish_safety(std::int8_t state) {
+  //! A monitor verdict naming the clear the monitor accepted last (none until a clear).
+  void publish_safety(std::int8_t state, std::int8_t cause = safety_t::CAUSE_NONE) {
     safety_t s{};
     s.utime = clock_.wall_utime();
     s.seq = safety_seq_++;
     s.state = state;
+    s.cause = cause;
     s.latched = state == safety_t::STATE_STOP;
+    s.reason = state == safety_t::STATE_STOP ? "link 4 clearance 0.001 m < 0.002 m" : "";
     s.source = "distance_monitor";
+    s.clear_utime = accepted_clear_utime_;
+    s.clear_seq = accepted_clear_seq_;
     bridge_->node().publish("TROCAR_SAFETY", s);
   }
   void publish_command(const std::vector<double>& q) {
@@ -209,13 +241,33 @@ class BridgeTest : public ::testing::Test {
     c.velocities.assign(6, 0.0);
     bridge_->node().publish("TROCAR_JOINT_COMMAND", c);
   }
-  void request_clear() {
+  //! An operator's safety command sent `age` [us] ago.
+  safety_command_t operate(std::int8_t request, int64_t age = 0) {
     safety_command_t c{};
-    c.utime = clock_.wall_utime();
+    c.utime = clock_.wall_utime() - age;
     c.seq = clear_seq_++;
-    c.request = safety_command_t::REQUEST_CLEAR;
+    c.request = request;
     c.who = "test";
     bridge_->node().publish("TROCAR_SAFETY_COMMAND", c);
+    return c;
+  }
+  //! An operator's clear; when `accepted` the monitor's verdicts name it from now on.
+  void request_clear(bool accepted = true, int64_t age = 0) {
+    const safety_command_t c = operate(safety_command_t::REQUEST_CLEAR, age);
+    if (accepted) {
+      accepted_clear_utime_ = c.utime;
+      accepted_clear_seq_ = c.seq;
+    }
+  }
+  //! Largest change of one joint between consecutive applied commands from moves()[from] on [µs].
+  double largest_step(std::size_t from) const {
+    double worst = 0.0;
+    for (std::size_t k = from + 1; k < fw_.moves.size(); ++k) {
+      for (std::size_t j = 0; j < 6; ++j) {
+        worst = std::max(worst, std::abs(static_cast<double>(fw_.moves[k][j]) - static_cast<double>(fw_.moves[k - 1][j])));
+      }
+    }
+    return worst;
   }
   //! Steps with safety OK and `q` commanded every period.
   void run_commanded(const std::vector<double>& q, int n) {
@@ -239,10 +291,8 @@ class BridgeTest : public ::testing::Test {
   std::vector<joint_state_t> states_;
   std::vector<bridge_status_t> statuses_;
   int64_t safety_seq_ = 0, command_seq_ = 0, clear_seq_ = 0;
+  int64_t accepted_clear_utime_ = 0, accepted_clear_seq_ = -1;
 };
-
-const std::vector<double> kPoseA = {0.1, 1.0, 0.5, -0.2, -0.3, 1.5};
-const std::vector<double> kPoseB = {-0.4, 0.6, 1.2, 0.3, 0.2, 0.5};
 
 TEST_F(BridgeTest, ConnectsSendsTheCalibrationLimitsAndMovesNothingUntilArmed) {
   make();
@@ -255,15 +305,20 @@ TEST_F(BridgeTest, ConnectsSendsTheCalibrationLimitsAndMovesNothingUntilArmed) {
   EXPECT_EQ(fw_.count(wire::PacketType::kArm), 0);
   ASSERT_FALSE(statuses_.empty());
   EXPECT_EQ(statuses_.back().link_state, bridge_status_t::LINK_CONNECTED);
+  EXPECT_TRUE(statuses_.back().stop_latched) << "not armed since start-up";
   EXPECT_TRUE(states_.empty()) << "no pulses, so no joint state";
 }
 
-TEST_F(BridgeTest, AutoArmForwardsCalibratedPulsesAndPublishesTheAppliedAngles) {
-  BridgeConfig config;
-  config.auto_arm = true;
-  make(config);
+// Finding: the firmware slewed at its default 2000 us/s (~360 deg/s), six times lab_arm's 60 deg/s.
+TEST_F(BridgeTest, TheFirmwareSlewLimitIsTheFastestJointsSpeedLimitNotTwoThousandUsPerS) {
+  make();
   run_commanded(kPoseA, 10);
-  ASSERT_TRUE(bridge_->armed());
+  ASSERT_EQ(bridge_->link_state(), LinkState::kConnected);
+  EXPECT_EQ(fw_.config.slew_us_per_s, 334u) << "ceil(60 deg/s x 318.31 us/rad)";
+}
+
+TEST_F(BridgeTest, AutoArmForwardsCalibratedPulsesAndPublishesTheAppliedAngles) {
+  make_armed_at_a();
   EXPECT_EQ(bridge_->forwarding(), Forwarding::kForwarding);
   EXPECT_EQ(fw_.applied, expected(kPoseA));
   ASSERT_FALSE(states_.empty());
@@ -276,9 +331,10 @@ TEST_F(BridgeTest, AutoArmForwardsCalibratedPulsesAndPublishesTheAppliedAngles) 
   }
   EXPECT_GE(s.command_seq, 0);
   EXPECT_GE(bridge_->status().round_trip_time, 0.0);
+  EXPECT_TRUE(statuses_.back().armed);
   // Moving: velocity by finite difference of the applied pulses over the firmware clock.
   std::vector<double> q = kPoseA;
-  q[0] += 0.02;  // about 6 us in one 20 ms period
+  q[0] += 0.02;  // about 6 us in one 20 ms period, inside the 6.7 us speed limit
   run_commanded(q, 1);
   const double dq = calibration_.to_angle(0, expected(q)[0]) - calibration_.to_angle(0, expected(kPoseA)[0]);
   EXPECT_NEAR(states_.back().velocities[0], dq / 0.02, 1e-6);
@@ -286,10 +342,8 @@ TEST_F(BridgeTest, AutoArmForwardsCalibratedPulsesAndPublishesTheAppliedAngles) 
 
 TEST_F(BridgeTest, CommandMappingOutsideThePulseLimitsIsRejectedAndCounted) {
   BridgeConfig config;
-  config.auto_arm = true;
   config.limit_tolerance = 0.1;  // past the arm limit, and past the calibration's 10 us margin
-  make(config);
-  run_commanded(kPoseA, 5);
+  make_armed_at_a(config);
   std::vector<double> bad = kPoseA;
   bad[1] = -0.09;  // joint 2 limit 0 rad; 1000 - 28.6 us < min 990 us
   run_commanded(bad, 5);
@@ -300,10 +354,7 @@ TEST_F(BridgeTest, CommandMappingOutsideThePulseLimitsIsRejectedAndCounted) {
 }
 
 TEST_F(BridgeTest, StaleCommandsAreNotForwardedTheFirmwareHolds) {
-  BridgeConfig config;
-  config.auto_arm = true;
-  make(config);
-  run_commanded(kPoseA, 5);
+  make_armed_at_a();
   const int commands = fw_.commands;
   for (int i = 0; i < 10; ++i) {
     publish_safety(safety_t::STATE_OK);
@@ -315,14 +366,11 @@ TEST_F(BridgeTest, StaleCommandsAreNotForwardedTheFirmwareHolds) {
   EXPECT_EQ(fw_.applied, expected(kPoseA));
 }
 
-TEST_F(BridgeTest, SafetyStopDisarmsAndOnlyAClearRequestReArms) {
-  BridgeConfig config;
-  config.auto_arm = true;
-  make(config);
-  run_commanded(kPoseA, 5);
-  ASSERT_TRUE(bridge_->armed());
+// Finding: a REQUEST_CLEAR alone re-armed the bridge after a stop.
+TEST_F(BridgeTest, AfterAStopAClearAloneDoesNotReArmOnlyOneTheMonitorAcceptedDoes) {
+  make_armed_at_a();
   for (int i = 0; i < 5; ++i) {
-    publish_safety(safety_t::STATE_STOP);
+    publish_safety(safety_t::STATE_STOP, safety_t::CAUSE_CLEARANCE);
     publish_command(kPoseB);
     step();
   }
@@ -331,14 +379,29 @@ TEST_F(BridgeTest, SafetyStopDisarmsAndOnlyAClearRequestReArms) {
   EXPECT_EQ(fw_.applied, expected(kPoseA));
   run_commanded(kPoseB, 5);  // safety OK again, but nobody asked to arm
   EXPECT_FALSE(bridge_->armed());
+  request_clear(false);  // the monitor does not accept it: its verdicts name no clear
+  run_commanded(kPoseB, 20);
+  EXPECT_FALSE(bridge_->armed()) << "a clear the monitor did not accept re-armed the bridge";
   EXPECT_EQ(fw_.applied, expected(kPoseA));
   request_clear();
-  run_commanded(kPoseB, 5);
+  run_commanded(kPoseB, 80);
   EXPECT_TRUE(bridge_->armed());
   EXPECT_EQ(fw_.applied, expected(kPoseB));
 }
 
-TEST_F(BridgeTest, MissingSafetyHoldsWhenRequired) {
+// Finding: an operator's REQUEST_STOP reached the bridge only through the monitor.
+TEST_F(BridgeTest, AnOperatorStopDisarmsAtOnceWhileTheMonitorStillSaysOk) {
+  make_armed_at_a();
+  operate(safety_command_t::REQUEST_STOP);
+  run_commanded(kPoseB, 10);
+  EXPECT_FALSE(bridge_->armed());
+  EXPECT_EQ(fw_.disarms, 1);
+  EXPECT_EQ(fw_.applied, expected(kPoseA));
+  EXPECT_TRUE(statuses_.back().stop_latched);
+  EXPECT_EQ(statuses_.back().stop_cause, safety_t::CAUSE_OPERATOR);
+}
+
+TEST_F(BridgeTest, AutoArmSendsTheRestPoseFirstAndWithoutAVerdictHolds) {
   BridgeConfig config;
   config.auto_arm = true;
   make(config);
@@ -353,29 +416,96 @@ TEST_F(BridgeTest, MissingSafetyHoldsWhenRequired) {
                                    -30.0 * std::numbers::pi / 180, 90.0 * std::numbers::pi / 180}));
   EXPECT_EQ(bridge_->forwarding(), Forwarding::kSafetyMissing);
   EXPECT_FALSE(states_.empty());
-  run_commanded(kPoseA, 5);
-  ASSERT_TRUE(bridge_->armed());
-  for (int i = 0; i < 30; ++i) {  // the last verdict stays fresh for safety_timeout (0.5 s)
-    publish_command(kPoseB);
-    step();
-  }
-  EXPECT_EQ(bridge_->forwarding(), Forwarding::kSafetyMissing);
-  const Pulses held = fw_.applied;
   const int holds = fw_.holds;
   for (int i = 0; i < 10; ++i) {
     publish_command(kPoseA);
     step();
   }
-  EXPECT_EQ(fw_.applied, held);
   EXPECT_EQ(fw_.holds, holds + 10);
+  EXPECT_FALSE(bridge_->status().stop_latched) << "a monitor never seen is not a lost one";
 }
 
-TEST_F(BridgeTest, HangupTakesTheLinkDownReconnectsWithBackoffAndWaitsForAnArmRequest) {
-  BridgeConfig config;
-  config.auto_arm = true;
-  make(config);
+// Finding: a silent monitor only held the bridge; its return resumed motion without a clear.
+TEST_F(BridgeTest, ASilentMonitorIsALatchedStopThatDisarms) {
+  make_armed_at_a();
+  for (int i = 0; i < 30; ++i) {  // no verdict for 0.6 s > safety_timeout 0.5 s
+    publish_command(kPoseB);
+    step();
+  }
+  EXPECT_FALSE(bridge_->armed());
+  EXPECT_EQ(fw_.disarms, 1);
+  EXPECT_EQ(statuses_.back().stop_cause, safety_t::CAUSE_MONITOR_LOST);
+  const Pulses held = fw_.applied;  // where the last verdict's 0.5 s of validity took it
+  run_commanded(kPoseB, 20);        // the monitor is back
+  EXPECT_FALSE(bridge_->armed());
+  EXPECT_EQ(fw_.applied, held);
+}
+
+// Finding: a restarted monitor (seq back to 0) was just a newer writer.
+TEST_F(BridgeTest, ARestartedMonitorIsALatchedStop) {
+  make_armed_at_a();
+  safety_seq_ = 0;
+  run_commanded(kPoseB, 10);
+  EXPECT_FALSE(bridge_->armed());
+  EXPECT_EQ(statuses_.back().stop_cause, safety_t::CAUSE_MONITOR_LOST);
+  EXPECT_EQ(fw_.applied, expected(kPoseA));
+}
+
+// Finding: the bridge accepted a safety command up to 2 s old, every other service 1 s.
+TEST_F(BridgeTest, AClearOlderThanOneSecondIsRefused) {
+  make();
+  run_commanded(kPoseA, 10);
+  request_clear(true, 1'500 * kMs);
+  run_commanded(kPoseA, 20);
+  EXPECT_FALSE(bridge_->armed());
+  EXPECT_EQ(bridge_->node().rejected("TROCAR_SAFETY_COMMAND", service::Reject::kStale), 1);
+  request_clear(true, 900 * kMs);
   run_commanded(kPoseA, 5);
+  EXPECT_TRUE(bridge_->armed());
+}
+
+// Finding: the bridge had no step check; a far command went out whole.
+TEST_F(BridgeTest, ACommandStepIsRampedAtTheJointSpeedLimit) {
+  make_armed_at_a();
+  const std::size_t from = fw_.moves.size() - 1;
+  run_commanded(kPoseB, 5);
+  EXPECT_LE(largest_step(from), kStepLimitUs);
+  EXPECT_NE(fw_.applied, expected(kPoseB)) << "223 us on joint 3 take 34 periods";
+  run_commanded(kPoseB, kSettle);
+  EXPECT_EQ(fw_.applied, expected(kPoseB));
+  EXPECT_LE(largest_step(from), kStepLimitUs);
+}
+
+// Finding: after a command gap > 0.1 s the bridge jumped to a target that had moved on.
+TEST_F(BridgeTest, AfterACommandGapMotionResumesFromTheReportedPulseNotTheMovedOnTarget) {
+  make_armed_at_a();
+  for (int i = 0; i < 15; ++i) {  // 0.3 s without commands: hold
+    publish_safety(safety_t::STATE_OK);
+    step();
+  }
+  ASSERT_EQ(bridge_->forwarding(), Forwarding::kNoCommand);
+  const std::size_t from = fw_.moves.size() - 1;
+  run_commanded(kPoseB, 3);
+  EXPECT_LE(largest_step(from), kStepLimitUs);
+}
+
+// Finding: after a firmware reset the bridge re-armed with the rest pose, then jumped to the target.
+TEST_F(BridgeTest, AfterAFirmwareResetTheFirstCommandRampsFromTheLastReportedPulse) {
+  make_armed_at_a();
+  fw_.reset();
+  run_commanded(kPoseB, 5);
+  EXPECT_FALSE(bridge_->armed());
+  const std::size_t from = fw_.moves.size();
+  request_clear();
+  run_commanded(kPoseB, 5);
   ASSERT_TRUE(bridge_->armed());
+  ASSERT_GT(fw_.moves.size(), from + 1);
+  EXPECT_EQ(fw_.moves[from], expected(kPoseA)) << "the first pulses are where the arm was";
+  EXPECT_LE(largest_step(from), kStepLimitUs);
+}
+
+TEST_F(BridgeTest, HangupTakesTheLinkDownReconnectsWithBackoffAndWaitsForAnAcceptedClear) {
+  make_armed_at_a();
   fw_.hangup = true;
   fw_.present = false;
   run_commanded(kPoseB, 3);
@@ -394,14 +524,14 @@ TEST_F(BridgeTest, HangupTakesTheLinkDownReconnectsWithBackoffAndWaitsForAnArmRe
   request_clear();
   run_commanded(kPoseB, 5);
   EXPECT_TRUE(bridge_->armed());
+  ASSERT_FALSE(fw_.moves.empty());
+  EXPECT_EQ(fw_.moves.front(), expected(kPoseA)) << "a fresh firmware starts where the arm was";
+  run_commanded(kPoseB, kSettle);
   EXPECT_EQ(fw_.applied, expected(kPoseB));
 }
 
 TEST_F(BridgeTest, WatchdogFaultStopsForwardingUntilReArmed) {
-  BridgeConfig config;
-  config.auto_arm = true;
-  make(config);
-  run_commanded(kPoseA, 5);
+  make_armed_at_a();
   fw_.fault();
   run_commanded(kPoseB, 5);
   EXPECT_FALSE(bridge_->armed());
@@ -409,8 +539,9 @@ TEST_F(BridgeTest, WatchdogFaultStopsForwardingUntilReArmed) {
   EXPECT_EQ(bridge_->firmware_state(), wire::ArmState::kFault);
   EXPECT_EQ(fw_.applied, expected(kPoseA));
   EXPECT_EQ(statuses_.back().watchdog_trips, 1);
+  EXPECT_NE(statuses_.back().stop_reason.find("FAULT"), std::string::npos) << statuses_.back().stop_reason;
   request_clear();
-  run_commanded(kPoseB, 5);
+  run_commanded(kPoseB, kSettle);
   EXPECT_EQ(fw_.applied, expected(kPoseB));
 }
 
@@ -438,6 +569,14 @@ TEST_F(BridgeTest, AutoArmDoesNotArmAFirmwareLeftInFaultByAnEarlierBridge) {
   EXPECT_EQ(fw_.applied, expected(kPoseA));
   ASSERT_FALSE(states_.empty()) << "held pulses are reported as joint state";
   EXPECT_NEAR(states_.back().positions[1], kPoseA[1], kAngleTol);
+  // Re-armed by an accepted clear, it moves on from the held pulses, within the speed limit.
+  const std::size_t from = fw_.moves.size();
+  request_clear();
+  run_commanded(kPoseB, 5);
+  ASSERT_TRUE(bridge_->armed());
+  ASSERT_FALSE(fw_.moves.empty());
+  fw_.moves.insert(fw_.moves.begin() + static_cast<std::ptrdiff_t>(from), expected(kPoseA));
+  EXPECT_LE(largest_step(from), kStepLimitUs);
 }
 
 TEST(BridgeConfig, RejectsValuesNamingFieldAndExpectation) {
@@ -454,6 +593,9 @@ TEST(BridgeConfig, RejectsValuesNamingFieldAndExpectation) {
   }
   c = BridgeConfig{};
   c.initial = {0, -1.0, 0, 0, 0, 0};
+  EXPECT_THROW(c.validate(arm, cal), ConfigError);
+  c = BridgeConfig{};
+  c.slew_us_per_s = wire::kDefaultSlewUsPerS;  // 2000 us/s: six times the joints' speed limit
   EXPECT_THROW(c.validate(arm, cal), ConfigError);
 }
 

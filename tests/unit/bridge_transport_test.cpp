@@ -1,15 +1,21 @@
-// TermiosTransport on a pseudo-terminal pair: bytes both ways, and the hang-up when the master side
-// (the simulator) goes away is reported as kHangup, not as "no data".
+// TermiosTransport on a pseudo-terminal pair: bytes both ways, the line settings it leaves (no hang-up
+// on close, so reopening an Uno's port does not reset it; exclusive), a second open of the same port
+// refused, and the hang-up when the master side (the simulator) goes away reported as kHangup, not
+// as "no data".
 #include "transport.hpp"
 
 #include <fcntl.h>
 #include <gtest/gtest.h>
 #include <poll.h>
 #include <stdlib.h>
+#include <sys/ioctl.h>
+#include <termios.h>
 #include <unistd.h>
 
 #include <array>
 #include <chrono>
+#include <cstdio>
+#include <iostream>
 #include <string>
 #include <thread>
 
@@ -66,6 +72,69 @@ TEST(TermiosTransport, CarriesBytesBothWaysOnAPseudoTerminal) {
   n = 0;
   EXPECT_EQ(t.read(buf, n), IoStatus::kOk);  // nothing pending is not a hang-up
   EXPECT_EQ(n, 0u);
+}
+
+std::string describe_flags(const termios& tio) {
+  char text[200];
+  std::snprintf(text, sizeof text, "c_cflag=0%o HUPCL=%d CLOCAL=%d CREAD=%d CRTSCTS=%d CS8=%d ICANON=%d ECHO=%d OPOST=%d",
+                static_cast<unsigned>(tio.c_cflag), (tio.c_cflag & HUPCL) != 0, (tio.c_cflag & CLOCAL) != 0,
+                (tio.c_cflag & CREAD) != 0, (tio.c_cflag & CRTSCTS) != 0, (tio.c_cflag & CSIZE) == CS8,
+                (tio.c_lflag & ICANON) != 0, (tio.c_lflag & ECHO) != 0, (tio.c_oflag & OPOST) != 0);
+  return text;
+}
+
+// Finding: the port was opened with HUPCL (the pty and tty default), so every close dropped DTR and
+// the next open (a reconnect, `trocar calibrate` after the bridge) reset an Uno. DTR itself is never
+// touched (a pty has no modem lines to show it).
+TEST(TermiosTransport, OpensRawWithoutHangupOnClose) {
+  PtyMaster master;
+  ASSERT_FALSE(master.slave.empty());
+  // A pty starts without HUPCL, a USB serial port (ttyACM, ttyUSB) with it: set it to stand for one.
+  // On a pty master, tcgetattr/tcsetattr act on the slave's settings.
+  termios before{};
+  ASSERT_EQ(::tcgetattr(master.fd, &before), 0);
+  before.c_cflag |= HUPCL;
+  ASSERT_EQ(::tcsetattr(master.fd, TCSANOW, &before), 0);
+  TermiosTransport t(master.slave, 115200);
+  std::string error;
+  ASSERT_TRUE(t.open(error)) << error;
+  termios tio{};
+  ASSERT_EQ(::tcgetattr(t.poll_fd(), &tio), 0);
+  std::cout << "[ flags    ] " << master.slave << " before open: " << describe_flags(before) << "\n"
+            << "[ flags    ] " << master.slave << " after open:  " << describe_flags(tio) << "\n";
+  EXPECT_EQ(tio.c_cflag & HUPCL, 0u) << "closing would drop DTR: an Uno resets on the next open";
+  EXPECT_NE(tio.c_cflag & CLOCAL, 0u);
+  EXPECT_NE(tio.c_cflag & CREAD, 0u);
+  EXPECT_EQ(tio.c_cflag & CRTSCTS, 0u);
+  EXPECT_EQ(tio.c_cflag & CSIZE, static_cast<tcflag_t>(CS8));
+  EXPECT_EQ(tio.c_lflag & (ICANON | ECHO | ISIG), 0u);
+  EXPECT_EQ(tio.c_oflag & OPOST, 0u);
+  // TIOCEXCL only on real ttys: on a pty slave the flag outlives a killed bridge (the harness keeps
+  // the master), and no later bridge could open it; the flock() refuses our own second opener.
+  EXPECT_TRUE(is_pseudo_terminal(t.poll_fd()));
+  int exclusive = -1;
+  ASSERT_EQ(::ioctl(t.poll_fd(), TIOCGEXCL, &exclusive), 0);
+  EXPECT_EQ(exclusive, 0);
+  t.close();
+  termios after{};
+  ASSERT_EQ(::tcgetattr(master.fd, &after), 0);
+  EXPECT_EQ(after.c_cflag & HUPCL, 0u) << "stays clear after the close, for the next open";
+}
+
+// Finding: nothing stopped a second bridge (or `trocar calibrate`) from opening the same port.
+TEST(TermiosTransport, ASecondOpenOfTheSamePortIsRefusedNamingThePort) {
+  PtyMaster master;
+  ASSERT_FALSE(master.slave.empty());
+  TermiosTransport first(master.slave, 115200);
+  TermiosTransport second(master.slave, 115200);
+  std::string error;
+  ASSERT_TRUE(first.open(error)) << error;
+  EXPECT_FALSE(second.open(error));
+  EXPECT_FALSE(second.is_open());
+  EXPECT_NE(error.find("serial port " + master.slave + " is in use"), std::string::npos) << error;
+  first.close();
+  error.clear();
+  EXPECT_TRUE(second.open(error)) << error;
 }
 
 TEST(TermiosTransport, ReportsAHangupWhenTheMasterCloses) {

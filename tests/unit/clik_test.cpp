@@ -20,25 +20,10 @@
 namespace trocar {
 namespace {
 
-using test::arm_path;
-using test::case_count;
-using test::random_q;
-
-constexpr double kDeg = std::numbers::pi / 180.0;
 constexpr double kExactTol = 1e-12;      // identities that hold to rounding
 constexpr double kPositionTol = 1e-5;    // solve_clik()'s default position tolerance [m]
 constexpr double kRotationTol = 1e-5;    // solve_clik()'s default rotation tolerance [rad]
 constexpr double kSmallAngleTol = 1e-9;  // sin(θ/2) vs. the quaternion error, θ = 1e-3 [-]
-
-Pose tool_pose(const Kinematics& kin, const JointVector& q) {
-  Pose pose;
-  EXPECT_EQ(kin.tool_pose(q, pose), Status::kOk);
-  return pose;
-}
-
-double rotation_angle(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
-  return Eigen::AngleAxisd(a * b.transpose()).angle();
-}
 
 TEST(Clik, QuaternionErrorVanishesForTheSameRotationWhicheverSignTheQuaternionHas) {
   std::mt19937 rng(3);

@@ -12,10 +12,6 @@
 namespace trocar {
 namespace {
 
-using test::arm_path;
-using test::case_count;
-using test::random_q;
-
 constexpr double kTol = 1e-12;
 constexpr double kFiniteDifferenceTol = 1e-7;
 

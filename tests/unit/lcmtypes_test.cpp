@@ -69,13 +69,6 @@ std::vector<T> to_vector(const T (&a)[N]) {
   return std::vector<T>(std::begin(a), std::end(a));
 }
 
-template <typename T, std::size_t N>
-void fill(T (&a)[N], T first, T step) {
-  for (std::size_t i = 0; i < N; ++i) {
-    a[i] = first + static_cast<T>(i) * step;
-  }
-}
-
 template <typename T>
 std::vector<uint8_t> encode(const T& msg) {
   const int size = msg.getEncodedSize();
@@ -94,209 +87,154 @@ T round_trip(const T& msg) {
   return out;
 }
 
-// One fully populated message of every type; each returns values distinct from its defaults.
+// One fully populated message of every type, each field distinct from its default. Designated
+// initializers name every field: a field added to a .lcm file and not filled here fails to build
+// (-Wmissing-field-initializers), and so does one missing from fields() below.
 template <typename T>
 T sample();
 
 template <>
 trocar::joint_state_t sample<trocar::joint_state_t>() {
-  trocar::joint_state_t m{};
-  m.utime = kUtime;
-  m.seq = kSeq;
-  m.command_seq = 0x2122232425262728;
-  m.num_joints = 3;
-  m.names = {"shoulder_yaw", "", "wrist-\xc3\xbc"};  // empty and non-ASCII names survive too
-  m.positions = {0.125, -1.5, 3.0625};
-  m.velocities = {-0.25, 2.75, -1e-9};
-  return m;
+  return {.utime = kUtime, .seq = kSeq, .command_seq = 0x2122232425262728, .num_joints = 3,
+          .names = {"shoulder_yaw", "", "wrist-\xc3\xbc"},  // empty and non-ASCII names survive too
+          .positions = {0.125, -1.5, 3.0625}, .velocities = {-0.25, 2.75, -1e-9}};
 }
 
 template <>
 trocar::joint_command_t sample<trocar::joint_command_t>() {
-  trocar::joint_command_t m{};
-  m.utime = kUtime;
-  m.seq = kSeq;
-  m.mode = trocar::joint_command_t::MODE_RCM;
-  m.source_seq = 0x3132333435363738;
-  m.num_joints = 2;
-  m.positions = {0.5, -0.75};
-  m.velocities = {1.25, -2.5};
-  return m;
+  return {.utime = kUtime, .seq = kSeq, .mode = trocar::joint_command_t::MODE_RCM, .source_seq = 0x3132333435363738,
+          .num_joints = 2, .positions = {0.5, -0.75}, .velocities = {1.25, -2.5}};
 }
 
 template <>
 trocar::incision_t sample<trocar::incision_t>() {
-  trocar::incision_t m{};
-  m.utime = kUtime;
-  m.seq = kSeq;
-  fill(m.centre, 0.1444, -0.25);
-  fill(m.rotation, -4.0, 1.0);
-  m.radius = 0.045;
-  m.tube_radius = 0.0035;
-  fill(m.linear_velocity, 0.001, 0.002);
-  fill(m.angular_velocity, -0.01, -0.02);
-  return m;
+  return {.utime = kUtime, .seq = kSeq, .centre = {0.1444, -0.1056, -0.3556},
+          .rotation = {-4.0, -3.0, -2.0, -1.0, 0.0, 1.0, 2.0, 3.0, 4.0}, .radius = 0.045, .tube_radius = 0.0035,
+          .linear_velocity = {0.001, 0.003, 0.005}, .angular_velocity = {-0.01, -0.03, -0.05}};
 }
 
 template <>
 trocar::tool_motion_t sample<trocar::tool_motion_t>() {
-  trocar::tool_motion_t m{};
-  m.utime = kUtime;
-  m.seq = kSeq;
-  m.insertion_speed = 0.01;
-  fill(m.angular_velocity, 0.1, 0.05);
-  return m;
+  return {.utime = kUtime, .seq = kSeq, .insertion_speed = 0.01, .angular_velocity = {0.1, 0.15, 0.2}};
 }
 
 template <>
 trocar::rcm_status_t sample<trocar::rcm_status_t>() {
-  trocar::rcm_status_t m{};
-  m.utime = kUtime;
-  m.seq = kSeq;
-  m.mode = trocar::rcm_status_t::MODE_TRACK;
-  m.safety_state = trocar::safety_t::STATE_WARN;
-  fill(m.x_c, 1e-4, -3e-4);
-  m.x_c_norm = 2.2e-4;
-  m.insertion_depth = -0.0125;
-  fill(m.tip_position, 0.3, 0.01);
-  fill(m.incision_point, -0.3, -0.01);
-  m.joint_state_seq = 101;
-  m.incision_seq = 202;
-  m.tool_motion_seq = 303;
-  m.rejected_non_finite = 1;
-  m.rejected_size_mismatch = 2;
-  m.rejected_out_of_range = 3;
-  m.rejected_out_of_order = 4;
-  m.rejected_stale = 5;
-  m.rejected_wrong_mode = 6;
-  return m;
+  return {.utime = kUtime, .seq = kSeq, .mode = trocar::rcm_status_t::MODE_TRACK,
+          .safety_state = trocar::safety_t::STATE_WARN, .stop_latched = 1,
+          .stop_cause = trocar::safety_t::CAUSE_RCM_ERROR, .stop_reason = "|x_c| 2.2e-4 m > 1e-4 m for 0.2 s",
+          .x_c = {1e-4, -2e-4}, .x_c_norm = 2.2e-4, .insertion_depth = -0.0125, .tip_position = {0.3, 0.31, 0.32},
+          .incision_point = {-0.3, -0.31, -0.32}, .joint_state_seq = 101, .incision_seq = 202, .tool_motion_seq = 303,
+          .rejected_non_finite = 1, .rejected_size_mismatch = 2, .rejected_out_of_range = 3,
+          .rejected_out_of_order = 4, .rejected_stale = 5, .rejected_wrong_mode = 6};
 }
 
 template <>
 trocar::clearance_t sample<trocar::clearance_t>() {
-  trocar::clearance_t m{};
-  m.utime = kUtime;
-  m.seq = kSeq;
-  m.joint_state_seq = 0x4142434445464748;
-  m.min_clearance = -0.0005;
-  m.min_link = 4;
-  fill(m.arm_point, 0.11, 0.02);
-  fill(m.ring_point, 0.14, -0.03);
-  m.num_links = 5;
-  m.link_clearances = {0.2, 0.15, 0.05, 0.01, -0.0005};
-  m.joint_limit_metric = 0.375;
-  m.num_joints = 4;
-  m.joint_limit_terms = {0.0, 0.0625, 0.25, 0.0625};
-  m.min_joint_margin = -0.02;
-  m.min_margin_joint = 2;
-  return m;
+  return {.utime = kUtime, .seq = kSeq, .joint_state_seq = 0x4142434445464748, .min_clearance = -0.0005,
+          .min_link = 4, .arm_point = {0.11, 0.13, 0.15}, .ring_point = {0.14, 0.11, 0.08}, .num_links = 5,
+          .link_clearances = {0.2, 0.15, 0.05, 0.01, -0.0005}, .joint_limit_metric = 0.375, .num_joints = 4,
+          .joint_limit_terms = {0.0, 0.0625, 0.25, 0.0625}, .min_joint_margin = -0.02, .min_margin_joint = 2};
 }
 
 template <>
 trocar::safety_t sample<trocar::safety_t>() {
-  trocar::safety_t m{};
-  m.utime = kUtime;
-  m.seq = kSeq;
-  m.state = trocar::safety_t::STATE_STOP;
-  m.latched = 1;
-  m.cause = trocar::safety_t::CAUSE_CLEARANCE;
-  m.reason = "link 4 clearance -0.0005 m < 0.002 m";
-  m.source = "distance_monitor";
-  m.latched_utime = 0x5152535455565758;
-  return m;
+  return {.utime = kUtime, .seq = kSeq, .state = trocar::safety_t::STATE_STOP, .latched = 1,
+          .cause = trocar::safety_t::CAUSE_CLEARANCE, .reason = "link 4 clearance -0.0005 m < 0.002 m",
+          .source = "distance_monitor", .latched_utime = 0x5152535455565758, .clear_utime = 0x5A5B5C5D5E5F6061,
+          .clear_seq = 0x6263646566676869};
 }
 
 template <>
 trocar::safety_command_t sample<trocar::safety_command_t>() {
-  trocar::safety_command_t m{};
-  m.utime = kUtime;
-  m.seq = kSeq;
-  m.request = trocar::safety_command_t::REQUEST_CLEAR;
-  m.who = "trocar-cli:alice";
-  m.reason = "ring moved clear";
-  return m;
+  return {.utime = kUtime, .seq = kSeq, .request = trocar::safety_command_t::REQUEST_CLEAR,
+          .who = "trocar-cli:alice", .reason = "ring moved clear"};
 }
 
 template <>
 trocar::plan_t sample<trocar::plan_t>() {
-  trocar::plan_t m{};
-  m.utime = kUtime;
-  m.seq = kSeq;
-  m.name = "approach";
-  m.joint_state_seq = 0x6162636465666768;
-  m.num_points = 3;
-  m.num_joints = 2;
-  m.time_from_start = {0.0, 0.5, 1.25};
-  m.num_values = 6;
-  m.positions = {0.1, 0.2, 0.3, 0.4, 0.5, 0.6};
-  m.velocities = {-0.1, -0.2, -0.3, -0.4, -0.5, -0.6};
-  return m;
+  return {.utime = kUtime, .seq = kSeq, .name = "approach", .joint_state_seq = 0x6162636465666768, .num_points = 3,
+          .num_joints = 2, .time_from_start = {0.0, 0.5, 1.25}, .num_values = 6,
+          .positions = {0.1, 0.2, 0.3, 0.4, 0.5, 0.6}, .velocities = {-0.1, -0.2, -0.3, -0.4, -0.5, -0.6}};
 }
 
 template <>
 trocar::controller_request_t sample<trocar::controller_request_t>() {
-  trocar::controller_request_t m{};
-  m.utime = kUtime;
-  m.seq = kSeq;
-  m.mode = trocar::controller_request_t::MODE_TRACK;
-  m.plan_seq = 0x7172737475767778;
-  m.time_scale = 1.5;
-  m.rcm_gain = 12.5;
-  m.who = "planner";
-  return m;
+  return {.utime = kUtime, .seq = kSeq, .mode = trocar::controller_request_t::MODE_TRACK,
+          .plan_seq = 0x7172737475767778, .time_scale = 1.5, .rcm_gain = 12.5, .who = "planner"};
 }
 
 template <>
 trocar::heartbeat_t sample<trocar::heartbeat_t>() {
-  trocar::heartbeat_t m{};
-  m.utime = kUtime;
-  m.seq = kSeq;
-  m.service = "rcm_controller";
-  m.pid = 0x01020304;
-  m.state = "running";
-  m.period = 0.5;
-  return m;
+  return {.utime = kUtime, .seq = kSeq, .service = "rcm_controller", .pid = 0x01020304, .state = "running",
+          .period = 0.5};
 }
 
 template <>
 trocar::bridge_status_t sample<trocar::bridge_status_t>() {
-  trocar::bridge_status_t m{};
-  m.utime = kUtime;
-  m.seq = kSeq;
-  m.link_state = trocar::bridge_status_t::LINK_CONNECTED;
-  m.port = "/dev/ttyACM0";
-  m.round_trip_time = 0.0042;
-  m.round_trip_time_max = 0.0173;
-  m.frames_sent = 1000001;
-  m.frames_received = 999990;
-  m.crc_errors = 7;
-  m.framing_errors = 8;
-  m.dropped_frames = 9;
-  m.late_frames = 10;
-  m.watchdog_trips = 11;
-  m.reconnects = 12;
-  return m;
+  return {.utime = kUtime, .seq = kSeq, .link_state = trocar::bridge_status_t::LINK_CONNECTED,
+          .port = "/dev/ttyACM0", .round_trip_time = 0.0042, .round_trip_time_max = 0.0173,
+          .frames_sent = 1000001, .frames_received = 999990, .crc_errors = 7, .framing_errors = 8,
+          .dropped_frames = 9, .late_frames = 10, .watchdog_trips = 11, .reconnects = 12, .armed = 1,
+          .stop_latched = 1, .stop_cause = trocar::safety_t::CAUSE_MONITOR_LOST, .stop_reason = "monitor silent 0.6 s"};
 }
 
 template <>
 trocar::scenario_status_t sample<trocar::scenario_status_t>() {
-  trocar::scenario_status_t m{};
-  m.utime = kUtime;
-  m.seq = kSeq;
-  m.scenario = "report";
-  m.state = trocar::scenario_status_t::STATE_RUNNING;
-  m.step_index = 3;
-  m.num_steps = 9;
-  m.step_kind = "move";
-  m.run_index = 1;
-  m.v_u[0] = 0.01;
-  m.v_u[1] = 0.1;
-  m.v_u[2] = -0.2;
-  m.v_u[3] = 0.3;
-  m.step_elapsed = 1.25;
-  m.step_duration = 3.0;
-  m.detail = "v_u [0.01, 0.1, -0.2, 0.3] for 3 s";
-  return m;
+  return {.utime = kUtime, .seq = kSeq, .scenario = "report", .state = trocar::scenario_status_t::STATE_RUNNING,
+          .step_index = 3, .num_steps = 9, .step_kind = "move", .run_index = 1, .v_u = {0.01, 0.1, -0.2, 0.3},
+          .step_elapsed = 1.25, .step_duration = 3.0, .detail = "v_u [0.01, 0.1, -0.2, 0.3] for 3 s"};
+}
+
+// Every field of a message in .lcm order (fixed arrays as vectors), for one comparison of all of them.
+auto fields(const trocar::joint_state_t& m) {
+  return std::tuple(m.utime, m.seq, m.command_seq, m.num_joints, m.names, m.positions, m.velocities);
+}
+auto fields(const trocar::joint_command_t& m) {
+  return std::tuple(m.utime, m.seq, m.mode, m.source_seq, m.num_joints, m.positions, m.velocities);
+}
+auto fields(const trocar::incision_t& m) {
+  return std::tuple(m.utime, m.seq, to_vector(m.centre), to_vector(m.rotation), m.radius, m.tube_radius,
+                    to_vector(m.linear_velocity), to_vector(m.angular_velocity));
+}
+auto fields(const trocar::tool_motion_t& m) {
+  return std::tuple(m.utime, m.seq, m.insertion_speed, to_vector(m.angular_velocity));
+}
+auto fields(const trocar::rcm_status_t& m) {
+  return std::tuple(m.utime, m.seq, m.mode, m.safety_state, m.stop_latched, m.stop_cause, m.stop_reason,
+                    to_vector(m.x_c), m.x_c_norm, m.insertion_depth, to_vector(m.tip_position),
+                    to_vector(m.incision_point), m.joint_state_seq, m.incision_seq, m.tool_motion_seq,
+                    m.rejected_non_finite, m.rejected_size_mismatch, m.rejected_out_of_range,
+                    m.rejected_out_of_order, m.rejected_stale, m.rejected_wrong_mode);
+}
+auto fields(const trocar::clearance_t& m) {
+  return std::tuple(m.utime, m.seq, m.joint_state_seq, m.min_clearance, m.min_link, to_vector(m.arm_point),
+                    to_vector(m.ring_point), m.num_links, m.link_clearances, m.joint_limit_metric, m.num_joints,
+                    m.joint_limit_terms, m.min_joint_margin, m.min_margin_joint);
+}
+auto fields(const trocar::safety_t& m) {
+  return std::tuple(m.utime, m.seq, m.state, m.latched, m.cause, m.reason, m.source, m.latched_utime, m.clear_utime,
+                    m.clear_seq);
+}
+auto fields(const trocar::safety_command_t& m) { return std::tuple(m.utime, m.seq, m.request, m.who, m.reason); }
+auto fields(const trocar::plan_t& m) {
+  return std::tuple(m.utime, m.seq, m.name, m.joint_state_seq, m.num_points, m.num_joints, m.time_from_start,
+                    m.num_values, m.positions, m.velocities);
+}
+auto fields(const trocar::controller_request_t& m) {
+  return std::tuple(m.utime, m.seq, m.mode, m.plan_seq, m.time_scale, m.rcm_gain, m.who);
+}
+auto fields(const trocar::heartbeat_t& m) {
+  return std::tuple(m.utime, m.seq, m.service, m.pid, m.state, m.period);
+}
+auto fields(const trocar::bridge_status_t& m) {
+  return std::tuple(m.utime, m.seq, m.link_state, m.port, m.round_trip_time, m.round_trip_time_max, m.frames_sent,
+                    m.frames_received, m.crc_errors, m.framing_errors, m.dropped_frames, m.late_frames,
+                    m.watchdog_trips, m.reconnects, m.armed, m.stop_latched, m.stop_cause, m.stop_reason);
+}
+auto fields(const trocar::scenario_status_t& m) {
+  return std::tuple(m.utime, m.seq, m.scenario, m.state, m.step_index, m.num_steps, m.step_kind, m.run_index,
+                    to_vector(m.v_u), m.step_elapsed, m.step_duration, m.detail);
 }
 
 //! Largest plan plan_t.lcm documents: MAX_POINTS x MAX_JOINTS and a 63-byte name.
@@ -357,189 +295,27 @@ TEST(LcmTypes, EveryTypeHasADistinctFingerprint) {
 
 // --- Round trips, one per type, every field compared ---------------------------------------------
 
-TEST(LcmTypes, JointStateSurvivesEncodeAndDecode) {
-  const auto in = sample<trocar::joint_state_t>();
-  const auto out = round_trip(in);
-  EXPECT_EQ(out.utime, in.utime);
-  EXPECT_EQ(out.seq, in.seq);
-  EXPECT_EQ(out.command_seq, in.command_seq);
-  EXPECT_EQ(out.num_joints, in.num_joints);
-  EXPECT_EQ(out.names, in.names);
-  EXPECT_EQ(out.positions, in.positions);
-  EXPECT_EQ(out.velocities, in.velocities);
-}
+template <typename T>
+class LcmRoundTrip : public testing::Test {};
 
-TEST(LcmTypes, JointCommandSurvivesEncodeAndDecode) {
-  const auto in = sample<trocar::joint_command_t>();
-  const auto out = round_trip(in);
-  EXPECT_EQ(out.utime, in.utime);
-  EXPECT_EQ(out.seq, in.seq);
-  EXPECT_EQ(out.mode, in.mode);
-  EXPECT_EQ(out.source_seq, in.source_seq);
-  EXPECT_EQ(out.num_joints, in.num_joints);
-  EXPECT_EQ(out.positions, in.positions);
-  EXPECT_EQ(out.velocities, in.velocities);
-}
+struct TypeName {
+  template <typename T>
+  static std::string GetName(int) {
+    return T::getTypeName();
+  }
+};
 
-TEST(LcmTypes, IncisionSurvivesEncodeAndDecode) {
-  const auto in = sample<trocar::incision_t>();
-  const auto out = round_trip(in);
-  EXPECT_EQ(out.utime, in.utime);
-  EXPECT_EQ(out.seq, in.seq);
-  EXPECT_EQ(to_vector(out.centre), to_vector(in.centre));
-  EXPECT_EQ(to_vector(out.rotation), to_vector(in.rotation));
-  EXPECT_EQ(out.radius, in.radius);
-  EXPECT_EQ(out.tube_radius, in.tube_radius);
-  EXPECT_EQ(to_vector(out.linear_velocity), to_vector(in.linear_velocity));
-  EXPECT_EQ(to_vector(out.angular_velocity), to_vector(in.angular_velocity));
-}
+template <typename Tuple>
+struct AsTestTypes;
+template <typename... Ts>
+struct AsTestTypes<std::tuple<Ts...>> {
+  using type = testing::Types<Ts...>;
+};
+TYPED_TEST_SUITE(LcmRoundTrip, AsTestTypes<AllTypes>::type, TypeName);
 
-TEST(LcmTypes, ToolMotionSurvivesEncodeAndDecode) {
-  const auto in = sample<trocar::tool_motion_t>();
-  const auto out = round_trip(in);
-  EXPECT_EQ(out.utime, in.utime);
-  EXPECT_EQ(out.seq, in.seq);
-  EXPECT_EQ(out.insertion_speed, in.insertion_speed);
-  EXPECT_EQ(to_vector(out.angular_velocity), to_vector(in.angular_velocity));
-}
-
-TEST(LcmTypes, RcmStatusSurvivesEncodeAndDecode) {
-  const auto in = sample<trocar::rcm_status_t>();
-  const auto out = round_trip(in);
-  EXPECT_EQ(out.utime, in.utime);
-  EXPECT_EQ(out.seq, in.seq);
-  EXPECT_EQ(out.mode, in.mode);
-  EXPECT_EQ(out.safety_state, in.safety_state);
-  EXPECT_EQ(to_vector(out.x_c), to_vector(in.x_c));
-  EXPECT_EQ(out.x_c_norm, in.x_c_norm);
-  EXPECT_EQ(out.insertion_depth, in.insertion_depth);
-  EXPECT_EQ(to_vector(out.tip_position), to_vector(in.tip_position));
-  EXPECT_EQ(to_vector(out.incision_point), to_vector(in.incision_point));
-  EXPECT_EQ(out.joint_state_seq, in.joint_state_seq);
-  EXPECT_EQ(out.incision_seq, in.incision_seq);
-  EXPECT_EQ(out.tool_motion_seq, in.tool_motion_seq);
-  EXPECT_EQ(out.rejected_non_finite, in.rejected_non_finite);
-  EXPECT_EQ(out.rejected_size_mismatch, in.rejected_size_mismatch);
-  EXPECT_EQ(out.rejected_out_of_range, in.rejected_out_of_range);
-  EXPECT_EQ(out.rejected_out_of_order, in.rejected_out_of_order);
-  EXPECT_EQ(out.rejected_stale, in.rejected_stale);
-  EXPECT_EQ(out.rejected_wrong_mode, in.rejected_wrong_mode);
-}
-
-TEST(LcmTypes, ClearanceSurvivesEncodeAndDecode) {
-  const auto in = sample<trocar::clearance_t>();
-  const auto out = round_trip(in);
-  EXPECT_EQ(out.utime, in.utime);
-  EXPECT_EQ(out.seq, in.seq);
-  EXPECT_EQ(out.joint_state_seq, in.joint_state_seq);
-  EXPECT_EQ(out.min_clearance, in.min_clearance);
-  EXPECT_EQ(out.min_link, in.min_link);
-  EXPECT_EQ(to_vector(out.arm_point), to_vector(in.arm_point));
-  EXPECT_EQ(to_vector(out.ring_point), to_vector(in.ring_point));
-  EXPECT_EQ(out.num_links, in.num_links);
-  EXPECT_EQ(out.link_clearances, in.link_clearances);
-  EXPECT_EQ(out.joint_limit_metric, in.joint_limit_metric);
-  EXPECT_EQ(out.num_joints, in.num_joints);
-  EXPECT_EQ(out.joint_limit_terms, in.joint_limit_terms);
-  EXPECT_EQ(out.min_joint_margin, in.min_joint_margin);
-  EXPECT_EQ(out.min_margin_joint, in.min_margin_joint);
-}
-
-TEST(LcmTypes, SafetySurvivesEncodeAndDecode) {
-  const auto in = sample<trocar::safety_t>();
-  const auto out = round_trip(in);
-  EXPECT_EQ(out.utime, in.utime);
-  EXPECT_EQ(out.seq, in.seq);
-  EXPECT_EQ(out.state, in.state);
-  EXPECT_EQ(out.latched, in.latched);
-  EXPECT_EQ(out.cause, in.cause);
-  EXPECT_EQ(out.reason, in.reason);
-  EXPECT_EQ(out.source, in.source);
-  EXPECT_EQ(out.latched_utime, in.latched_utime);
-}
-
-TEST(LcmTypes, SafetyCommandSurvivesEncodeAndDecode) {
-  const auto in = sample<trocar::safety_command_t>();
-  const auto out = round_trip(in);
-  EXPECT_EQ(out.utime, in.utime);
-  EXPECT_EQ(out.seq, in.seq);
-  EXPECT_EQ(out.request, in.request);
-  EXPECT_EQ(out.who, in.who);
-  EXPECT_EQ(out.reason, in.reason);
-}
-
-TEST(LcmTypes, PlanSurvivesEncodeAndDecode) {
-  const auto in = sample<trocar::plan_t>();
-  const auto out = round_trip(in);
-  EXPECT_EQ(out.utime, in.utime);
-  EXPECT_EQ(out.seq, in.seq);
-  EXPECT_EQ(out.name, in.name);
-  EXPECT_EQ(out.joint_state_seq, in.joint_state_seq);
-  EXPECT_EQ(out.num_points, in.num_points);
-  EXPECT_EQ(out.num_joints, in.num_joints);
-  EXPECT_EQ(out.time_from_start, in.time_from_start);
-  EXPECT_EQ(out.num_values, in.num_values);
-  EXPECT_EQ(out.positions, in.positions);
-  EXPECT_EQ(out.velocities, in.velocities);
-}
-
-TEST(LcmTypes, ControllerRequestSurvivesEncodeAndDecode) {
-  const auto in = sample<trocar::controller_request_t>();
-  const auto out = round_trip(in);
-  EXPECT_EQ(out.utime, in.utime);
-  EXPECT_EQ(out.seq, in.seq);
-  EXPECT_EQ(out.mode, in.mode);
-  EXPECT_EQ(out.plan_seq, in.plan_seq);
-  EXPECT_EQ(out.time_scale, in.time_scale);
-  EXPECT_EQ(out.rcm_gain, in.rcm_gain);
-  EXPECT_EQ(out.who, in.who);
-}
-
-TEST(LcmTypes, HeartbeatSurvivesEncodeAndDecode) {
-  const auto in = sample<trocar::heartbeat_t>();
-  const auto out = round_trip(in);
-  EXPECT_EQ(out.utime, in.utime);
-  EXPECT_EQ(out.seq, in.seq);
-  EXPECT_EQ(out.service, in.service);
-  EXPECT_EQ(out.pid, in.pid);
-  EXPECT_EQ(out.state, in.state);
-  EXPECT_EQ(out.period, in.period);
-}
-
-TEST(LcmTypes, BridgeStatusSurvivesEncodeAndDecode) {
-  const auto in = sample<trocar::bridge_status_t>();
-  const auto out = round_trip(in);
-  EXPECT_EQ(out.utime, in.utime);
-  EXPECT_EQ(out.seq, in.seq);
-  EXPECT_EQ(out.link_state, in.link_state);
-  EXPECT_EQ(out.port, in.port);
-  EXPECT_EQ(out.round_trip_time, in.round_trip_time);
-  EXPECT_EQ(out.round_trip_time_max, in.round_trip_time_max);
-  EXPECT_EQ(out.frames_sent, in.frames_sent);
-  EXPECT_EQ(out.frames_received, in.frames_received);
-  EXPECT_EQ(out.crc_errors, in.crc_errors);
-  EXPECT_EQ(out.framing_errors, in.framing_errors);
-  EXPECT_EQ(out.dropped_frames, in.dropped_frames);
-  EXPECT_EQ(out.late_frames, in.late_frames);
-  EXPECT_EQ(out.watchdog_trips, in.watchdog_trips);
-  EXPECT_EQ(out.reconnects, in.reconnects);
-}
-
-TEST(LcmTypes, ScenarioStatusSurvivesEncodeAndDecode) {
-  const auto in = sample<trocar::scenario_status_t>();
-  const auto out = round_trip(in);
-  EXPECT_EQ(out.utime, in.utime);
-  EXPECT_EQ(out.seq, in.seq);
-  EXPECT_EQ(out.scenario, in.scenario);
-  EXPECT_EQ(out.state, in.state);
-  EXPECT_EQ(out.step_index, in.step_index);
-  EXPECT_EQ(out.num_steps, in.num_steps);
-  EXPECT_EQ(out.step_kind, in.step_kind);
-  EXPECT_EQ(out.run_index, in.run_index);
-  for (int i = 0; i < 4; ++i) EXPECT_EQ(out.v_u[i], in.v_u[i]) << i;
-  EXPECT_EQ(out.step_elapsed, in.step_elapsed);
-  EXPECT_EQ(out.step_duration, in.step_duration);
-  EXPECT_EQ(out.detail, in.detail);
+TYPED_TEST(LcmRoundTrip, EveryFieldSurvivesEncodeAndDecode) {
+  const TypeParam in = sample<TypeParam>();
+  EXPECT_EQ(fields(round_trip(in)), fields(in));
 }
 
 TEST(LcmTypes, EveryMessageStartsWithUtimeThenSeq) {

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 #include <sstream>
@@ -150,12 +151,14 @@ TEST(LogReanalyze, RecomputesEveryJointStateBesideTheRecordedValues) {
   std::getline(csv, line);
   EXPECT_EQ(line.rfind("time_s,joint_state_seq,clearance_m", 0), 0u);
   int rows = 0;
+  double max_x_c = 0.0;  // [m]
   while (std::getline(csv, line)) {
     std::vector<std::string> cells;
     std::stringstream s(line);
     std::string cell;
     while (std::getline(s, cell, ',')) cells.push_back(cell);
     ASSERT_EQ(cells.size(), 9u) << line;
+    max_x_c = std::max(max_x_c, std::stod(cells[4]));
     EXPECT_EQ(std::stoll(cells[1]), rows);
     EXPECT_FALSE(cells[2].empty());  // recomputed clearance
     EXPECT_DOUBLE_EQ(std::stod(cells[6]), 0.02 - 1e-5 * rows);  // recorded, matched by seq
@@ -163,6 +166,12 @@ TEST(LogReanalyze, RecomputesEveryJointStateBesideTheRecordedValues) {
     ++rows;
   }
   EXPECT_EQ(rows, 300);
+  // The recomputed states' figures, added up as summary.json adds them (RunFigures).
+  const std::string text = out.str();
+  const std::string label = "recomputed: max ||x_c|| ";
+  const std::size_t at = text.find(label);
+  ASSERT_NE(at, std::string::npos) << text;
+  EXPECT_NEAR(std::stod(text.substr(at + label.size())), max_x_c * 1e3, 5e-3 * max_x_c * 1e3 + 1e-9) << text;
   for (const char* f : {"reanalysis_clearance.png", "reanalysis_clearance.svg", "reanalysis_rcm_error.png",
                         "reanalysis_rcm_error.svg"}) {
     EXPECT_GT(fs::file_size(dir / "re" / f), 1000u) << f;

@@ -95,6 +95,14 @@ void write_file(const fs::path& path, const std::vector<uint8_t>& bytes) {
   f.write(reinterpret_cast<const char*>(bytes.data()), static_cast<std::streamsize>(bytes.size()));
 }
 
+// Writes `bytes` as <dir>/<file> and exports it into <dir>/csv with the default options.
+log::ExportResult export_bytes(const fs::path& dir, const std::string& file, const std::vector<uint8_t>& bytes) {
+  write_file(dir / file, bytes);
+  log::ExportOptions options;
+  options.out_dir = (dir / "csv").string();
+  return log::export_csv((dir / file).string(), options);
+}
+
 std::vector<log::LogEvent> read_all(const fs::path& path, std::vector<std::vector<uint8_t>>* payloads,
                                     std::vector<log::LogDamage>* damage, log::LogReaderOptions options = {}) {
   log::LogReader reader(path.string(), options);
@@ -360,10 +368,7 @@ TEST(LogExport, WritesOneCsvPerChannelWithExactValuesAndExportsPastDamage) {
   std::vector<uint8_t> bytes = serialise(events, &offsets);
   bytes[offsets[30]] = 0;  // damage one joint state in the middle
   const fs::path dir = temp_dir("export");
-  write_file(dir / "e.lcm", bytes);
-  log::ExportOptions options;
-  options.out_dir = (dir / "csv").string();
-  const log::ExportResult result = log::export_csv((dir / "e.lcm").string(), options);
+  const log::ExportResult result = export_bytes(dir, "e.lcm", bytes);
   EXPECT_EQ(result.passes, 1);
   EXPECT_EQ(result.damage_count, 1);
   ASSERT_EQ(result.channels.size(), 2u);
@@ -395,10 +400,7 @@ TEST(LogExport, ArraysThatGrowLaterGetColumnsForTheLongestInASecondPass) {
     events.push_back({"TROCAR_JOINT_STATE", kT0 + i * 10'000, encode(state(i, i < 5 ? 2 : 4))});
   }
   const fs::path dir = temp_dir("grow");
-  write_file(dir / "g.lcm", serialise(events));
-  log::ExportOptions options;
-  options.out_dir = (dir / "csv").string();
-  const log::ExportResult result = log::export_csv((dir / "g.lcm").string(), options);
+  const log::ExportResult result = export_bytes(dir, "g.lcm", serialise(events));
   EXPECT_EQ(result.passes, 2);
   const auto rows = read_csv(dir / "csv" / "TROCAR_JOINT_STATE.csv");
   ASSERT_EQ(rows.size(), 11u);
@@ -418,10 +420,7 @@ TEST(LogExport, ChannelsWithTheSameFileNameKeepTheirOwnFilesInTheSecondPass) {
     events.push_back({"A B", kT0 + i * 10'000 + 5'000, encode(state(i, i < 3 ? 2 : 3))});  // grows: 2nd pass
   }
   const fs::path dir = temp_dir("same_name");
-  write_file(dir / "s.lcm", serialise(events));
-  log::ExportOptions options;
-  options.out_dir = (dir / "csv").string();
-  const log::ExportResult result = log::export_csv((dir / "s.lcm").string(), options);
+  const log::ExportResult result = export_bytes(dir, "s.lcm", serialise(events));
   EXPECT_EQ(result.passes, 2);
   const auto narrow = read_csv(dir / "csv" / "A_B.csv");
   const auto wide = read_csv(dir / "csv" / "A_B_.csv");
@@ -441,10 +440,7 @@ TEST(LogExport, ChannelsBeyondTheLimitAreCountedNotOpened) {
     events.push_back({"CH" + std::to_string(i), kT0 + i * 1'000, encode(state(i, 2))});
   }
   const fs::path dir = temp_dir("many");
-  write_file(dir / "m.lcm", serialise(events));
-  log::ExportOptions options;
-  options.out_dir = (dir / "csv").string();
-  const log::ExportResult result = log::export_csv((dir / "m.lcm").string(), options);
+  const log::ExportResult result = export_bytes(dir, "m.lcm", serialise(events));
   EXPECT_EQ(result.channels.size(), log::kMaxExportChannels);
   EXPECT_EQ(result.overflow_events, 10);
   const log::LogInfo info = log::analyze_log((dir / "m.lcm").string());

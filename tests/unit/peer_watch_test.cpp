@@ -60,5 +60,19 @@ TEST(PeerWatch, ForgetDropsSilentPeers) {
   EXPECT_EQ(watch.peers()[0].service, "arm_sim");
 }
 
+TEST(PeerWatch, RestartLoopsDoNotGrowTheTableWithoutBound) {
+  PeerWatch watch;
+  for (int32_t pid = 1; pid <= 5000; ++pid) watch.observe(beat("arm_sim", pid, 0), pid * 2000 * kMs);
+  EXPECT_LE(watch.peers().size(), 301u);
+  EXPECT_EQ(watch.alive("arm_sim", 5000 * 2000 * kMs)->pid, 5000);
+}
+
+TEST(PeerWatch, HugePeriodIsClampedNotOverflowed) {
+  PeerWatch watch;
+  watch.observe(beat("planner", 1, 0, "running", 1e300), 0);
+  EXPECT_NE(watch.alive("planner", 100'000 * kMs), nullptr);
+  EXPECT_EQ(watch.alive("planner", 200'000 * kMs), nullptr) << "at most 3 x 60 s";
+}
+
 }  // namespace
 }  // namespace trocar::service

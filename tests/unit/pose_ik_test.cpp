@@ -20,11 +20,6 @@
 namespace trocar {
 namespace {
 
-using test::arm_path;
-using test::case_count;
-using test::random_q;
-
-constexpr double kDeg = std::numbers::pi / 180.0;
 constexpr double kPositionTol = 1e-5;     // the benchmark protocol's position tolerance [m]
 constexpr double kRotationTol = 1e-5;     // the benchmark protocol's rotation tolerance [rad]
 constexpr double kCheckSlack = 1e-9;      // rounding between the solver's and the test's error [m, rad]
@@ -33,16 +28,6 @@ constexpr double kMinSuccessRate = 0.99;  // asserted; measured 100 % on 10,000 
 // independent of the machine's load.
 constexpr int kTestIterations = 20000;
 constexpr double kTestTimeLimit = 60.0;  // [s]
-
-Pose tool_pose(const Kinematics& kin, const JointVector& q) {
-  Pose pose;
-  EXPECT_EQ(kin.tool_pose(q, pose), Status::kOk);
-  return pose;
-}
-
-double rotation_angle(const Eigen::Matrix3d& a, const Eigen::Matrix3d& b) {
-  return Eigen::AngleAxisd(a * b.transpose()).angle();
-}
 
 PoseIkOptions test_options() {
   PoseIkOptions options;
@@ -62,17 +47,29 @@ Pose report_target() {
   return target;
 }
 
-class PoseIkOnEachArm : public ::testing::TestWithParam<const char*> {};
+class PoseIkOnEachArm : public ::testing::TestWithParam<const char*> {
+ protected:
+  PoseIkOnEachArm() : ik(load_arm_model(arm_path(GetParam())), test_options()), kin(ik.kinematics()) {}
+
+  //! Tool poses of `count` configurations drawn uniformly inside the limits with generator `seed`.
+  std::vector<Pose> reachable_poses(unsigned seed, int count) const {
+    std::mt19937 rng(seed);
+    std::vector<Pose> poses;
+    for (int k = 0; k < count; ++k) poses.push_back(tool_pose(kin, random_q(kin.model(), rng)));
+    return poses;
+  }
+
+  const PoseIk ik;
+  const Kinematics& kin;
+};
 
 TEST_P(PoseIkOnEachArm, ForwardKinematicsOfTheSolutionReproducesRandomReachablePoses) {
-  const PoseIk ik(load_arm_model(arm_path(GetParam())), test_options());
-  const Kinematics& kin = ik.kinematics();
-  std::mt19937 rng(2024);
-  const int cases = case_count(300);
+  const std::vector<Pose> targets = reachable_poses(2024, case_count(300));
+  const int cases = static_cast<int>(targets.size());
   int solved = 0;
   PoseIkResult result;
   for (int k = 0; k < cases; ++k) {
-    const Pose target = tool_pose(kin, random_q(kin.model(), rng));
+    const Pose& target = targets[static_cast<std::size_t>(k)];
     ik.solve(target, result);
     ASSERT_NE(result.status, Status::kInvalidInput);
     ASSERT_TRUE(kin.model().within_limits(result.q)) << "case " << k;
@@ -89,14 +86,10 @@ TEST_P(PoseIkOnEachArm, ForwardKinematicsOfTheSolutionReproducesRandomReachableP
 }
 
 TEST_P(PoseIkOnEachArm, AxisOnlySolutionPutsTheTipAndToolAxisOnTargetWithAnyRoll) {
-  const PoseIk ik(load_arm_model(arm_path(GetParam())), test_options());
-  const Kinematics& kin = ik.kinematics();
-  std::mt19937 rng(77);
-  const int cases = case_count(100);
   int solved = 0;
   PoseIkResult result;
-  for (int k = 0; k < cases; ++k) {
-    const Pose pose = tool_pose(kin, random_q(kin.model(), rng));
+  const std::vector<Pose> poses = reachable_poses(77, case_count(100));
+  for (const Pose& pose : poses) {
     const AxisTarget target{pose.translation(), pose.linear().col(2)};
     ik.solve_axis(target, result);
     ASSERT_TRUE(kin.model().within_limits(result.q));
@@ -107,7 +100,7 @@ TEST_P(PoseIkOnEachArm, AxisOnlySolutionPutsTheTipAndToolAxisOnTargetWithAnyRoll
     const Eigen::Vector3d z = reached.linear().col(2);
     EXPECT_LE(std::atan2(z.cross(target.axis).norm(), z.dot(target.axis)), kRotationTol + kCheckSlack);
   }
-  EXPECT_GE(solved, kMinSuccessRate * cases) << solved << " of " << cases << " solved";
+  EXPECT_GE(solved, kMinSuccessRate * poses.size()) << solved << " of " << poses.size() << " solved";
 }
 
 INSTANTIATE_TEST_SUITE_P(Arms, PoseIkOnEachArm, ::testing::Values("panda.yaml", "iiwa14.yaml", "lab_arm.yaml"),

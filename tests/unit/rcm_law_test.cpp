@@ -9,6 +9,7 @@
 #include <cmath>
 #include <cstdlib>
 #include <functional>
+#include <initializer_list>
 #include <iostream>
 #include <limits>
 #include <numbers>
@@ -18,45 +19,19 @@
 #include "trocar/error.hpp"
 #include "trocar/kinematics.hpp"
 
-// Sanitizer builds replace malloc and run several times slower: no allocation count, no time bound.
-#if defined(__SANITIZE_ADDRESS__) || defined(__SANITIZE_THREAD__)
-#define TROCAR_SANITIZED 1
-#elif defined(__has_feature)
-#if __has_feature(address_sanitizer) || __has_feature(thread_sanitizer) || __has_feature(memory_sanitizer)
-#define TROCAR_SANITIZED 1
-#endif
-#endif
+#include "allocation_counter.hpp"
 
-// Allocation check: on glibc the test binary interposes malloc (Eigen and operator new both end there)
-// and counts calls, so a test can assert that step() makes none.
-#if defined(__GLIBC__) && !defined(TROCAR_SANITIZED)
-#define TROCAR_COUNT_MALLOC 1
-#endif
-
-#ifdef TROCAR_COUNT_MALLOC
-extern "C" void* __libc_malloc(std::size_t size);  // NOLINT: glibc's own name
 namespace {
-std::atomic<long> g_malloc_calls{0};
 volatile double g_sink = 0.0;  // keeps the probe allocation from being optimised away
 }  // namespace
-extern "C" void* malloc(std::size_t size) noexcept {
-  g_malloc_calls.fetch_add(1, std::memory_order_relaxed);
-  return __libc_malloc(size);
-}
-#endif
 
 namespace trocar {
 namespace {
-
-using test::arm_path;
-using test::case_count;
-using test::random_q;
 
 constexpr double kTol = 1e-12;                 // exact identities, values of order 1 [m]
 constexpr double kFiniteDifferenceTol = 1e-7;  // central differences with h = 1e-6 [m/s]
 constexpr double kRcmErrorBound = 1e-6;        // closed-loop RCM error bound of the brief [m]
 constexpr double kDepthTol = 1e-4;             // insertion depth after 3 s [m]
-constexpr double kDeg = std::numbers::pi / 180.0;
 constexpr double kDt = 1e-3;  // RK4 step of the closed-loop runs [s]
 
 // The report's experiment (ARCHITECTURE.md §3): ring centre and ring axis +x.
@@ -73,10 +48,40 @@ void evaluate(const Kinematics& kin, const JointVector& q, ArmFrames& frames, Ja
   kin.jacobian(frames, jacobian);
 }
 
+// One arm at one configuration with its law, frames and Jacobian, for the single-step tests.
+struct ArmAt {
+  ArmAt(const std::string& arm, const std::function<JointVector(const Kinematics&)>& configuration)
+      : kin(load_arm_model(arm_path(arm))), law(kin.model()), q(configuration(kin)) {
+    evaluate(kin, q, frames, jacobian);
+  }
+  Kinematics kin;
+  RcmLaw law;
+  JointVector q;
+  ArmFrames frames;
+  Jacobian jacobian;
+};
+
+// A configuration given in degrees.
+std::function<JointVector(const Kinematics&)> degrees(std::initializer_list<double> q_deg) {
+  JointVector q(static_cast<Eigen::Index>(q_deg.size()));
+  Eigen::Index i = 0;
+  for (double v : q_deg) q[i++] = v * kDeg;
+  return [q](const Kinematics&) { return q; };
+}
+
 // Incision point `depth` up the tool axis from the tip, pushed `lateral` off the axis.
 Eigen::Vector3d incision_behind_tip(const ArmFrames& frames, double depth, const Eigen::Vector3d& lateral) {
   const Pose& tool = frames.tool();
   return tool.translation() - depth * tool.linear().col(2) + lateral;
+}
+
+// The law's input at `at`: the incision `depth` up the tool axis and `lateral` off it, operator motion `v_u`.
+RcmInput input_at(const ArmAt& at, double depth, const Eigen::Vector3d& lateral, const Eigen::Vector4d& v_u) {
+  RcmInput input;
+  input.incision_point = incision_behind_tip(at.frames, depth, lateral);
+  input.tool_motion = v_u;
+  input.joint_positions = at.q;
+  return input;
 }
 
 // Approach pose: tip at `target`, tool axis along `axis`, roll left free. Damped least squares on five
@@ -478,12 +483,8 @@ TEST(RcmLaw, HugeOperatorMotionIsScaledToTheSpeedLimitsWhileTheRcmErrorConverges
 }
 
 TEST(RcmLaw, RcmCorrectionBeyondTheSpeedLimitsIsScaledAndReportsLimitReached) {
-  const Kinematics kin(load_arm_model(arm_path("lab_arm.yaml")));
-  const RcmLaw law(kin.model());
-  const JointVector q = report_approach_pose(kin);
-  ArmFrames frames;
-  Jacobian jacobian;
-  evaluate(kin, q, frames, jacobian);
+  const ArmAt at("lab_arm.yaml", report_approach_pose);
+  const auto& [kin, law, q, frames, jacobian] = at;
   RcmInput input;
   input.incision_point = report_incision() - 0.02 * report_ring_axis() + 0.1 * Eigen::Vector3d::UnitZ();  // 10 cm off
   input.tool_motion << 0.01, 0, 0, 0;
@@ -499,18 +500,9 @@ TEST(RcmLaw, RcmCorrectionBeyondTheSpeedLimitsIsScaledAndReportsLimitReached) {
 }
 
 TEST(RcmLaw, NonFiniteOrMisSizedInputsAreRejectedWithZeroJointRates) {
-  const Kinematics kin(load_arm_model(arm_path("iiwa14.yaml")));
-  const RcmLaw law(kin.model());
-  JointVector q(7);
-  q << 10, 30, -20, -60, 15, 40, 5;
-  q *= kDeg;
-  ArmFrames frames;
-  Jacobian jacobian;
-  evaluate(kin, q, frames, jacobian);
-  RcmInput good;
-  good.incision_point = incision_behind_tip(frames, 0.05, Eigen::Vector3d(0.001, 0, 0));
-  good.tool_motion << 0.01, 0.1, 0, 0;
-  good.joint_positions = q;
+  const ArmAt at("iiwa14.yaml", degrees({10, 30, -20, -60, 15, 40, 5}));
+  const auto& [kin, law, q, frames, jacobian] = at;
+  const RcmInput good = input_at(at, 0.05, Eigen::Vector3d(0.001, 0, 0), Eigen::Vector4d(0.01, 0.1, 0, 0));
   RcmOutput output;
   ASSERT_EQ(law.step(frames, jacobian, good, output), Status::kOk);
   ASSERT_GT(output.joint_velocity.norm(), 0.0);
@@ -553,14 +545,8 @@ TEST(RcmLaw, NonFiniteOrMisSizedInputsAreRejectedWithZeroJointRates) {
 }
 
 TEST(RcmLaw, WristSingularityIsDampedAndReportedWithBoundedRates) {
-  const Kinematics kin(load_arm_model(arm_path("lab_arm.yaml")));
-  const RcmLaw law(kin.model());
-  JointVector q(6);
-  q << 5, 75, 20, 45, 0, 45;  // q5 = 0: joints 4 and 6 aligned
-  q *= kDeg;
-  ArmFrames frames;
-  Jacobian jacobian;
-  evaluate(kin, q, frames, jacobian);
+  const ArmAt at("lab_arm.yaml", degrees({5, 75, 20, 45, 0, 45}));  // q5 = 0: joints 4 and 6 aligned
+  const auto& [kin, law, q, frames, jacobian] = at;
   RcmInput input;
   input.incision_point = incision_behind_tip(frames, 0.03, Eigen::Vector3d(0.0005, 0, 0));
   input.tool_motion << 0.01, 0.1, 0.1, 0.1;
@@ -603,30 +589,26 @@ TEST(RcmLaw, SpeedLimitsDefaultToTheModel) {
   EXPECT_TRUE(law.max_joint_speed().isApprox(model.velocity_limits(), kTol));
 }
 
-#ifdef TROCAR_COUNT_MALLOC
+#if TROCAR_COUNT_ALLOCATIONS
 TEST(RcmLaw, StepDoesNotAllocate) {
   for (const char* name : {"lab_arm.yaml", "iiwa14.yaml"}) {
-    const Kinematics kin(load_arm_model(arm_path(name)));
-    const RcmLaw law(kin.model());
     std::mt19937 rng(15);
-    const JointVector q = random_q(kin.model(), rng);
-    ArmFrames frames;
-    Jacobian jacobian;
-    evaluate(kin, q, frames, jacobian);
-    RcmInput input;
-    input.incision_point = incision_behind_tip(frames, 0.05, Eigen::Vector3d(0.001, 0, 0));
-    input.tool_motion << 0.01, 0.1, 0.1, 0.1;
-    input.joint_positions = q;
+    const ArmAt at(name, [&](const Kinematics& kin) { return random_q(kin.model(), rng); });
+    const auto& [kin, law, q, frames, jacobian] = at;
+    const RcmInput input = input_at(at, 0.05, Eigen::Vector3d(0.001, 0, 0), Eigen::Vector4d(0.01, 0.1, 0.1, 0.1));
     RcmOutput output;
     // The counter itself works: a heap matrix is seen.
-    const long probe = g_malloc_calls.load();
+    g_allocations = 0;
+    g_counting = true;
     const Eigen::MatrixXd heap = Eigen::MatrixXd::Random(20, 20);
     g_sink = heap.sum();
-    EXPECT_GT(g_malloc_calls.load() - probe, 0);
-    const long before = g_malloc_calls.load();
+    g_counting = false;
+    EXPECT_GT(g_allocations.load(), 0);
+    g_allocations = 0;
+    g_counting = true;
     law.step(frames, jacobian, input, output);
-    const long after = g_malloc_calls.load();
-    EXPECT_EQ(after - before, 0) << name;
+    g_counting = false;
+    EXPECT_EQ(g_allocations.load(), 0) << name;
   }
 }
 #endif

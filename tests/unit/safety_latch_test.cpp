@@ -141,6 +141,21 @@ TEST(SafetyLatch, RestartedMonitorIsALatchedStopAndItsOkReleasesNothing) {
   EXPECT_EQ(latch.follower_verdict(verdict(safety_t::STATE_OK, 2, {9'000, 0}), 1310 * kMs), LatchEvent::kReleased);
 }
 
+TEST(SafetyLatch, ClearRefusedByTheOldMonitorIsForgottenWhenTheMonitorRestarts) {
+  int64_t seq = 5;
+  SafetyLatch latch = latched_follower(seq);
+  const ClearId refused{5'000, 3};
+  latch.follower_command(clear(refused.utime, refused.seq), 150 * kMs);  // the old monitor refuses it
+  // The monitor restarts (seq back to 0) while the follower is latched; the new one accepts the
+  // re-sent clear and names it. That clear was judged by a monitor that knew nothing of the stop.
+  EXPECT_EQ(latch.follower_verdict(verdict(safety_t::STATE_WARN, 0), 200 * kMs), LatchEvent::kNone);
+  EXPECT_EQ(latch.follower_verdict(verdict(safety_t::STATE_OK, 1, refused), 210 * kMs), LatchEvent::kIgnored);
+  EXPECT_TRUE(latch.latched());
+  // A clear sent after the restart, accepted by the new monitor, releases.
+  latch.follower_command(clear(6'000, 4), 220 * kMs);
+  EXPECT_EQ(latch.follower_verdict(verdict(safety_t::STATE_OK, 2, {6'000, 4}), 230 * kMs), LatchEvent::kReleased);
+}
+
 TEST(SafetyLatch, SilentMonitorIsALatchedStopOnlyOnceItWasSeen) {
   SafetyLatch latch(MonitorWatchConfig{500 * kMs, true});
   EXPECT_EQ(latch.follower_update(10'000 * kMs), LatchEvent::kNone) << "no monitor yet is not a fault";
@@ -212,6 +227,33 @@ TEST(SafetyLatchAuthority, OperatorStopLatchesAndAClearReleasesIt) {
   EXPECT_EQ(latch.authority_command(command(safety_command_t::REQUEST_STOP, 100, 0), false, 0), LatchEvent::kLatched);
   EXPECT_EQ(latch.cause(), safety_t::CAUSE_OPERATOR);
   EXPECT_EQ(latch.authority_command(clear(200, 1), false, 10 * kMs), LatchEvent::kReleased);
+}
+
+TEST(SafetyCommandGate, StopIsAcceptedWhateverClockSentTheCommandsBefore) {
+  SafetyCommandGate gate;
+  const int64_t now = 1'700'000'000'000'000;
+  // A clear from a host 0.5 s ahead, then a stop from a correct clock 0.1 s later.
+  EXPECT_TRUE(gate.admit(clear(now + 500 * kMs, 7), now).ok());
+  const Verdict v = gate.admit(command(safety_command_t::REQUEST_STOP, now + 100 * kMs, 0), now + 100 * kMs);
+  EXPECT_TRUE(v.ok()) << v.what();
+  EXPECT_TRUE(gate.admit(command(safety_command_t::REQUEST_STOP, now + 100 * kMs, 0), now + 110 * kMs).ok())
+      << "a repeated stop is still a stop";
+}
+
+TEST(SafetyCommandGate, ClearIsAppliedOnceAndOldOrFarFutureCommandsAreStale) {
+  SafetyCommandGate gate;
+  const int64_t now = 1'700'000'000'000'000;
+  EXPECT_TRUE(gate.admit(clear(now, 1), now).ok());
+  const Verdict replay = gate.admit(clear(now, 1), now + 10 * kMs);
+  EXPECT_EQ(replay.reason, Reject::kOutOfOrder);
+  EXPECT_NE(std::string(replay.what()).find("already applied"), std::string::npos) << replay.what();
+  EXPECT_TRUE(gate.admit(clear(now - 5 * kMs, 0), now).ok()) << "another writer's earlier clear is no replay";
+  EXPECT_EQ(gate.admit(clear(now - 1001 * kMs, 2), now).reason, Reject::kStale);
+  EXPECT_EQ(gate.admit(command(safety_command_t::REQUEST_STOP, now + 1001 * kMs, 2), now).reason, Reject::kStale);
+  EXPECT_EQ(gate.admit(command(safety_command_t::REQUEST_STOP, INT64_MIN, 2), now).reason, Reject::kStale);
+  safety_command_t bad = clear(now, 3);
+  bad.request = 9;
+  EXPECT_EQ(gate.admit(bad, now).reason, Reject::kOutOfRange);
 }
 
 TEST(SafetyLatch, CauseNamesCoverEveryCause) {

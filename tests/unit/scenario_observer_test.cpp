@@ -18,7 +18,7 @@ namespace {
 class ScenarioObserverTest : public ::testing::Test {
  protected:
   ScenarioObserverTest()
-      : arm_(load_arm_model(test::arm_path("lab_arm.yaml"))), kin_(arm_), node_("memq://", clock_) {
+      : arm_(load_arm_model(arm_path("lab_arm.yaml"))), kin_(arm_), node_("memq://", clock_) {
     q_ = arm_.mid_range();
     kin_.forward(q_, frames_);
     const Pose& tool = frames_.tool();
@@ -195,7 +195,7 @@ TEST_F(ScenarioObserverTest, SummaryListsRunsOnlyForScenarioRunSteps) {
   publish_status(scenario_status_t::STATE_RUNNING, 2, "return", 0);
   publish_state(q_);
   publish_status(scenario_status_t::STATE_DONE, 2, "return", 0);
-  const nlohmann::json summary = nlohmann::json::parse(summary_json(observer_->observed(), arm_.name, "/tmp/x.lcm"));
+  const nlohmann::json summary = nlohmann::json::parse(summary_json(to_summary(observer_->observed(), arm_.name, "/tmp/x.lcm")));
   EXPECT_EQ(summary["arm"], arm_.name);
   EXPECT_EQ(summary["outcome"], "done");
   EXPECT_EQ(summary["log"], "/tmp/x.lcm");

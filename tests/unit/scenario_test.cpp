@@ -5,7 +5,10 @@
 #include <filesystem>
 #include <fstream>
 #include <numbers>
+#include <string>
+#include <utility>
 
+#include "test_support.hpp"
 #include "trocar/error.hpp"
 
 namespace trocar {
@@ -13,14 +16,15 @@ namespace {
 
 constexpr double kTol = 1e-12;
 
-std::string scenario_path(const std::string& name) {
-  return std::string(TROCAR_SOURCE_DIR) + "/config/scenarios/" + name;
-}
-
 std::string write_temp(const std::string& text) {
-  const auto path = std::filesystem::temp_directory_path() / ("trocar_scenario_" + std::to_string(::getpid()) + ".yaml");
+  const auto path = temp_dir("scenario_test", "yaml") / "scenario.yaml";
   std::ofstream(path) << text;
   return path.string();
+}
+
+// The ConfigError message of loading `path`; the test fails when it loads.
+std::string load_error(const std::string& path) {
+  return thrown_message<ConfigError>([&] { load_scenario(path); });
 }
 
 TEST(Scenario, ReportScenarioIsReadInSiUnits) {
@@ -40,28 +44,17 @@ TEST(Scenario, ReportScenarioIsReadInSiUnits) {
 }
 
 TEST(Scenario, NonRotationIncisionIsRejectedByField) {
-  const std::string path = write_temp(
-      "arm: x.yaml\nstart: [0]\nincision: {center: [0,0,0], rotation: [[1,0,0],[0,1,0],[0,0,2]], radius: 1}\n");
-  try {
-    load_scenario(path);
-    FAIL() << "expected ConfigError";
-  } catch (const ConfigError& e) {
-    EXPECT_NE(std::string(e.what()).find("incision.rotation: not a rotation"), std::string::npos) << e.what();
-  }
+  const std::string message = load_error(write_temp(
+      "arm: x.yaml\nstart: [0]\nincision: {center: [0,0,0], rotation: [[1,0,0],[0,1,0],[0,0,2]], radius: 1}\n"));
+  EXPECT_NE(message.find("incision.rotation: not a rotation"), std::string::npos) << message;
 }
 
 TEST(Scenario, RunWithWrongVuSizeNamesTheRun) {
-  const std::string path = write_temp(
+  const std::string message = load_error(write_temp(
       "arm: x.yaml\nstart: [0]\nincision: {center: [0,0,0], rotation: [[1,0,0],[0,1,0],[0,0,1]], radius: 1}\n"
-      "runs:\n  - {v_u: [1, 0, 0], duration: 3}\n");
-  try {
-    load_scenario(path);
-    FAIL() << "expected ConfigError";
-  } catch (const ConfigError& e) {
-    EXPECT_NE(std::string(e.what()).find("runs[0].v_u: expected a list of 4 numbers"), std::string::npos) << e.what();
-  }
+      "runs:\n  - {v_u: [1, 0, 0], duration: 3}\n"));
+  EXPECT_NE(message.find("runs[0].v_u: expected a list of 4 numbers"), std::string::npos) << message;
 }
-
 
 // A minimal scenario with `extra` appended (runs, steps, incision motion).
 std::string with(const std::string& extra, const std::string& incision_extra = "") {
@@ -71,13 +64,9 @@ std::string with(const std::string& extra, const std::string& incision_extra = "
 }
 
 void expect_error(const std::string& path, const std::string& part) {
-  try {
-    load_scenario(path);
-    FAIL() << "expected ConfigError containing " << part;
-  } catch (const ConfigError& e) {
-    EXPECT_NE(std::string(e.what()).find(part), std::string::npos) << e.what();
-    EXPECT_NE(std::string(e.what()).find(path), std::string::npos) << e.what();
-  }
+  const std::string message = load_error(path);
+  EXPECT_NE(message.find(part), std::string::npos) << message;
+  EXPECT_NE(message.find(path), std::string::npos) << message;
 }
 
 TEST(Scenario, WithoutStepsTheDefaultIsApproachThenEachRunAndAReturn) {
@@ -129,17 +118,22 @@ TEST(Scenario, BreathingMotionIsNormalisedAndInSiUnits) {
 }
 
 TEST(Scenario, StepErrorsNameTheFieldTheValueAndTheExpectation) {
-  expect_error(with("steps: [approach, {run: 3}]\n"), "steps[1].run: '3': expected a 0-based index into runs (0..0)");
-  expect_error(with("steps: [approach, {insert: {depth: 2, speed: 0}}]\n"), "steps[1].insert.speed: '0': expected > 0");
-  expect_error(with("steps: [approach, {insert: {depth: 2}}]\n"), "steps[1].insert.speed: missing or not a number");
-  expect_error(with("steps: [approach, {move: {v_u: [1, 0], duration: 1}}]\n"), "steps[1].move.v_u: expected a list of 4 numbers");
-  expect_error(with("steps: [approach, {hold: {duration: 1, speed: 2}}]\n"), "steps[1].hold.speed: unknown key");
-  expect_error(with("steps: [approach, jump]\n"), "steps[1]: unknown step 'jump'");
-  expect_error(with("steps: [{run: 0}]\n"), "steps[0]: run before any approach");
-  expect_error(with("steps: []\n"), "steps: []: expected a non-empty list");
-  expect_error(with("", ", motion: {amplitude: 1, frequency: 0}"), "incision.motion.frequency: '0': expected in (0, 10]");
-  expect_error(with("", ", motion: {amplitude: 1, frequency: 1, direction: [0, 0, 0]}"),
-               "incision.motion.direction: [0, 0, 0]: expected a nonzero vector");
+  // {steps: or incision motion YAML, part of the error message}
+  const std::pair<std::string, std::string> step_cases[] = {
+      {"steps: [approach, {run: 3}]\n", "steps[1].run: '3': expected a 0-based index into runs (0..0)"},
+      {"steps: [approach, {insert: {depth: 2, speed: 0}}]\n", "steps[1].insert.speed: '0': expected > 0"},
+      {"steps: [approach, {insert: {depth: 2}}]\n", "steps[1].insert.speed: missing or not a number"},
+      {"steps: [approach, {move: {v_u: [1, 0], duration: 1}}]\n", "steps[1].move.v_u: expected a list of 4 numbers"},
+      {"steps: [approach, {hold: {duration: 1, speed: 2}}]\n", "steps[1].hold.speed: unknown key"},
+      {"steps: [approach, jump]\n", "steps[1]: unknown step 'jump'"},
+      {"steps: [{run: 0}]\n", "steps[0]: run before any approach"},
+      {"steps: []\n", "steps: []: expected a non-empty list"}};
+  for (const auto& [steps, part] : step_cases) expect_error(with(steps), part);
+  const std::pair<std::string, std::string> motion_cases[] = {
+      {", motion: {amplitude: 1, frequency: 0}", "incision.motion.frequency: '0': expected in (0, 10]"},
+      {", motion: {amplitude: 1, frequency: 1, direction: [0, 0, 0]}",
+       "incision.motion.direction: [0, 0, 0]: expected a nonzero vector"}};
+  for (const auto& [motion, part] : motion_cases) expect_error(with("", motion), part);
 }
 
 }  // namespace

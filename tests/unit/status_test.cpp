@@ -245,16 +245,45 @@ TEST_F(StatusTest, NanControllerValuesMeanNotKnownYet) {
   EXPECT_TRUE(has_line(build_status_report(monitor_, {}), "mode HOLD, |x_c| ? mm, depth ? mm"));
 }
 
-TEST_F(StatusTest, HasRunMatchesTheServiceAndItsPid) {
-  heartbeat("arm_sim", 101, "starting");
-  EXPECT_FALSE(monitor_.has_run("arm_sim"));
+TEST_F(StatusTest, TwoLivePidsUnderOneServiceNameAreFlaggedAsTwoSystemsOnOneBus) {
   heartbeat("arm_sim", 101, "running; rejected=0");
-  EXPECT_TRUE(monitor_.has_run("arm_sim"));
-  EXPECT_TRUE(monitor_.has_run("arm_sim", 101));
-  EXPECT_FALSE(monitor_.has_run("arm_sim", 999)) << "another system's arm_sim on the same URL";
+  EXPECT_EQ(monitor_.live_pids("arm_sim"), 1);
+  EXPECT_EQ(build_status_report(monitor_, {}).services[0].details.find("pids alive"), std::string::npos);
+  heartbeat("arm_sim", 999, "running");  // another system's arm_sim on the same URL
+  EXPECT_EQ(monitor_.live_pids("arm_sim"), 2);
+  EXPECT_NE(build_status_report(monitor_, {}).services[0].details.find("heartbeats from 2 pids alive"),
+            std::string::npos);
+  clock_.advance(2 * kSecond);  // both silent for > 3 periods
   heartbeat("arm_sim", 999, "running");
-  EXPECT_TRUE(monitor_.has_run("arm_sim", 999));
-  EXPECT_NE(build_status_report(monitor_, {}).services[0].details.find("heartbeats from 2 pids"), std::string::npos);
+  EXPECT_EQ(monitor_.live_pids("arm_sim"), 1) << "a dead pid is a restart, not a second system";
+}
+
+TEST_F(StatusTest, ControllerAndBridgeLatchesAndEveryCauseAreNamed) {
+  rcm_status_t rcm{};
+  rcm.utime = clock_.wall_utime();
+  rcm.mode = rcm_status_t::MODE_HOLD;
+  rcm.stop_latched = true;
+  rcm.stop_cause = safety_t::CAUSE_MONITOR_LOST;
+  rcm.stop_reason = "no safety_t for 0.5 s";
+  node_.publish("TROCAR_RCM_STATUS", rcm);
+  bridge_status_t bridge{};
+  bridge.utime = clock_.wall_utime();
+  bridge.link_state = bridge_status_t::LINK_CONNECTED;
+  bridge.port = "/dev/pts/7";
+  bridge.armed = true;
+  bridge.stop_latched = true;
+  bridge.stop_cause = safety_t::CAUSE_OPERATOR;
+  node_.publish("TROCAR_BRIDGE_STATUS", bridge);
+  node_.handle_pending();
+  EXPECT_EQ(node_.rejected_total(), 0) << node_.rejection_summary();
+  const StatusReport report = build_status_report(monitor_, {});
+  EXPECT_TRUE(has_line(report, "mode HOLD")) << format_status(report);
+  EXPECT_TRUE(has_line(report, "stop latched: cause monitor_lost: no safety_t for 0.5 s")) << format_status(report);
+  EXPECT_TRUE(has_line(report, "bridge      armed, link connected on /dev/pts/7, stop latched: cause operator"))
+      << format_status(report);
+  EXPECT_EQ(safety_cause_name(safety_t::CAUSE_RCM_ERROR), "rcm_error");
+  EXPECT_EQ(safety_cause_name(safety_t::CAUSE_INCISION), "incision");
+  EXPECT_EQ(safety_cause_name(42), "cause 42");
 }
 
 }  // namespace

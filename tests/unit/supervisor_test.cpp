@@ -1,7 +1,7 @@
 // Supervisor: start, liveness, start-up failure reports, stop order and escalation, run-dir round
 // trip, orphan-free destruction. Children are /bin/sleep and /bin/sh scripts; every wait has a
 // generous timeout and nothing asserts how long anything took.
-#include "supervisor.hpp"
+#include "trocar/launch/supervisor.hpp"
 
 #include <gtest/gtest.h>
 #include <signal.h>
@@ -15,48 +15,20 @@
 #include <sstream>
 #include <string>
 
+#include "launch_test_support.hpp"
 #include "trocar/error.hpp"
 
-namespace trocar {
+namespace trocar::launch::test {
 namespace {
 
 namespace fs = std::filesystem;
 
-constexpr double kWaitTimeout = 20.0;  // [s] generous: shared, noisy machine
-
-double now_s() {
-  timespec ts{};
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return static_cast<double>(ts.tv_sec) + static_cast<double>(ts.tv_nsec) * 1e-9;
-}
-
-bool wait_until(const std::function<bool()>& condition, double timeout_s = kWaitTimeout) {
-  const double end = now_s() + timeout_s;
-  while (now_s() < end) {
-    if (condition()) return true;
-    usleep(5000);
-  }
-  return condition();
-}
-
-std::string read_file(const fs::path& path) {
-  std::ifstream in(path);
-  std::ostringstream out;
-  out << in.rdbuf();
-  return out.str();
-}
-
-class SupervisorTest : public ::testing::Test {
+class SupervisorTest : public TempDirTest {
  protected:
+  SupervisorTest() : TempDirTest("trocar-supervisor-test") {}
   void SetUp() override {
-    char pattern[] = "/tmp/trocar-supervisor-test-XXXXXX";
-    ASSERT_NE(mkdtemp(pattern), nullptr);
-    base_ = pattern;
+    TempDirTest::SetUp();
     run_dir_ = (base_ / "run").string();
-  }
-  void TearDown() override {
-    std::error_code ec;
-    fs::remove_all(base_, ec);
   }
   //! A shell script that prints "ready" once its TERM trap is installed.
   static ServiceSpec script(const std::string& name, const std::string& body) {
@@ -69,7 +41,6 @@ class SupervisorTest : public ::testing::Test {
     return false;
   }
 
-  fs::path base_;
   std::string run_dir_;
 };
 
@@ -268,9 +239,37 @@ TEST_F(SupervisorTest, RunDirRoundTripAndCorruptFiles) {
     Supervisor::read_run_dir(run_dir_);
     FAIL() << "a corrupt services.json was accepted";
   } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("services.json is not a valid services file"), std::string::npos)
-        << e.what();
+    EXPECT_NE(std::string(e.what()).find("services.json is not a valid services file"), std::string::npos) << e.what();
   }
+}
+
+TEST_F(SupervisorTest, RecordsTheBusItsServicesWereStartedOnForOtherTrocarProcesses) {
+  EXPECT_FALSE(Supervisor::read_run_bus(run_dir_).has_value()) << "no services.json: no bus";
+  Supervisor supervisor(run_dir_);
+  supervisor.set_bus({"udpm://239.255.76.67:23999?ttl=0", "ARM2_"});
+  supervisor.start({"sleeper", "/bin/sleep", {"60"}});
+  const std::optional<RunBus> bus = Supervisor::read_run_bus(run_dir_);
+  ASSERT_TRUE(bus.has_value());
+  EXPECT_EQ(bus->lcm_url, "udpm://239.255.76.67:23999?ttl=0");
+  EXPECT_EQ(bus->channel_prefix, "ARM2_");
+  supervisor.stop_all(kWaitTimeout);
+  EXPECT_FALSE(Supervisor::read_run_bus(run_dir_).has_value()) << "stopped: services.json is gone";
+}
+
+TEST_F(SupervisorTest, ServiceMarkedDieWithParentEndsWhenItsSupervisorIsKilled) {
+  // A supervisor in a forked process starts two sleepers, one marked die_with_parent, and is
+  // then killed with SIGKILL: no destructor runs, yet the marked one must end.
+  const std::array<pid_t, 2> pids = pids_of_a_killed_parent([this] {
+    auto* supervisor = new Supervisor(run_dir_);  // never destroyed: its process is killed
+    ServiceSpec bound{"bound", "/bin/sleep", {"60"}};
+    bound.die_with_parent = true;
+    return std::array<pid_t, 2>{supervisor->start(bound), supervisor->start({"free", "/bin/sleep", {"60"}})};
+  });
+  ASSERT_GT(pids[0], 0);
+  ASSERT_GT(pids[1], 0);
+  EXPECT_TRUE(wait_until([&] { return ended(pids[0]); })) << "the die_with_parent service outlived its supervisor";
+  EXPECT_FALSE(ended(pids[1])) << "a detachable service (`trocar up`) must survive";
+  kill(pids[1], SIGKILL);
 }
 
 TEST_F(SupervisorTest, RunDirThatCannotBeCreatedIsNamed) {
@@ -291,4 +290,4 @@ TEST(ExecutableDir, IsTheDirectoryOfTheRunningBinary) {
 }
 
 }  // namespace
-}  // namespace trocar
+}  // namespace trocar::launch::test

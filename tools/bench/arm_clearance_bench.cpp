@@ -19,6 +19,12 @@ constexpr double kTubeRadius = 0.005;  // [m]
 constexpr double kGoalNs = 1000.0;
 constexpr std::size_t kBatch = 100;
 constexpr std::size_t kRounds = 10;
+// protocol.description in the JSON.
+constexpr const char* kDescription =
+    "random q inside the limits; for each a ring (r 4.5 cm, tube 5 mm) 0-5 cm beyond the tool tip, "
+    "up to 1 cm off the tool axis, its axis within 20 deg of the tool axis; timed: "
+    "Kinematics::capsules() from precomputed frames + arm_clearance(); '+forward' also includes "
+    "Kinematics::forward(); each sample is a batch of distinct inputs divided by the batch";
 
 // A ring near the tool, as during the approach: centre 0-5 cm beyond the tip along the tool axis and
 // up to 1 cm off it, ring axis within 20 deg of the tool axis.
@@ -36,23 +42,14 @@ Ring ring_near_tool(const Pose& tool, Rng& rng) {
 }  // namespace
 
 SectionResult run_arm_clearance(const Options& options) {
-  SectionResult result;
-  result.name = "arm_clearance";
-  result.title = "whole-arm clearance to the ring per call (capsules + arm_clearance), median ns";
-  result.header = {"arm", "capsules", "median ns", "p99 ns", "ns/capsule", "+forward ns", "goal ≤ 1000 ns"};
+  SectionResult result = new_section(
+      "arm_clearance", "whole-arm clearance to the ring per call (capsules + arm_clearance), median ns",
+      {"arm", "capsules", "median ns", "p99 ns", "ns/capsule", "+forward ns", "goal ≤ 1000 ns"});
   const std::size_t inputs = 1000;
   const std::size_t samples = options.quick ? 200 : 4000;
-  result.json["protocol"] = {
-      {"inputs", inputs},
-      {"batch", kBatch},
-      {"samples", samples},
-      {"ring_radius_m", kRingRadius},
-      {"tube_radius_m", kTubeRadius},
-      {"description",
-       "random q inside the limits; for each a ring (r 4.5 cm, tube 5 mm) 0-5 cm beyond the tool tip, "
-       "up to 1 cm off the tool axis, its axis within 20 deg of the tool axis; timed: "
-       "Kinematics::capsules() from precomputed frames + arm_clearance(); '+forward' also includes "
-       "Kinematics::forward(); each sample is a batch of distinct inputs divided by the batch"}};
+  result.json["protocol"] = timing_protocol(
+      inputs, kBatch, samples,
+      {{"ring_radius_m", kRingRadius}, {"tube_radius_m", kTubeRadius}, {"description", kDescription}});
 
   // iiwa14 is the arm the goal names; its DH table has three zero-length links, so it yields 5
   // capsules. panda's modified-DH offsets give 7, the count the goal was set for.

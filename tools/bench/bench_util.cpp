@@ -7,6 +7,7 @@
 #include <limits>
 #include <numeric>
 #include <sstream>
+#include <utility>
 
 #include <time.h>
 
@@ -136,6 +137,21 @@ std::size_t display_width(const std::string& text) {
 }
 
 }  // namespace
+
+SectionResult new_section(std::string name, std::string title, Row header) {
+  SectionResult result;
+  result.name = std::move(name);
+  result.title = std::move(title);
+  result.header = std::move(header);
+  return result;
+}
+
+nlohmann::json timing_protocol(std::size_t inputs, std::size_t batch, std::size_t samples,
+                               const nlohmann::json& more) {
+  nlohmann::json protocol = {{"inputs", inputs}, {"batch", batch}, {"samples", samples}};
+  protocol.update(more);
+  return protocol;
+}
 
 void print_table(const SectionResult& result) {
   std::cout << "\n== " << result.name << ": " << result.title << (result.ok ? "" : "  [ABORTED]") << "\n";

@@ -138,6 +138,13 @@ struct SectionResult {
   std::vector<std::string> notes;                  //!< lines printed under the table (protocol, failures)
 };
 
+//! A section's result before any figure: its key, table heading and column names.
+SectionResult new_section(std::string name, std::string title, Row header);
+
+//! The protocol entries of a section timed with time_per_call(): inputs, batch and samples, then `more`.
+nlohmann::json timing_protocol(std::size_t inputs, std::size_t batch, std::size_t samples,
+                               const nlohmann::json& more);
+
 //! Prints a section's table with aligned columns.
 void print_table(const SectionResult& result);
 

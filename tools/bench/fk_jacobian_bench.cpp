@@ -24,6 +24,12 @@ constexpr double kGoalRatio = 5.0;
 constexpr std::size_t kBatch = 100;
 //! Rounds alternating trocar and KDL, so a noisy moment on the shared machine hits both.
 constexpr std::size_t kRounds = 10;
+// protocol.description in the JSON.
+constexpr const char* kDescription =
+    "same chain in both (KDL built from the ArmModel DH rows + tool segment); first both are "
+    "evaluated on random q inside the limits and compared (tool position, rotation entries, "
+    "Jacobian entries); then each sample times a batch of calls on distinct random q and divides by "
+    "the batch; trocar and KDL alternate in rounds; the figure is the median over samples";
 
 struct Deviation {
   double position = 0.0;  // [m]
@@ -53,25 +59,17 @@ Deviation compare(const Kinematics& kin, KDL::ChainFkSolverPos_recursive& fk, KD
 }  // namespace
 
 SectionResult run_fk_jacobian(const Options& options) {
-  SectionResult result;
-  result.name = "fk_jacobian";
-  result.title = "tool pose + Jacobian per call, trocar vs KDL (median ns)";
-  result.header = {"arm", "dof", "max |dev| pose", "max |dev| J", "trocar ns", "KDL ns", "KDL/trocar", "goal ≥ 5x"};
+  SectionResult result =
+      new_section("fk_jacobian", "tool pose + Jacobian per call, trocar vs KDL (median ns)",
+                  {"arm", "dof", "max |dev| pose", "max |dev| J", "trocar ns", "KDL ns", "KDL/trocar", "goal ≥ 5x"});
   const std::size_t verify_count = options.quick ? 100 : 10000;
   const std::size_t inputs = 1000;
   const std::size_t samples = options.quick ? 200 : 4000;
-  result.json["protocol"] = {
-      {"verify_samples", verify_count},
-      {"agreement_tolerance", kAgreementTol},
-      {"inputs", inputs},
-      {"batch", kBatch},
-      {"samples", samples},
-      {"rounds", kRounds},
-      {"description",
-       "same chain in both (KDL built from the ArmModel DH rows + tool segment); first both are "
-       "evaluated on random q inside the limits and compared (tool position, rotation entries, "
-       "Jacobian entries); then each sample times a batch of calls on distinct random q and divides by "
-       "the batch; trocar and KDL alternate in rounds; the figure is the median over samples"}};
+  result.json["protocol"] = timing_protocol(inputs, kBatch, samples,
+                                            {{"verify_samples", verify_count},
+                                             {"agreement_tolerance", kAgreementTol},
+                                             {"rounds", kRounds},
+                                             {"description", kDescription}});
 
   for (const std::string arm : {"lab_arm", "iiwa14", "panda"}) {
     const ArmModel model = load_arm(options, arm);

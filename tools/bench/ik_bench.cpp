@@ -27,6 +27,21 @@ constexpr double kGoalMeanUs = 200.0;
 //! Per-run iteration cap of the "large maxiter" restarting KDL variant; at 14-19 µs per NR_JL
 //! iteration on this machine it never restarts inside 5 ms, so it is a single time-limited run.
 constexpr unsigned kLargeMaxIter = 1000;
+// protocol.description in the JSON.
+constexpr const char* kDescription =
+    "targets: trocar FK tool-tip poses of joint vectors uniform inside the limits (fixed seed); every "
+    "solver is seeded from the mid-range; a query succeeds when trocar's FK of the returned q is "
+    "within 1e-5 m and 1e-5 rad (rotation angle) of the target and q is inside the limits; the "
+    "solvers run one after the other on each pose; each query is timed with steady_clock, failures "
+    "at the time they took (wall clock; the thread's CPU time is reported beside it). "
+    "trocar_pose_ik: PoseIk::solve() with time_limit 5 ms. kdl_nr_jl_restarts: "
+    "ChainIkSolverPos_NR_JL (ChainFkSolverPos_recursive, ChainIkSolverVel_pinv with KDL defaults) "
+    "with maxiter kdl_restart_max_iter per run, first from the mid-range, then from random joint "
+    "vectors inside the limits until KDL reports convergence or 5 ms have passed; the velocity "
+    "solver refuses to step after 5 ms, which ends a run in progress. kdl_nr_jl_restarts_large: "
+    "the same with maxiter kdl_restart_large_max_iter per run. kdl_nr_jl_plain: one NR_JL run, "
+    "maxiter 100 (KDL's default), no time limit. KDL's eps is per twist component, so "
+    "eps = 1e-5/sqrt(3) makes its own convergence imply our norm tolerances";
 
 // What one solver did on the whole pose set.
 struct Tally {
@@ -97,10 +112,9 @@ Row tally_row(const std::string& label, const Tally& t, std::size_t poses) {
 }  // namespace
 
 SectionResult run_ik(const Options& options) {
-  SectionResult result;
-  result.name = "ik";
-  result.title = "pose IK on random reachable poses, seeded from mid-range (times in µs, failures included)";
-  result.header = {"arm / solver", "success %", "failed", "mean µs", "median µs", "p99 µs", "CPU mean µs"};
+  SectionResult result = new_section(
+      "ik", "pose IK on random reachable poses, seeded from mid-range (times in µs, failures included)",
+      {"arm / solver", "success %", "failed", "mean µs", "median µs", "p99 µs", "CPU mean µs"});
   const auto poses = static_cast<std::size_t>(options.poses);
   const double kdl_eps = kPositionTol / std::sqrt(3.0);
   result.json["protocol"] = {
@@ -113,20 +127,7 @@ SectionResult run_ik(const Options& options) {
       {"kdl_eps", kdl_eps},
       {"kdl_restart_max_iter", options.kdl_restart_max_iter},
       {"kdl_restart_large_max_iter", kLargeMaxIter},
-      {"description",
-       "targets: trocar FK tool-tip poses of joint vectors uniform inside the limits (fixed seed); every "
-       "solver is seeded from the mid-range; a query succeeds when trocar's FK of the returned q is "
-       "within 1e-5 m and 1e-5 rad (rotation angle) of the target and q is inside the limits; the "
-       "solvers run one after the other on each pose; each query is timed with steady_clock, failures "
-       "at the time they took (wall clock; the thread's CPU time is reported beside it). "
-       "trocar_pose_ik: PoseIk::solve() with time_limit 5 ms. kdl_nr_jl_restarts: "
-       "ChainIkSolverPos_NR_JL (ChainFkSolverPos_recursive, ChainIkSolverVel_pinv with KDL defaults) "
-       "with maxiter kdl_restart_max_iter per run, first from the mid-range, then from random joint "
-       "vectors inside the limits until KDL reports convergence or 5 ms have passed; the velocity "
-       "solver refuses to step after 5 ms, which ends a run in progress. kdl_nr_jl_restarts_large: "
-       "the same with maxiter kdl_restart_large_max_iter per run. kdl_nr_jl_plain: one NR_JL run, "
-       "maxiter 100 (KDL's default), no time limit. KDL's eps is per twist component, so "
-       "eps = 1e-5/sqrt(3) makes its own convergence imply our norm tolerances"}};
+      {"description", kDescription}};
 
   for (const std::string arm : {"panda", "iiwa14", "lab_arm"}) {
     const ArmModel model = load_arm(options, arm);

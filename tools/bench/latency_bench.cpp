@@ -10,10 +10,7 @@
 // the controller with the default rate trigger in RCM for --duration, overruns and cycles read
 // from its heartbeat (overruns=, cycles=) at the start and the end of the window.
 
-#include <fcntl.h>
 #include <signal.h>
-#include <sys/prctl.h>
-#include <sys/wait.h>
 #include <unistd.h>
 
 #include <CLI/CLI.hpp>
@@ -47,6 +44,7 @@
 #include "trocar/joint_command_t.hpp"
 #include "trocar/joint_state_t.hpp"
 #include "trocar/kinematics.hpp"
+#include "trocar/launch/process.hpp"
 #include "trocar/pose_ik.hpp"
 #include "trocar/rcm_law.hpp"
 #include "trocar/scenario.hpp"
@@ -82,69 +80,22 @@ json load_average() {
   return {one, five, fifteen};
 }
 
-//! A child process (fork + exec) with its output in a log file; it gets SIGKILL when the bench
-//! dies (PR_SET_PDEATHSIG), and the destructor kills and reaps it, so nothing is left running.
+//! A child process (launch::Process) with its output in a log file; it gets SIGKILL when the
+//! bench dies (PR_SET_PDEATHSIG), and the destructor kills and reaps it, so nothing is left running.
 class Child {
  public:
-  Child(const std::string& path, const std::vector<std::string>& args, const std::string& log_path) {
-    std::vector<std::string> argv_storage = {path};
-    argv_storage.insert(argv_storage.end(), args.begin(), args.end());
-    std::vector<char*> argv;
-    for (std::string& a : argv_storage) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    pid_ = fork();
-    if (pid_ < 0) throw std::runtime_error("latency-bench: fork failed for " + path);
-    if (pid_ == 0) {
-      prctl(PR_SET_PDEATHSIG, SIGKILL);
-      const int fd = open(log_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-      if (fd >= 0) {
-        dup2(fd, STDOUT_FILENO);
-        dup2(fd, STDERR_FILENO);
-        close(fd);
-      }
-      execv(path.c_str(), argv.data());
-      _exit(127);
-    }
-  }
-  ~Child() {
-    if (pid_ > 0 && !reaped_) {
-      kill(pid_, SIGKILL);
-      waitpid(pid_, nullptr, 0);
-    }
-  }
-  Child(const Child&) = delete;
-  Child& operator=(const Child&) = delete;
+  Child(const std::string& path, const std::vector<std::string>& args, const std::string& log_path)
+      : process_(trocar::launch::SpawnOptions{path, args, log_path, true, trocar::launch::ProcessGroup::kInherited,
+                                              true, {}}) {}
 
-  //! True while the process has not ended.
-  bool running() {
-    if (reaped_) return false;
-    int status = 0;
-    if (waitpid(pid_, &status, WNOHANG) == pid_) {
-      reaped_ = true;
-      exit_code_ = WIFEXITED(status) ? WEXITSTATUS(status) : -WTERMSIG(status);
-    }
-    return !reaped_;
-  }
   //! SIGTERM, then SIGKILL after `timeout_s` [s]; returns the exit code (-signal when killed).
   int stop(double timeout_s) {
-    if (!running()) return exit_code_;
-    kill(pid_, SIGTERM);
-    const int64_t deadline = monotonic_ns() + static_cast<int64_t>(timeout_s * 1e9);
-    while (running() && monotonic_ns() < deadline) std::this_thread::sleep_for(std::chrono::milliseconds(5));
-    if (running()) {
-      kill(pid_, SIGKILL);
-      int status = 0;
-      waitpid(pid_, &status, 0);
-      reaped_ = true;
-      exit_code_ = -SIGKILL;
-    }
-    return exit_code_;
+    const trocar::launch::ProcessExit e = process_.stop(SIGTERM, timeout_s);
+    return e.exited ? e.code : -e.signal;
   }
 
  private:
-  pid_t pid_ = -1;
-  bool reaped_ = false;
-  int exit_code_ = 0;
+  trocar::launch::Process process_;
 };
 
 //! Latency figures of one case [us].

@@ -6,19 +6,19 @@
 
 #include <chrono>
 #include <ctime>
-#include <exception>
-#include <fstream>
 #include <functional>
 #include <iostream>
 #include <string>
 #include <thread>
 #include <vector>
 
+#include "bench_main.hpp"
 #include "sections.hpp"
 #include "trocar/error.hpp"
 
 namespace {
 
+using trocar::bench::load_average;
 using trocar::bench::Options;
 using trocar::bench::SectionResult;
 
@@ -54,16 +54,6 @@ std::string utc_now() {
   char buffer[32];
   std::strftime(buffer, sizeof buffer, "%Y-%m-%dT%H:%M:%SZ", &tm);
   return buffer;
-}
-
-// The 1-, 5- and 15-minute load averages: how busy the shared machine was around the run.
-nlohmann::json load_average() {
-  std::ifstream file("/proc/loadavg");
-  double one = 0.0;
-  double five = 0.0;
-  double fifteen = 0.0;
-  if (!(file >> one >> five >> fifteen)) return nullptr;
-  return {one, five, fifteen};
 }
 
 // CPU time this process has used, user + system [s].
@@ -150,7 +140,7 @@ int run(const Options& options, bool json, const std::string& only) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  try {
+  return trocar::bench::guarded_main("trocar-bench", [&] {
     CLI::App app{
         "trocar-bench: trocar's kinematics, distance, IK and RCM step against Orocos KDL and the "
         "report's method"};
@@ -170,14 +160,5 @@ int main(int argc, char** argv) {
     CLI11_PARSE(app, argc, argv);
     if (options.quick && poses->count() == 0) options.poses = 200;
     return run(options, json, only);
-  } catch (const trocar::Error& e) {
-    std::cerr << "trocar-bench: " << e.what() << "\n";
-    return 2;
-  } catch (const std::exception& e) {
-    std::cerr << "trocar-bench: unexpected error: " << e.what() << "\n";
-    return 3;
-  } catch (...) {
-    std::cerr << "trocar-bench: unexpected error\n";
-    return 3;
-  }
+  });
 }

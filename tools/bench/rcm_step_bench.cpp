@@ -15,6 +15,13 @@ constexpr std::uint64_t kSeed = 0x2C3F00D;
 constexpr double kGoalNs = 5000.0;
 constexpr std::size_t kInputs = 1000;
 constexpr std::size_t kBatch = 100;
+// protocol.description in the JSON.
+constexpr const char* kDescription =
+    "random q inside the limits; incision 2-8 cm behind the tip on the tool axis, up to 2 mm off it, "
+    "moving up to 5 mm/s; v_u = [0.01 m/s, up to +-0.1 rad/s x3]; default RcmOptions; each step: "
+    "Kinematics::forward, Kinematics::jacobian, RcmLaw::step; 'median'/'p99'/'max' time every "
+    "step on its own (includes one clock reading pair, clock_overhead_ns), 'batched median' "
+    "divides batches of 100 steps";
 
 struct StepInput {
   JointVector q;
@@ -42,25 +49,18 @@ StepInput make_input(const Kinematics& kin, Rng& rng) {
 }  // namespace
 
 SectionResult run_rcm_step(const Options& options) {
-  SectionResult result;
-  result.name = "rcm_step";
-  result.title = "one RCM control step (forward + jacobian + RcmLaw::step), ns per step";
-  result.header = {"arm", "dof", "median ns", "p99 ns", "max ns", "batched median ns", "goal ≤ 5000 ns"};
+  SectionResult result =
+      new_section("rcm_step", "one RCM control step (forward + jacobian + RcmLaw::step), ns per step",
+                  {"arm", "dof", "median ns", "p99 ns", "max ns", "batched median ns", "goal ≤ 5000 ns"});
   const std::size_t single_samples = options.quick ? 10000 : 200000;
   const std::size_t batched_samples = options.quick ? 200 : 2000;
   const double overhead = clock_overhead_ns();
-  result.json["protocol"] = {
-      {"inputs", kInputs},
-      {"single_samples", single_samples},
-      {"batched_samples", batched_samples},
-      {"batch", kBatch},
-      {"clock_overhead_ns", overhead},
-      {"description",
-       "random q inside the limits; incision 2-8 cm behind the tip on the tool axis, up to 2 mm off it, "
-       "moving up to 5 mm/s; v_u = [0.01 m/s, up to +-0.1 rad/s x3]; default RcmOptions; each step: "
-       "Kinematics::forward, Kinematics::jacobian, RcmLaw::step; 'median'/'p99'/'max' time every "
-       "step on its own (includes one clock reading pair, clock_overhead_ns), 'batched median' "
-       "divides batches of 100 steps"}};
+  result.json["protocol"] = {{"inputs", kInputs},
+                             {"single_samples", single_samples},
+                             {"batched_samples", batched_samples},
+                             {"batch", kBatch},
+                             {"clock_overhead_ns", overhead},
+                             {"description", kDescription}};
 
   for (const std::string arm : {"lab_arm", "iiwa14"}) {
     const ArmModel model = load_arm(options, arm);

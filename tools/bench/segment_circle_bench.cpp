@@ -62,10 +62,8 @@ Case make_case(Rng& rng, bool threading) {
 }  // namespace
 
 SectionResult run_segment_circle(const Options& options) {
-  SectionResult result;
-  result.name = "segment_circle";
-  result.title = "segment–circle distance per call, exact vs report's NLopt L-BFGS";
-  result.header = {"method", "median ns", "mean ns", "p99 ns", "report/exact", "goal ≥ 100x"};
+  SectionResult result = new_section("segment_circle", "segment–circle distance per call, exact vs report's NLopt L-BFGS",
+                                     {"method", "median ns", "mean ns", "p99 ns", "report/exact", "goal ≥ 100x"});
   const std::size_t count = options.quick ? 10000 : 100000;
 
   Rng rng(kSeed);

@@ -3,7 +3,7 @@ add_library(trocar_cli STATIC query.cpp experiment.cpp)
 add_library(trocar::cli ALIAS trocar_cli)
 target_include_directories(trocar_cli PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_features(trocar_cli PUBLIC cxx_std_20)
-target_link_libraries(trocar_cli PUBLIC trocar::kinematics PRIVATE trocar::distance trocar::ik trocar::rcm
+target_link_libraries(trocar_cli PUBLIC trocar::kinematics trocar::run PRIVATE trocar::distance trocar::ik trocar::rcm
                       nlohmann_json::nlohmann_json yaml-cpp)
 trocar_set_warnings(trocar_cli)
 
@@ -18,13 +18,13 @@ add_library(trocar_demo STATIC scenario_observer.cpp)
 add_library(trocar::demo ALIAS trocar_demo)
 target_include_directories(trocar_demo PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_features(trocar_demo PUBLIC cxx_std_20)
-target_link_libraries(trocar_demo PUBLIC trocar::kinematics trocar::distance trocar::service trocar::lcmtypes
-                      PRIVATE trocar::rcm nlohmann_json::nlohmann_json)
+target_link_libraries(trocar_demo PUBLIC trocar::kinematics trocar::distance trocar::run trocar::service
+                      trocar::lcmtypes PRIVATE trocar::rcm nlohmann_json::nlohmann_json)
 trocar_set_warnings(trocar_demo)
 target_link_libraries(trocar_cli PRIVATE trocar::planning)  # the approach shared with trocar-planner
-# System subcommands (up, down, status, safety, teleop) and the process supervisor `trocar demo` uses too.
-target_sources(trocar_cli PRIVATE supervisor.cpp status.cpp system_commands.cpp safety_command.cpp teleop.cpp)
-target_link_libraries(trocar_cli PUBLIC trocar::service PRIVATE trocar::model)
+# System subcommands (up, down, status, safety, teleop); what they start comes from tools/launch.
+target_sources(trocar_cli PRIVATE status.cpp system_commands.cpp safety_command.cpp teleop.cpp)
+target_link_libraries(trocar_cli PUBLIC trocar::service trocar::launch PRIVATE trocar::model)
 # `trocar demo` on the real system: services as processes through the Supervisor, measured by the observer.
 target_sources(trocar_demo PRIVATE system_demo.cpp)
 target_link_libraries(trocar_demo PRIVATE trocar::cli trocar::model)
@@ -41,7 +41,7 @@ target_include_directories(trocar_log_cli PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_features(trocar_log_cli PUBLIC cxx_std_20)
 target_compile_definitions(trocar_log_cli PRIVATE TROCAR_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 target_link_libraries(trocar_log_cli PUBLIC trocar::logtools PRIVATE trocar::kinematics trocar::distance trocar::rcm
-                      trocar::model CLI11::CLI11 nlohmann_json::nlohmann_json)
+                      trocar::run trocar::model trocar::launch_process CLI11::CLI11 nlohmann_json::nlohmann_json)
 trocar_set_warnings(trocar_log_cli)
 target_link_libraries(trocar PRIVATE trocar::log_cli)
 target_link_libraries(trocar_demo PRIVATE trocar::log_cli)

@@ -142,26 +142,6 @@ const char* kHelp =
     "keys: 1..6 joint, +/- jog, ]/[ step x10 / /10, z zero here, r reverse direction, n lower limit here,\n"
     "      x upper limit here, g <us> go to pulse (line mode), t <s> wait (line mode), p print, w write+quit, q quit\n";
 
-std::string result_name(wire::RequestResult r) {
-  switch (r) {
-    case wire::RequestResult::kOk:
-      return "ok";
-    case wire::RequestResult::kNotArmed:
-      return "not armed";
-    case wire::RequestResult::kStaleSequence:
-      return "stale sequence";
-    case wire::RequestResult::kBadArmKey:
-      return "bad arm key";
-    case wire::RequestResult::kRefusedArmed:
-      return "refused while armed";
-    case wire::RequestResult::kInvalidConfig:
-      return "invalid config";
-    case wire::RequestResult::kNoRequest:
-      return "no request";
-  }
-  return "code " + std::to_string(static_cast<int>(r));
-}
-
 //! Writes `text` to `path` through a temporary file beside it: a failed write leaves no file and
 //! never a partial one.
 void write_file(const std::string& path, const std::string& text) {
@@ -193,21 +173,14 @@ int run_calibrate(const CalibrateOptions& options, std::istream& in, std::ostrea
   }
   if (options.out.empty()) throw InvalidArgument("calibrate: --out is empty: expected the calibration YAML to write");
   br::Calibration cal = br::load_calibration(options.from);
-  const bool serialport =
-      options.transport == "serialport" ||
-      (options.transport == "auto" &&
-       (options.port == "auto" || options.port.starts_with("/dev/ttyACM") || options.port.starts_with("/dev/ttyUSB")));
-  std::unique_ptr<br::Transport> t;
-  if (serialport) {
-    t = std::make_unique<br::SerialPortTransport>(options.port, options.baud, br::default_arduino_ids());
-  } else {
-    t = std::make_unique<br::TermiosTransport>(options.port, options.baud);
-  }
+  // Exclusive and without hang-up on close, as trocar-bridge: refused while a bridge holds the port.
+  std::unique_ptr<br::Transport> t = br::make_transport(options.port, options.transport, options.baud,
+                                                        br::default_arduino_ids());
   std::string error;
   if (!t->open(error)) throw Error("calibrate: " + error);
   Line line(std::move(t));
 
-  // Handshake: ping until pong (a real Uno resets on open). Then disarm (config is refused while
+  // Handshake: ping until pong (a real Uno resets when its port is first opened). Then disarm (config is refused while
   // armed, e.g. right after a bridge was stopped), wide limits for jogging, arm, and check that the
   // firmware acknowledged both: otherwise jogs would silently clamp to the old limits.
   bool pong = false;
@@ -246,7 +219,8 @@ int run_calibrate(const CalibrateOptions& options, std::istream& in, std::ostrea
   if (*config_result != wire::RequestResult::kOk || *arm_result != wire::RequestResult::kOk) {
     line.send(br::make_disarm(0));
     throw Error("calibrate: the firmware on " + options.port + " refused the jogging limits (" +
-                result_name(*config_result) + ") or the arm (" + result_name(*arm_result) + ")");
+                std::string(br::to_string(*config_result)) + ") or the arm (" + std::string(br::to_string(*arm_result)) +
+                ")");
   }
   br::Pulses pulses{};
   for (std::size_t i = 0; i < wire::kChannelCount; ++i) {

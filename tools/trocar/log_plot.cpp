@@ -1,10 +1,5 @@
 #include "log_plot.hpp"
 
-#include <spawn.h>
-#include <sys/wait.h>
-#include <fcntl.h>
-#include <unistd.h>
-
 #include <nlohmann/json.hpp>
 
 #include <cmath>
@@ -17,11 +12,10 @@
 
 #include "trocar/arm_model.hpp"
 #include "trocar/error.hpp"
+#include "trocar/launch/process.hpp"
 #include "trocar/log_reader.hpp"
 #include "trocar/log_types.hpp"
 #include "trocar/scenario.hpp"
-
-extern char** environ;
 
 namespace trocar {
 namespace {
@@ -140,34 +134,28 @@ std::string summary_html(const fs::path& summary_path) {
 namespace detail {
 
 void run_gnuplot(const std::string& gnuplot, const std::string& script, const std::string& dir) {
-  const std::string log_path = (fs::path(dir) / "gnuplot.log").string();
-  posix_spawn_file_actions_t actions;
-  posix_spawn_file_actions_init(&actions);
-  posix_spawn_file_actions_addopen(&actions, 1, log_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
-  posix_spawn_file_actions_adddup2(&actions, 1, 2);
-  posix_spawn_file_actions_addopen(&actions, 0, "/dev/null", O_RDONLY, 0);
-  std::vector<std::string> args = {gnuplot, script};
-  std::vector<char*> argv;
-  for (std::string& a : args) argv.push_back(a.data());
-  argv.push_back(nullptr);
-  pid_t pid = -1;
   // gnuplot resolves the script's relative output names against its working directory: the
   // script starts with `cd` to `dir`, so the spawn needs no chdir.
-  const int rc = posix_spawnp(&pid, gnuplot.c_str(), &actions, nullptr, argv.data(), environ);
-  posix_spawn_file_actions_destroy(&actions);
-  if (rc != 0) {
-    throw Error("log plot: cannot run '" + gnuplot + "': " + std::strerror(rc) +
+  launch::SpawnOptions spawn;
+  spawn.executable = gnuplot;
+  spawn.args = {script};
+  spawn.log_path = (fs::path(dir) / "gnuplot.log").string();
+  spawn.group = launch::ProcessGroup::kInherited;  // a Ctrl-C stops it with `trocar`
+  spawn.die_with_parent = true;
+  launch::Process process;
+  try {
+    process = launch::Process(spawn);
+  } catch (const Error& e) {
+    throw Error("log plot: cannot run '" + gnuplot + "': " + e.what() +
                 "; install gnuplot-nox (scripts/setup.sh) or pass --gnuplot");
   }
-  int status = 0;
-  while (waitpid(pid, &status, 0) < 0 && errno == EINTR) {
-  }
-  if (!WIFEXITED(status) || WEXITSTATUS(status) != 0) {
-    std::ifstream in(log_path);
+  const launch::ProcessExit exit = process.wait(launch::kNoTimeout);
+  if (!exit.exited || exit.code != 0) {
+    std::ifstream in(spawn.log_path);
     std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
     if (text.size() > 800) text = "..." + text.substr(text.size() - 800);
-    throw Error("log plot: gnuplot " + script + " failed (exit status " +
-                std::to_string(WIFEXITED(status) ? WEXITSTATUS(status) : -1) + "): " + text);
+    throw Error("log plot: gnuplot " + script + " failed (exit status " + std::to_string(exit.exited ? exit.code : -1) +
+                "): " + text);
   }
 }
 

@@ -20,7 +20,7 @@
 #include "trocar/kinematics.hpp"
 #include "trocar/log_reader.hpp"
 #include "trocar/log_types.hpp"
-#include "trocar/rcm_law.hpp"
+#include "trocar/run_figures.hpp"
 
 namespace trocar {
 namespace {
@@ -155,8 +155,8 @@ int reanalyze_log(const ReanalyzeOptions& options, std::ostream& out) {
   rcm_status_t rcm{};
   JointVector q(kin.dof());
   ArmFrames frames;
-  ArmCapsules capsules;
-  ArmClearance result;
+  SampleFigures sample;
+  RunFigures recomputed;  // the recomputed states' figures, as summary.json adds them up
   int64_t first_utime = 0;
   int64_t events = 0;
   while (reader.next(ev)) {
@@ -197,14 +197,14 @@ int reanalyze_log(const ReanalyzeOptions& options, std::ostream& out) {
       if (!have_ring) {
         ++without_ring;
       } else if (kin.forward(q, frames) == Status::kOk) {
-        kin.capsules(frames, capsules);
-        if (arm_clearance(capsules, ring, result) == Status::kOk) {
-          row.clearance = result.clearance;
-          row.link = result.link;
+        evaluate_sample(kin, ring, q, frames, sample);
+        recomputed.add(sample);
+        if (sample.clearance_link >= 0) {
+          row.clearance = sample.clearance;
+          row.link = sample.clearance_link;
         }
-        const RcmState s = compute_rcm_state(frames, ring.center);
-        row.x_c = s.x_c_norm;
-        row.depth = s.depth;
+        row.x_c = sample.rcm.x_c_norm;
+        row.depth = sample.rcm.depth;
       }
       pending.push_back(row);
       while (pending.size() > kMaxPending) {
@@ -258,6 +258,12 @@ int reanalyze_log(const ReanalyzeOptions& options, std::ostream& out) {
       << (override_ring.given ? " and --ring " + options.ring : std::string(" and the recorded incision")) << "\n"
       << std::setprecision(3) << "  max |recomputed - recorded|: clearance " << max_clearance_diff * 1e3
       << " mm, ||x_c|| " << max_x_c_diff * 1e3 << " mm\n";
+  if (recomputed.samples > 0) {
+    out << "  recomputed: max ||x_c|| " << recomputed.max_rcm_error * 1e3 << " mm, rms "
+        << recomputed.rms_rcm_error * 1e3 << " mm, min clearance " << recomputed.min_clearance * 1e3
+        << " mm, depth " << recomputed.depth_start * 1e3 << " -> " << recomputed.depth_end * 1e3
+        << " mm, min joint margin " << recomputed.min_joint_margin << " rad\n";
+  }
   if (skipped_size) out << "  " << skipped_size << " joint state(s) with another joint count than the arm skipped\n";
   if (without_ring) out << "  " << without_ring << " joint state(s) before the first incision: no ring, left empty\n";
   out << "  " << csv_path.string() << ", " << (dir / "reanalysis_clearance.png").string() << " (.svg), "

@@ -4,6 +4,7 @@
 #include <CLI/CLI.hpp>
 
 #include <iostream>
+#include <string>
 
 #include "calibrate.hpp"
 #include "experiment.hpp"
@@ -25,67 +26,72 @@ void add_lcm_flags(CLI::App* app, std::string& url, std::string& prefix) {
   app->add_option("--channel-prefix", prefix, "prefix of every channel name (letters, digits, '_')");
 }
 
+//! What `up` and `demo` start (launch::SystemConfig): --scenario, --arm, --arm-backend,
+//! --firmware-elf, --calibration, --bin-dir, --no-realtime.
+void add_system_flags(CLI::App* app, trocar::launch::SystemConfig& system, const char* arm_help) {
+  system.scenario = std::string(TROCAR_SOURCE_DIR) + "/config/scenarios/report.yaml";
+  system.calibration = std::string(TROCAR_SOURCE_DIR) + "/config/calibration/lab_arm.yaml";
+  app->add_option("--scenario", system.scenario, "scenario YAML")->check(CLI::ExistingFile)->capture_default_str();
+  app->add_option("--arm", system.arm, arm_help)->check(CLI::ExistingFile);
+  app->add_option_function<std::string>(
+         "--arm-backend", [&system](const std::string& v) { system.backend = trocar::launch::parse_arm_backend(v); },
+         "what stands in for the arm: sim (trocar-arm-sim) or firmware-sim (trocar-bridge + the firmware in simavr)")
+      ->check(CLI::IsMember({"sim", "firmware-sim"}))
+      ->default_str("sim");
+  app->add_option("--firmware-elf", system.firmware_elf, "firmware-sim: firmware ELF (default: the build's Uno ELF)");
+  app->add_option("--calibration", system.calibration, "firmware-sim: servo calibration YAML")->capture_default_str();
+  app->add_option("--bin-dir", system.bin_dir, "where the service executables are (default: beside trocar)");
+  app->add_flag_callback(
+      "--no-realtime", [&system] { system.realtime = false; },
+      "run the control loops at normal priority (default: SCHED_FIFO 20 when allowed)");
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   CLI::App app{"trocar: software Remote Center of Motion control for a robot arm holding a surgical tool"};
   app.require_subcommand(1);
 
-  auto* query = app.add_subcommand("query", "Answer JSON-lines requests on stdin (fk, jacobian, segment_circle, "
-                                            "clearance, ik); one JSON line out per line in, SI units");
+  auto* query = app.add_subcommand("query",
+                                   "Answer JSON-lines requests on stdin (fk, jacobian, segment_circle, "
+                                   "clearance, ik); one JSON line out per line in, SI units");
 
   trocar::SystemDemoOptions demo_options;
-  demo_options.scenario = std::string(TROCAR_SOURCE_DIR) + "/config/scenarios/report.yaml";
-  bool no_record = false;
-  auto* demo = app.add_subcommand("demo", "Run a scenario on the whole system: start lcm-logger and every service, "
-                                          "let the planner run the approach and the v_u runs, print a table and "
-                                          "write summary.json, stop everything");
-  demo->add_option("--scenario", demo_options.scenario, "scenario YAML")->check(CLI::ExistingFile)->capture_default_str();
-  demo->add_option("--arm", demo_options.arm_override, "arm YAML replacing the scenario's arm")->check(CLI::ExistingFile);
+  auto* demo = app.add_subcommand("demo",
+                                  "Run a scenario on the whole system: start lcm-logger and every service "
+                                  "on a bus of its own, let the planner run the approach and the v_u runs, "
+                                  "print a table and write summary.json, stop everything");
+  add_system_flags(demo, demo_options.system, "arm YAML replacing the scenario's arm");
   demo->add_option("--out", demo_options.out_dir, "directory for summary.json, the recording and run/ (logs)")
       ->capture_default_str();
-  demo->add_option("--lcm-url", demo_options.lcm_url,
-                   "LCM URL; default: $LCM_DEFAULT_URL if set, else udpm://239.255.76.67:7667?ttl=0");
-  demo_options.calibration = std::string(TROCAR_SOURCE_DIR) + "/config/calibration/lab_arm.yaml";
-  demo->add_option("--arm-backend", demo_options.arm_backend,
-                   "what stands in for the arm: sim (trocar-arm-sim) or firmware-sim (trocar-bridge + the firmware "
-                   "in simavr)")
-      ->check(CLI::IsMember({"sim", "firmware-sim"}))
-      ->capture_default_str();
-  demo->add_option("--bin-dir", demo_options.bin_dir, "where the service executables are (default: beside trocar)");
+  demo->add_option("--lcm-url", demo_options.system.lcm_url,
+                   "LCM URL; default: a bus of its own (a free port, this host only), so that the demo never "
+                   "joins a running system");
   demo->add_option("--timeout", demo_options.timeout, "give up after this long, 0 = from the scenario [s]")
       ->capture_default_str();
-  demo->add_option("--firmware-elf", demo_options.firmware_elf, "firmware-sim: firmware ELF (default: the build's Uno ELF)");
-  demo->add_option("--calibration", demo_options.calibration, "firmware-sim: servo calibration YAML")
-      ->capture_default_str();
-  demo->add_flag("--no-record", no_record, "do not record with lcm-logger");
-  bool no_realtime = false;
-  demo->add_flag("--no-realtime", no_realtime,
-                 "run arm sim, monitor and controller at normal priority (default: SCHED_FIFO 20 when allowed)");
+  demo->add_flag_callback(
+      "--no-record", [&demo_options] { demo_options.record = false; }, "do not record with lcm-logger");
   demo->add_option("--record-dir", demo_options.record_dir,
                    "directory of the recording trocar-demo-YYYYmmdd-HHMMSS.lcm (default: --out)");
-  bool no_plots = false;  // `trocar log plot` after the summary (docs/logs.md)
-  demo->add_flag("--no-plots", no_plots, "do not plot the recording (trocar log plot) at the end");
+  // `trocar log plot` after the summary (docs/logs.md)
+  demo->add_flag_callback(
+      "--no-plots", [&demo_options] { demo_options.plots = false; },
+      "do not plot the recording (trocar log plot) at the end");
   trocar::LogCommand log_command(app);  // `trocar log info|export|plot|reanalyze`
   demo->add_flag("--kinematic", demo_options.kinematic,
                  "no processes: integrate the RCM law in this process on the kinematic model (exact, no servo model)");
 
   trocar::UpOptions up_options;
-  up_options.scenario = std::string(TROCAR_SOURCE_DIR) + "/config/scenarios/report.yaml";
-  bool no_planner = false;
-  auto* up = app.add_subcommand("up", "Start arm sim, distance monitor, controller and planner as background "
-                                      "processes; wait until each says running");
-  add_lcm_flags(up, up_options.lcm_url, up_options.channel_prefix);
+  auto* up = app.add_subcommand("up",
+                                "Start arm sim (or bridge + firmware sim), distance monitor, controller and "
+                                "planner as background processes; wait until each is ready");
+  add_lcm_flags(up, up_options.system.lcm_url, up_options.system.channel_prefix);
+  add_system_flags(up, up_options.system, "arm YAML (default: the scenario's)");
   up->add_option("--run-dir", up_options.run_dir, "services.json and logs/ go here")->capture_default_str();
-  up->add_option("--scenario", up_options.scenario, "scenario YAML")->check(CLI::ExistingFile)->capture_default_str();
-  up->add_option("--arm", up_options.arm, "arm YAML (default: the scenario's)")->check(CLI::ExistingFile);
-  up->add_flag("--no-planner", no_planner, "do not start trocar-planner");
-  bool up_no_realtime = false;
-  up->add_flag("--no-realtime", up_no_realtime,
-               "run arm sim, monitor and controller at normal priority (default: SCHED_FIFO 20 when allowed)");
+  up->add_flag_callback(
+      "--no-planner", [&up_options] { up_options.system.planner = false; }, "do not start trocar-planner");
   up->add_option("--record", up_options.record_dir, "record every channel with lcm-logger into this directory");
-  up->add_option("--bin-dir", up_options.bin_dir, "where the service executables are (default: beside trocar)");
-  up->add_option("--timeout", up_options.timeout, "each service must say running within this of its start [s]")
+  up->add_option("--timeout", up_options.timeout, "each service must be ready within this of its start [s]")
       ->capture_default_str();
 
   trocar::DownOptions down_options;
@@ -94,10 +100,14 @@ int main(int argc, char** argv) {
   down->add_option("--timeout", down_options.timeout, "SIGKILL after this, per service [s]")->capture_default_str();
 
   trocar::StatusOptions status_options;
-  auto* status = app.add_subcommand("status", "Listen to heartbeats, controller, safety, clearance and scenario "
-                                              "status; print a table; exit 0 when every expected service is alive");
+  auto* status = app.add_subcommand("status",
+                                    "Listen to heartbeats, controller, safety, clearance and scenario "
+                                    "status; print a table; exit 0 when every expected service is alive");
   add_lcm_flags(status, status_options.lcm_url, status_options.channel_prefix);
-  status->add_option("--run-dir", status_options.run_dir, "run dir of `trocar up` (PIDs)")->capture_default_str();
+  status
+      ->add_option("--run-dir", status_options.run_dir,
+                   "run dir of `trocar up` (PIDs; its bus unless --lcm-url / --channel-prefix)")
+      ->capture_default_str();
   status->add_option("--listen", status_options.listen, "listen this long [s]")->capture_default_str();
 
   trocar::SafetyCommandOptions safety_options;
@@ -106,14 +116,26 @@ int main(int argc, char** argv) {
   add_lcm_flags(safety, safety_options.lcm_url, safety_options.channel_prefix);
   safety->add_option("--who", safety_options.who, "requester (default trocar-cli:$USER)");
   safety->add_option("--reason", safety_options.reason, "free text, logged by the monitor");
-  safety->add_option("--timeout", safety_options.timeout, "wait this long for TROCAR_SAFETY [s]")->capture_default_str();
-  safety->add_subcommand("clear", "Request REQUEST_CLEAR; exit 0 once a verdict is not latched")->fallthrough();
-  auto* safety_stop = safety->add_subcommand("stop", "Request REQUEST_STOP; exit 0 once the stop is latched");
+  safety->add_option("--run-dir", safety_options.run_dir,
+                     "run dir of `trocar up`: use the bus its system was started on (unless --lcm-url)");
+  safety
+      ->add_option("--timeout", safety_options.timeout,
+                   "wait this long for the monitor, controller and bridge to show the result [s]")
+      ->capture_default_str();
+  safety
+      ->add_subcommand("clear",
+                       "Request REQUEST_CLEAR; exit 0 once the monitor names it accepted and the "
+                       "controller and bridge released their stop")
+      ->fallthrough();
+  auto* safety_stop = safety->add_subcommand("stop",
+                                             "Request REQUEST_STOP (repeated); exit 0 once the monitor, "
+                                             "the controller and the bridge show it latched");
   safety_stop->fallthrough();  // `trocar safety stop --reason ...`: the flags belong to `safety`
 
   trocar::TeleopOptions teleop_options;
-  auto* teleop = app.add_subcommand("teleop", "Keyboard control of v_u (tool_motion_t); keys read from lines when "
-                                              "stdin is not a terminal");
+  auto* teleop = app.add_subcommand("teleop",
+                                    "Keyboard control of v_u (tool_motion_t); keys read from lines when "
+                                    "stdin is not a terminal");
   add_lcm_flags(teleop, teleop_options.lcm_url, teleop_options.channel_prefix);
   teleop->add_option("--speed", teleop_options.speed, "insertion speed of w/s [m/s]")->capture_default_str();
   teleop->add_option("--rate", teleop_options.rate, "rate of the rotation keys [rad/s]")->capture_default_str();
@@ -123,16 +145,18 @@ int main(int argc, char** argv) {
 
   // Issue 4: record a running system, lcm-spy with the project's types (record.hpp, spy.hpp).
   trocar::RecordOptions record_options;
-  auto* record = app.add_subcommand("record", "Record a running system with lcm-logger into "
-                                              "DIR/trocar-YYYYmmdd-HHMMSS.lcm until Ctrl-C or --duration");
+  auto* record = app.add_subcommand("record",
+                                    "Record a running system with lcm-logger into "
+                                    "DIR/trocar-YYYYmmdd-HHMMSS.lcm until Ctrl-C or --duration");
   record->add_option("--lcm-url", record_options.lcm_url,
                      "LCM URL; default: $LCM_DEFAULT_URL if set, else udpm://239.255.76.67:7667?ttl=0");
   record->add_option("--out", record_options.out_dir, "directory of the recording")->capture_default_str();
   record->add_option("--duration", record_options.duration, "stop after this long, 0 = until Ctrl-C [s]")
       ->capture_default_str();
   trocar::SpyOptions spy_options;
-  auto* spy = app.add_subcommand("spy", "Open lcm-spy with trocar's message types (java, lcm.jar, jchart2d.jar, "
-                                        "build/share/java/trocar_lcmtypes.jar)");
+  auto* spy = app.add_subcommand("spy",
+                                 "Open lcm-spy with trocar's message types (java, lcm.jar, jchart2d.jar, "
+                                 "build/share/java/trocar_lcmtypes.jar)");
   spy->add_option("--lcm-url", spy_options.lcm_url,
                   "LCM URL; default: $LCM_DEFAULT_URL if set, else udpm://239.255.76.67:7667?ttl=0");
   spy->add_option("--types-jar", spy_options.types_jar, "trocar_lcmtypes.jar to use instead of the one found");
@@ -140,7 +164,8 @@ int main(int argc, char** argv) {
 
   // trocar calibrate (issue 5, tools/trocar/calibrate.cpp): runs from its own callback, exit code via CLI11.
   trocar::CalibrateOptions calibrate_options;
-  trocar::add_calibrate_command(app, calibrate_options, std::string(TROCAR_SOURCE_DIR) + "/config/calibration/lab_arm.yaml");
+  trocar::add_calibrate_command(app, calibrate_options,
+                                std::string(TROCAR_SOURCE_DIR) + "/config/calibration/lab_arm.yaml");
 
   CLI11_PARSE(app, argc, argv);
   try {
@@ -150,21 +175,14 @@ int main(int argc, char** argv) {
       return 0;
     }
     if (demo->parsed()) {
-      demo_options.record = !no_record;
-      demo_options.realtime = !no_realtime;
-      demo_options.plots = !no_plots;
       if (!demo_options.kinematic) return trocar::run_system_demo(demo_options, std::cout);
       trocar::ExperimentOptions kinematic;
-      kinematic.scenario = demo_options.scenario;
-      kinematic.arm_override = demo_options.arm_override;
+      kinematic.scenario = demo_options.system.scenario;
+      kinematic.arm_override = demo_options.system.arm;
       kinematic.out_dir = demo_options.out_dir;
       return trocar::run_experiment(kinematic, std::cout);
     }
-    if (up->parsed()) {
-      up_options.planner = !no_planner;
-      up_options.realtime = !up_no_realtime;
-      return trocar::run_up(up_options, std::cout);
-    }
+    if (up->parsed()) return trocar::run_up(up_options, std::cout);
     if (down->parsed()) return trocar::run_down(down_options, std::cout);
     if (status->parsed()) return trocar::run_status(status_options, std::cout);
     if (safety->parsed()) {

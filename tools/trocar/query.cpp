@@ -126,19 +126,16 @@ double positive(const json& request, const char* name, bool allow_zero) {
 
 }  // namespace
 
-QueryProcessor::QueryProcessor() = default;
-QueryProcessor::~QueryProcessor() = default;
-
 const Kinematics& QueryProcessor::arm(const std::string& path) {
   auto it = arms_.find(path);
   if (it == arms_.end()) {
     try {
-      it = arms_.emplace(path, std::make_unique<Kinematics>(load_arm_model(path))).first;
+      it = arms_.emplace(path, load_arm_model(path)).first;
     } catch (const Error& e) {
       throw RequestError{std::string("arm: ") + e.what()};
     }
   }
-  return *it->second;
+  return it->second;
 }
 
 std::string QueryProcessor::handle(const std::string& line) {

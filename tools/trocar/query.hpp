@@ -2,21 +2,15 @@
 
 #include <iosfwd>
 #include <map>
-#include <memory>
 #include <string>
 
-namespace trocar {
+#include "trocar/kinematics.hpp"
 
-class Kinematics;
+namespace trocar {
 
 //! `trocar query`: answers one JSON request line with one JSON line (SI units); see docs/query.md.
 class QueryProcessor {
  public:
-  QueryProcessor();
-  ~QueryProcessor();
-  QueryProcessor(const QueryProcessor&) = delete;
-  QueryProcessor& operator=(const QueryProcessor&) = delete;
-
   //! Answers one request; a request that is not valid gets {"error": "..."} naming what is wrong.
   std::string handle(const std::string& line);
   //! Answers every line of `in` on `out` until end of input; returns the number of error replies.
@@ -24,7 +18,7 @@ class QueryProcessor {
 
  private:
   const Kinematics& arm(const std::string& path);
-  std::map<std::string, std::unique_ptr<Kinematics>> arms_;
+  std::map<std::string, Kinematics> arms_;  //!< arm models by path, loaded once
 };
 
 }  // namespace trocar

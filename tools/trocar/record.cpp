@@ -2,9 +2,6 @@
 
 #include <fcntl.h>
 #include <signal.h>
-#include <spawn.h>
-#include <sys/wait.h>
-#include <time.h>
 #include <unistd.h>
 
 #include <cerrno>
@@ -16,13 +13,11 @@
 #include <ostream>
 #include <vector>
 
-#include "supervisor.hpp"
 #include "trocar/error.hpp"
+#include "trocar/launch/process.hpp"
 #include "trocar/service/clock.hpp"
 #include "trocar/service/lcm_node.hpp"
 #include "trocar/service/stop_signal.hpp"
-
-extern char** environ;
 
 namespace trocar {
 namespace {
@@ -37,13 +32,6 @@ std::string fixed(double value, int decimals) {
 
 double now_s() { return static_cast<double>(service::monotonic_ns()) * 1e-9; }
 
-//! How a waitpid() status reads.
-std::string describe_status(int status) {
-  if (WIFEXITED(status)) return "exited with code " + std::to_string(WEXITSTATUS(status));
-  if (WIFSIGNALED(status)) return "killed by signal " + std::to_string(WTERMSIG(status));
-  return "ended (status " + std::to_string(status) + ")";
-}
-
 //! Fails unless a file can be created in `dir` (a root user passes access(W_OK) even on a
 //! read-only file system, so this creates and removes the very file lcm-logger will write).
 void check_writable(const std::string& dir, const std::string& path) {
@@ -54,43 +42,6 @@ void check_writable(const std::string& dir, const std::string& path) {
   }
   ::close(fd);
   ::unlink(path.c_str());
-}
-
-//! Starts `argv` in its own process group, stdin from /dev/null, stdout and stderr inherited.
-pid_t spawn_logger(const std::vector<std::string>& args) {
-  std::vector<char*> argv;
-  for (const std::string& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-  argv.push_back(nullptr);
-  posix_spawn_file_actions_t actions;
-  posix_spawn_file_actions_init(&actions);
-  posix_spawn_file_actions_addopen(&actions, STDIN_FILENO, "/dev/null", O_RDONLY, 0);
-  posix_spawnattr_t attr;
-  posix_spawnattr_init(&attr);
-  sigset_t none, all;
-  sigemptyset(&none);
-  sigfillset(&all);
-  posix_spawnattr_setsigmask(&attr, &none);
-  posix_spawnattr_setsigdefault(&attr, &all);
-  posix_spawnattr_setpgroup(&attr, 0);
-  posix_spawnattr_setflags(&attr, POSIX_SPAWN_SETSIGMASK | POSIX_SPAWN_SETSIGDEF | POSIX_SPAWN_SETPGROUP);
-  pid_t pid = -1;
-  const int rc = posix_spawn(&pid, argv[0], &actions, &attr, argv.data(), environ);
-  posix_spawn_file_actions_destroy(&actions);
-  posix_spawnattr_destroy(&attr);
-  if (rc != 0) throw Error("record: cannot start " + args[0] + ": " + std::strerror(rc));
-  return pid;
-}
-
-//! Waits up to `timeout_s` [s] for `pid`; true (and `status` set) once it has ended.
-bool wait_for(pid_t pid, double timeout_s, int& status) {
-  const double deadline = now_s() + timeout_s;
-  for (;;) {
-    const pid_t r = ::waitpid(pid, &status, WNOHANG);
-    if (r == pid) return true;
-    if (r < 0 && errno != EINTR) return true;  // not our child any more: nothing left to wait for
-    if (now_s() > deadline) return false;
-    ::usleep(20'000);
-  }
 }
 
 }  // namespace
@@ -131,7 +82,7 @@ int run_record(const RecordOptions& options, std::ostream& out) {
     throw InvalidArgument("record: --duration " + std::to_string(options.duration) +
                           " s: expected a finite value >= 0 (0 = until Ctrl-C)");
   }
-  const std::string logger = find_on_path(options.logger);
+  const std::string logger = launch::find_on_path(options.logger);
   if (logger.empty() || ::access(logger.c_str(), X_OK) != 0) {
     throw Error("record: " + options.logger + " not found" +
                 (options.logger.find('/') == std::string::npos ? " on $PATH" : "") +
@@ -151,19 +102,23 @@ int run_record(const RecordOptions& options, std::ostream& out) {
 
   service::install_stop_handlers();
   // lcm-logger 1.3.1: -l is rejected (only --lcm-url= works); -q keeps its stdout quiet, errors
-  // still reach stderr. The file name is chosen here, so no -s/-i.
-  const pid_t pid = spawn_logger({logger, "-q", "--lcm-url=" + url, path});
+  // still reach stderr (inherited). Its own process group: the terminal's Ctrl-C reaches only
+  // `trocar`, which then stops it with SIGINT so that it flushes. The file name is chosen here.
+  launch::SpawnOptions spawn;
+  spawn.executable = logger;
+  spawn.args = {"-q", "--lcm-url=" + url, path};
+  spawn.group = launch::ProcessGroup::kOwnGroup;
+  spawn.die_with_parent = true;
+  launch::Process process(spawn);
   out << "recording " << url << " into " << path << " ("
       << (options.duration > 0.0 ? "for " + fixed(options.duration, 1) + " s, " : std::string())
       << "Ctrl-C to stop)\n"
       << std::flush;
 
   const double start = now_s();
-  int status = 0;
   bool ended = false;
   while (!service::stop_requested() && (options.duration <= 0.0 || now_s() - start < options.duration)) {
-    const pid_t r = ::waitpid(pid, &status, WNOHANG);
-    if (r == pid) {
+    if (!process.running()) {
       ended = true;
       break;
     }
@@ -171,13 +126,11 @@ int run_record(const RecordOptions& options, std::ostream& out) {
   }
   const double elapsed = now_s() - start;
   if (ended) {
-    out << "record: lcm-logger " << describe_status(status) << " after " << fixed(elapsed, 1)
+    out << "record: lcm-logger " << process.exit_status()->describe() << " after " << fixed(elapsed, 1)
         << " s, expected it to run until stopped (see its message above)\n";
   } else {
-    ::kill(pid, SIGINT);  // lcm-logger flushes and closes the file on SIGINT
-    if (!wait_for(pid, 5.0, status)) {
-      ::kill(pid, SIGKILL);
-      wait_for(pid, 5.0, status);
+    const launch::ProcessExit exit = process.stop(SIGINT, 5.0);  // lcm-logger flushes and closes on SIGINT
+    if (exit.killed) {
       out << "record: lcm-logger did not stop within 5 s of SIGINT and was killed; the file may end early\n";
     }
   }

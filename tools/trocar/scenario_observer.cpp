@@ -1,42 +1,21 @@
 #include "scenario_observer.hpp"
 
-#include <nlohmann/json.hpp>
-
 #include <algorithm>
 #include <cmath>
-#include <limits>
 #include <utility>
 
+#include "status.hpp"
 #include "trocar/error.hpp"
-#include "trocar/rcm_law.hpp"
+#include "trocar/run_figures.hpp"
 #include "trocar/service/validation.hpp"
 
 namespace trocar {
-namespace {
-
-constexpr double kInf = std::numeric_limits<double>::infinity();
-
-// JSON has no infinity: a figure never measured is written as null.
-nlohmann::json figure(double value) { return std::isfinite(value) ? nlohmann::json(value) : nlohmann::json(nullptr); }
-
-const char* state_name(int8_t state) {
-  switch (state) {
-    case scenario_status_t::STATE_WAITING: return "waiting";
-    case scenario_status_t::STATE_RUNNING: return "running";
-    case scenario_status_t::STATE_DONE: return "done";
-    case scenario_status_t::STATE_FAILED: return "failed";
-    case scenario_status_t::STATE_ABORTED: return "aborted";
-    default: return "none";
-  }
-}
-
-}  // namespace
 
 ScenarioObserver::ScenarioObserver(ArmModel arm, const IncisionSpec& incision, service::LcmNode& node,
                                    const ObserverChannels& channels)
     : arm_(std::move(arm)),
       kin_(arm_),
-      ring_(make_ring(incision.center, incision.rotation, incision.radius, incision.tube_radius)) {
+      ring_(make_ring(incision)) {
   using service::Verdict;
   node.subscribe<joint_state_t>(channels.joint_state, [this](const joint_state_t& msg, const service::MessageInfo&) {
     Verdict v = service::check_joint_state(msg, arm_);
@@ -70,10 +49,6 @@ ScenarioObserver::ScenarioObserver(ArmModel arm, const IncisionSpec& incision, s
                                       add_scenario_status(msg);
                                       return Verdict::accept();
                                     });
-  node.subscribe<rcm_status_t>(channels.rcm_status, [this](const rcm_status_t& msg, const service::MessageInfo&) {
-    controller_mode_ = msg.mode;
-    return Verdict::accept();
-  });
 }
 
 bool ScenarioObserver::finished() const {
@@ -105,7 +80,6 @@ void ScenarioObserver::add_safety(const safety_t& msg) {
   const bool stop = msg.state == safety_t::STATE_STOP;
   if (stop && !stopped_) {
     ++observed_.safety_stops;
-    observed_.last_safety_reason = msg.reason;
     if (StepFigures* step = current()) ++step->safety_stops;
   }
   stopped_ = stop;
@@ -125,10 +99,7 @@ void ScenarioObserver::add_scenario_status(const scenario_status_t& msg) {
     step.kind = msg.step_kind;
     step.run_index = msg.run_index;
     step.v_u = Eigen::Vector4d(msg.v_u[0], msg.v_u[1], msg.v_u[2], msg.v_u[3]);
-    step.min_clearance = kInf;
-    step.min_joint_margin = kInf;
     observed_.steps.push_back(step);
-    sum_sq_.push_back(0.0);
     current_step_ = msg.step_index;
   }
   if (!observed_.steps.empty() && msg.step_index == current_step_) {
@@ -160,75 +131,23 @@ void ScenarioObserver::add_joint_state(const joint_state_t& msg) {
   const double age = incision_utime_ > 0 ? 1e-6 * static_cast<double>(msg.utime - incision_utime_) : 0.0;
   Ring ring = ring_;
   ring.center += std::clamp(age, 0.0, 0.5) * incision_velocity_;
-  const RcmState rcm = compute_rcm_state(frames, ring.center);
-  ArmCapsules capsules;
-  kin_.capsules(frames, capsules);
-  ArmClearance clearance;
-  const double link_clearance = arm_clearance(capsules, ring, clearance) == Status::kOk ? clearance.clearance : -kInf;
-
-  if (step->samples == 0) step->depth_start = rcm.depth;
-  ++step->samples;
-  step->depth_end = rcm.depth;
-  step->max_rcm_error = std::max(step->max_rcm_error, rcm.x_c_norm);
-  double& sum_sq = sum_sq_.back();
-  sum_sq += rcm.x_c_norm * rcm.x_c_norm;
-  step->rms_rcm_error = std::sqrt(sum_sq / static_cast<double>(step->samples));
-  step->min_clearance = std::min(step->min_clearance, link_clearance);
-  step->min_joint_margin = std::min(step->min_joint_margin, margin);
-  const Pose& tool = frames.tool();
-  step->position_error = (tool.translation() - ring.center).norm();
-  const Eigen::Vector3d tool_axis = tool.linear().col(2);
-  step->rotation_error = std::acos(std::clamp(tool_axis.dot(ring.rotation.col(2)), -1.0, 1.0));
+  SampleFigures sample;
+  evaluate_sample(kin_, ring, q, frames, sample);
+  step->add(sample);
 }
 
-std::string summary_json(const ObservedScenario& observed, const std::string& arm_name, const std::string& log_path) {
-  nlohmann::json approach = nullptr;
-  nlohmann::json runs = nlohmann::json::array();
-  nlohmann::json steps = nlohmann::json::array();
-  // The figures every step has; a run is a `move` step of a scenario run, listed again under "runs".
-  auto figures = [](const StepFigures& s) {
-    return nlohmann::json{{"v_u", {s.v_u[0], s.v_u[1], s.v_u[2], s.v_u[3]}},
-                          {"duration_s", s.duration},
-                          {"max_rcm_error_m", s.max_rcm_error},
-                          {"rms_rcm_error_m", s.rms_rcm_error},
-                          {"min_clearance_m", figure(s.min_clearance)},
-                          {"depth_start_m", s.depth_start},
-                          {"depth_end_m", s.depth_end},
-                          {"min_joint_margin_rad", figure(s.min_joint_margin)},
-                          {"safety_stops", s.safety_stops},
-                          {"samples", s.samples},
-                          {"result", s.result}};
-  };
-  for (const StepFigures& s : observed.steps) {
-    nlohmann::json step = figures(s);
-    step["index"] = s.index;
-    step["kind"] = s.kind;
-    step["run_index"] = s.run_index;
-    step["final_position_error_m"] = s.position_error;
-    step["final_rotation_error_rad"] = s.rotation_error;
-    steps.push_back(step);
-    if (s.kind == "approach" && approach.is_null()) {
-      approach = {{"position_error_m", s.position_error},
-                  {"rotation_error_rad", s.rotation_error},
-                  {"min_clearance_m", figure(s.min_clearance)},
-                  {"min_joint_margin_rad", figure(s.min_joint_margin)},
-                  {"duration_s", s.duration},
-                  {"result", s.result}};
-    }
-    if (s.kind == "move" && s.run_index >= 0) runs.push_back(figures(s));
-  }
-  const nlohmann::json summary = {{"arm", arm_name},
-                                  {"scenario", observed.scenario},
-                                  {"outcome", state_name(observed.state)},
-                                  {"detail", observed.detail},
-                                  {"approach", approach},
-                                  {"runs", runs},
-                                  {"steps", steps},
-                                  {"joint_states", observed.joint_states},
-                                  {"safety_stops", observed.safety_stops},
-                                  {"max_joint_limit_excess_rad", observed.max_joint_limit_excess},
-                                  {"log", log_path.empty() ? nlohmann::json(nullptr) : nlohmann::json(log_path)}};
-  return summary.dump(2) + "\n";
+DemoSummary to_summary(const ObservedScenario& observed, const std::string& arm_name, const std::string& log_path) {
+  DemoSummary summary;
+  summary.arm = arm_name;
+  summary.scenario = observed.scenario;
+  summary.outcome = observed.state < 0 ? "none" : scenario_state_name(observed.state);
+  summary.detail = observed.detail;
+  summary.steps = observed.steps;
+  summary.joint_states = observed.joint_states;
+  summary.safety_stops = observed.safety_stops;
+  summary.max_joint_limit_excess = observed.max_joint_limit_excess;
+  summary.log = log_path;
+  return summary;
 }
 
 }  // namespace trocar

@@ -8,7 +8,7 @@
 #include <filesystem>
 #include <ostream>
 
-#include "supervisor.hpp"
+#include "trocar/launch/process.hpp"
 #include "trocar/error.hpp"
 #include "trocar/service/lcm_node.hpp"
 
@@ -56,7 +56,7 @@ SpyCommand spy_command(const SpyOptions& options, const SpySearchPaths& search) 
   std::vector<std::string> missing;
   bool need_packages = false;  // a Debian package is missing, not just a build product
 
-  const std::string java = find_on_path(search.java.empty() ? "java" : search.java);
+  const std::string java = launch::find_on_path(search.java.empty() ? "java" : search.java);
   if (java.empty()) {
     need_packages = true;
     missing.push_back("java: not found on $PATH; install a Java runtime with its GUI toolkit (Debian: default-jre)");
@@ -138,7 +138,7 @@ std::string shell_command(const std::vector<std::string>& argv) {
 }
 
 int run_spy(const SpyOptions& options, std::ostream& out) {
-  const SpyCommand command = spy_command(options, default_spy_search_paths(executable_dir(), TROCAR_SOURCE_DIR));
+  const SpyCommand command = spy_command(options, default_spy_search_paths(launch::executable_dir(), TROCAR_SOURCE_DIR));
   if (options.print_command) {
     out << shell_command(command.argv) << "\n";
     return 0;

@@ -9,6 +9,8 @@
 #include <set>
 
 #include "trocar/error.hpp"
+#include "trocar/service/options.hpp"
+#include "trocar/service/safety_latch.hpp"
 #include "trocar/service/validation.hpp"
 
 namespace trocar {
@@ -18,12 +20,11 @@ using service::Reject;
 using service::Verdict;
 
 constexpr double kPi = 3.14159265358979323846;
-constexpr double kDefaultPeriod = 0.5;  // [s] when a heartbeat announces none
 
 //! Heartbeat services whose liveness is judged by heartbeat; other run-dir entries by PID only.
 bool sends_heartbeat(const std::string& name) {
-  static const std::set<std::string> kNames = {"arm_sim", "distance_monitor", "rcm_controller", "planner",
-                                               "hardware_bridge"};
+  static const std::set<std::string> kNames = {launch::kArmSimName, launch::kMonitorName, launch::kControllerName,
+                                               launch::kPlannerName, launch::kBridgeName};
   return kNames.count(name) != 0;
 }
 
@@ -34,6 +35,25 @@ std::string fixed(double value, int decimals) {
   return text;
 }
 
+std::string latch_text(int cause, const std::string& reason) {
+  return "cause " + safety_cause_name(cause) + (reason.empty() ? std::string() : ": " + reason);
+}
+
+std::string link_state_name(int state) {
+  switch (state) {
+    case bridge_status_t::LINK_DISCONNECTED:
+      return "disconnected";
+    case bridge_status_t::LINK_CONNECTING:
+      return "connecting";
+    case bridge_status_t::LINK_CONNECTED:
+      return "connected";
+    case bridge_status_t::LINK_FAULT:
+      return "fault";
+    default:
+      return "state " + std::to_string(state);
+  }
+}
+
 std::string pad(const std::string& text, std::size_t width) {
   return text.size() >= width ? text + " " : text + std::string(width - text.size(), ' ');
 }
@@ -41,15 +61,12 @@ std::string pad(const std::string& text, std::size_t width) {
 }  // namespace
 
 SystemChannels SystemChannels::with_prefix(const std::string& prefix) {
-  for (char c : prefix) {
-    if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '_')) {
-      throw InvalidArgument("--channel-prefix '" + prefix + "': character '" + std::string(1, c) +
-                            "' not allowed, expected letters, digits or '_'");
-    }
-  }
+  service::ServiceOptions bus;
+  bus.channel_prefix = prefix;
+  bus.validate();  // the services' own check of the characters
   SystemChannels c;
-  for (std::string* name : {&c.heartbeat, &c.rcm_status, &c.safety, &c.clearance, &c.scenario_status,
-                            &c.safety_command, &c.tool_motion, &c.controller_request}) {
+  for (std::string* name : {&c.heartbeat, &c.rcm_status, &c.safety, &c.clearance, &c.scenario_status, &c.safety_command,
+                            &c.tool_motion, &c.controller_request, &c.bridge_status}) {
     *name = prefix + *name;
   }
   return c;
@@ -81,71 +98,28 @@ std::string detail_value(const std::string& details, const std::string& key) {
   return {};
 }
 
-Verdict check_heartbeat(const heartbeat_t& msg) {
-  if (msg.service.empty() || msg.service.size() > 64) {
-    return Verdict::reject(Reject::kOutOfRange, "heartbeat service name of %zu characters: expected 1 to 64",
-                           msg.service.size());
-  }
-  if (msg.state.empty()) return Verdict::reject(Reject::kOutOfRange, "heartbeat state of %s is empty", msg.service.c_str());
-  Verdict v = service::check_finite("period", msg.period, "s");
-  if (!v.ok()) return v;
-  if (msg.period < 0.0) return Verdict::reject(Reject::kOutOfRange, "heartbeat period %g s: expected >= 0", msg.period);
-  return Verdict::accept();
+namespace {
+
+//! Keeps in `latest` the newest message on `channel` that `check` accepts (ordered by `gate`).
+template <typename T>
+void keep_latest(service::LcmNode& node, const std::string& channel, Verdict (*check)(const T&),
+                 service::FreshnessGate& gate, std::optional<T>& latest, const service::Clock& clock) {
+  node.subscribe<T>(channel, [check, &gate, &latest, &clock](const T& msg, const service::MessageInfo&) {
+    Verdict v = check(msg);
+    if (v.ok()) v = gate.admit(msg.utime, msg.seq, clock.wall_utime());
+    if (v.ok()) latest = msg;
+    return v;
+  });
 }
 
-Verdict check_rcm_status(const rcm_status_t& msg) {
-  if (msg.mode < rcm_status_t::MODE_HOLD || msg.mode > rcm_status_t::MODE_RCM) {
-    return Verdict::reject(Reject::kOutOfRange, "mode %d: expected 0 (HOLD), 1 (TRACK) or 2 (RCM)", msg.mode);
-  }
-  // NaN is the controller's "not known yet" (no joint state); infinities are never valid.
-  const struct {
-    const char* field;
-    const double* values;
-    int n;
-  } fields[] = {{"x_c", msg.x_c, 2},
-                {"x_c_norm", &msg.x_c_norm, 1},
-                {"insertion_depth", &msg.insertion_depth, 1},
-                {"tip_position", msg.tip_position, 3},
-                {"incision_point", msg.incision_point, 3}};
-  for (const auto& f : fields) {
-    for (int i = 0; i < f.n; ++i) {
-      if (std::isinf(f.values[i])) {
-        return Verdict::reject(Reject::kNonFinite, "%s[%d] = %g m: expected a finite value (or NaN = unknown)",
-                               f.field, i, f.values[i]);
-      }
-    }
-  }
-  return Verdict::accept();
-}
-
-Verdict check_clearance_summary(const clearance_t& msg) {
-  Verdict v = service::check_size("link_clearances", static_cast<int64_t>(msg.link_clearances.size()),
-                                  msg.num_links, "num_links");
-  if (v.ok()) {
-    v = service::check_size("joint_limit_terms", static_cast<int64_t>(msg.joint_limit_terms.size()), msg.num_joints,
-                            "num_joints");
-  }
-  if (v.ok()) v = service::check_finite("min_clearance", msg.min_clearance, "m");
-  if (v.ok()) v = service::check_finite("min_joint_margin", msg.min_joint_margin, "rad");
-  if (v.ok()) v = service::check_finite("joint_limit_metric", msg.joint_limit_metric, "-");
-  return v;
-}
-
-Verdict check_scenario_status(const scenario_status_t& msg) {
-  if (msg.state < scenario_status_t::STATE_WAITING || msg.state > scenario_status_t::STATE_ABORTED) {
-    return Verdict::reject(Reject::kOutOfRange, "scenario state %d: expected 0 to 4", msg.state);
-  }
-  Verdict v = service::check_finite("v_u", msg.v_u, 4, "-");
-  if (v.ok()) v = service::check_finite("step_elapsed", msg.step_elapsed, "s");
-  if (v.ok()) v = service::check_finite("step_duration", msg.step_duration, "s");
-  return v;
-}
+}  // namespace
 
 SystemMonitor::SystemMonitor(service::LcmNode& node, const SystemChannels& channels, const service::Clock& clock)
     : clock_(clock) {
   node.subscribe<heartbeat_t>(channels.heartbeat, [this](const heartbeat_t& msg, const service::MessageInfo&) {
-    Verdict v = check_heartbeat(msg);
+    Verdict v = service::check_heartbeat(msg);
     if (!v.ok()) return v;
+    peers_.observe(msg, clock_.now());
     HeartbeatView& view = heartbeats_[msg.service];
     view.service = msg.service;
     view.pid = msg.pid;
@@ -153,96 +127,69 @@ SystemMonitor::SystemMonitor(service::LcmNode& node, const SystemChannels& chann
     view.period = msg.period;
     view.received = clock_.now();
     ++view.count;
-    if (std::find(view.pids.begin(), view.pids.end(), msg.pid) == view.pids.end()) view.pids.push_back(msg.pid);
-    if (state_word(msg.state) == "running") {
-      std::vector<int32_t>& pids = running_pids_[msg.service];
-      if (std::find(pids.begin(), pids.end(), msg.pid) == pids.end()) pids.push_back(msg.pid);
-    }
     return v;
   });
-  node.subscribe<rcm_status_t>(channels.rcm_status, [this](const rcm_status_t& msg, const service::MessageInfo&) {
-    Verdict v = check_rcm_status(msg);
-    if (v.ok()) v = rcm_gate_.admit(msg.utime, msg.seq, clock_.wall_utime());
-    if (v.ok()) rcm_status_ = msg;
-    return v;
-  });
-  node.subscribe<safety_t>(channels.safety, [this](const safety_t& msg, const service::MessageInfo&) {
-    Verdict v = service::check_safety(msg);
-    if (v.ok()) v = safety_gate_.admit(msg.utime, msg.seq, clock_.wall_utime());
-    if (v.ok()) {
-      safety_ = msg;
-      safety_received_ = clock_.now();
-    }
-    return v;
-  });
-  node.subscribe<clearance_t>(channels.clearance, [this](const clearance_t& msg, const service::MessageInfo&) {
-    Verdict v = check_clearance_summary(msg);
-    if (v.ok()) v = clearance_gate_.admit(msg.utime, msg.seq, clock_.wall_utime());
-    if (v.ok()) clearance_ = msg;
-    return v;
-  });
-  node.subscribe<scenario_status_t>(channels.scenario_status,
-                                    [this](const scenario_status_t& msg, const service::MessageInfo&) {
-                                      Verdict v = check_scenario_status(msg);
-                                      if (v.ok()) v = scenario_gate_.admit(msg.utime, msg.seq, clock_.wall_utime());
-                                      if (v.ok()) scenario_status_ = msg;
-                                      return v;
-                                    });
+  keep_latest(node, channels.rcm_status, &service::check_rcm_status, rcm_gate_, rcm_status_, clock_);
+  keep_latest(node, channels.safety, &service::check_safety, safety_gate_, safety_, clock_);
+  keep_latest(node, channels.clearance, &service::check_clearance_summary, clearance_gate_, clearance_, clock_);
+  keep_latest(node, channels.scenario_status, &service::check_scenario_status, scenario_gate_, scenario_status_,
+              clock_);
+  keep_latest(node, channels.bridge_status, &service::check_bridge_status, bridge_gate_, bridge_status_, clock_);
 }
 
 bool SystemMonitor::heartbeat_alive(const std::string& service) const {
-  const auto it = heartbeats_.find(service);
-  if (it == heartbeats_.end()) return false;
-  const std::string word = state_word(it->second.state);
-  if (word != "running" && word != "starting") return false;
-  const double period = it->second.period > 0.0 ? it->second.period : kDefaultPeriod;
-  return static_cast<double>(clock_.now() - it->second.received) <= 3.0 * period * 1e6;
-}
-
-bool SystemMonitor::has_run(const std::string& service, pid_t pid) const {
-  const auto it = running_pids_.find(service);
-  if (it == running_pids_.end()) return false;
-  return pid < 0 || std::find(it->second.begin(), it->second.end(), pid) != it->second.end();
+  // Timing by PeerWatch (3 announced periods, "stopping" is not alive); the state must say so too.
+  const service::Peer* peer = peers_.alive(service, clock_.now());
+  if (peer == nullptr) return false;
+  const std::string word = state_word(peer->state);
+  return word == "running" || word == "starting";
 }
 
 std::string mode_name(int mode) {
   switch (mode) {
-    case rcm_status_t::MODE_HOLD: return "HOLD";
-    case rcm_status_t::MODE_TRACK: return "TRACK";
-    case rcm_status_t::MODE_RCM: return "RCM";
-    default: return "mode " + std::to_string(mode);
+    case rcm_status_t::MODE_HOLD:
+      return "HOLD";
+    case rcm_status_t::MODE_TRACK:
+      return "TRACK";
+    case rcm_status_t::MODE_RCM:
+      return "RCM";
+    default:
+      return "mode " + std::to_string(mode);
   }
 }
 
 std::string safety_state_name(int state) {
   switch (state) {
-    case safety_t::STATE_OK: return "OK";
-    case safety_t::STATE_WARN: return "WARN";
-    case safety_t::STATE_STOP: return "STOP";
-    default: return "state " + std::to_string(state);
+    case safety_t::STATE_OK:
+      return "OK";
+    case safety_t::STATE_WARN:
+      return "WARN";
+    case safety_t::STATE_STOP:
+      return "STOP";
+    default:
+      return "state " + std::to_string(state);
   }
 }
 
 std::string safety_cause_name(int cause) {
-  switch (cause) {
-    case safety_t::CAUSE_NONE: return "none";
-    case safety_t::CAUSE_CLEARANCE: return "clearance";
-    case safety_t::CAUSE_JOINT_LIMIT: return "joint_limit";
-    case safety_t::CAUSE_STALE_INPUT: return "stale_input";
-    case safety_t::CAUSE_OPERATOR: return "operator";
-    case safety_t::CAUSE_INTERNAL: return "internal";
-    default: return "cause " + std::to_string(cause);
-  }
+  if (cause < safety_t::CAUSE_NONE || cause > safety_t::CAUSE_INCISION) return "cause " + std::to_string(cause);
+  return service::safety_cause_name(static_cast<int8_t>(cause));
 }
 
 std::string scenario_state_name(int state) {
   switch (state) {
-    case scenario_status_t::STATE_WAITING: return "waiting";
-    case scenario_status_t::STATE_RUNNING: return "running";
-    case scenario_status_t::STATE_DONE: return "done";
-    case scenario_status_t::STATE_FAILED: return "failed";
-    case scenario_status_t::STATE_ABORTED: return "aborted";
-    default: return "state " + std::to_string(state);
+    case scenario_status_t::STATE_WAITING:
+      return "waiting";
+    case scenario_status_t::STATE_RUNNING:
+      return "running";
+    case scenario_status_t::STATE_DONE:
+      return "done";
+    case scenario_status_t::STATE_FAILED:
+      return "failed";
+    case scenario_status_t::STATE_ABORTED:
+      return "aborted";
+    default:
+      return "state " + std::to_string(state);
   }
 }
 
@@ -283,7 +230,8 @@ StatusReport build_status_report(const SystemMonitor& monitor, const std::vector
         pos = end + 1;
       }
       row.details = rest;
-      if (hb->second.pids.size() > 1) note = "heartbeats from " + std::to_string(hb->second.pids.size()) + " pids";
+      const int live = monitor.live_pids(name);
+      if (live > 1) note = "heartbeats from " + std::to_string(live) + " pids alive (two systems on one bus?)";
     } else {
       row.state = "-";
     }
@@ -307,8 +255,10 @@ StatusReport build_status_report(const SystemMonitor& monitor, const std::vector
       }
     } else {
       row.alive = monitor.heartbeat_alive(name);
-      if (!heard) note = "no heartbeat";
-      else if (!row.alive && row.state == "running") note = "heartbeat overdue";
+      if (!heard)
+        note = "no heartbeat";
+      else if (!row.alive && row.state == "running")
+        note = "heartbeat overdue";
     }
     if (!note.empty()) row.details = row.details.empty() ? note : note + "; " + row.details;
     const bool is_expected = std::find(expected.begin(), expected.end(), name) != expected.end();
@@ -318,19 +268,20 @@ StatusReport build_status_report(const SystemMonitor& monitor, const std::vector
 
   const auto& rcm = monitor.rcm_status();
   if (rcm) {
-    report.lines.push_back("controller  mode " + mode_name(rcm->mode) + ", |x_c| " + fixed(rcm->x_c_norm * 1e3, 3) +
-                           " mm, depth " + fixed(rcm->insertion_depth * 1e3, 2) + " mm, obeys safety " +
-                           safety_state_name(rcm->safety_state));
+    std::string line = "controller  mode " + mode_name(rcm->mode) + ", |x_c| " + fixed(rcm->x_c_norm * 1e3, 3) +
+                       " mm, depth " + fixed(rcm->insertion_depth * 1e3, 2) + " mm, obeys safety " +
+                       safety_state_name(rcm->safety_state);
+    if (rcm->stop_latched) line += ", stop latched: " + latch_text(rcm->stop_cause, rcm->stop_reason);
+    report.lines.push_back(line);
   } else {
-    report.lines.push_back("controller  no TROCAR_RCM_STATUS heard");
+    report.lines.push_back("controller  no " + std::string(channel::kRcmStatus) + " heard");
   }
   const auto& safety = monitor.safety();
   if (safety) {
     report.lines.push_back("safety      " + safety_state_name(safety->state) + (safety->latched ? " (latched)" : "") +
-                           ", cause " + safety_cause_name(safety->cause) +
-                           (safety->reason.empty() ? std::string() : ": " + safety->reason));
+                           ", " + latch_text(safety->cause, safety->reason));
   } else {
-    report.lines.push_back("safety      no TROCAR_SAFETY heard");
+    report.lines.push_back("safety      no " + std::string(channel::kSafety) + " heard");
   }
   const auto& clearance = monitor.clearance();
   if (clearance) {
@@ -339,7 +290,7 @@ StatusReport build_status_report(const SystemMonitor& monitor, const std::vector
                            fixed(clearance->min_joint_margin * 180.0 / kPi, 1) + " deg (joint " +
                            std::to_string(clearance->min_margin_joint + 1) + ")");
   } else {
-    report.lines.push_back("clearance   no TROCAR_CLEARANCE heard");
+    report.lines.push_back("clearance   no " + std::string(channel::kClearance) + " heard");
   }
   const auto& scenario = monitor.scenario_status();
   if (scenario) {
@@ -352,7 +303,14 @@ StatusReport build_status_report(const SystemMonitor& monitor, const std::vector
     if (!scenario->detail.empty()) line += " (" + scenario->detail + ")";
     report.lines.push_back(line);
   } else {
-    report.lines.push_back("scenario    no TROCAR_SCENARIO_STATUS heard");
+    report.lines.push_back("scenario    no " + std::string(channel::kScenarioStatus) + " heard");
+  }
+  const auto& bridge = monitor.bridge_status();
+  if (bridge) {  // only a firmware backend has one
+    std::string line = std::string("bridge      ") + (bridge->armed ? "armed" : "not armed") + ", link " +
+                       link_state_name(bridge->link_state) + " on " + bridge->port;
+    if (bridge->stop_latched) line += ", stop latched: " + latch_text(bridge->stop_cause, bridge->stop_reason);
+    report.lines.push_back(line);
   }
   return report;
 }
@@ -376,13 +334,19 @@ int run_status(const StatusOptions& options, std::ostream& out) {
   if (!std::isfinite(options.listen) || options.listen <= 0.0 || options.listen > 3600.0) {
     throw InvalidArgument("--listen " + std::to_string(options.listen) + " s: expected a value in (0, 3600] s");
   }
-  const SystemChannels channels = SystemChannels::with_prefix(options.channel_prefix);
   std::vector<RunDirEntry> run_dir;
-  for (const ServiceRecord& r : Supervisor::read_run_dir(options.run_dir)) {
-    run_dir.push_back({r, Supervisor::record_alive(r)});
+  for (const launch::ServiceRecord& r : launch::Supervisor::read_run_dir(options.run_dir)) {
+    run_dir.push_back({r, launch::Supervisor::record_alive(r)});
   }
+  // The bus the run dir's system was started on, unless the flags name another.
+  const std::optional<launch::RunBus> bus = launch::Supervisor::read_run_bus(options.run_dir);
+  const std::string url = !options.lcm_url.empty() ? options.lcm_url : bus ? bus->lcm_url : std::string();
+  const std::string prefix = !options.channel_prefix.empty() ? options.channel_prefix
+                             : bus                           ? bus->channel_prefix
+                                                             : std::string();
+  const SystemChannels channels = SystemChannels::with_prefix(prefix);
   service::SystemClock clock;
-  service::LcmNode node(options.lcm_url, clock);
+  service::LcmNode node(url, clock);
   SystemMonitor monitor(node, channels, clock);
   const int64_t deadline = service::monotonic_ns() + static_cast<int64_t>(options.listen * 1e9);
   while (service::monotonic_ns() < deadline) {
@@ -390,7 +354,9 @@ int run_status(const StatusOptions& options, std::ostream& out) {
   }
   const StatusReport report = build_status_report(monitor, run_dir);
   out << "listened " << fixed(options.listen, 1) << " s on " << node.url();
+  if (!prefix.empty()) out << " (channel prefix " << prefix << ")";
   if (!run_dir.empty()) out << ", run dir " << options.run_dir;
+  if (bus && options.lcm_url.empty()) out << " (its recorded bus)";
   out << "\n\n" << format_status(report);
   if (node.rejected_total() > 0) out << "inputs rejected by trocar status: " << node.rejection_summary() << "\n";
   out << (report.all_alive ? "all expected services alive\n" : "NOT all expected services alive\n");

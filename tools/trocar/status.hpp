@@ -1,8 +1,9 @@
 #pragma once
 
 // `trocar status`: what the running system says about itself. SystemMonitor listens to the
-// heartbeat, controller, safety, clearance and scenario channels and keeps the latest of each;
-// build_status_report() joins that with a run dir's PIDs into the table format_status() prints.
+// heartbeat, controller, safety, clearance, scenario and bridge channels and keeps the latest of
+// each; build_status_report() joins that with a run dir's PIDs into the table format_status()
+// prints. With a run dir, it listens on the bus (URL, channel prefix) its system was started on.
 
 #include <sys/types.h>
 
@@ -13,27 +14,33 @@
 #include <string>
 #include <vector>
 
-#include "supervisor.hpp"
+#include "trocar/bridge_status_t.hpp"
 #include "trocar/clearance_t.hpp"
 #include "trocar/heartbeat_t.hpp"
 #include "trocar/rcm_status_t.hpp"
 #include "trocar/safety_t.hpp"
+#include "trocar/launch/supervisor.hpp"
+#include "trocar/launch/system.hpp"
 #include "trocar/scenario_status_t.hpp"
+#include "trocar/service/channels.hpp"
 #include "trocar/service/clock.hpp"
 #include "trocar/service/lcm_node.hpp"
+#include "trocar/service/peer_watch.hpp"
 
 namespace trocar {
 
-//! The channels the CLI reads and writes: the standard names behind an optional prefix.
+//! The channels the CLI reads and writes: the standard names (trocar/service/channels.hpp)
+//! behind an optional prefix.
 struct SystemChannels {
-  std::string heartbeat = "TROCAR_HEARTBEAT";                    //!< heartbeat_t, every service
-  std::string rcm_status = "TROCAR_RCM_STATUS";                  //!< rcm_status_t, rcm_controller
-  std::string safety = "TROCAR_SAFETY";                          //!< safety_t, distance_monitor
-  std::string clearance = "TROCAR_CLEARANCE";                    //!< clearance_t, distance_monitor
-  std::string scenario_status = "TROCAR_SCENARIO_STATUS";        //!< scenario_status_t, planner
-  std::string safety_command = "TROCAR_SAFETY_COMMAND";          //!< safety_command_t, written by the CLI
-  std::string tool_motion = "TROCAR_TOOL_MOTION";                //!< tool_motion_t, written by teleop
-  std::string controller_request = "TROCAR_CONTROLLER_REQUEST";  //!< controller_request_t, CLI/planner
+  std::string heartbeat = channel::kHeartbeat;                    //!< heartbeat_t, every service
+  std::string rcm_status = channel::kRcmStatus;                   //!< rcm_status_t, rcm_controller
+  std::string safety = channel::kSafety;                          //!< safety_t, distance_monitor
+  std::string clearance = channel::kClearance;                    //!< clearance_t, distance_monitor
+  std::string scenario_status = channel::kScenarioStatus;         //!< scenario_status_t, planner
+  std::string safety_command = channel::kSafetyCommand;           //!< safety_command_t, written by the CLI
+  std::string tool_motion = channel::kToolMotion;                 //!< tool_motion_t, written by teleop
+  std::string controller_request = channel::kControllerRequest;   //!< controller_request_t, CLI/planner
+  std::string bridge_status = channel::kBridgeStatus;             //!< bridge_status_t, bridge
 
   //! The standard names with `prefix` in front (letters, digits, '_').
   //! @throw trocar::InvalidArgument naming the prefix and the character not allowed.
@@ -41,7 +48,8 @@ struct SystemChannels {
 };
 
 //! Heartbeat services `trocar up` starts, in start order (the planner only when built).
-inline const std::vector<std::string> kCoreServices = {"arm_sim", "distance_monitor", "rcm_controller"};
+inline const std::vector<std::string> kCoreServices = {launch::kArmSimName, launch::kMonitorName,
+                                                       launch::kControllerName};
 
 //! What the last heartbeat of one service said.
 struct HeartbeatView {
@@ -51,7 +59,6 @@ struct HeartbeatView {
   double period = 0.0;         //!< announced period [s]
   int64_t received = 0;        //!< monotonic receive time of the clock given to SystemMonitor [us]
   int64_t count = 0;           //!< heartbeats received from it [count]
-  std::vector<int32_t> pids;   //!< every pid seen under this name (more than one: two systems share the URL)
 };
 
 //! First word of a heartbeat state ("running", "error:" -> "error"); see services/README.md.
@@ -61,17 +68,9 @@ std::string state_details(const std::string& state);
 //! Value of `key=` in space-separated details, "" when absent.
 std::string detail_value(const std::string& details, const std::string& key);
 
-//! Checks a heartbeat: service 1..64 characters, state not empty, period finite and >= 0.
-service::Verdict check_heartbeat(const heartbeat_t& msg);
-//! Checks an rcm_status_t: mode a MODE_* value, x_c, |x_c|, depth and points finite or NaN (= not known yet).
-service::Verdict check_rcm_status(const rcm_status_t& msg);
-//! Checks a clearance_t without an arm: finite clearance, margin and metric, lengths consistent.
-service::Verdict check_clearance_summary(const clearance_t& msg);
-//! Checks a scenario_status_t: state a STATE_* value, finite times and v_u.
-service::Verdict check_scenario_status(const scenario_status_t& msg);
-
-//! Keeps the latest heartbeat of each service and the latest controller, safety, clearance and
-//! scenario messages; every input is validated (rejections are counted by the node).
+//! Keeps the latest heartbeat of each service (liveness by service::PeerWatch) and the latest
+//! controller, safety, clearance, scenario and bridge messages; every input is validated with
+//! trocar/service/validation.hpp (rejections are counted by the node).
 class SystemMonitor {
  public:
   //! Subscribes on `node`; `clock` stamps receive times (liveness is judged against it).
@@ -79,41 +78,42 @@ class SystemMonitor {
 
   //! Heartbeats by service name.
   const std::map<std::string, HeartbeatView>& heartbeats() const { return heartbeats_; }
-  //! True when `service` sent a heartbeat whose first word is "running" (or "starting") no more
-  //! than 3 of its periods ago (a 0 period counts as 0.5 s).
+  //! True when a writer of `service` is alive by service::PeerWatch (heard within 3 of its
+  //! periods, not stopping) and its last heartbeat's first word is "running" or "starting".
   bool heartbeat_alive(const std::string& service) const;
-  //! True when `service` with process id `pid` (< 0: any) has said "running" since construction.
-  bool has_run(const std::string& service, pid_t pid = -1) const;
+  //! Live writers of `service` now [count]; more than one means two systems share the bus.
+  int live_pids(const std::string& service) const { return peers_.live_count(service, clock_.now()); }
 
   //! Latest controller status, if any.
   const std::optional<rcm_status_t>& rcm_status() const { return rcm_status_; }
   //! Latest safety verdict, if any.
   const std::optional<safety_t>& safety() const { return safety_; }
-  //! Monotonic receive time of the latest safety verdict [us], 0 when none.
-  int64_t safety_received() const { return safety_received_; }
   //! Latest clearance, if any.
   const std::optional<clearance_t>& clearance() const { return clearance_; }
   //! Latest scenario progress, if any.
   const std::optional<scenario_status_t>& scenario_status() const { return scenario_status_; }
+  //! Latest bridge status, if any.
+  const std::optional<bridge_status_t>& bridge_status() const { return bridge_status_; }
 
  private:
   const service::Clock& clock_;
   std::map<std::string, HeartbeatView> heartbeats_;
-  std::map<std::string, std::vector<int32_t>> running_pids_;
+  service::PeerWatch peers_;
   std::optional<rcm_status_t> rcm_status_;
   std::optional<safety_t> safety_;
-  int64_t safety_received_ = 0;
   std::optional<clearance_t> clearance_;
   std::optional<scenario_status_t> scenario_status_;
+  std::optional<bridge_status_t> bridge_status_;
   service::FreshnessGate rcm_gate_{0};
   service::FreshnessGate safety_gate_{0};
   service::FreshnessGate clearance_gate_{0};
   service::FreshnessGate scenario_gate_{0};
+  service::FreshnessGate bridge_gate_{0};
 };
 
 //! A service as a run dir records it, and whether its process still runs.
 struct RunDirEntry {
-  ServiceRecord record;  //!< from services.json
+  launch::ServiceRecord record;  //!< from services.json
   bool process_alive = false;  //!< Supervisor::record_alive(record)
 };
 
@@ -146,21 +146,22 @@ std::string format_status(const StatusReport& report);
 std::string mode_name(int mode);
 //! Safety state name: "OK", "WARN", "STOP" or "state <n>".
 std::string safety_state_name(int state);
-//! Safety cause name: "none", "clearance", "joint_limit", "stale_input", "operator", "internal".
+//! Safety cause name: service::safety_cause_name() ("none", "clearance", ..., "incision"), or
+//! "cause <n>" for a value that is none of safety_t's.
 std::string safety_cause_name(int cause);
 //! Scenario state name: "waiting", "running", "done", "failed", "aborted".
 std::string scenario_state_name(int state);
 
 //! `trocar status` flags.
 struct StatusOptions {
-  std::string lcm_url;             //!< empty = $LCM_DEFAULT_URL or the default
-  std::string channel_prefix;      //!< prefix of every channel name
+  std::string lcm_url;             //!< empty = the run dir's recorded URL, else $LCM_DEFAULT_URL or the default
+  std::string channel_prefix;      //!< prefix of every channel name, empty = the run dir's recorded one
   std::string run_dir = "build/run";  //!< services.json of `trocar up`; missing = heartbeats only
   double listen = 1.5;             //!< how long to listen [s]
 };
 
-//! Listens for `options.listen` seconds and prints the report on `out`; 0 when every expected
-//! service is alive, 1 otherwise.
+//! Listens for `options.listen` seconds on the bus (the run dir's recorded one unless --lcm-url
+//! is given) and prints the report on `out`; 0 when every expected service is alive, 1 otherwise.
 //! @throw trocar::Error on a bad flag value, an unusable LCM URL or an unreadable services.json.
 int run_status(const StatusOptions& options, std::ostream& out);
 

@@ -7,42 +7,35 @@
 #include <string>
 #include <vector>
 
-#include "supervisor.hpp"
+#include "trocar/launch/system.hpp"
 
 namespace trocar {
 
 //! `trocar up` flags.
 struct UpOptions {
-  std::string lcm_url;                //!< empty = $LCM_DEFAULT_URL or the default; resolved once, passed to all
-  std::string channel_prefix;         //!< passed to every service as --channel-prefix
-  std::string run_dir = "build/run";  //!< services.json and logs/
-  std::string scenario;               //!< scenario YAML: incision, start configuration, steps
-  std::string arm;                    //!< arm YAML, empty = the scenario's
-  bool planner = true;                //!< start trocar-planner when it is built
+  //! What to start (scenario, arm, backend, bin dir, URL, prefix, planner, priorities); up sets
+  //! its run_dir and recording.
+  launch::SystemConfig system;
+  std::string run_dir = "build/run";  //!< services.json (with the bus) and logs/
   std::string record_dir;             //!< non-empty: lcm-logger records every channel there
-  std::string bin_dir;                //!< where the services are, empty = beside `trocar`
-  double timeout = 30.0;              //!< each service must say "running" within this of its start [s]
-  //! Arm sim, monitor and controller under SCHED_FIFO kUpRealtimePriority when the system allows it.
-  bool realtime = true;
+  double timeout = 30.0;              //!< each service must be ready within this of its start [s]
 };
 
-//! SCHED_FIFO priority `up` asks for the arm sim, the monitor and the controller (as `trocar demo`) [-].
-constexpr int kUpRealtimePriority = 20;
-
-//! The services `up` starts for `options`, in start order (lcm-logger first when recording), with
-//! their real-time priority (kUpRealtimePriority for the arm sim, monitor and controller when
-//! options.realtime, else 0).
-//! Notes (e.g. "trocar-planner not built: skipped") are appended to `notes`.
+//! The system `up` starts for `options` (launch::describe_system), in start order: lcm-logger
+//! first when recording (into `record_dir`/trocar-YYYYmmdd-HHMMSS.lcm), the arm backend, monitor,
+//! controller, planner (skipped with a note when not built).
 //! @throw trocar::Error when the scenario or arm cannot be loaded, they disagree on the number of
-//! joints, or a trocar executable is missing.
-std::vector<ServiceSpec> up_services(const UpOptions& options, std::vector<std::string>& notes);
+//! joints, or an executable is missing.
+launch::SystemDescription up_system(const UpOptions& options);
 
-//! Starts the system one service at a time: each heartbeat service is started once the one before
-//! it said "running" (the monitor latches a stop when no joint state comes within 0.2 s of its
-//! start, so the arm sim must be publishing first). Prints name, PID, log and scheduling of each,
-//! and leaves them running. Returns 0 when up; 1 when a service died, timed out or the wait was
-//! interrupted (everything started is stopped again).
-//! @throw trocar::Error on a setup error (bad flag, scenario, run dir in use, executable missing).
+//! Refuses a bus on which another system's services send heartbeats (naming each service and
+//! pid), then starts the system one service at a time, each once the one before it is ready
+//! (the monitor latches a stop when no joint state comes within 0.2 s of its start, so the arm
+//! must be publishing first). Prints name, PID, log and scheduling of each, records the bus in
+//! the run dir and leaves them running. Returns 0 when up; 1 when a service died, timed out,
+//! another system appeared or the wait was interrupted (everything started is stopped again).
+//! @throw trocar::Error on a setup error (bad flag, scenario, run dir in use, executable
+//! missing, another system on the bus).
 int run_up(const UpOptions& options, std::ostream& out);
 
 //! `trocar down` flags.

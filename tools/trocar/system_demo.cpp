@@ -10,19 +10,16 @@
 #include <ctime>
 #include <filesystem>
 #include <fstream>
-#include <functional>
 #include <iomanip>
 #include <ostream>
-#include <set>
 #include <sstream>
 #include <vector>
 
 #include "log_plot.hpp"
 #include "scenario_observer.hpp"
-#include "supervisor.hpp"
 #include "trocar/arm_model.hpp"
 #include "trocar/error.hpp"
-#include "trocar/heartbeat_t.hpp"
+#include "trocar/launch/launcher.hpp"
 #include "trocar/scenario.hpp"
 #include "trocar/scenario_status_t.hpp"
 #include "trocar/service/clock.hpp"
@@ -34,14 +31,7 @@ namespace {
 
 namespace fs = std::filesystem;
 
-constexpr int kDemoRealtimePriority = 20;  // SCHED_FIFO priority of the demo's control loops [-]
-
-std::string joined(const JointVector& q) {
-  std::ostringstream s;
-  s << std::setprecision(17);
-  for (int i = 0; i < q.size(); ++i) s << (i ? "," : "") << q[i];
-  return s.str();
-}
+constexpr double kDemoReadyTimeout = 15.0;  // each service must be ready within this of its start [s]
 
 std::string timestamp() {
   const std::time_t now = std::time(nullptr);
@@ -121,50 +111,32 @@ void print_table(const ObservedScenario& seen, const std::string& arm, std::ostr
 }  // namespace
 
 int run_system_demo(const SystemDemoOptions& options, std::ostream& out) {
-  const Scenario scenario = load_scenario(options.scenario);
-  const std::string arm_path = options.arm_override.empty() ? scenario.arm_path : options.arm_override;
-  const ArmModel arm = load_arm_model(arm_path);
-  if (scenario.start.size() != static_cast<int>(arm.joints.size())) {
-    throw ConfigError("demo: " + scenario.source + ": start has " + std::to_string(scenario.start.size()) +
-                      " joint angles but arm " + arm.name + " (" + arm_path + ") has " +
-                      std::to_string(arm.joints.size()) + " joints");
-  }
-  if (options.arm_backend != "sim" && options.arm_backend != "firmware-sim") {
-    throw ConfigError("demo: --arm-backend '" + options.arm_backend + "': expected 'sim' or 'firmware-sim'");
-  }
-  const bool firmware = options.arm_backend == "firmware-sim";
-  const std::string url = service::resolve_lcm_url(options.lcm_url).url;
-  const std::string bin = options.bin_dir.empty() ? executable_dir() : options.bin_dir;
-  std::vector<std::string> executables = {"trocar-distance-monitor", "trocar-rcm-controller", "trocar-planner"};
-  if (firmware) {
-    executables.insert(executables.end(), {"trocar-firmware-sim", "trocar-bridge"});
-  } else {
-    executables.push_back("trocar-arm-sim");
-  }
-  // The firmware ELF the build makes beside bin/ (hardware_bridge/firmware/uno/).
-  const fs::path elf = !options.firmware_elf.empty()
-                           ? fs::path(options.firmware_elf)
-                           : fs::path(bin) / ".." / "hardware_bridge" / "firmware" / "uno" / "trocar_firmware.elf";
-  if (firmware && !fs::exists(elf)) {
-    throw Error("demo: firmware ELF " + elf.lexically_normal().string() +
-                " not found; build it (target trocar_firmware_uno) or pass --firmware-elf");
-  }
-  if (firmware && !fs::exists(options.calibration)) {
-    throw ConfigError("demo: calibration file '" + options.calibration + "' not found (config/calibration/*.yaml)");
-  }
-  for (const std::string& exe : executables) {
-    if (access((fs::path(bin) / exe).c_str(), X_OK) != 0) {
-      throw Error("demo: executable " + (fs::path(bin) / exe).string() +
-                  " not found or not executable; build it with scripts/build.sh");
-    }
-  }
+  // A bus of its own unless --lcm-url names one: on the default URL the demo would join whatever
+  // system already runs there ($LCM_DEFAULT_URL included), and two controllers would drive one arm.
+  const bool own_bus = options.system.lcm_url.empty();
   fs::create_directories(options.out_dir);
   const fs::path out_dir = fs::absolute(options.out_dir);
+  const fs::path run_dir = out_dir / "run";
   // --record-dir: the recording's directory, default the out dir; one timestamped file per run.
   const fs::path record_dir = options.record_dir.empty() ? out_dir : fs::absolute(options.record_dir);
   if (options.record) fs::create_directories(record_dir);
   const std::string log_path =
       options.record ? (record_dir / ("trocar-demo-" + timestamp() + ".lcm")).string() : "";
+
+  launch::SystemConfig config = options.system;
+  if (own_bus) config.lcm_url = launch::free_lcm_url();
+  config.run_dir = run_dir.string();
+  config.recording = log_path;
+  config.planner = true;
+  config.planner_optional = false;
+  config.planner_exits_when_done = true;
+  config.die_with_parent = true;  // no service outlives the demo, even a killed one
+  config.channel_prefix.clear();   // the observer listens to the standard channel names
+  const launch::SystemDescription system = launch::describe_system(config);
+  const Scenario& scenario = system.scenario;
+  const ArmModel& arm = system.arm;
+  const std::string arm_path = options.system.arm.empty() ? scenario.arm_path : options.system.arm;
+  const std::string& url = system.lcm_url;
 
   // Timeout: the runs and their returns, plus the approach and every hand-over, generously.
   double planned = 0.0;
@@ -174,71 +146,26 @@ int run_system_demo(const SystemDemoOptions& options, std::ostream& out) {
   service::SystemClock clock;
   service::LcmNode node(url, clock);
   ScenarioObserver observer(arm, scenario.incision, node);
-  std::set<std::string> running;  // services whose heartbeat said "running"
-  node.subscribe<heartbeat_t>("TROCAR_HEARTBEAT", [&running](const heartbeat_t& msg, const service::MessageInfo&) {
-    if (msg.state.rfind("running", 0) == 0) running.insert(msg.service);
-    return service::Verdict::accept();
-  });
+  launch::BusWatch watch(node, "", clock);
   service::install_stop_handlers();
 
-  out << "trocar demo: scenario " << options.scenario << "\n  arm " << arm.name << " (" << arm_path << "), LCM "
-      << url << "\n  service logs in " << (out_dir / "run").string() << "\n";
-  Supervisor supervisor((out_dir / "run").string());
-  const std::string url_flag = "--lcm-url=" + url;
-  if (options.record) {
-    supervisor.start({"lcm-logger", "lcm-logger", {"-q", "--lcm-url=" + url, log_path}});
-    out << "  recording to " << log_path << "\n";
-  }
-  // Each service starts once the one it listens to runs: the monitor latches a stop when joint
-  // states do not come, and the controller needs both.
-  // `ready` overrides "its heartbeat says running" (the bridge says so before the link is up).
-  auto start_and_wait = [&](const ServiceSpec& spec, const std::function<bool()>& ready = {}) {
-    supervisor.start(spec);
-    const auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(15);
-    while (ready ? !ready() : !running.count(spec.name)) {
-      node.handle_timeout(20);
-      if (service::stop_requested()) throw Error("demo: interrupted while starting " + spec.name);
-      if (!supervisor.alive(spec.name) || std::chrono::steady_clock::now() > deadline) {
-        supervisor.stop_all(5.0);
-        throw Error("demo: " + spec.name + " did not report running within 15 s; see " +
-                    (out_dir / "run" / "logs" / (spec.name + ".log")).string());
-      }
-    }
-    std::string scheduling;
-    for (const ServiceRecord& r : supervisor.services()) {
-      if (r.name == spec.name) scheduling = r.scheduling;
-    }
-    out << "  " << spec.name << " running (" << scheduling << ")\n" << std::flush;
+  out << "trocar demo: scenario " << options.system.scenario << "\n  arm " << arm.name << " (" << arm_path
+      << "), LCM " << url << (own_bus ? " (a bus of its own)" : "") << "\n  service logs in " << run_dir.string()
+      << "\n";
+  launch::Supervisor supervisor(run_dir.string());
+  if (!own_bus) launch::refuse_other_systems(node, watch);
+  supervisor.set_bus({url, ""});
+  if (options.record) out << "  recording to " << log_path << "\n";
+  launch::LaunchSettings settings;
+  settings.ready_timeout = kDemoReadyTimeout;
+  settings.on_ready = [&out](const launch::ServiceLaunch& s, const launch::ServiceRecord& record, double) {
+    out << "  " << s.spec.name << " running (" << record.scheduling << ")\n" << std::flush;
   };
-  // The three fixed-rate loops get a real-time priority when the system allows it: on a shared
-  // two-core machine a compiler can otherwise hold one off its CPU for longer than the 0.1-0.2 s
-  // stale timeouts, and the monitor rightly stops the arm. The planner plans at normal priority.
-  const int priority = options.realtime ? kDemoRealtimePriority : 0;
-  if (firmware) {
-    // The real firmware ELF in simavr, its UART on a pty that trocar-bridge opens with termios; the
-    // bridge publishes the joint state from the pulses the firmware reports applying. The simulator
-    // runs an AVR core in real time and hardly ever sleeps: below the control loops' priority, so
-    // that it never holds one of them off its CPU, and above the rest of the machine.
-    const fs::path pty = out_dir / "run" / "firmware.pty";
-    fs::remove(pty);
-    start_and_wait({"firmware_sim", (fs::path(bin) / "trocar-firmware-sim").string(),
-                    {elf.lexically_normal().string(), "--pty-link", pty.string()}, priority / 2},
-                   [&pty] { return fs::exists(pty); });
-    start_and_wait({"bridge", (fs::path(bin) / "trocar-bridge").string(),
-                    {url_flag, "--port", pty.string(), "--transport", "termios", "--auto-arm", "--arm", arm_path,
-                     "--calibration", options.calibration, "--initial-rad", joined(scenario.start)},
-                    priority},
-                   [&observer] { return observer.observed().joint_states > 0; });
-  } else {
-    start_and_wait({"arm_sim", (fs::path(bin) / "trocar-arm-sim").string(),
-                    {url_flag, "--arm", arm_path, "--initial-rad", joined(scenario.start)}, priority});
+  try {
+    launch::start_system(system, supervisor, node, watch, settings);
+  } catch (const launch::LaunchError& e) {
+    throw Error(std::string("demo: ") + e.what());
   }
-  start_and_wait({"distance_monitor", (fs::path(bin) / "trocar-distance-monitor").string(),
-                  {url_flag, "--arm", arm_path, "--scenario", scenario.source}, priority});
-  start_and_wait({"rcm_controller", (fs::path(bin) / "trocar-rcm-controller").string(),
-                  {url_flag, "--arm", arm_path, "--scenario", scenario.source}, priority});
-  supervisor.start({"planner", (fs::path(bin) / "trocar-planner").string(),
-                    {url_flag, "--arm", arm_path, "--scenario", scenario.source, "--exit-when-done"}});
   out << "\n";
 
   const auto start = std::chrono::steady_clock::now();
@@ -278,15 +205,15 @@ int run_system_demo(const SystemDemoOptions& options, std::ostream& out) {
       break;
     }
     std::string gone;
-    for (const ServiceRecord& r : supervisor.services()) {
-      if (r.name != "lcm-logger" && !supervisor.alive(r.name)) gone = r.name;
+    for (const launch::ServiceRecord& r : supervisor.services()) {
+      if (r.name != launch::kLoggerName && !supervisor.alive(r.name)) gone = r.name;
     }
     if (!gone.empty()) {
       // The planner exits right after its last status: give that datagram time to arrive.
       const auto drain_until = std::chrono::steady_clock::now() + std::chrono::seconds(1);
       while (!observer.finished() && std::chrono::steady_clock::now() < drain_until) node.handle_timeout(20);
       if (observer.finished()) continue;
-      failure = gone + " exited before the scenario ended; see its log in " + (out_dir / "run" / "logs").string();
+      failure = gone + " exited before the scenario ended; see its log in " + (run_dir / "logs").string();
       break;
     }
   }
@@ -297,9 +224,10 @@ int run_system_demo(const SystemDemoOptions& options, std::ostream& out) {
   const std::string summary_path = (out_dir / "summary.json").string();
   std::ofstream file(summary_path);
   if (!file) throw Error("demo: cannot write " + summary_path);
-  nlohmann::json summary = nlohmann::json::parse(summary_json(observer.observed(), arm.name, log_path));
-  summary["arm_backend"] = options.arm_backend;
-  file << summary.dump(2) << "\n";
+  DemoSummary summary = to_summary(observer.observed(), arm.name, log_path);
+  summary.arm_path = arm_path;
+  summary.arm_backend = launch::to_string(options.system.backend);
+  file << summary_json(summary);
   out << "\nsummary: " << summary_path << "\n";
   if (!log_path.empty()) out << "recording: " << log_path << "\n";
 

@@ -83,6 +83,10 @@ Ring make_ring(const Eigen::Vector3d& center, const Eigen::Matrix3d& rotation, d
   return ring;
 }
 
+Ring make_ring(const IncisionSpec& incision) {
+  return make_ring(incision.center, incision.rotation, incision.radius, incision.tube_radius);
+}
+
 bool is_valid(const Ring& ring) noexcept {
   return ring.center.allFinite() && ring.rotation.allFinite() && std::isfinite(ring.radius) && ring.radius > 0.0 &&
          std::isfinite(ring.tube_radius) && ring.tube_radius >= 0.0 && ring.tube_radius < ring.radius &&

@@ -39,11 +39,6 @@ inline Eigen::Vector3d rotation_log(const Eigen::Matrix3d& r) {
   return (angle / s) * quat.vec();
 }
 
-//! Angle between two unit vectors, accurate near 0 and π [rad].
-inline double angle_between(const Eigen::Vector3d& a, const Eigen::Vector3d& b) {
-  return std::atan2(a.cross(b).norm(), a.dot(b));
-}
-
 //! Clamps every joint of `q` into [q_min, q_max]; returns true when any joint moved.
 inline bool clamp_to_limits(const ArmModel& model, JointVector& q) {
   bool moved = false;

@@ -85,40 +85,15 @@ PoseIk::PoseIk(Kinematics kinematics, PoseIkOptions options)
 
 PoseIk::PoseIk(ArmModel model, PoseIkOptions options) : PoseIk(Kinematics(std::move(model)), options) {}
 
-Status PoseIk::solve(const Pose& target, PoseIkResult& result) const {
-  return solve(target, kinematics_.model().mid_range(), result);
-}
-
 Status PoseIk::solve(const Pose& target, const JointVector& seed, PoseIkResult& result) const {
   ik_detail::Task task;
-  if (!ik_detail::all_finite(target) || !ik_detail::is_rotation(target.linear())) {
-    result = PoseIkResult{};
-    result.status = Status::kInvalidInput;
-    result.q = seed;
-    return result.status;
-  }
-  task.pose = target;
-  task.position = target.translation();
+  if (!ik_detail::pose_task(target, task)) return ik_detail::refuse(result, seed);
   return run(task, seed, true, result);
 }
 
-Status PoseIk::solve_axis(const AxisTarget& target, PoseIkResult& result) const {
-  return solve_axis(target, kinematics_.model().mid_range(), result);
-}
-
 Status PoseIk::solve_axis(const AxisTarget& target, const JointVector& seed, PoseIkResult& result) const {
-  constexpr double kMinAxisNorm = 1e-9;
   ik_detail::Task task;
-  const double axis_norm = target.axis.norm();
-  if (!target.position.allFinite() || !std::isfinite(axis_norm) || axis_norm < kMinAxisNorm) {
-    result = PoseIkResult{};
-    result.status = Status::kInvalidInput;
-    result.q = seed;
-    return result.status;
-  }
-  task.axis_only = true;
-  task.position = target.position;
-  task.axis = target.axis / axis_norm;
+  if (!ik_detail::axis_task(target, task)) return ik_detail::refuse(result, seed);
   return run(task, seed, true, result);
 }
 

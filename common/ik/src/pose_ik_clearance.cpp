@@ -164,31 +164,14 @@ struct Candidate {
 Status PoseIk::solve_with_clearance(const Pose& target, const Ring& ring, double margin, int starts,
                                     ClearanceIkResult& result) const {
   ik_detail::Task task;
-  if (!ik_detail::all_finite(target) || !ik_detail::is_rotation(target.linear())) {
-    result = ClearanceIkResult{};
-    result.status = Status::kInvalidInput;
-    result.q = kinematics_.model().mid_range();
-    return result.status;
-  }
-  task.pose = target;
-  task.position = target.translation();
+  if (!ik_detail::pose_task(target, task)) return ik_detail::refuse(result, kinematics_.model().mid_range());
   return run_with_clearance(task, ring, margin, starts, result);
 }
 
 Status PoseIk::solve_axis_with_clearance(const AxisTarget& target, const Ring& ring, double margin, int starts,
                                          ClearanceIkResult& result) const {
-  constexpr double kMinAxisNorm = 1e-9;
   ik_detail::Task task;
-  const double axis_norm = target.axis.norm();
-  if (!target.position.allFinite() || !std::isfinite(axis_norm) || axis_norm < kMinAxisNorm) {
-    result = ClearanceIkResult{};
-    result.status = Status::kInvalidInput;
-    result.q = kinematics_.model().mid_range();
-    return result.status;
-  }
-  task.axis_only = true;
-  task.position = target.position;
-  task.axis = target.axis / axis_norm;
+  if (!ik_detail::axis_task(target, task)) return ik_detail::refuse(result, kinematics_.model().mid_range());
   return run_with_clearance(task, ring, margin, starts, result);
 }
 

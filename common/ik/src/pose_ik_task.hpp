@@ -56,5 +56,34 @@ struct Task {
   }
 };
 
+//! The task of reaching the full pose `target`; false when it is not finite or not a rotation.
+inline bool pose_task(const Pose& target, Task& task) {
+  if (!all_finite(target) || !is_rotation(target.linear())) return false;
+  task.pose = target;
+  task.position = target.translation();
+  return true;
+}
+
+//! The task of putting the tip at target.position with the tool along target.axis; false when the
+//! position is not finite or the axis is not a direction.
+inline bool axis_task(const AxisTarget& target, Task& task) {
+  constexpr double kMinAxisNorm = 1e-9;
+  const double axis_norm = target.axis.norm();
+  if (!target.position.allFinite() || !std::isfinite(axis_norm) || axis_norm < kMinAxisNorm) return false;
+  task.axis_only = true;
+  task.position = target.position;
+  task.axis = target.axis / axis_norm;
+  return true;
+}
+
+//! Resets `result` to a refused query answered with `q`; returns kInvalidInput.
+template <typename Result>
+Status refuse(Result& result, const JointVector& q) {
+  result = Result{};
+  result.status = Status::kInvalidInput;
+  result.q = q;
+  return result.status;
+}
+
 }  // namespace ik_detail
 }  // namespace trocar

@@ -5,13 +5,26 @@
 
 namespace trocar {
 
+namespace {
+
+// Mid-range q̄_i and range q_iM − q_im of a joint [rad].
+struct JointRange {
+  double mid;
+  double range;
+};
+
+JointRange range_of(const ArmModel& model, int i) {
+  const auto& joint = model.joints[static_cast<std::size_t>(i)];
+  return {0.5 * (joint.q_min + joint.q_max), joint.q_max - joint.q_min};
+}
+
+}  // namespace
+
 void joint_limit_terms(const ArmModel& model, const JointVector& q, JointVector& terms) {
-  const int n = model.dof();
-  terms.resize(n);
-  for (int i = 0; i < n; ++i) {
-    const auto& joint = model.joints[static_cast<std::size_t>(i)];
-    const double mid = 0.5 * (joint.q_min + joint.q_max);
-    const double normalised = (q[i] - mid) / (joint.q_max - joint.q_min);
+  terms.resize(model.dof());
+  for (int i = 0; i < model.dof(); ++i) {
+    const JointRange r = range_of(model, i);
+    const double normalised = (q[i] - r.mid) / r.range;
     terms[i] = normalised * normalised;
   }
 }
@@ -23,13 +36,10 @@ double joint_limit_metric(const ArmModel& model, const JointVector& q) {
 }
 
 void joint_limit_gradient(const ArmModel& model, const JointVector& q, JointVector& gradient) {
-  const int n = model.dof();
-  gradient.resize(n);
-  for (int i = 0; i < n; ++i) {
-    const auto& joint = model.joints[static_cast<std::size_t>(i)];
-    const double mid = 0.5 * (joint.q_min + joint.q_max);
-    const double range = joint.q_max - joint.q_min;
-    gradient[i] = 2.0 * (q[i] - mid) / (range * range);
+  gradient.resize(model.dof());
+  for (int i = 0; i < model.dof(); ++i) {
+    const JointRange r = range_of(model, i);
+    gradient[i] = 2.0 * (q[i] - r.mid) / (r.range * r.range);
   }
 }
 

@@ -4,10 +4,12 @@
 
 #include <cmath>
 #include <fstream>
+#include <iterator>
 #include <numbers>
 #include <set>
-#include <sstream>
+#include <vector>
 
+#include "trocar/config_value.hpp"
 #include "trocar/error.hpp"
 
 namespace trocar {
@@ -18,15 +20,10 @@ struct Units {
   double angle = 1.0;   // radians per file unit
 };
 
-std::string format_value(double value) {
-  std::ostringstream out;
-  out.precision(10);
-  out << value;
-  return out.str();
-}
+constexpr const char* kComponent = "arm_model";
 
 [[noreturn]] void fail(const std::string& source, const std::string& field, const std::string& what) {
-  throw ConfigError("arm_model: " + source + ": " + field + ": " + what);
+  config::fail(kComponent, source, field, what);
 }
 
 std::string node_text(const YAML::Node& node) {
@@ -48,47 +45,7 @@ void reject_unknown_keys(const YAML::Node& map, const std::set<std::string>& all
 }
 
 double read_number(const YAML::Node& node, const std::string& source, const std::string& field) {
-  if (!node.IsDefined() || node.IsNull()) fail(source, field, "missing (expected a number)");
-  if (!node.IsScalar()) fail(source, field, node_text(node) + " is not a number");
-  const std::string& text = node.Scalar();
-  // "pi" expressions are allowed so that tables can be written as printed (π/2, -pi/2).
-  std::string compact;
-  for (char c : text) {
-    if (c != ' ') compact += c;
-  }
-  double sign = 1.0;
-  std::string body = compact;
-  if (!body.empty() && (body[0] == '-' || body[0] == '+')) {
-    sign = body[0] == '-' ? -1.0 : 1.0;
-    body = body.substr(1);
-  }
-  if (body.rfind("pi", 0) == 0) {
-    double value = std::numbers::pi;
-    const std::string rest = body.substr(2);
-    if (!rest.empty()) {
-      if (rest[0] != '/' && rest[0] != '*') fail(source, field, "'" + text + "' is not a number");
-      try {
-        std::size_t used = 0;
-        const double factor = std::stod(rest.substr(1), &used);
-        if (used != rest.size() - 1) throw std::invalid_argument("trailing");
-        value = rest[0] == '/' ? value / factor : value * factor;
-      } catch (const std::exception&) {
-        fail(source, field, "'" + text + "' is not a number (expected e.g. 1.5, pi/2, -pi/4)");
-      }
-    }
-    return sign * value;
-  }
-  try {
-    std::size_t used = 0;
-    const double value = std::stod(compact, &used);
-    if (used != compact.size()) throw std::invalid_argument("trailing");
-    if (!std::isfinite(value)) fail(source, field, "'" + text + "' is not finite");
-    return value;
-  } catch (const ConfigError&) {
-    throw;
-  } catch (const std::exception&) {
-    fail(source, field, "'" + text + "' is not a number (expected e.g. 1.5, pi/2, -pi/4)");
-  }
+  return config::yaml_number(node, kComponent, source, field);
 }
 
 Units read_units(const YAML::Node& node, const std::string& source) {
@@ -118,17 +75,10 @@ Pose read_base(const YAML::Node& node, const Units& units, const std::string& so
   if (!node.IsMap()) fail(source, "base", node_text(node) + " (expected {position: [x,y,z], rpy: [r,p,y]})");
   reject_unknown_keys(node, {"position", "rpy"}, source, "base.");
   auto read_triple = [&](const char* key, double scale) {
-    Eigen::Vector3d v = Eigen::Vector3d::Zero();
     const YAML::Node n = node[key];
-    if (!n.IsDefined()) return v;
-    if (!n.IsSequence() || n.size() != 3) {
-      fail(source, std::string("base.") + key, node_text(n) + " (expected a list of 3 numbers)");
-    }
-    for (std::size_t i = 0; i < 3; ++i) {
-      v[static_cast<Eigen::Index>(i)] =
-          scale * read_number(n[i], source, std::string("base.") + key + "[" + std::to_string(i) + "]");
-    }
-    return v;
+    if (!n.IsDefined()) return Eigen::Vector3d::Zero().eval();
+    const std::vector<double> v = config::yaml_numbers(n, kComponent, source, std::string("base.") + key, 3, scale);
+    return Eigen::Vector3d(v[0], v[1], v[2]);
   };
   const Eigen::Vector3d position = read_triple("position", units.length);
   const Eigen::Vector3d rpy = read_triple("rpy", units.angle);
@@ -188,20 +138,20 @@ void ArmModel::validate() const {
     }
     if (!(j.q_min < j.q_max)) {
       fail(where, field + ".limits",
-           "min " + format_value(j.q_min) + " >= max " + format_value(j.q_max) + " [rad] (expected min < max)");
+           "min " + config::format(j.q_min) + " >= max " + config::format(j.q_max) + " [rad] (expected min < max)");
     }
     if (j.max_velocity <= 0.0) {
-      fail(where, field + ".max_velocity", format_value(j.max_velocity) + " [rad/s] (expected > 0)");
+      fail(where, field + ".max_velocity", config::format(j.max_velocity) + " [rad/s] (expected > 0)");
     }
     if (j.link_radius < 0.0) {
-      fail(where, field + ".link_radius", format_value(j.link_radius) + " [m] (expected >= 0)");
+      fail(where, field + ".link_radius", config::format(j.link_radius) + " [m] (expected >= 0)");
     }
   }
   if (!std::isfinite(tool_length) || tool_length < 0.0) {
-    fail(where, "tool.length", format_value(tool_length) + " [m] (expected finite and >= 0)");
+    fail(where, "tool.length", config::format(tool_length) + " [m] (expected finite and >= 0)");
   }
   if (!std::isfinite(tool_radius) || tool_radius < 0.0) {
-    fail(where, "tool.radius", format_value(tool_radius) + " [m] (expected finite and >= 0)");
+    fail(where, "tool.radius", config::format(tool_radius) + " [m] (expected finite and >= 0)");
   }
 }
 
@@ -276,9 +226,7 @@ ArmModel parse_arm_model(const std::string& yaml_text, const std::string& source
 ArmModel load_arm_model(const std::string& path) {
   std::ifstream file(path);
   if (!file) throw ConfigError("arm_model: " + path + ": cannot open file (expected a readable YAML arm model)");
-  std::stringstream text;
-  text << file.rdbuf();
-  return parse_arm_model(text.str(), path);
+  return parse_arm_model(std::string(std::istreambuf_iterator<char>(file), std::istreambuf_iterator<char>()), path);
 }
 
 }  // namespace trocar

@@ -5,37 +5,29 @@
 #include <cmath>
 #include <filesystem>
 #include <initializer_list>
+#include <iterator>
 #include <numbers>
 
+#include "trocar/config_value.hpp"
 #include "trocar/error.hpp"
 
 namespace trocar {
 namespace {
 
+constexpr const char* kComponent = "scenario";
+
 [[noreturn]] void fail(const std::string& source, const std::string& field, const std::string& what) {
-  throw ConfigError("scenario: " + source + ": " + field + ": " + what);
+  config::fail(kComponent, source, field, what);
 }
 
 double number(const YAML::Node& node, const std::string& source, const std::string& field) {
   if (!node.IsDefined() || !node.IsScalar()) fail(source, field, "missing or not a number");
-  try {
-    const double value = node.as<double>();
-    if (!std::isfinite(value)) fail(source, field, "'" + node.Scalar() + "' is not finite");
-    return value;
-  } catch (const YAML::Exception&) {
-    fail(source, field, "'" + node.Scalar() + "' is not a number");
-  }
+  return config::yaml_number(node, kComponent, source, field);
 }
 
 std::vector<double> numbers(const YAML::Node& node, std::size_t expected, const std::string& source,
                             const std::string& field) {
-  if (!node.IsDefined() || !node.IsSequence() || (expected != 0 && node.size() != expected)) {
-    fail(source, field,
-         expected ? "expected a list of " + std::to_string(expected) + " numbers" : "expected a list of numbers");
-  }
-  std::vector<double> out;
-  for (std::size_t i = 0; i < node.size(); ++i) out.push_back(number(node[i], source, field + "[" + std::to_string(i) + "]"));
-  return out;
+  return config::yaml_numbers(node, kComponent, source, field, expected);
 }
 
 std::string text_of(const YAML::Node& node) {
@@ -143,21 +135,10 @@ ScenarioStep parse_step(const YAML::Node& node, std::size_t index, const Scenari
 }  // namespace
 
 const char* to_string(StepKind kind) {
-  switch (kind) {
-    case StepKind::kApproach:
-      return "approach";
-    case StepKind::kInsert:
-      return "insert";
-    case StepKind::kRun:
-      return "run";
-    case StepKind::kMove:
-      return "move";
-    case StepKind::kHold:
-      return "hold";
-    case StepKind::kReturn:
-      return "return";
-  }
-  return "unknown";
+  static constexpr const char* kNames[] = {"approach", "insert", "run", "move", "hold", "return"};  // enum order
+  static_assert(std::size(kNames) == static_cast<std::size_t>(StepKind::kReturn) + 1);
+  const auto index = static_cast<std::size_t>(kind);
+  return index < std::size(kNames) ? kNames[index] : "unknown";
 }
 
 Eigen::Vector3d IncisionMotion::offset(double t) const {

@@ -1,21 +1,14 @@
 #include "trocar/types.hpp"
 
+#include <iterator>
+
 namespace trocar {
 
 const char* to_string(Status status) {
-  switch (status) {
-    case Status::kOk:
-      return "ok";
-    case Status::kInvalidInput:
-      return "invalid_input";
-    case Status::kSingular:
-      return "singular";
-    case Status::kLimitReached:
-      return "limit_reached";
-    case Status::kNotConverged:
-      return "not_converged";
-  }
-  return "unknown";
+  static constexpr const char* kNames[] = {"ok", "invalid_input", "singular", "limit_reached",
+                                           "not_converged"};  // enum order
+  static_assert(std::size(kNames) == static_cast<std::size_t>(Status::kNotConverged) + 1);
+  return name_in(kNames, status);
 }
 
 }  // namespace trocar

@@ -6,31 +6,19 @@
 #include <limits>
 #include <numbers>
 #include <random>
-#include <sstream>
 #include <utility>
 
+#include "trocar/config_value.hpp"
 #include "trocar/error.hpp"
+#include "trocar/rcm_rollout.hpp"
 
 namespace trocar {
 namespace {
 
+constexpr const char* kComponent = "approach_planner";
 constexpr double kInf = std::numeric_limits<double>::infinity();
 constexpr double kDuplicatePose = 1.0 * std::numbers::pi / 180.0;  // stand-offs closer than this are one [rad]
 constexpr double kFarStandoffFactor = 2.5;  // the "retract" via point sits this many stand-offs out [-]
-
-std::string num(double value) {
-  std::ostringstream out;
-  out.precision(6);
-  out << value;
-  return out.str();
-}
-
-void check_setting(const char* field, double value, double lo, double hi, const char* unit) {
-  if (!std::isfinite(value) || value < lo || value > hi) {
-    throw ConfigError(std::string("approach_planner: ") + field + " = " + num(value) + ": expected a finite value in [" +
-                      num(lo) + ", " + num(hi) + "] " + unit);
-  }
-}
 
 PoseIkOptions ik_options(const ApproachSettings& settings) {
   settings.validate();
@@ -96,19 +84,19 @@ struct Profile {
 }  // namespace
 
 void ApproachSettings::validate() const {
-  check_setting("standoff", standoff, 0.0, 1.0, "m");
-  check_setting("clearance_margin", clearance_margin, -1.0, 1.0, "m");
-  check_setting("random_seeds", random_seeds, 0, 10000, "");
-  check_setting("ik_time_limit", ik_time_limit, 1e-4, 60.0, "s");
-  check_setting("ik_tolerance", ik_tolerance, 1e-14, 1e-2, "m / rad");
-  check_setting("advance_samples", advance_samples, 1, 100000, "");
-  check_setting("max_advance_step", max_advance_step, 1e-6, 3.2, "rad");
-  check_setting("path_step", path_step, 1e-5, 1.0, "rad");
-  check_setting("velocity_fraction", velocity_fraction, 1e-3, 1.0, "(fraction of max_velocity)");
-  check_setting("ramp_time", ramp_time, 0.0, 60.0, "s");
-  check_setting("max_points", max_points, 8, 100000, "");
-  check_setting("min_point_spacing", min_point_spacing, 1e-4, 10.0, "s");
-  check_setting("rollout_rate", rollout_rate, 1.0, 10000.0, "Hz");
+  config::check_range(kComponent, "standoff", standoff, 0.0, 1.0, "m");
+  config::check_range(kComponent, "clearance_margin", clearance_margin, -1.0, 1.0, "m");
+  config::check_range(kComponent, "random_seeds", random_seeds, 0, 10000, "");
+  config::check_range(kComponent, "ik_time_limit", ik_time_limit, 1e-4, 60.0, "s");
+  config::check_range(kComponent, "ik_tolerance", ik_tolerance, 1e-14, 1e-2, "m / rad");
+  config::check_range(kComponent, "advance_samples", advance_samples, 1, 100000, "");
+  config::check_range(kComponent, "max_advance_step", max_advance_step, 1e-6, 3.2, "rad");
+  config::check_range(kComponent, "path_step", path_step, 1e-5, 1.0, "rad");
+  config::check_range(kComponent, "velocity_fraction", velocity_fraction, 1e-3, 1.0, "(fraction of max_velocity)");
+  config::check_range(kComponent, "ramp_time", ramp_time, 0.0, 60.0, "s");
+  config::check_range(kComponent, "max_points", max_points, 8, 100000, "");
+  config::check_range(kComponent, "min_point_spacing", min_point_spacing, 1e-4, 10.0, "s");
+  config::check_range(kComponent, "rollout_rate", rollout_rate, 1.0, 10000.0, "Hz");
 }
 
 struct ApproachPlanner::Candidate {
@@ -126,10 +114,17 @@ ApproachPlanner::ApproachPlanner(Kinematics kinematics, const Ring& ring, Approa
   for (int i = 0; i < kin_.dof(); ++i) {
     const double v = kin_.model().joints[static_cast<std::size_t>(i)].max_velocity;
     if (!(v > 0.0)) {
-      throw ConfigError("approach_planner: joint " + std::to_string(i + 1) + " max_velocity = " + num(v) + " in " +
+      throw ConfigError("approach_planner: joint " + std::to_string(i + 1) + " max_velocity = " + config::format(v) + " in " +
                         kin_.model().source + ": expected > 0 rad/s (the plan is timed with it)");
     }
   }
+}
+
+ApproachPlanner ApproachPlanner::for_scenario(Kinematics kinematics, const Scenario& scenario,
+                                              ApproachSettings settings) {
+  settings.standoff = scenario.standoff;
+  settings.clearance_margin = scenario.clearance_margin;
+  return ApproachPlanner(std::move(kinematics), make_ring(scenario.incision), settings);
 }
 
 double ApproachPlanner::clearance(const JointVector& q) const {
@@ -154,34 +149,12 @@ double ApproachPlanner::segment_clearance(const JointVector& a, const JointVecto
 }
 
 double ApproachPlanner::run_margin(const JointVector& q_start, const RunSpec& run) const {
-  const double dt = 1.0 / settings_.rollout_rate;
-  const int steps = static_cast<int>(std::lround(run.duration / dt));
-  RcmInput input;
-  input.incision_point = ring_.center;
-  input.tool_motion = run.v_u;
-  ArmFrames frames;
-  Jacobian jac;
-  RcmOutput output;
-  auto rate = [&](const JointVector& q, JointVector& qdot) {
-    kin_.forward(q, frames);
-    kin_.jacobian(frames, jac);
-    input.joint_positions = q;
-    law_.step(frames, jac, input, output);
-    qdot = output.joint_velocity;
-  };
-  JointVector q = q_start;
-  JointVector k1, k2, k3, k4;
+  RcmRollout rollout(kin_, law_, RolloutSettings{settings_.rollout_rate, Integrator::kRk4});
   double least = kInf;
-  for (int i = 0; i <= steps; ++i) {
-    const double margin = min_joint_margin(kin_.model(), q);
-    least = std::min(least, margin);
-    if (margin < 0.0 || i == steps) break;
-    rate(q, k1);
-    rate(q + 0.5 * dt * k1, k2);
-    rate(q + 0.5 * dt * k2, k3);
-    rate(q + dt * k3, k4);
-    q += dt / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
-  }
+  rollout.run(q_start, ring_.center, run, [&](const RcmRollout& r) {
+    least = std::min(least, min_joint_margin(kin_.model(), r.q()));
+    return least >= 0.0;  // a run that leaves the limits scores its excess; the rest does not matter
+  });
   return least;
 }
 
@@ -283,8 +256,8 @@ bool ApproachPlanner::finish(ApproachPlan& plan) const {
   plan.position_error = (tip.translation() - ring_.center).norm();
   plan.rotation_error = std::acos(std::clamp(tip.linear().col(2).dot(ring_.rotation.col(2)), -1.0, 1.0));
   if (plan.min_clearance < settings_.clearance_margin) {
-    plan.failure = "the timed plan's clearance " + num(plan.min_clearance) + " m is below the margin " +
-                   num(settings_.clearance_margin) + " m";
+    plan.failure = "the timed plan's clearance " + config::format(plan.min_clearance) + " m is below the margin " +
+                   config::format(settings_.clearance_margin) + " m";
     return false;
   }
   if (t.size() > settings_.max_points) {
@@ -347,10 +320,10 @@ ApproachPlan ApproachPlanner::plan(const JointVector& start_in, const std::vecto
     plan.position_error = step.position_error;
     plan.rotation_error = step.rotation_error;
     plan.failure = "no approach pose: from " + std::to_string(seeds.size()) +
-                   " IK seeds none puts the tool on the ring axis at the stand-off (" + num(settings_.standoff) +
+                   " IK seeds none puts the tool on the ring axis at the stand-off (" + config::format(settings_.standoff) +
                    " m) and advances it to the ring centre inside the joint limits with clearance >= " +
-                   num(settings_.clearance_margin) + " m; best residual at the ring centre: position " +
-                   num(step.position_error) + " m, axis " + num(step.rotation_error) + " rad";
+                   config::format(settings_.clearance_margin) + " m; best residual at the ring centre: position " +
+                   config::format(step.position_error) + " m, axis " + config::format(step.rotation_error) + " rad";
     plan.planning_time = elapsed();
     return plan;
   }
@@ -359,8 +332,8 @@ ApproachPlan ApproachPlanner::plan(const JointVector& start_in, const std::vecto
 
   const double start_clearance = clearance(start);
   if (start_clearance < settings_.clearance_margin) {
-    plan.failure = "the start configuration's clearance " + num(start_clearance) + " m is below the margin " +
-                   num(settings_.clearance_margin) + " m: no path from it can keep the margin";
+    plan.failure = "the start configuration's clearance " + config::format(start_clearance) + " m is below the margin " +
+                   config::format(settings_.clearance_margin) + " m: no path from it can keep the margin";
     plan.planning_time = elapsed();
     return plan;
   }
@@ -410,7 +383,7 @@ ApproachPlan ApproachPlanner::plan(const JointVector& start_in, const std::vecto
   }
   if (!chosen) {
     plan.failure = "no collision-free route: " + std::to_string(tried) + " direct and via-point joint paths to " +
-                   std::to_string(candidates.size()) + " stand-off poses all come closer than " + num(margin) +
+                   std::to_string(candidates.size()) + " stand-off poses all come closer than " + config::format(margin) +
                    " m to the ring";
     plan.planning_time = elapsed();
     return plan;
@@ -442,8 +415,8 @@ ApproachPlan ApproachPlanner::plan_move(const JointVector& start_in, const Joint
   plan.route = "direct";
   const double least = segment_clearance(plan.start, plan.goal);
   if (least < settings_.clearance_margin) {
-    plan.failure = "the straight joint move comes within " + num(least) + " m of the ring: expected >= " +
-                   num(settings_.clearance_margin) + " m";
+    plan.failure = "the straight joint move comes within " + config::format(least) + " m of the ring: expected >= " +
+                   config::format(settings_.clearance_margin) + " m";
     plan.min_clearance = least;
     return plan;
   }

@@ -14,4 +14,8 @@ ARDUINO_QUIET ?= 1
 CPPFLAGS += -DDECIMAL_DIG=__DECIMAL_DIG__
 CXXFLAGS_STD = -std=gnu++11 -fno-threadsafe-statics -flto
 
+# The protocol core lives in the sketch's src/ folder (the Arduino IDE compiles src/ recursively;
+# arduino-mk only the top level unless told). The sketch includes it as "src/trocar_protocol.h".
+LOCAL_CPP_SRCS = $(wildcard *.cpp) $(wildcard src/*.cpp)
+
 include $(ARDMK_DIR)/Arduino.mk

@@ -5,7 +5,7 @@
 #include "pin_map.h"
 #include "servo_driver.h"
 #include "servo_supervisor.h"
-#include "trocar_protocol.h"
+#include "src/trocar_protocol.h"
 
 namespace trocar {
 namespace firmware {

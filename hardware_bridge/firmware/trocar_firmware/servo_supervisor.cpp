@@ -209,9 +209,9 @@ void ServoSupervisor::step_frames(uint16_t frames) {
     const uint16_t a = applied_us_[i];
     const uint16_t t = target_us_[i];
     if (a < t) {
-      applied_us_[i] = (t - a > step) ? static_cast<uint16_t>(a + step) : t;
+      applied_us_[i] = (static_cast<uint32_t>(t - a) > step) ? static_cast<uint16_t>(a + step) : t;
     } else if (a > t) {
-      applied_us_[i] = (a - t > step) ? static_cast<uint16_t>(a - step) : t;
+      applied_us_[i] = (static_cast<uint32_t>(a - t) > step) ? static_cast<uint16_t>(a - step) : t;
     }
   }
 }

@@ -5,7 +5,7 @@
 
 #include <stdint.h>
 
-#include "trocar_protocol.h"
+#include "src/trocar_protocol.h"
 
 namespace trocar {
 namespace firmware {

@@ -3,7 +3,7 @@
 find_program(TROCAR_CLANGXX NAMES clang++ clang++-16 clang++-15 clang++-14 DOC "clang++ for the fuzz targets")
 set(fuzzer ${PROJECT_BINARY_DIR}/tests/bridge_protocol_fuzzer)
 set(protocol_dir ${CMAKE_CURRENT_SOURCE_DIR}/..)
-set(fuzz_sources ${CMAKE_CURRENT_SOURCE_DIR}/packet_parser_fuzzer.cpp ${protocol_dir}/core/trocar_protocol.cpp
+set(fuzz_sources ${CMAKE_CURRENT_SOURCE_DIR}/packet_parser_fuzzer.cpp ${TROCAR_PROTOCOL_CORE_DIR}/trocar_protocol.cpp
                  ${protocol_dir}/src/protocol.cpp)
 
 if(TROCAR_CLANGXX)
@@ -11,9 +11,9 @@ if(TROCAR_CLANGXX)
     OUTPUT ${fuzzer}
     COMMAND ${CMAKE_COMMAND} -E make_directory ${PROJECT_BINARY_DIR}/tests
     COMMAND ${TROCAR_CLANGXX} -std=c++20 -g -O1 -Wall -Wextra -Werror -fsanitize=fuzzer,address,undefined
-            -fno-sanitize-recover=undefined -I${protocol_dir}/core -I${protocol_dir}/include ${fuzz_sources}
+            -fno-sanitize-recover=undefined -I${TROCAR_PROTOCOL_CORE_DIR} -I${protocol_dir}/include ${fuzz_sources}
             -o ${fuzzer}
-    DEPENDS ${fuzz_sources} ${protocol_dir}/core/trocar_protocol.h ${protocol_dir}/include/trocar/bridge/protocol.hpp
+    DEPENDS ${fuzz_sources} ${TROCAR_PROTOCOL_CORE_DIR}/trocar_protocol.h ${protocol_dir}/include/trocar/bridge/protocol.hpp
     COMMENT "Building bridge_protocol_fuzzer (clang++, libFuzzer, ASan, UBSan)"
     VERBATIM)
   add_custom_target(bridge_protocol_fuzzer ALL DEPENDS ${fuzzer})

@@ -4,9 +4,18 @@
 #include <cmath>
 
 namespace trocar::service {
+namespace {
+
+constexpr double kMaxPeriod = 60.0;            // longest heartbeat period believed [s]
+constexpr int64_t kForgetAfter = 600'000'000;  // a writer silent this long is forgotten [us]
+constexpr std::size_t kMaxPeers = 256;         // writers remembered at most [-]
+
+}  // namespace
 
 PeerEvent PeerWatch::observe(const heartbeat_t& msg, int64_t now) {
-  const double period = std::isfinite(msg.period) && msg.period > 0.0 ? msg.period : 1.0;
+  // A period from the wire is clamped so that a crafted value neither overflows nor keeps a
+  // writer "alive" for hours.
+  const double period = std::isfinite(msg.period) && msg.period > 0.0 ? std::clamp(msg.period, 1e-3, kMaxPeriod) : 1.0;
   const auto deadline = static_cast<int64_t>(std::llround(kHeartbeatMissedPeriods * period * 1e6));
   const bool stopping = msg.state.rfind("stopping", 0) == 0;
   for (Peer& p : peers_) {
@@ -19,6 +28,10 @@ PeerEvent PeerWatch::observe(const heartbeat_t& msg, int64_t now) {
       return PeerEvent::kKnown;
     }
   }
+  // Writers dead for long are forgotten, so restart loops and stray writers cannot grow the table
+  // without bound (and with it the scans of every heartbeat).
+  forget_older_than(kForgetAfter, now);
+  if (peers_.size() >= kMaxPeers) peers_.erase(peers_.begin());
   const bool other_alive = live_count(msg.service, now) > 0;
   const bool seen_before = std::any_of(peers_.begin(), peers_.end(),
                                        [&](const Peer& p) { return p.service == msg.service; });

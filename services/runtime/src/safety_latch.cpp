@@ -1,48 +1,48 @@
 #include "trocar/service/safety_latch.hpp"
 
 #include <cstdio>
+#include <iterator>
+
+#include "trocar/types.hpp"
 
 namespace trocar::service {
 
 const char* to_string(LatchEvent event) {
-  switch (event) {
-    case LatchEvent::kNone:
-      return "none";
-    case LatchEvent::kLatched:
-      return "latched";
-    case LatchEvent::kReleased:
-      return "released";
-    case LatchEvent::kRefused:
-      return "refused";
-    case LatchEvent::kIgnored:
-      return "ignored";
-  }
-  return "unknown";
+  static constexpr const char* kNames[] = {"none", "latched", "released", "refused", "ignored"};  // enum order
+  return name_in(kNames, event);
 }
 
 const char* safety_cause_name(int8_t cause) {
-  switch (cause) {
-    case safety_t::CAUSE_NONE:
-      return "none";
-    case safety_t::CAUSE_CLEARANCE:
-      return "clearance";
-    case safety_t::CAUSE_JOINT_LIMIT:
-      return "joint_limit";
-    case safety_t::CAUSE_STALE_INPUT:
-      return "stale_input";
-    case safety_t::CAUSE_OPERATOR:
-      return "operator";
-    case safety_t::CAUSE_INTERNAL:
-      return "internal";
-    case safety_t::CAUSE_MONITOR_LOST:
-      return "monitor_lost";
-    case safety_t::CAUSE_RCM_ERROR:
-      return "rcm_error";
-    case safety_t::CAUSE_INCISION:
-      return "incision";
-    default:
-      return "unknown";
+  static constexpr const char* kNames[] = {"none",     "clearance",    "joint_limit", "stale_input", "operator",
+                                           "internal", "monitor_lost", "rcm_error",   "incision"};  // CAUSE_* order
+  static_assert(std::size(kNames) == safety_t::CAUSE_INCISION + 1);
+  return name_in(kNames, cause);
+}
+
+Verdict SafetyCommandGate::admit(const safety_command_t& cmd, int64_t now_wall) {
+  Verdict v = check_safety_command(cmd);
+  if (!v.ok()) return v;
+  // Differences are formed in unsigned arithmetic: a crafted utime must not overflow.
+  const auto age = static_cast<int64_t>(static_cast<uint64_t>(now_wall) - static_cast<uint64_t>(cmd.utime));
+  if (age > kSafetyCommandMaxAge || age < -kSafetyCommandMaxAge) {
+    return Verdict::reject(Reject::kStale,
+                           "utime %lld is %.3f s from the receiver's clock: expected within %.1f s (one age limit "
+                           "for operator safety commands)",
+                           static_cast<long long>(cmd.utime), static_cast<double>(age) * 1e-6,
+                           static_cast<double>(kSafetyCommandMaxAge) * 1e-6);
   }
+  if (cmd.request != safety_command_t::REQUEST_CLEAR) return Verdict::accept();
+  const ClearId id{cmd.utime, cmd.seq};
+  for (std::size_t i = 0; i < count_; ++i) {
+    if (seen_[i] == id) {
+      return Verdict::reject(Reject::kOutOfOrder, "clear utime %lld seq %lld was already applied (a replay)",
+                             static_cast<long long>(cmd.utime), static_cast<long long>(cmd.seq));
+    }
+  }
+  seen_[next_] = id;
+  next_ = (next_ + 1) % kMemory;
+  if (count_ < kMemory) ++count_;
+  return Verdict::accept();
 }
 
 LatchEvent SafetyLatch::latch(int8_t cause, const char* reason, int64_t now) {
@@ -106,8 +106,12 @@ LatchEvent SafetyLatch::follower_verdict(const safety_t& msg, int64_t now) {
   monitor_state_ = msg.state;
   monitor_cause_ = msg.cause;
   if (restarted) {
-    // A new monitor knows nothing of what the old one latched: its OK is no evidence of safety.
-    return latch(safety_t::CAUSE_MONITOR_LOST, "the monitor restarted (its seq went back)", now);
+    // A new monitor knows nothing of what the old one latched or refused: its OK is no evidence
+    // of safety, and a clear the old one refused must not be released by the new one's verdict.
+    const LatchEvent event = latch(safety_t::CAUSE_MONITOR_LOST, "the monitor restarted (its seq went back)", now);
+    clear_count_ = 0;
+    clear_next_ = 0;
+    return event;
   }
   if (msg.state == safety_t::STATE_STOP) {
     char text[kReasonSize];

@@ -5,6 +5,8 @@
 #include <cstdarg>
 #include <cstdio>
 
+#include "trocar/types.hpp"
+
 namespace trocar::service {
 namespace {
 
@@ -17,23 +19,22 @@ bool in_mode_range(int8_t mode) {
          mode == joint_command_t::MODE_RCM;
 }
 
+// Every safety_t.CAUSE_* value, those the controller and the bridge latch on included.
+Verdict check_cause(const char* field, int8_t cause) {
+  if (cause >= safety_t::CAUSE_NONE && cause <= safety_t::CAUSE_INCISION) return Verdict::accept();
+  return Verdict::reject(Reject::kOutOfRange,
+                         "%s = %d: expected CAUSE_NONE (0) .. CAUSE_INCISION (8)", field,
+                         static_cast<int>(cause));
+}
+
 }  // namespace
 
 const char* to_string(Reject reason) {
-  switch (reason) {
-    case Reject::kNone: return "none";
-    case Reject::kUndecodable: return "undecodable";
-    case Reject::kBadLength: return "bad_length";
-    case Reject::kDecodeException: return "decode_exception";
-    case Reject::kHandlerException: return "handler_exception";
-    case Reject::kNonFinite: return "non_finite";
-    case Reject::kSizeMismatch: return "size_mismatch";
-    case Reject::kOutOfRange: return "out_of_range";
-    case Reject::kOutOfOrder: return "out_of_order";
-    case Reject::kStale: return "stale";
-    case Reject::kWrongMode: return "wrong_mode";
-  }
-  return "unknown";
+  static constexpr const char* kNames[] = {"none",       "undecodable",  "bad_length",   "decode_exception",
+                                           "handler_exception", "non_finite", "size_mismatch", "out_of_range",
+                                           "out_of_order", "stale",        "wrong_mode"};  // enum order
+  static_assert(sizeof kNames / sizeof kNames[0] == kRejectCount);
+  return name_in(kNames, reason);
 }
 
 Verdict Verdict::reject(Reject reason, const char* format, ...) {
@@ -251,12 +252,7 @@ Verdict check_safety(const safety_t& msg) {
                            "state = %d: expected STATE_OK (0) .. STATE_STOP (2)",
                            static_cast<int>(msg.state));
   }
-  if (msg.cause < safety_t::CAUSE_NONE || msg.cause > safety_t::CAUSE_INTERNAL) {
-    return Verdict::reject(Reject::kOutOfRange,
-                           "cause = %d: expected CAUSE_NONE (0) .. CAUSE_INTERNAL (5)",
-                           static_cast<int>(msg.cause));
-  }
-  return Verdict::accept();
+  return check_cause("cause", msg.cause);
 }
 
 Verdict check_clearance(const clearance_t& msg, const ArmModel& arm) {
@@ -282,6 +278,94 @@ Verdict check_clearance(const clearance_t& msg, const ArmModel& arm) {
                    "");
   if (!v.ok()) return v;
   return check_finite("min_joint_margin", msg.min_joint_margin, "rad");
+}
+
+Verdict check_heartbeat(const heartbeat_t& msg) {
+  if (msg.service.empty() || msg.service.size() > 64) {
+    return Verdict::reject(Reject::kOutOfRange,
+                           "heartbeat service name of %zu characters: expected 1 to 64",
+                           msg.service.size());
+  }
+  if (msg.state.empty()) {
+    return Verdict::reject(Reject::kOutOfRange, "heartbeat state of %s is empty",
+                           msg.service.c_str());
+  }
+  Verdict v = check_finite("period", msg.period, "s");
+  if (!v.ok()) return v;
+  if (msg.period < 0.0) {
+    return Verdict::reject(Reject::kOutOfRange, "heartbeat period %g s: expected >= 0", msg.period);
+  }
+  return Verdict::accept();
+}
+
+Verdict check_rcm_status(const rcm_status_t& msg) {
+  if (msg.mode < rcm_status_t::MODE_HOLD || msg.mode > rcm_status_t::MODE_RCM) {
+    return Verdict::reject(Reject::kOutOfRange, "mode %d: expected 0 (HOLD), 1 (TRACK) or 2 (RCM)",
+                           msg.mode);
+  }
+  if (msg.safety_state < safety_t::STATE_OK || msg.safety_state > safety_t::STATE_STOP) {
+    return Verdict::reject(Reject::kOutOfRange,
+                           "safety_state = %d: expected STATE_OK (0) .. STATE_STOP (2)",
+                           static_cast<int>(msg.safety_state));
+  }
+  Verdict v = check_cause("stop_cause", msg.stop_cause);
+  if (!v.ok()) return v;
+  // NaN is the controller's "not known yet" (no joint state); infinities are never valid.
+  const struct {
+    const char* field;
+    const double* values;
+    int n;
+  } fields[] = {{"x_c", msg.x_c, 2},
+                {"x_c_norm", &msg.x_c_norm, 1},
+                {"insertion_depth", &msg.insertion_depth, 1},
+                {"tip_position", msg.tip_position, 3},
+                {"incision_point", msg.incision_point, 3}};
+  for (const auto& f : fields) {
+    for (int i = 0; i < f.n; ++i) {
+      if (std::isinf(f.values[i])) {
+        return Verdict::reject(Reject::kNonFinite,
+                               "%s[%d] = %g m: expected a finite value (or NaN = unknown)", f.field,
+                               i, f.values[i]);
+      }
+    }
+  }
+  return Verdict::accept();
+}
+
+Verdict check_clearance_summary(const clearance_t& msg) {
+  Verdict v = check_size("link_clearances", to_i64(msg.link_clearances.size()), msg.num_links,
+                         "num_links");
+  if (v.ok()) {
+    v = check_size("joint_limit_terms", to_i64(msg.joint_limit_terms.size()), msg.num_joints,
+                   "num_joints");
+  }
+  if (v.ok()) v = check_finite("min_clearance", msg.min_clearance, "m");
+  if (v.ok()) v = check_finite("min_joint_margin", msg.min_joint_margin, "rad");
+  if (v.ok()) v = check_finite("joint_limit_metric", msg.joint_limit_metric, "-");
+  return v;
+}
+
+Verdict check_scenario_status(const scenario_status_t& msg) {
+  if (msg.state < scenario_status_t::STATE_WAITING || msg.state > scenario_status_t::STATE_ABORTED) {
+    return Verdict::reject(Reject::kOutOfRange, "scenario state %d: expected 0 to 4", msg.state);
+  }
+  Verdict v = check_finite("v_u", msg.v_u, 4, "-");
+  if (v.ok()) v = check_finite("step_elapsed", msg.step_elapsed, "s");
+  if (v.ok()) v = check_finite("step_duration", msg.step_duration, "s");
+  return v;
+}
+
+Verdict check_bridge_status(const bridge_status_t& msg) {
+  if (msg.link_state < bridge_status_t::LINK_DISCONNECTED ||
+      msg.link_state > bridge_status_t::LINK_FAULT) {
+    return Verdict::reject(Reject::kOutOfRange,
+                           "link_state = %d: expected LINK_DISCONNECTED (0) .. LINK_FAULT (3)",
+                           static_cast<int>(msg.link_state));
+  }
+  Verdict v = check_cause("stop_cause", msg.stop_cause);
+  if (v.ok()) v = check_finite("round_trip_time", msg.round_trip_time, "s");
+  if (v.ok()) v = check_finite("round_trip_time_max", msg.round_trip_time_max, "s");
+  return v;
 }
 
 Verdict FreshnessGate::check(int64_t utime, int64_t seq, int64_t now) const {

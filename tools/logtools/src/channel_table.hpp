@@ -12,6 +12,8 @@
 #include <tuple>
 #include <vector>
 
+#include "trocar/log_info.hpp"
+#include "trocar/log_reader.hpp"
 #include "trocar/log_types.hpp"
 
 namespace trocar::log {
@@ -61,5 +63,39 @@ class ChannelTable {
   std::map<std::string, std::size_t, std::less<>> index_;  // heterogeneous: found by string_view
   std::size_t last_ = 0;
 };
+
+//! What a pass over a log counted: every event read (those skipped included) and its times.
+struct PassCounts {
+  int64_t events = 0;       //!< events read [count]
+  int64_t overflow = 0;     //!< events of channels the full table had no room for, skipped [count]
+  int64_t first_utime = 0;  //!< log time of the first event [us]
+  int64_t last_utime = 0;   //!< log time of the last event [us]
+};
+
+//! Where the event next_channel_event() read belongs.
+struct ChannelEvent {
+  TypeId type = kUnknownType;  //!< trocar type of the payload, kUnknownType when none
+  std::size_t index = 0;       //!< record of the event's channel in the table
+  bool created = false;        //!< the channel was first seen at this event
+};
+
+//! Reads the next event of `reader` whose channel has, or now gets, a record in `table`; events of
+//! channels the full table has no room for are counted and skipped. Calls `progress` every 16384
+//! events. False at the end of the log.
+template <typename R>
+bool next_channel_event(LogReader& reader, ChannelTable<R>& table, const ProgressFn& progress, LogEvent& ev,
+                        ChannelEvent& where, PassCounts& counts) {
+  while (reader.next(ev)) {
+    if (counts.events == 0) counts.first_utime = ev.utime;
+    counts.last_utime = ev.utime;
+    ++counts.events;
+    if (progress && (counts.events & 0x3FFF) == 0) progress(reader.offset(), reader.file_size(), counts.events);
+    where.type = find_type(ev.data, ev.size);
+    where.index = table.find_or_add(ev.channel, where.created);
+    if (where.index != ChannelTable<R>::kFull) return true;
+    ++counts.overflow;
+  }
+  return false;
+}
 
 }  // namespace trocar::log

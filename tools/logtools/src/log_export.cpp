@@ -138,21 +138,13 @@ PassResult run_pass(const std::string& path, const fs::path& dir, ChannelTable<C
   PassResult result;
   MessageSet messages;
   std::set<std::string> used_files;
-  int64_t first_utime = 0;
   LogEvent ev;
-  while (reader.next(ev)) {
-    if (result.events == 0) first_utime = ev.utime;
-    ++result.events;
-    if (progress && (result.events & 0x3FFF) == 0) progress(reader.offset(), reader.file_size(), result.events);
-    const TypeId type = find_type(ev.data, ev.size);
-    bool created = false;
-    const std::size_t k = table.find_or_add(ev.channel, created);
-    if (k == ChannelTable<CsvChannel>::kFull) {
-      ++result.overflow;
-      continue;
-    }
-    CsvChannel& c = table.at(k);
-    if (created) {
+  ChannelEvent where;
+  PassCounts counts;
+  while (next_channel_event(reader, table, progress, ev, where, counts)) {
+    const TypeId type = where.type;
+    CsvChannel& c = table.at(where.index);
+    if (where.created) {
       c.type = type;
       if (layouts) {
         c.wanted = false;
@@ -205,7 +197,7 @@ PassResult run_pass(const std::string& path, const fs::path& dir, ChannelTable<C
         c.out.put_raw(header_row.data(), header_row.size());
       }
       char* p = c.out.room(2 * csv::kMaxNumberCell);
-      p = csv::put_micros_as_seconds(p, ev.utime - first_utime);
+      p = csv::put_micros_as_seconds(p, ev.utime - counts.first_utime);
       *p++ = ',';
       p = csv::put_int(p, ev.utime);
       c.out.commit(p);
@@ -216,6 +208,8 @@ PassResult run_pass(const std::string& path, const fs::path& dir, ChannelTable<C
     });
   }
   for (std::size_t i = 0; i < table.size(); ++i) table.at(i).out.close();
+  result.events = counts.events;
+  result.overflow = counts.overflow;
   result.damage = reader.damage();
   result.damage_count = reader.damage_count();
   return result;

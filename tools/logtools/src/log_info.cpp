@@ -49,20 +49,13 @@ LogInfo analyze_log(const std::string& path, const ProgressFn& progress) {
   MessageSet messages;
   LogEvent ev;
   std::string why;
-  while (reader.next(ev)) {
-    if (info.events == 0) info.first_utime = ev.utime;
-    info.last_utime = ev.utime;
-    ++info.events;
-    if (progress && (info.events & 0x3FFF) == 0) progress(reader.offset(), reader.file_size(), info.events);
-    const TypeId type = find_type(ev.data, ev.size);
-    bool created = false;
-    const std::size_t k = table.find_or_add(ev.channel, created);
-    if (k == ChannelTable<ChannelInfo>::kFull) {
-      ++info.overflow_events;
-      continue;
-    }
+  ChannelEvent where;
+  PassCounts counts;
+  while (next_channel_event(reader, table, progress, ev, where, counts)) {
+    const TypeId type = where.type;
+    const std::size_t k = where.index;
     ChannelInfo& c = table.at(k);
-    if (created) {
+    if (where.created) {
       c.channel = std::string(ev.channel);
       c.type = type;
       c.first_utime = ev.utime;
@@ -72,7 +65,7 @@ LogInfo analyze_log(const std::string& path, const ProgressFn& progress) {
       const double gap = 1e-6 * static_cast<double>(ev.utime - c.last_utime);
       if (gap > c.max_gap_s) {
         c.max_gap_s = gap;
-        c.max_gap_end_s = 1e-6 * static_cast<double>(ev.utime - info.first_utime);
+        c.max_gap_end_s = 1e-6 * static_cast<double>(ev.utime - counts.first_utime);
       }
     }
     ++c.count;
@@ -110,6 +103,10 @@ LogInfo analyze_log(const std::string& path, const ProgressFn& progress) {
     }
     last = seq;
   }
+  info.events = counts.events;
+  info.overflow_events = counts.overflow;
+  info.first_utime = counts.first_utime;
+  info.last_utime = counts.last_utime;
   info.channels = table.take();
   std::sort(info.channels.begin(), info.channels.end(),
             [](const ChannelInfo& a, const ChannelInfo& b) { return a.channel < b.channel; });

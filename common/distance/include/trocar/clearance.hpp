@@ -5,6 +5,7 @@
 #include <Eigen/Core>
 
 #include "trocar/kinematics.hpp"
+#include "trocar/scenario.hpp"
 #include "trocar/types.hpp"
 
 namespace trocar {
@@ -39,6 +40,10 @@ struct ArmClearance {
 //! @throw InvalidArgument naming the field, its value and the expectation, when a value is NaN or
 //! infinite, the rotation is not a rotation within 1e-6, radius ≤ 0, or tube_radius ∉ [0, radius).
 Ring make_ring(const Eigen::Vector3d& center, const Eigen::Matrix3d& rotation, double radius, double tube_radius);
+
+//! The ring of a scenario's incision (its still centre), validated as above.
+//! @throw InvalidArgument as make_ring() above.
+Ring make_ring(const IncisionSpec& incision);
 
 //! True when `ring` satisfies make_ring()'s checks, with the rotation orthonormal within 1e-9.
 bool is_valid(const Ring& ring) noexcept;

@@ -102,14 +102,18 @@ class PoseIk {
 
   //! Joint angles [rad] whose tool-tip pose is `target` [m], seeded from the mid-range; returns
   //! result.status.
-  Status solve(const Pose& target, PoseIkResult& result) const;
+  Status solve(const Pose& target, PoseIkResult& result) const {
+    return solve(target, kinematics_.model().mid_range(), result);
+  }
   //! Joint angles [rad] whose tool-tip pose is `target` [m], seeded from `seed` [rad] (clamped to
   //! the limits).
   Status solve(const Pose& target, const JointVector& seed, PoseIkResult& result) const;
 
   //! Joint angles [rad] putting the tool tip at `target.position` [m] with the tool axis along
   //! `target.axis`, roll free; seeded from the mid-range. rotation_error is the axis angle [rad].
-  Status solve_axis(const AxisTarget& target, PoseIkResult& result) const;
+  Status solve_axis(const AxisTarget& target, PoseIkResult& result) const {
+    return solve_axis(target, kinematics_.model().mid_range(), result);
+  }
   //! As solve_axis(target, result), seeded from `seed` [rad].
   Status solve_axis(const AxisTarget& target, const JointVector& seed, PoseIkResult& result) const;
 

@@ -1,5 +1,7 @@
 #pragma once
 
+#include <cstddef>
+
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
@@ -28,5 +30,13 @@ enum class Status {
 
 //! Short lower-case name of a status, for logs and JSON.
 const char* to_string(Status status);
+
+//! names[value] for an enum or integer whose values 0..N-1 index a table of names (in enum
+//! order), "unknown" for any other value: the one way trocar turns a value into its name.
+template <std::size_t N, typename E>
+constexpr const char* name_in(const char* const (&names)[N], E value) {
+  const auto index = static_cast<long long>(value);
+  return index >= 0 && index < static_cast<long long>(N) ? names[index] : "unknown";
+}
 
 }  // namespace trocar

@@ -80,6 +80,9 @@ class ApproachPlanner {
  public:
   //! @throw ConfigError when the settings are invalid; InvalidArgument when the ring is.
   ApproachPlanner(Kinematics kinematics, const Ring& ring, ApproachSettings settings);
+  //! The planner of `scenario`: its incision's ring, its stand-off and clearance margin over `settings`.
+  //! @throw as the constructor.
+  static ApproachPlanner for_scenario(Kinematics kinematics, const Scenario& scenario, ApproachSettings settings = {});
 
   //! Approach from `start` [rad]. Among the approach poses found from several IK seeds, the one whose
   //! stand-off, advance and every run in `runs` (kinematic RCM rollouts from the goal) stay farthest

@@ -72,7 +72,8 @@ template <typename V> void fields(const bridge_status_t& m, V& v) {
   v.value("frames_sent", m.frames_sent); v.value("frames_received", m.frames_received);
   v.value("crc_errors", m.crc_errors); v.value("framing_errors", m.framing_errors);
   v.value("dropped_frames", m.dropped_frames); v.value("late_frames", m.late_frames);
-  v.value("watchdog_trips", m.watchdog_trips); v.value("reconnects", m.reconnects);
+  v.value("watchdog_trips", m.watchdog_trips); v.value("reconnects", m.reconnects); v.value("armed", m.armed);
+  v.value("stop_latched", m.stop_latched); v.value("stop_cause", m.stop_cause); v.text("stop_reason", m.stop_reason);
 }
 template <typename V> void fields(const clearance_t& m, V& v) {
   v.value("utime", m.utime); v.value("seq", m.seq); v.value("joint_state_seq", m.joint_state_seq);
@@ -112,6 +113,7 @@ template <typename V> void fields(const plan_t& m, V& v) {
 }
 template <typename V> void fields(const rcm_status_t& m, V& v) {
   v.value("utime", m.utime); v.value("seq", m.seq); v.value("mode", m.mode); v.value("safety_state", m.safety_state);
+  v.value("stop_latched", m.stop_latched); v.value("stop_cause", m.stop_cause); v.text("stop_reason", m.stop_reason);
   v.fixed("x_c", m.x_c, 2); v.value("x_c_norm", m.x_c_norm); v.value("insertion_depth", m.insertion_depth);
   v.fixed("tip_position", m.tip_position, 3); v.fixed("incision_point", m.incision_point, 3);
   v.value("joint_state_seq", m.joint_state_seq); v.value("incision_seq", m.incision_seq);
@@ -127,7 +129,7 @@ template <typename V> void fields(const safety_command_t& m, V& v) {
 template <typename V> void fields(const safety_t& m, V& v) {
   v.value("utime", m.utime); v.value("seq", m.seq); v.value("state", m.state); v.value("latched", m.latched);
   v.value("cause", m.cause); v.text("reason", m.reason); v.text("source", m.source);
-  v.value("latched_utime", m.latched_utime);
+  v.value("latched_utime", m.latched_utime); v.value("clear_utime", m.clear_utime); v.value("clear_seq", m.clear_seq);
 }
 template <typename V> void fields(const scenario_status_t& m, V& v) {
   v.value("utime", m.utime); v.value("seq", m.seq); v.text("scenario", m.scenario); v.value("state", m.state);

@@ -1,8 +1,9 @@
 #pragma once
 
-// Host-side view of the trocar wire protocol: the shared C++11 core (trocar_protocol.h, also compiled
-// into the firmware) plus C++20 conveniences that the firmware cannot use (spans, string names,
-// packet builders). Nothing here allocates; everything returns a wire::Status.
+// Host-side view of the trocar wire protocol: the C++11 core (trocar_protocol.h, in the firmware
+// sketch's src/ folder, compiled into the firmware and here) plus C++20 conveniences that the
+// firmware cannot use (spans, string names, packet builders). Nothing here allocates; everything
+// returns a wire::Status.
 
 #include <array>
 #include <cstddef>

@@ -18,6 +18,7 @@
 
 #include "trocar/safety_command_t.hpp"
 #include "trocar/safety_t.hpp"
+#include "trocar/service/validation.hpp"
 
 namespace trocar::service {
 
@@ -31,6 +32,24 @@ struct ClearId {
   //! True when this names a clear.
   bool valid() const { return seq >= 0; }
   bool operator==(const ClearId&) const = default;
+};
+
+//! Admission of operator safety commands, the same in every service: shape (check_safety_command),
+//! age by the receiver's wall clock (older than kSafetyCommandMaxAge or more than that ahead:
+//! stale). A REQUEST_STOP is never refused as out of order (a stop from any operator, any
+//! clock, must latch); a REQUEST_CLEAR is applied once: one whose (utime, seq) was seen is a
+//! replay (kOutOfOrder). There is no ordering across writers.
+class SafetyCommandGate {
+ public:
+  //! Clears remembered for replay detection [-].
+  static constexpr std::size_t kMemory = 16;
+  //! Checks `cmd` against the receiver's wall clock `now_wall` [us] and records an accepted clear.
+  Verdict admit(const safety_command_t& cmd, int64_t now_wall);
+
+ private:
+  std::array<ClearId, kMemory> seen_{};
+  std::size_t count_ = 0;
+  std::size_t next_ = 0;
 };
 
 //! What a latch did with an input; for the caller's log line.

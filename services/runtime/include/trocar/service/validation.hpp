@@ -9,14 +9,18 @@
 #include <cstdint>
 
 #include "trocar/arm_model.hpp"
+#include "trocar/bridge_status_t.hpp"
 #include "trocar/clearance_t.hpp"
 #include "trocar/controller_request_t.hpp"
+#include "trocar/heartbeat_t.hpp"
 #include "trocar/incision_t.hpp"
 #include "trocar/joint_command_t.hpp"
 #include "trocar/joint_state_t.hpp"
 #include "trocar/plan_t.hpp"
+#include "trocar/rcm_status_t.hpp"
 #include "trocar/safety_command_t.hpp"
 #include "trocar/safety_t.hpp"
+#include "trocar/scenario_status_t.hpp"
 #include "trocar/tool_motion_t.hpp"
 
 namespace trocar::service {
@@ -109,6 +113,25 @@ Verdict check_safety(const safety_t& msg);
 
 //! Clearance: num_links/num_joints = array lengths (num_joints = arm dof), finite values.
 Verdict check_clearance(const clearance_t& msg, const ArmModel& arm);
+
+// Messages the tools read without an arm model (`trocar status`, `trocar safety`, the launcher).
+
+//! Heartbeat: service 1..64 characters, state not empty, period finite and >= 0.
+Verdict check_heartbeat(const heartbeat_t& msg);
+
+//! Controller status: mode a MODE_* value, safety_state a STATE_*, stop_cause a CAUSE_* value,
+//! x_c, |x_c|, depth and points finite or NaN (= not known yet).
+Verdict check_rcm_status(const rcm_status_t& msg);
+
+//! Clearance without an arm: lengths consistent with num_links/num_joints, finite minimum
+//! clearance, joint margin and joint-limit metric.
+Verdict check_clearance_summary(const clearance_t& msg);
+
+//! Scenario progress: state a STATE_* value, finite v_u, step_elapsed and step_duration.
+Verdict check_scenario_status(const scenario_status_t& msg);
+
+//! Bridge status: link_state a LINK_* value, stop_cause a CAUSE_* value, finite round trips.
+Verdict check_bridge_status(const bridge_status_t& msg);
 
 //! Drops messages that are stale, from the future, or not newer than the last accepted one.
 //! Order is by (utime, seq): a message is newer when its utime is larger, or equal with a larger

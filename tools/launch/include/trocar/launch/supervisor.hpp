@@ -1,8 +1,9 @@
 #pragma once
 
 // Starts trocar's services (or any executable, e.g. lcm-logger) as processes in their own session,
-// output to <run_dir>/logs/<name>.log, records them in <run_dir>/services.json so that another
-// `trocar` process (`down`, `status`) can find them, and stops them in reverse start order.
+// output to <run_dir>/logs/<name>.log, records them and the bus they share (LCM URL, channel
+// prefix) in <run_dir>/services.json so that another `trocar` process (`down`, `status`) can find
+// them, and stops them in reverse start order.
 
 #include <sys/types.h>
 
@@ -11,7 +12,9 @@
 #include <string>
 #include <vector>
 
-namespace trocar {
+#include "trocar/launch/process.hpp"
+
+namespace trocar::launch {
 
 //! What to start: a name (letters, digits, '_' or '-'), an executable and its arguments.
 struct ServiceSpec {
@@ -21,6 +24,15 @@ struct ServiceSpec {
   //! > 0: run under SCHED_FIFO with this priority (1..99) when the system allows it, so that a
   //! loaded machine does not starve a control loop; 0 = normal scheduling [-].
   int realtime_priority = 0;
+  //! SIGKILL when the supervising thread ends, even by SIGKILL (`trocar demo`, whose services
+  //! must not outlive it); false for services that are detached (`trocar up`).
+  bool die_with_parent = false;
+};
+
+//! The bus a run dir's services were started on.
+struct RunBus {
+  std::string lcm_url;         //!< the URL every service got
+  std::string channel_prefix;  //!< the --channel-prefix every service got ("" = none)
 };
 
 //! A started process as services.json records it.
@@ -37,18 +49,13 @@ struct ServiceRecord {
   std::string scheduling = "normal";
 };
 
-//! How a process ended (or that it did not).
-struct ServiceExit {
-  std::string name;          //!< ServiceSpec::name
-  pid_t pid = -1;            //!< process id
-  bool was_running = true;   //!< false: it had already ended before the stop request
-  bool exited = false;       //!< ended through exit(); `code` is valid
-  int code = -1;             //!< exit code when exited and known (not known for a non-child) [-]
-  int signal = 0;            //!< terminating signal when known [-]
-  bool killed = false;       //!< still running after the timeout, so it was sent SIGKILL
-  bool status_known = true;  //!< false for a process that is not our child (`trocar down`)
-  bool gone = true;          //!< false when it could not be stopped (e.g. EPERM)
-  double seconds = 0.0;      //!< from the stop request to its end [s]
+//! How a service ended (or that it did not): its ProcessExit, with name, pid and context.
+struct ServiceExit : ProcessExit {
+  std::string name;         //!< ServiceSpec::name
+  pid_t pid = -1;           //!< process id
+  bool was_running = true;  //!< false: it had already ended before the stop request
+  bool gone = true;         //!< false when it could not be stopped (e.g. EPERM)
+  // status_known is false for a process that is not our child (`trocar down`).
 
   //! One line for humans, e.g. "exited with code 0 after SIGTERM (0.12 s)".
   std::string describe() const;
@@ -72,7 +79,11 @@ class Supervisor {
   Supervisor(const Supervisor&) = delete;
   Supervisor& operator=(const Supervisor&) = delete;
 
-  //! Starts `spec` with posix_spawn in a new session (setsid), stdin from /dev/null, stdout and
+  //! Records the bus the services are started on in services.json (`trocar status --run-dir`
+  //! listens there). Call before start().
+  void set_bus(const RunBus& bus);
+
+  //! Starts `spec` (launch::Process) in a new session (setsid), stdin from /dev/null, stdout and
   //! stderr to logs/<name>.log (truncated), no inherited descriptors; records it in services.json.
   //! @throw trocar::Error naming the executable when it cannot be found or spawned, or the name is
   //! invalid or already used.
@@ -102,7 +113,7 @@ class Supervisor {
 
   //! Leaves the services running when this object is destroyed (`trocar up`); services.json
   //! stays for `trocar down`.
-  void detach() { detached_ = true; }
+  void detach();
 
   //! The run directory.
   const std::string& run_dir() const { return run_dir_; }
@@ -110,6 +121,10 @@ class Supervisor {
   //! Services recorded in `run_dir`/services.json, empty when there is none.
   //! @throw trocar::Error when services.json exists but cannot be parsed.
   static std::vector<ServiceRecord> read_run_dir(const std::string& run_dir);
+
+  //! The bus recorded in `run_dir`/services.json, nullopt when there is no file or it records none.
+  //! @throw trocar::Error when services.json exists but cannot be parsed.
+  static std::optional<RunBus> read_run_bus(const std::string& run_dir);
 
   //! True while the recorded process runs (same pid and start time, not a zombie); works for
   //! processes that are not this process's children.
@@ -119,12 +134,12 @@ class Supervisor {
   //! start order: SIGTERM, SIGKILL after `timeout_s` [s]; removes services.json when all are gone.
   //! Exit codes of non-children are unknown (status_known = false).
   //! @throw trocar::Error when services.json cannot be parsed.
-  static std::vector<ServiceExit> stop_run_dir(const std::string& run_dir,
-                                               double timeout_s = kDefaultStopTimeout);
+  static std::vector<ServiceExit> stop_run_dir(const std::string& run_dir, double timeout_s = kDefaultStopTimeout);
 
  private:
   struct Child {
     ServiceRecord record;
+    Process process;
     bool reaped = false;
     ServiceExit exit;
   };
@@ -133,20 +148,10 @@ class Supervisor {
   void write_services() const;
 
   std::string run_dir_;
+  std::optional<RunBus> bus_;
   std::vector<Child> children_;
   int lock_fd_ = -1;
   bool detached_ = false;
 };
 
-//! Directory holding the running executable (/proc/self/exe): services are found beside `trocar`.
-//! @throw trocar::Error when /proc/self/exe cannot be read.
-std::string executable_dir();
-
-//! Absolute path of `name`: as given when it contains '/', else the first executable match on
-//! $PATH; empty when there is none.
-std::string find_on_path(const std::string& name);
-
-//! The last `lines` lines of the file at `path` ("" when it cannot be read).
-std::string log_tail(const std::string& path, int lines);
-
-}  // namespace trocar
+}  // namespace trocar::launch

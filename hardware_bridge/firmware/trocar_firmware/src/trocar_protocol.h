@@ -1,9 +1,9 @@
 // trocar wire protocol between the host bridge and the Arduino firmware (see docs/bridge_protocol.md).
 //
-// This file and trocar_protocol.cpp are shared byte for byte by the firmware (avr-gcc, C++11, no STL,
-// no heap) and the host library trocar::bridge_protocol. The firmware sketch keeps identical copies
-// because the Arduino IDE only compiles files inside the sketch folder; the test
-// bridge_protocol_firmware_copy_identical fails if the copies drift.
+// The one copy of the protocol core: this file and trocar_protocol.cpp are compiled into the firmware
+// (avr-gcc, C++11, no STL, no heap) and into the host library trocar::bridge_protocol. They live in
+// the sketch's src/ folder because the Arduino IDE compiles only what is inside the sketch folder
+// (src/ recursively); the host build takes them from here.
 //
 // A packet on the wire is COBS(payload) followed by one 0x00 delimiter. The payload is
 //   type (1 byte) | sequence (2 bytes) | body (fixed size per type) | CRC-16/CCITT-FALSE (2 bytes)

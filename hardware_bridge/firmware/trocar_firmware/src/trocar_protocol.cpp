@@ -1,5 +1,5 @@
 // trocar wire protocol: CRC, COBS, packet layouts, frame accumulator. See trocar_protocol.h.
-// Shared byte for byte with the firmware sketch: C++11, no STL, no heap.
+// Compiled into the firmware and the host library alike: C++11, no STL, no heap.
 #include "trocar_protocol.h"
 
 namespace trocar {

@@ -1,12 +1,9 @@
-#include "supervisor.hpp"
+#include "trocar/launch/supervisor.hpp"
 
 #include <fcntl.h>
 #include <sched.h>
 #include <signal.h>
-#include <spawn.h>
 #include <sys/file.h>
-#include <sys/stat.h>
-#include <sys/wait.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -14,7 +11,6 @@
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
-#include <deque>
 #include <filesystem>
 #include <fstream>
 #include <nlohmann/json.hpp>
@@ -23,9 +19,7 @@
 #include "trocar/error.hpp"
 #include "trocar/service/stop_signal.hpp"
 
-extern char** environ;
-
-namespace trocar {
+namespace trocar::launch {
 namespace {
 
 namespace fs = std::filesystem;
@@ -54,20 +48,9 @@ std::string local_time_text(int64_t utime) {
 }
 
 void sleep_s(double seconds) {
-  timespec ts{static_cast<time_t>(seconds), static_cast<long>((seconds - static_cast<double>(static_cast<time_t>(seconds))) * 1e9)};
+  const auto whole = static_cast<time_t>(seconds);
+  timespec ts{whole, static_cast<long>((seconds - static_cast<double>(whole)) * 1e9)};
   nanosleep(&ts, nullptr);  // EINTR: the caller's loop re-checks
-}
-
-std::string signal_name(int signal_number) {
-  switch (signal_number) {
-    case SIGTERM: return "SIGTERM";
-    case SIGKILL: return "SIGKILL";
-    case SIGINT: return "SIGINT";
-    case SIGSEGV: return "SIGSEGV";
-    case SIGABRT: return "SIGABRT";
-    case SIGHUP: return "SIGHUP";
-    default: return "signal " + std::to_string(signal_number);
-  }
 }
 
 //! /proc/<pid>/stat: state letter and start time [ticks]; false when the process does not exist.
@@ -95,18 +78,11 @@ bool valid_name(const std::string& name) {
   });
 }
 
-bool is_executable_file(const std::string& path) {
-  struct stat st {};
-  return ::stat(path.c_str(), &st) == 0 && S_ISREG(st.st_mode) && ::access(path.c_str(), X_OK) == 0;
-}
-
-ServiceExit exit_from_wait_status(const ServiceRecord& record, int wstatus) {
+ServiceExit exit_of(const ServiceRecord& record, const ProcessExit& e) {
   ServiceExit out;
+  static_cast<ProcessExit&>(out) = e;
   out.name = record.name;
   out.pid = record.pid;
-  out.exited = WIFEXITED(wstatus);
-  out.code = out.exited ? WEXITSTATUS(wstatus) : -1;
-  out.signal = WIFSIGNALED(wstatus) ? WTERMSIG(wstatus) : 0;
   return out;
 }
 
@@ -139,10 +115,14 @@ class BlockStopSignals {
 };
 
 nlohmann::json to_json(const ServiceRecord& r) {
-  return {{"name", r.name},         {"pid", r.pid},
-          {"executable", r.executable}, {"args", r.args},
-          {"start_utime", r.start_utime}, {"start_time", r.start_time},
-          {"log", r.log_path},      {"proc_start_ticks", r.proc_start_ticks}};
+  return {{"name", r.name},
+          {"pid", r.pid},
+          {"executable", r.executable},
+          {"args", r.args},
+          {"start_utime", r.start_utime},
+          {"start_time", r.start_time},
+          {"log", r.log_path},
+          {"proc_start_ticks", r.proc_start_ticks}};
 }
 
 }  // namespace
@@ -224,8 +204,7 @@ Supervisor::~Supervisor() {
 
 pid_t Supervisor::start(const ServiceSpec& spec) {
   if (!valid_name(spec.name)) {
-    throw Error("supervisor: service name '" + spec.name +
-                "': expected 1 to 64 letters, digits, '_' or '-'");
+    throw Error("supervisor: service name '" + spec.name + "': expected 1 to 64 letters, digits, '_' or '-'");
   }
   for (const Child& c : children_) {
     if (c.record.name == spec.name) throw Error("supervisor: service name '" + spec.name + "' is already used");
@@ -233,7 +212,8 @@ pid_t Supervisor::start(const ServiceSpec& spec) {
   const std::string path = find_on_path(spec.executable);
   if (path.empty() || !is_executable_file(path)) {
     throw Error("supervisor: executable '" + spec.executable + "' for service " + spec.name +
-                (spec.executable.find('/') == std::string::npos ? " not found on $PATH" : " does not exist or is not executable"));
+                (spec.executable.find('/') == std::string::npos ? " not found on $PATH"
+                                                                : " does not exist or is not executable"));
   }
   ServiceRecord record;
   record.name = spec.name;
@@ -241,37 +221,20 @@ pid_t Supervisor::start(const ServiceSpec& spec) {
   record.args = spec.args;
   record.log_path = (fs::path(run_dir_) / "logs" / (spec.name + ".log")).string();
 
-  std::vector<std::string> argv_storage;
-  argv_storage.push_back(record.executable);
-  argv_storage.insert(argv_storage.end(), spec.args.begin(), spec.args.end());
-  std::vector<char*> argv;
-  for (std::string& a : argv_storage) argv.push_back(a.data());
-  argv.push_back(nullptr);
-
-  posix_spawn_file_actions_t actions;
-  posix_spawn_file_actions_init(&actions);
-  posix_spawn_file_actions_addopen(&actions, STDIN_FILENO, "/dev/null", O_RDONLY, 0);
-  posix_spawn_file_actions_addopen(&actions, STDOUT_FILENO, record.log_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC,
-                                   0644);
-  posix_spawn_file_actions_adddup2(&actions, STDOUT_FILENO, STDERR_FILENO);
-  posix_spawn_file_actions_addclosefrom_np(&actions, STDERR_FILENO + 1);  // LCM sockets, the lock, ...
-  posix_spawnattr_t attr;
-  posix_spawnattr_init(&attr);
-  sigset_t none;
-  sigemptyset(&none);
-  sigset_t all;
-  sigfillset(&all);
-  posix_spawnattr_setsigmask(&attr, &none);
-  posix_spawnattr_setsigdefault(&attr, &all);
   // A session of its own: the terminal's Ctrl-C reaches only `trocar`, which stops services in order.
-  posix_spawnattr_setflags(&attr, POSIX_SPAWN_SETSIGMASK | POSIX_SPAWN_SETSIGDEF | POSIX_SPAWN_SETSID);
-  pid_t pid = -1;
-  const int rc = posix_spawn(&pid, record.executable.c_str(), &actions, &attr, argv.data(), environ);
-  posix_spawn_file_actions_destroy(&actions);
-  posix_spawnattr_destroy(&attr);
-  if (rc != 0) {
-    throw Error("supervisor: cannot start " + spec.name + " (" + record.executable + "): " + std::strerror(rc));
+  SpawnOptions spawn;
+  spawn.executable = record.executable;
+  spawn.args = spec.args;
+  spawn.log_path = record.log_path;
+  spawn.group = ProcessGroup::kOwnSession;
+  spawn.die_with_parent = spec.die_with_parent;
+  Process process;
+  try {
+    process = Process(spawn);
+  } catch (const Error& e) {
+    throw Error("supervisor: cannot start " + spec.name + ": " + e.what());
   }
+  const pid_t pid = process.pid();
   record.pid = pid;
   if (spec.realtime_priority > 0) {
     // Set from here rather than in the child: a refusal (no CAP_SYS_NICE, RLIMIT_RTPRIO) must not
@@ -291,9 +254,20 @@ pid_t Supervisor::start(const ServiceSpec& spec) {
   if (proc_stat(pid, state, ticks)) record.proc_start_ticks = ticks;
   Child child;
   child.record = std::move(record);
+  child.process = std::move(process);
   children_.push_back(std::move(child));
   write_services();
   return pid;
+}
+
+void Supervisor::detach() {
+  detached_ = true;
+  for (Child& c : children_) c.process.release();
+}
+
+void Supervisor::set_bus(const RunBus& bus) {
+  bus_ = bus;
+  if (!children_.empty()) write_services();
 }
 
 Supervisor::Child& Supervisor::find(const std::string& name) {
@@ -305,20 +279,10 @@ Supervisor::Child& Supervisor::find(const std::string& name) {
 
 bool Supervisor::poll(Child& child) {
   if (child.reaped) return false;
-  int wstatus = 0;
-  pid_t r = 0;
-  do {
-    r = waitpid(child.record.pid, &wstatus, WNOHANG);
-  } while (r < 0 && errno == EINTR);
-  if (r == 0) return true;
+  const std::optional<ProcessExit> ended = child.process.exit_status();
+  if (!ended) return true;
   child.reaped = true;
-  if (r == child.record.pid) {
-    child.exit = exit_from_wait_status(child.record, wstatus);
-  } else {  // not waitable (someone else reaped it): it is gone, status unknown
-    child.exit.name = child.record.name;
-    child.exit.pid = child.record.pid;
-    child.exit.status_known = false;
-  }
+  child.exit = exit_of(child.record, *ended);
   return false;
 }
 
@@ -336,9 +300,10 @@ void Supervisor::check_running(int tail_lines) {
     ServiceExit e = c.exit;
     e.was_running = false;
     std::string message = "service " + c.record.name + " (pid " + std::to_string(c.record.pid) + ", " +
-                          c.record.executable + ") " + (e.exited ? "exited with code " + std::to_string(e.code)
-                                                        : e.signal != 0 ? "was killed by " + signal_name(e.signal)
-                                                                        : std::string("ended")) +
+                          c.record.executable + ") " +
+                          (e.exited        ? "exited with code " + std::to_string(e.code)
+                           : e.signal != 0 ? "was killed by " + signal_name(e.signal)
+                                           : std::string("ended")) +
                           " while starting, expected it to keep running";
     const std::string tail = log_tail(c.record.log_path, tail_lines);
     message += tail.empty() ? "; its log " + c.record.log_path + " is empty"
@@ -365,18 +330,8 @@ std::vector<ServiceExit> Supervisor::stop_all(double timeout_s) {
       out.push_back(e);
       continue;
     }
-    const double start = monotonic_s();
-    signal_service(c.record.pid, SIGTERM);
-    bool killed = false;
-    while (poll(c)) {
-      if (!killed && monotonic_s() - start > timeout_s) {
-        signal_service(c.record.pid, SIGKILL);
-        killed = true;
-      }
-      sleep_s(0.005);
-    }
-    c.exit.killed = killed;
-    c.exit.seconds = monotonic_s() - start;
+    c.exit = exit_of(c.record, c.process.stop(SIGTERM, timeout_s));
+    c.reaped = true;
     out.push_back(c.exit);
   }
   children_.erase(std::remove_if(children_.begin(), children_.end(), [](const Child& c) { return c.reaped; }),
@@ -394,6 +349,10 @@ void Supervisor::write_services() const {
   nlohmann::json doc;
   doc["run_dir"] = fs::absolute(run_dir_).lexically_normal().string();
   doc["supervisor_pid"] = static_cast<int>(getpid());
+  if (bus_) {
+    doc["lcm_url"] = bus_->lcm_url;
+    doc["channel_prefix"] = bus_->channel_prefix;
+  }
   doc["services"] = nlohmann::json::array();
   for (const Child& c : children_) doc["services"].push_back(to_json(c.record));
   const fs::path final_path = fs::path(run_dir_) / kServicesFile;
@@ -434,6 +393,25 @@ std::vector<ServiceRecord> Supervisor::read_run_dir(const std::string& run_dir) 
     throw Error("supervisor: " + path.string() + ": " + e.what());
   }
   return out;
+}
+
+std::optional<RunBus> Supervisor::read_run_bus(const std::string& run_dir) {
+  const fs::path path = fs::path(run_dir) / kServicesFile;
+  std::ifstream in(path);
+  if (!in) return std::nullopt;
+  try {
+    const nlohmann::json doc = nlohmann::json::parse(in);
+    if (!doc.contains("lcm_url")) return std::nullopt;
+    RunBus bus;
+    bus.lcm_url = doc.at("lcm_url").get<std::string>();
+    bus.channel_prefix = doc.value("channel_prefix", std::string());
+    if (bus.lcm_url.empty()) throw Error("lcm_url is empty: expected the URL the services were started with");
+    return bus;
+  } catch (const nlohmann::json::exception& e) {
+    throw Error("supervisor: " + path.string() + " is not a valid services file: " + e.what());
+  } catch (const Error& e) {
+    throw Error("supervisor: " + path.string() + ": " + e.what());
+  }
 }
 
 bool Supervisor::record_alive(const ServiceRecord& record) {
@@ -485,41 +463,4 @@ std::vector<ServiceExit> Supervisor::stop_run_dir(const std::string& run_dir, do
   return out;
 }
 
-std::string executable_dir() {
-  std::error_code ec;
-  const fs::path self = fs::read_symlink("/proc/self/exe", ec);
-  if (ec) throw Error("supervisor: cannot read /proc/self/exe: " + ec.message());
-  return self.parent_path().string();
-}
-
-std::string find_on_path(const std::string& name) {
-  if (name.empty()) return {};
-  if (name.find('/') != std::string::npos) return name;
-  const char* env = std::getenv("PATH");
-  std::string path = env != nullptr ? env : "/usr/local/bin:/usr/bin:/bin";
-  std::istringstream dirs(path);
-  std::string dir;
-  while (std::getline(dirs, dir, ':')) {
-    if (dir.empty()) dir = ".";
-    const std::string candidate = (fs::path(dir) / name).string();
-    if (is_executable_file(candidate)) return candidate;
-  }
-  return {};
-}
-
-std::string log_tail(const std::string& path, int lines) {
-  std::ifstream in(path);
-  if (!in || lines <= 0) return {};
-  std::deque<std::string> last;
-  std::string line;
-  while (std::getline(in, line)) {
-    last.push_back(line);
-    if (static_cast<int>(last.size()) > lines) last.pop_front();
-  }
-  std::string out;
-  for (const std::string& l : last) out += "  | " + l + "\n";
-  if (!out.empty()) out.pop_back();
-  return out;
-}
-
-}  // namespace trocar
+}  // namespace trocar::launch

@@ -1,0 +1,245 @@
+// BridgeCore, the serial link: port open and loss, reconnect backoff, ping/pong, configuration,
+// firmware statuses (state, counters, applied pulses). See bridge_core.hpp.
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <iterator>
+
+#include "bridge_core.hpp"
+#include "trocar/config_value.hpp"
+
+namespace trocar::bridge {
+namespace {
+
+using config::to_us;
+
+constexpr int64_t kPingPeriod = 100'000;  // ping while connecting [us]
+
+// Accumulates a firmware counter that counts from power-up and wraps at 2^32: adds the increase
+// since `last` (a smaller value means a new power-up: the whole value is new).
+void add_delta(int64_t& total, std::uint32_t now, std::uint32_t last, bool have_last) {
+  if (!have_last) return;  // first status of a connection: baseline only
+  total += now >= last ? static_cast<int64_t>(now - last) : static_cast<int64_t>(now);
+}
+
+}  // namespace
+
+// --- serial link ---------------------------------------------------------------------------------
+
+void BridgeCore::set_link(LinkState state) {
+  if (state == link_) return;
+  link_ = state;
+  status_dirty_ = true;
+  if (state == LinkState::kConnected) {
+    event(EventLevel::kInfo, "link connected on %s (firmware %s)", port_.c_str(), to_string(fw_state_).data());
+  }
+}
+
+void BridgeCore::on_port_opened(const std::string& port, int64_t now) {
+  last_error_.clear();
+  if (++opens_ > 1) ++status_msg_.reconnects;
+  port_ = port;
+  configured_ = false;
+  have_fw_status_ = false;
+  connect_started_ = now;
+  last_ping_ = now - 1'000'000;
+  set_link(LinkState::kConnecting);
+  out_.flush = true;
+}
+
+void BridgeCore::on_port_failed(const std::string& error, int64_t now) {
+  if (error != last_error_) {
+    event(EventLevel::kWarn, "%s; retrying (backoff up to %g s)", error.c_str(), config_.reconnect_max);
+    last_error_ = error;
+  }
+  backoff_s_ = std::clamp(backoff_s_ * 2.0, config_.reconnect_min, config_.reconnect_max);
+  next_attempt_ = now + to_us(backoff_s_);
+}
+
+void BridgeCore::on_link_lost(const char* why, int64_t now) { lose_link(why, now); }
+
+void BridgeCore::lose_link(const char* why, int64_t now) {
+  const bool was_up = link_ != LinkState::kDisconnected;
+  const bool was_connected = link_ == LinkState::kConnected;
+  const bool was_armed = armed_;
+  out_.close_port = true;
+  out_.flush = false;
+  out_.packet_count = 0;
+  if (was_up) event(EventLevel::kWarn, "link lost on %s: %s; nothing is sent, reconnecting", port_.c_str(), why);
+  if (was_armed) event(EventLevel::kWarn, "the firmware stays armed until its watchdog trips (pulses held)");
+  armed_ = false;
+  arm_sent_ = false;
+  have_prev_q_ = false;
+  have_fw_counters_ = false;
+  rtt_sent_ = -1;
+  ramp_valid_ = false;
+  set_link(LinkState::kDisconnected);
+  backoff_s_ = config_.reconnect_min;
+  next_attempt_ = now + to_us(backoff_s_);
+  // A first connection that never completed keeps --auto-arm's chance; a link that was up and is
+  // gone needs the operator: the firmware may have faulted or reset meanwhile.
+  if (was_connected || was_armed) latch_own("serial link lost", now);
+}
+
+void BridgeCore::on_frame(wire::Status status, const wire::Packet& packet, int64_t now) {
+  if (link_ == LinkState::kDisconnected) return;  // bytes read before the link was dropped
+  if (status == wire::Status::kCrcMismatch) {
+    ++host_rx_crc_;
+    return;
+  }
+  if (status != wire::Status::kOk) {
+    ++host_rx_framing_;
+    return;
+  }
+  last_rx_ = now;
+  ++status_msg_.frames_received;
+  if (packet.type == wire::PacketType::kPong) {
+    on_pong(packet.pong);
+  } else if (packet.type == wire::PacketType::kStatus) {
+    on_status(packet.status, now);
+  } else {
+    ++unused_frames_;
+  }
+}
+
+void BridgeCore::on_pong(const wire::PongBody& pong) {
+  if (link_ != LinkState::kConnecting || pong.token != ping_token_ || configured_) {
+    ++unused_frames_;
+    return;
+  }
+  if (pong.protocol_version != wire::kProtocolVersion) {
+    event(EventLevel::kError, "firmware protocol version %u: expected %u; not connecting",
+          static_cast<unsigned>(pong.protocol_version), static_cast<unsigned>(wire::kProtocolVersion));
+    return;
+  }
+  wire::ConfigBody base = wire::default_config();
+  base.slew_us_per_s = firmware_slew_;
+  base.watchdog_ms = config_.watchdog_ms;
+  base.late_ms = static_cast<std::uint16_t>(
+      std::clamp(static_cast<int>(std::ceil(2000.0 / config_.rate)), 1, static_cast<int>(config_.watchdog_ms)));
+  config_seq_ = seq_;
+  send(make_config(0, calibration_.firmware_config(base)));
+  configured_ = true;
+}
+
+void BridgeCore::on_status(const wire::StatusBody& s, int64_t now) {
+  track_firmware_state(s);
+  if (rtt_sent_ >= 0 && s.ack_seq == rtt_seq_) {
+    status_msg_.round_trip_time = static_cast<double>(now - rtt_sent_) * 1e-6;
+    status_msg_.round_trip_time_max = std::max(status_msg_.round_trip_time_max, status_msg_.round_trip_time);
+    rtt_sent_ = -1;
+  }
+  const auto ack_type = static_cast<wire::PacketType>(s.ack_type);
+  if (link_ == LinkState::kConnecting && configured_ && ack_type == wire::PacketType::kConfig &&
+      s.ack_seq == config_seq_) {
+    on_config_ack(s, now);
+    if (link_ == LinkState::kDisconnected) return;
+  }
+  if (arm_sent_ && ack_type == wire::PacketType::kArm && s.ack_seq == arm_seq_) {
+    arm_sent_ = false;
+    if (s.ack_result == wire::RequestResult::kOk && s.state == wire::ArmState::kArmed) {
+      armed_ = true;
+      arm_pending_until_ = -1;
+          ramp_valid_ = false;
+      status_dirty_ = true;
+      event(EventLevel::kInfo, "firmware armed");
+    }
+  } else if (armed_ && s.state != wire::ArmState::kArmed) {
+    armed_ = false;  // the firmware refuses commands now; it holds its pulses
+    status_dirty_ = true;
+    if (s.state == wire::ArmState::kFault) {
+      latch_own("firmware FAULT (watchdog): pulses held", now);
+    } else if ((s.flags & wire::kStatusFlagOutputsActive) == 0) {
+      latch_own("firmware reset (power-up state, no pulses)", now);
+    } else {
+      latch_own("firmware disarmed by another host: pulses held", now);
+    }
+  }
+  record_state(s);
+}
+
+void BridgeCore::track_firmware_state(const wire::StatusBody& s) {
+  if (s.state == wire::ArmState::kFault && fw_state_ != wire::ArmState::kFault) status_dirty_ = true;
+  fw_state_ = s.state;
+  fw_outputs_active_ = (s.flags & wire::kStatusFlagOutputsActive) != 0;
+  have_fw_status_ = true;
+  add_delta(fw_crc_, s.crc_errors, last_fw_counters_.crc_errors, have_fw_counters_);
+  add_delta(fw_framing_, s.framing_errors, last_fw_counters_.framing_errors, have_fw_counters_);
+  add_delta(fw_dropped_, s.dropped, last_fw_counters_.dropped, have_fw_counters_);
+  add_delta(fw_late_, s.late, last_fw_counters_.late, have_fw_counters_);
+  const int64_t trips_before = fw_trips_;
+  add_delta(fw_trips_, s.watchdog_trips, last_fw_counters_.watchdog_trips, have_fw_counters_);
+  if (fw_trips_ != trips_before) status_dirty_ = true;
+  last_fw_counters_ = s;
+  have_fw_counters_ = true;
+}
+
+void BridgeCore::on_config_ack(const wire::StatusBody& s, int64_t now) {
+  if (s.ack_result == wire::RequestResult::kInvalidConfig) {
+    event(EventLevel::kError, "firmware refused the configuration from %s (invalid_config)",
+          calibration_.source.c_str());
+    lose_link("configuration refused", now);
+    return;
+  }
+  if (s.ack_result == wire::RequestResult::kRefusedArmed) {
+    event(EventLevel::kWarn,
+          "firmware is ARMED by an earlier host session: configuration not applied; it will not "
+          "move until its watchdog trips and this bridge is armed");
+  }
+  armed_ = false;
+  backoff_s_ = config_.reconnect_min;
+  set_link(LinkState::kConnected);
+  if (first_connection_ && config_.auto_arm && !latch_.latched()) {
+    if (s.state == wire::ArmState::kDisarmed && !fw_outputs_active_) {
+      event(EventLevel::kInfo, "--auto-arm: firmware at power-up (disarmed, no pulses): arming, start pose first");
+      start_arming(now);
+    } else {
+      char reason[service::SafetyLatch::kReasonSize];
+      std::snprintf(reason, sizeof reason, "--auto-arm refused: the firmware is %s with %s (not at power-up)",
+                    to_string(s.state).data(), fw_outputs_active_ ? "pulses held" : "no pulses");
+      latch_own(reason, now);
+    }
+  }
+  first_connection_ = false;
+}
+
+void BridgeCore::record_state(const wire::StatusBody& s) {
+  if (!fw_outputs_active_) return;
+  std::copy(std::begin(s.applied_us), std::end(s.applied_us), applied_.begin());
+  have_applied_ = true;
+  const std::uint32_t dt_ms = s.uptime_ms - prev_uptime_ms_;
+  const bool update_velocity = have_prev_q_ && dt_ms > 0 && dt_ms < 1000;
+  for (std::size_t i = 0; i < wire::kChannelCount; ++i) {
+    const double q = calibration_.to_angle(static_cast<int>(i), s.applied_us[i]);
+    if (update_velocity) {
+      qd_[i] = (q - prev_q_[i]) / (static_cast<double>(dt_ms) * 1e-3);
+    } else if (!have_prev_q_) {
+      qd_[i] = 0.0;
+    }
+    q_[i] = q;
+    if (update_velocity || !have_prev_q_) prev_q_[i] = q;
+  }
+  if (update_velocity || !have_prev_q_) prev_uptime_ms_ = s.uptime_ms;
+  have_prev_q_ = true;
+  out_.publish_state = true;
+}
+
+void BridgeCore::tick_disconnected(int64_t now) {
+  if (now < next_attempt_) return;
+  out_.open_port = true;  // answered by on_port_opened() or on_port_failed() before the next tick
+}
+
+void BridgeCore::tick_connecting(int64_t now) {
+  if (now - connect_started_ > to_us(config_.connect_timeout)) {
+    lose_link("no answer from the firmware to ping/config", now);
+    backoff_s_ = std::clamp(backoff_s_ * 2.0, config_.reconnect_min, config_.reconnect_max);
+    return;
+  }
+  if (now - last_ping_ >= kPingPeriod) {
+    last_ping_ = now;
+    configured_ = false;
+    send(make_ping(0, ++ping_token_));
+  }
+}
+
+}  // namespace trocar::bridge

@@ -1,0 +1,481 @@
+#include "monitor_core.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdarg>
+#include <cstdio>
+#include <limits>
+#include <utility>
+
+#include "trocar/config_value.hpp"
+#include "trocar/error.hpp"
+
+namespace trocar {
+namespace {
+
+constexpr const char* kComponent = "distance_monitor";
+//! Clearance reported for a link that has no capsule (zero length): far, but finite [m].
+constexpr double kNoCapsuleClearance = 1e9;
+//! An incision older than this when it arrives is a replay or a stuck writer, not the ring now:
+//! rejected (stale) so the ring in use stays [us].
+constexpr int64_t kIncisionMaxAge = 1'000'000;
+//! A controller heartbeat older than this when it arrives is no evidence that it is alive now [us].
+constexpr int64_t kHeartbeatMaxAge = 1'000'000;
+//! Longest heartbeat period accepted from the controller [s].
+constexpr double kMaxHeartbeatPeriod = 60.0;
+
+Ring ring_from(const IncisionSpec& spec) {
+  return make_ring(spec.center, spec.rotation, spec.radius, spec.tube_radius);
+}
+
+const DistanceMonitorConfig& validated(const DistanceMonitorConfig& config, const ArmModel& arm) {
+  arm.validate();
+  config.validate();
+  return config;
+}
+
+double seconds(int64_t us) { return static_cast<double>(us) * 1e-6; }
+
+}  // namespace
+
+void DistanceMonitorConfig::validate() const {
+  config::check_range(kComponent, "clearance_stop", clearance_stop, -1.0, 1.0, "m");
+  config::check_range(kComponent, "clearance_warn", clearance_warn, clearance_stop, 1.0, "m");
+  config::check_range(kComponent, "joint_limit_tolerance", joint_limit_tolerance, 0.0, 0.5, "rad");
+  config::check_positive(kComponent, "stale_timeout", stale_timeout, 60.0, "s");
+  config::check_positive(kComponent, "command_stale_timeout", command_stale_timeout, 60.0, "s");
+  config::check_positive(kComponent, "safety_rate", safety_rate, 1000.0, "Hz");
+  config::check_positive(kComponent, "loop_rate", loop_rate, 10000.0, "Hz");
+  incision_limits.validate(kComponent);
+  if (controller_service.empty()) {
+    throw ConfigError("distance_monitor: controller_service is empty: expected a service name");
+  }
+  if (incision) {
+    try {
+      (void)ring_from(*incision);
+    } catch (const Error& e) {
+      throw ConfigError(std::string("distance_monitor: incision: ") + e.what());
+    }
+  }
+  for (const std::string* channel : {&state_channel, &command_channel, &incision_channel, &safety_command_channel,
+                                     &heartbeat_channel, &clearance_channel, &safety_channel}) {
+    if (channel->empty()) throw ConfigError("distance_monitor: a channel name is empty: expected a name");
+  }
+}
+
+void MonitorCore::Condition::set(int8_t new_state, int8_t new_cause, const char* format, ...) {
+  state = new_state;
+  cause = new_cause;
+  va_list args;
+  va_start(args, format);
+  std::vsnprintf(reason.data(), reason.size(), format, args);
+  va_end(args);
+}
+
+MonitorCore::MonitorCore(ArmModel arm, DistanceMonitorConfig config, int64_t now)
+    : arm_(std::move(arm)),
+      config_(validated(config, arm_)),
+      kin_(arm_),
+      // The monitor is the authority: it does not watch a monitor.
+      latch_(service::MonitorWatchConfig{0, false}),
+      incision_guard_(config_.incision_limits),
+      // max_age 0 = no age check: a replay's utimes are as old as the recording.
+      state_gate_(config_.replay ? 0 : config::to_us(config_.stale_timeout)),
+      command_gate_(config_.replay ? 0 : config::to_us(config_.command_stale_timeout)),
+      incision_gate_(config_.replay ? 0 : kIncisionMaxAge),
+      safety_command_gate_(service::kSafetyCommandMaxAge),  // an operator's command is live, replay or not
+      controller_hb_gate_(config_.replay ? 0 : kHeartbeatMaxAge),
+      start_time_(now),
+      stale_us_(config::to_us(config_.stale_timeout)),
+      command_stale_us_(config::to_us(config_.command_stale_timeout)),
+      safety_period_us_(config::to_us(1.0 / config_.safety_rate)) {
+  if (config_.incision) {
+    ring_ = ring_from(*config_.incision);
+    // The configured ring is where the incision is at start: the first incision_t may move it by
+    // max_jump at most, as every later one.
+    incision_guard_.reset(ring_->center, now);
+  }
+  const int dof = arm_.dof();
+  q_ = JointVector::Zero(dof);
+  terms_ = JointVector::Zero(dof);
+  clearance_msg_.num_links = dof + 1;
+  clearance_msg_.link_clearances.assign(static_cast<std::size_t>(dof + 1), kNoCapsuleClearance);
+  clearance_msg_.num_joints = dof;
+  clearance_msg_.joint_limit_terms.assign(static_cast<std::size_t>(dof), 0.0);
+  safety_.source = kDistanceMonitorService;
+  safety_.reason.reserve(service::SafetyLatch::kReasonSize);
+  safety_.clear_utime = 0;
+  safety_.clear_seq = -1;
+}
+
+void MonitorCore::event(MonitorEventKind kind, int8_t cause, const char* format, ...) {
+  if (event_count_ >= events_.size()) {
+    ++events_dropped_;
+    return;
+  }
+  MonitorEvent& e = events_[event_count_++];
+  e.kind = kind;
+  e.cause = cause;
+  va_list args;
+  va_start(args, format);
+  std::vsnprintf(e.text.data(), e.text.size(), format, args);
+  va_end(args);
+}
+
+void MonitorCore::note_latched(int64_t now_wall) {
+  stop_wall_utime_ = now_wall;
+  event(MonitorEventKind::kLatched, latch_.cause(), "%s", latch_.reason());
+}
+
+MonitorOutput MonitorCore::on_joint_state(const joint_state_t& msg, int64_t now, int64_t now_wall) {
+  MonitorOutput out;
+  out.verdict = service::check_joint_state(msg, arm_);
+  if (out.verdict.ok()) out.verdict = state_gate_.admit(msg.utime, msg.seq, now_wall);
+  if (!out.verdict.ok()) return out;
+  last_state_time_ = now;
+  const bool clearance = evaluate(msg);
+  out.clearance = clearance;
+  publish(out, now, now_wall, false);
+  return out;
+}
+
+MonitorOutput MonitorCore::on_joint_command(const joint_command_t& msg, int64_t now, int64_t now_wall) {
+  MonitorOutput out;
+  // Only liveness matters here; the limits are the arm's business (the tolerance is generous).
+  out.verdict = service::check_joint_command(msg, arm_, 0.1);
+  if (out.verdict.ok()) out.verdict = command_gate_.admit(msg.utime, msg.seq, now_wall);
+  if (out.verdict.ok()) last_command_time_ = now;
+  return out;
+}
+
+MonitorOutput MonitorCore::on_incision(const incision_t& msg, int64_t now, int64_t now_wall) {
+  MonitorOutput out;
+  out.verdict = service::check_incision(msg);
+  if (!out.verdict.ok()) return out;
+  Ring ring;
+  try {
+    Eigen::Matrix3d rotation;
+    for (int i = 0; i < 3; ++i) {
+      for (int j = 0; j < 3; ++j) rotation(i, j) = msg.rotation[static_cast<std::size_t>(3 * i + j)];
+    }
+    ring =
+        make_ring(Eigen::Vector3d(msg.centre[0], msg.centre[1], msg.centre[2]), rotation, msg.radius, msg.tube_radius);
+  } catch (const std::exception& e) {
+    // make_ring is the authority on what a ring is; check_incision applies the same bounds, and
+    // this keeps any future disagreement a counted rejection (before the gate, so the ring in use
+    // and the latch stay) instead of an exception.
+    out.verdict = service::Verdict::reject(service::Reject::kOutOfRange, "%s", e.what());
+    return out;
+  }
+  out.verdict = incision_gate_.check(msg.utime, msg.seq, now_wall);
+  if (!out.verdict.ok()) return out;
+  const service::Verdict bounded = incision_guard_.check(msg, now);
+  if (!bounded.ok()) {
+    // A well-formed, current report of an incision elsewhere: the ring in use stays (a walk or a
+    // jump is not followed), but the clearance is measured against a ring that may be wrong.
+    ++incisions_bounded_;
+    incision_refused_ = true;
+    pending_ring_ = ring;
+    pending_utime_ = msg.utime;
+    pending_seq_ = msg.seq;
+    incision_condition_.set(safety_t::STATE_STOP, safety_t::CAUSE_INCISION, "incision rejected: %s", bounded.what());
+    event(MonitorEventKind::kIncisionRejected, safety_t::CAUSE_INCISION, "%s (rejected: %lld)", bounded.what(),
+          static_cast<long long>(incisions_bounded_));
+    out.verdict = bounded;
+    publish(out, now, now_wall, true);
+    return out;
+  }
+  incision_gate_.accept(msg.utime, msg.seq);
+  incision_guard_.accept(msg, now);
+  if (!ring_) {
+    event(MonitorEventKind::kIncisionFirst, safety_t::CAUSE_NONE, "from %s: centre (%.4f, %.4f, %.4f) m, radius %.6g m",
+          config_.incision_channel.c_str(), ring.center.x(), ring.center.y(), ring.center.z(), ring.radius);
+  }
+  ring_ = ring;
+  incision_refused_ = false;
+  publish(out, now, now_wall, false);
+  return out;
+}
+
+MonitorOutput MonitorCore::on_safety_command(const safety_command_t& msg, int64_t now, int64_t now_wall) {
+  MonitorOutput out;
+  out.verdict = service::check_safety_command(msg);
+  if (out.verdict.ok()) out.verdict = safety_command_gate_.admit(msg.utime, msg.seq, now_wall);
+  if (!out.verdict.ok()) return out;
+  // The reason of the latch this clear would release, kept for the log line.
+  std::array<char, service::SafetyLatch::kReasonSize> was{};
+  std::snprintf(was.data(), was.size(), "%s", latch_.reason());
+  const int8_t was_cause = latch_.cause();
+  bool reevaluated = false;
+  if (msg.request == safety_command_t::REQUEST_CLEAR && incision_refused_ &&
+      current_condition(now, /*with_incision=*/false).state != safety_t::STATE_STOP) {
+    // Only the rejected incision stops: the operator's clear confirms where it is now. The ring
+    // moves there at once and the last joint state is measured against it before the clear is
+    // judged, so a confirmed ring on the arm still refuses the clear.
+    const double moved = (pending_ring_.center - ring_->center).norm();
+    ring_ = pending_ring_;
+    incision_guard_.reset(pending_ring_.center, now);
+    incision_gate_.accept(pending_utime_, pending_seq_);
+    incision_refused_ = false;
+    event(MonitorEventKind::kIncisionConfirmed, safety_t::CAUSE_INCISION,
+          "by the clear from '%.40s': centre (%.4f, %.4f, %.4f) m, %.4g m from the ring it replaces", msg.who.c_str(),
+          ring_->center.x(), ring_->center.y(), ring_->center.z(), moved);
+    if (last_state_time_ >= 0) reevaluated = evaluate_pose();
+  }
+  const Condition now_condition = current_condition(now);
+  const bool persists = now_condition.state == safety_t::STATE_STOP;
+  const service::LatchEvent result = latch_.authority_command(msg, persists, now);
+  if (msg.request == safety_command_t::REQUEST_STOP) {
+    event(MonitorEventKind::kOperatorStop, safety_t::CAUSE_OPERATOR, "from '%.40s': %.120s", msg.who.c_str(),
+          msg.reason.c_str());
+    if (result == service::LatchEvent::kLatched) note_latched(now_wall);
+  } else if (result == service::LatchEvent::kRefused) {
+    event(MonitorEventKind::kClearRefused, now_condition.cause, "from '%.40s': %s (refused clears: %lld)",
+          msg.who.c_str(), now_condition.reason.data(), static_cast<long long>(latch_.clears_refused()));
+  } else if (result == service::LatchEvent::kReleased) {
+    stop_wall_utime_ = 0;
+    event(MonitorEventKind::kReleased, was_cause, "by the clear from '%.40s' (seq %lld); was: %s", msg.who.c_str(),
+          static_cast<long long>(msg.seq), was.data());
+  } else {
+    event(MonitorEventKind::kClearAccepted, safety_t::CAUSE_NONE,
+          "from '%.40s' (seq %lld): no stop latched; named as the clear accepted last", msg.who.c_str(),
+          static_cast<long long>(msg.seq));
+  }
+  // At once: the followers wait for the verdict that names this clear (or carries this stop).
+  out.clearance = reevaluated;
+  publish(out, now, now_wall, true);
+  return out;
+}
+
+MonitorOutput MonitorCore::on_heartbeat(const heartbeat_t& msg, int64_t now, int64_t now_wall) {
+  MonitorOutput out;
+  // Every service writes this channel; only the controller's heartbeats are evidence of anything.
+  if (msg.service != config_.controller_service) return out;
+  out.verdict = service::check_finite("period", msg.period, "s");
+  if (!out.verdict.ok()) return out;
+  if (msg.period <= 0.0 || msg.period > kMaxHeartbeatPeriod) {
+    out.verdict =
+        service::Verdict::reject(service::Reject::kOutOfRange, "heartbeat period %g s of %s: expected (0, %g] s",
+                                 msg.period, msg.service.c_str(), kMaxHeartbeatPeriod);
+    return out;
+  }
+  // A replayed or delayed heartbeat must not keep a dead controller alive.
+  out.verdict = controller_hb_gate_.admit(msg.utime, msg.seq, now_wall);
+  if (!out.verdict.ok()) return out;
+  const int32_t previous_pid = peers_.peers().empty() ? -1 : peers_.peers().back().pid;
+  const service::PeerEvent seen = peers_.observe(msg, now);
+  controller_seen_ = true;
+  if (seen == service::PeerEvent::kRestarted) {
+    // A new controller knows nothing of the old one's state: a new writer of joint commands.
+    char reason[service::SafetyLatch::kReasonSize];
+    std::snprintf(reason, sizeof reason, "controller restarted: %.40s pid %d after pid %d", msg.service.c_str(),
+                  msg.pid, previous_pid);
+    event(MonitorEventKind::kControllerRestarted, safety_t::CAUSE_STALE_INPUT, "%s", reason);
+    if (latch_.latch(safety_t::CAUSE_STALE_INPUT, reason, now) == service::LatchEvent::kLatched) {
+      note_latched(now_wall);
+    }
+  } else if (seen == service::PeerEvent::kDuplicate) {
+    event(MonitorEventKind::kControllerDuplicate, safety_t::CAUSE_STALE_INPUT,
+          "a second %.40s (pid %d) while pid %d is alive: two writers of joint commands", msg.service.c_str(), msg.pid,
+          previous_pid);
+  }
+  publish(out, now, now_wall, seen != service::PeerEvent::kKnown);
+  return out;
+}
+
+MonitorOutput MonitorCore::update(int64_t now, int64_t now_wall) {
+  MonitorOutput out;
+  publish(out, now, now_wall, false);
+  return out;
+}
+
+bool MonitorCore::evaluate(const joint_state_t& msg) {
+  for (int i = 0; i < arm_.dof(); ++i) q_[i] = msg.positions[static_cast<std::size_t>(i)];
+  ++states_;
+  clearance_msg_.utime = msg.utime;
+  clearance_msg_.joint_state_seq = msg.seq;
+  return evaluate_pose();
+}
+
+bool MonitorCore::evaluate_pose() {
+  const int dof = arm_.dof();
+  joint_limit_terms(arm_, q_, terms_);
+  clearance_msg_.joint_limit_metric = joint_limit_metric(arm_, q_);
+  for (int i = 0; i < dof; ++i) clearance_msg_.joint_limit_terms[static_cast<std::size_t>(i)] = terms_[i];
+  clearance_msg_.min_joint_margin = min_joint_margin(arm_, q_);
+  int worst_joint = 0;
+  double worst_margin = std::numeric_limits<double>::infinity();
+  for (int i = 0; i < dof; ++i) {
+    const JointModel& joint = arm_.joints[static_cast<std::size_t>(i)];
+    const double margin = std::min(q_[i] - joint.q_min, joint.q_max - q_[i]);
+    if (margin < worst_margin) {
+      worst_margin = margin;
+      worst_joint = i;
+    }
+  }
+  clearance_msg_.min_margin_joint = worst_joint;
+
+  state_condition_.state = safety_t::STATE_OK;
+  state_condition_.cause = safety_t::CAUSE_NONE;
+  state_condition_.reason[0] = '\0';
+  // Joint limits first: a joint outside its range is a stop whatever the clearance.
+  if (worst_margin < -config_.joint_limit_tolerance) {
+    const JointModel& joint = arm_.joints[static_cast<std::size_t>(worst_joint)];
+    state_condition_.set(safety_t::STATE_STOP, safety_t::CAUSE_JOINT_LIMIT,
+                         "joint %d at %.6g rad is %.6g rad outside its limits [%.6g, %.6g] rad (tolerance %.6g rad)",
+                         worst_joint + 1, q_[worst_joint], -worst_margin, joint.q_min, joint.q_max,
+                         config_.joint_limit_tolerance);
+  }
+
+  if (!ring_) {
+    // Nothing to measure against: the clearance bound is unknown, so the verdict must not be OK.
+    // A WARN (not a STOP): a missing incision is a missing input (like the joint state before the
+    // first one), not a failure; the followers refuse motion on it (WARN with STALE_INPUT).
+    if (state_condition_.state == safety_t::STATE_OK) {
+      state_condition_.set(safety_t::STATE_WARN, safety_t::CAUSE_STALE_INPUT,
+                           "no incision known: clearance not evaluated (waiting for %.80s)",
+                           config_.incision_channel.c_str());
+    }
+    return false;
+  }
+  if (kin_.forward(q_, frames_) != Status::kOk) {
+    state_condition_.set(safety_t::STATE_STOP, safety_t::CAUSE_INTERNAL, "forward kinematics failed");
+    return false;
+  }
+  kin_.capsules(frames_, capsules_);
+  if (arm_clearance(capsules_, *ring_, arm_clearance_) != Status::kOk || !std::isfinite(arm_clearance_.clearance)) {
+    state_condition_.set(safety_t::STATE_STOP, safety_t::CAUSE_INTERNAL, "clearance computation failed");
+    return false;
+  }
+  std::fill(clearance_msg_.link_clearances.begin(), clearance_msg_.link_clearances.end(), kNoCapsuleClearance);
+  for (int k = 0; k < arm_clearance_.count; ++k) {
+    const int link = capsules_.items[static_cast<std::size_t>(k)].link;
+    if (link < 1 || link > dof + 1) continue;
+    double& slot = clearance_msg_.link_clearances[static_cast<std::size_t>(link - 1)];
+    slot = std::min(slot, arm_clearance_.per_capsule[static_cast<std::size_t>(k)]);
+  }
+  clearance_msg_.seq = clearance_seq_++;
+  clearance_msg_.min_clearance = arm_clearance_.clearance;
+  clearance_msg_.min_link = arm_clearance_.link - 1;
+  for (int j = 0; j < 3; ++j) {
+    clearance_msg_.arm_point[j] = arm_clearance_.arm_point[j];
+    clearance_msg_.ring_point[j] = arm_clearance_.ring_point[j];
+  }
+
+  if (state_condition_.state == safety_t::STATE_STOP) return true;
+  const double c = arm_clearance_.clearance;
+  if (c >= config_.clearance_warn) return true;  // the common case: no text to build
+  char link[32];
+  if (arm_clearance_.link == dof + 1) {
+    std::snprintf(link, sizeof link, "the tool (link %d)", dof + 1);
+  } else {
+    std::snprintf(link, sizeof link, "link %d", arm_clearance_.link);
+  }
+  if (c < config_.clearance_stop) {
+    state_condition_.set(safety_t::STATE_STOP, safety_t::CAUSE_CLEARANCE,
+                         "clearance %.6g m of %s below stop threshold %.6g m", c, link, config_.clearance_stop);
+  } else {
+    state_condition_.set(safety_t::STATE_WARN, safety_t::CAUSE_CLEARANCE,
+                         "clearance %.6g m of %s below warn threshold %.6g m", c, link, config_.clearance_warn);
+  }
+  return true;
+}
+
+bool MonitorCore::controller_condition(int64_t now, Condition& out) const {
+  if (!controller_seen_) return false;
+  const std::string& name = config_.controller_service;
+  const int live = peers_.live_count(name, now);
+  if (live > 1) {
+    int32_t pids[2] = {-1, -1};
+    int n = 0;
+    for (const service::Peer& p : peers_.peers()) {
+      if (p.service == name && p.alive(now) && n < 2) pids[n++] = p.pid;
+    }
+    out.set(safety_t::STATE_STOP, safety_t::CAUSE_STALE_INPUT,
+            "two %.40s alive (pids %d and %d): two writers of joint commands", name.c_str(), pids[0], pids[1]);
+    return true;
+  }
+  if (live == 1) return false;
+  const service::Peer* last = nullptr;
+  for (const service::Peer& p : peers_.peers()) {
+    if (p.service == name && (last == nullptr || p.last_seen >= last->last_seen)) last = &p;
+  }
+  if (last == nullptr) return false;
+  if (last->stopping) {
+    out.set(safety_t::STATE_STOP, safety_t::CAUSE_STALE_INPUT, "controller lost: %.40s (pid %d) is stopping",
+            name.c_str(), last->pid);
+  } else {
+    out.set(safety_t::STATE_STOP, safety_t::CAUSE_STALE_INPUT,
+            "controller lost: no %.40s heartbeat for %.6g s (%.6g periods of %.6g s)", name.c_str(),
+            seconds(now - last->last_seen), service::kHeartbeatMissedPeriods,
+            seconds(last->deadline_us) / service::kHeartbeatMissedPeriods);
+  }
+  return true;
+}
+
+MonitorCore::Condition MonitorCore::current_condition(int64_t now, bool with_incision) const {
+  Condition c;
+  const int64_t since = last_state_time_ < 0 ? now - start_time_ : now - last_state_time_;
+  if (since > stale_us_) {
+    c.set(safety_t::STATE_STOP, safety_t::CAUSE_STALE_INPUT, "%s%.6g s (timeout %.6g s)",
+          last_state_time_ < 0 ? "no joint state received for " : "joint state stale: none for ", seconds(since),
+          config_.stale_timeout);
+    return c;
+  }
+  if (last_command_time_ >= 0 && now - last_command_time_ > command_stale_us_) {
+    c.set(safety_t::STATE_STOP, safety_t::CAUSE_STALE_INPUT,
+          "controller lost: no joint command for %.6g s (timeout %.6g s)", seconds(now - last_command_time_),
+          config_.command_stale_timeout);
+    return c;
+  }
+  if (controller_condition(now, c)) return c;
+  if (incision_refused_ && with_incision) return incision_condition_;
+  if (last_state_time_ < 0) {
+    // Before the first joint state there is nothing to vouch for: not OK, but not yet stale.
+    c.set(safety_t::STATE_WARN, safety_t::CAUSE_STALE_INPUT, "waiting for joint state on %.80s",
+          config_.state_channel.c_str());
+    return c;
+  }
+  return state_condition_;
+}
+
+void MonitorCore::publish(MonitorOutput& out, int64_t now, int64_t now_wall, bool force) {
+  const Condition c = current_condition(now);
+  if (c.state == safety_t::STATE_STOP) {
+    if (latch_.latch(c.cause, c.reason.data(), now) == service::LatchEvent::kLatched) {
+      note_latched(now_wall);
+    } else if (c.cause != last_cause_ && c.cause != latch_.cause()) {
+      event(MonitorEventKind::kAlsoStop, c.cause, "%s", c.reason.data());
+    }
+  }
+  last_cause_ = c.cause;
+  const bool latched = latch_.latched();
+  const int8_t state = latched ? safety_t::STATE_STOP : c.state;
+  const int8_t cause = latched ? latch_.cause() : c.cause;
+  const service::ClearId& clear = latch_.accepted_clear();
+  const bool changed = !safety_published_ || state != safety_.state || cause != safety_.cause ||
+                       latched != safety_.latched || clear.seq != safety_.clear_seq ||
+                       clear.utime != safety_.clear_utime;
+  if (changed && !latched && state != safety_.state) {
+    if (state == safety_t::STATE_WARN) event(MonitorEventKind::kWarn, cause, "%s", c.reason.data());
+    if (state == safety_t::STATE_OK && safety_published_)
+      event(MonitorEventKind::kOk, cause, "%s", "every bound holds");
+  }
+  safety_.state = state;
+  safety_.cause = cause;
+  safety_.latched = latched;
+  safety_.latched_utime = latched ? stop_wall_utime_ : 0;
+  safety_.reason = latched ? latch_.reason() : c.reason.data();
+  safety_.clear_utime = clear.valid() ? clear.utime : 0;
+  safety_.clear_seq = clear.seq;
+  const bool due = now - last_safety_publish_ >= safety_period_us_;
+  if (force || changed || due) {
+    safety_.utime = now_wall;
+    safety_.seq = safety_seq_++;
+    last_safety_publish_ = now;
+    safety_published_ = true;
+    out.safety = true;
+  }
+}
+
+}  // namespace trocar

@@ -1,0 +1,425 @@
+// ControllerCore: configuration, inputs, mode requests and the stop latch. The control step
+// (ramps, TRACK, RCM, supervision, the messages it fills) is in controller_step.cpp.
+#include "controller_core.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdarg>
+#include <cstdio>
+#include <utility>
+
+#include "trocar/config_value.hpp"
+#include "trocar/error.hpp"
+
+namespace trocar {
+namespace {
+
+using config::check_range;
+using config::to_us;
+using service::LatchEvent;
+using service::Reject;
+using service::Verdict;
+
+constexpr const char* kComponent = "rcm_controller";
+// Highest RCM gain a request or the config may ask for [1/s].
+constexpr double kMaxRcmGain = 1000.0;
+
+RcmOptions law_options(double gain) {
+  RcmOptions options;
+  options.gain = gain;
+  return options;
+}
+
+const ControllerConfig& validated(const ControllerConfig& config) {
+  config.validate();
+  return config;
+}
+
+}  // namespace
+
+const char* to_string(ControllerMode mode) {
+  static constexpr const char* kNames[] = {"hold", "track", "rcm"};  // enum order
+  return name_in(kNames, mode);
+}
+
+service::IncisionLimits ControllerConfig::incision_limits() const {
+  service::IncisionLimits limits;
+  limits.max_speed = max_incision_speed;
+  limits.max_angular_rate = max_incision_angular_rate;
+  limits.max_jump = max_incision_jump;
+  limits.max_drift = max_incision_drift;
+  return limits;
+}
+
+void ControllerConfig::validate() const {
+  check_range(kComponent, "rate", rate, 1.0, 1000.0, "Hz");
+  check_range(kComponent, "status_rate", status_rate, 0.1, rate, "Hz (at most the control rate)");
+  check_range(kComponent, "state_timeout", state_timeout, 1e-3, 10.0, "s");
+  check_range(kComponent, "tool_motion_timeout", tool_motion_timeout, 1e-3, 10.0, "s");
+  check_range(kComponent, "rcm_entry_tolerance", rcm_entry_tolerance, 0.0, 0.05, "m");
+  check_range(kComponent, "limit_band", limit_band, 0.0, 1.0, "rad");
+  check_range(kComponent, "state_limit_tolerance", state_limit_tolerance, 0.0, 0.5, "rad");
+  check_range(kComponent, "plan_limit_tolerance", plan_limit_tolerance, 0.0, 0.1, "rad");
+  check_range(kComponent, "plan_start_tolerance", plan_start_tolerance, 0.0, 3.2, "rad");
+  check_range(kComponent, "max_insertion_speed", max_insertion_speed, 0.0, 1.0, "m/s");
+  check_range(kComponent, "max_angular_rate", max_angular_rate, 0.0, 10.0, "rad/s");
+  check_range(kComponent, "min_rcm_gain", min_rcm_gain, 1e-3, kMaxRcmGain, "1/s");
+  check_range(kComponent, "rcm_gain", rcm_gain, min_rcm_gain, kMaxRcmGain, "1/s (from min_rcm_gain)");
+  // Entering RCM at an error the supervision already calls a fault would latch a stop at once.
+  check_range(kComponent, "max_rcm_error", max_rcm_error, std::max(rcm_entry_tolerance, 1e-5), 0.05,
+              "m (above rcm_entry_tolerance)");
+  check_range(kComponent, "rcm_error_timeout", rcm_error_timeout, 0.0, 10.0, "s");
+  check_range(kComponent, "plan_speed_tolerance", plan_speed_tolerance, 0.0, 0.5, "(relative)");
+  check_range(kComponent, "ramp_speed_scale", ramp_speed_scale, 0.01, 1.0, "(of max_velocity)");
+  check_range(kComponent, "safety_timeout", safety_timeout, 1e-3, 10.0, "s");
+  incision_limits().validate(kComponent);
+  check_range(kComponent, "incision_timeout", incision_timeout, 1e-3, 10.0, "s");
+  check_range(kComponent, "max_tracking_error", max_tracking_error, 1e-4, 1.0, "rad");
+  check_range(kComponent, "tracking_timeout", tracking_timeout, 1e-3, 10.0, "s");
+  if (safety_source.empty()) {
+    throw ConfigError(
+        "rcm_controller: safety_source is empty: expected the safety_t.source to obey, e.g. "
+        "\"distance_monitor\"");
+  }
+  // q_cmd += q̇ dt multiplies the RCM error by (1 − K dt) per tick: K dt must stay below 1 (no overshoot),
+  // with dt up to a few periods after a late tick; 0.25 leaves room for four.
+  if (rcm_gain / rate > kMaxGainPerTick) {
+    throw ConfigError("rcm_controller: rcm_gain " + config::format(rcm_gain) + " 1/s at rate " + config::format(rate) +
+                      " Hz gives K*dt = " + config::format(rcm_gain / rate) + ": expected at most " +
+                      config::format(kMaxGainPerTick) + " (raise --rate or lower --rcm-gain)");
+  }
+}
+
+void EventList::add(EventLevel level, const char* format, ...) {
+  if (size_ == kCapacity) {
+    ++dropped_;
+    return;
+  }
+  ControllerEvent& event = events_[size_++];
+  event.level = level;
+  va_list args;
+  va_start(args, format);
+  std::vsnprintf(event.text.data(), event.text.size(), format, args);
+  va_end(args);
+}
+
+ControllerCore::ControllerCore(ArmModel arm, const IncisionSpec& incision, ControllerConfig config, int64_t now)
+    : arm_(std::move(arm)),
+      kin_(arm_),
+      config_(validated(config)),
+      law_(arm_, law_options(config_.rcm_gain)),
+      dof_(arm_.dof()),
+      state_gate_(to_us(config_.state_timeout)),
+      incision_gate_(1'000'000),  // a replayed or delayed pose older than 1 s is stale, as in the monitor
+      tool_gate_(to_us(config_.tool_motion_timeout)),
+      plan_gate_(1'000'000),
+      request_gate_(1'000'000),
+      safety_gate_(1'000'000),  // an old STATE_OK replayed at start-up must not enable motion
+      latch_(service::MonitorWatchConfig{to_us(config_.safety_timeout), config_.require_safety}),
+      incision_guard_(config_.incision_limits()),
+      incision_point_(incision.center),
+      status_period_us_(to_us(1.0 / config_.status_rate)) {
+  if (!incision.center.allFinite()) {
+    throw ConfigError("rcm_controller: incision centre is not finite: expected a point [m]");
+  }
+  for (JointVector* v : {&q_meas_, &q_cmd_, &qd_cmd_, &hold_, &ramp_from_, &ramp_to_, &ramp_velocity_}) {
+    *v = JointVector::Zero(dof_);
+  }
+  rcm_input_.joint_positions = JointVector::Zero(dof_);
+  rcm_output_.joint_velocity = JointVector::Zero(dof_);
+  incision_guard_.reset(incision.center, now);
+  last_step_ = now;
+  next_status_ = now;
+}
+
+joint_command_t ControllerCore::make_command_message() const {
+  joint_command_t msg{};
+  msg.num_joints = dof_;
+  msg.positions.assign(static_cast<std::size_t>(dof_), 0.0);
+  msg.velocities.assign(static_cast<std::size_t>(dof_), 0.0);
+  return msg;
+}
+
+rcm_status_t ControllerCore::make_status_message() {
+  rcm_status_t msg{};
+  msg.stop_reason.reserve(service::SafetyLatch::kReasonSize);
+  return msg;
+}
+
+bool ControllerCore::state_fresh(int64_t now) const {
+  return has_state_ && now - state_time_ <= to_us(config_.state_timeout);
+}
+
+const char* ControllerCore::safety_word(int64_t now) const {
+  if (latch_.latched()) return "stop";
+  if (config_.require_safety && !latch_.monitor_fresh(now)) return "missing";
+  switch (latch_.monitor_state()) {
+    case safety_t::STATE_OK:
+      return "ok";
+    case safety_t::STATE_WARN:
+      return "warn";
+    default:
+      return "stop";
+  }
+}
+
+// --- inputs --------------------------------------------------------------------------------------
+
+Verdict ControllerCore::on_state(const joint_state_t& msg, int64_t now, int64_t wall) {
+  Verdict v = service::check_joint_state(msg, arm_);
+  if (v.ok()) {
+    v = service::check_joint_limits("positions", msg.positions.data(), msg.positions.size(), arm_,
+                                    config_.state_limit_tolerance);
+  }
+  if (v.ok()) v = state_gate_.admit(msg.utime, msg.seq, wall);
+  if (!v.ok()) return v;
+  for (int i = 0; i < dof_; ++i) q_meas_[i] = msg.positions[static_cast<std::size_t>(i)];
+  state_seq_ = msg.seq;
+  state_time_ = now;
+  has_state_ = true;
+  if (!commanding_) {
+    commanding_ = true;
+    hold_at_arm("first joint state", now);
+  }
+  return v;
+}
+
+Verdict ControllerCore::on_incision(const incision_t& msg, int64_t now, int64_t wall) {
+  // Shape and announced velocities, with no history: out of RCM that is all that is bounded (a
+  // moved incision is a new one to approach, and nothing pivots about it).
+  Verdict v = service::IncisionGuard(incision_guard_.limits()).check(msg, now);
+  // Checked, not admitted yet: a rejected jump must not advance the gate past the incision in use.
+  if (v.ok()) v = incision_gate_.check(msg.utime, msg.seq, wall);
+  if (!v.ok()) return v;
+  const bool in_rcm = mode_ == ControllerMode::kRcm;
+  if (in_rcm) {
+    // Motion over receive time and drift since RCM entry: a walk of small steps is caught too.
+    v = incision_guard_.check(msg, now);
+    if (!v.ok()) {
+      // Not applied. Pivoting about a point that is no longer the incision is worse than stopping.
+      events_.add(EventLevel::kError, "incision seq %lld rejected in RCM: %s", static_cast<long long>(msg.seq),
+                  v.what());
+      latch_stop(safety_t::CAUSE_INCISION, v.what(), now);
+      return v;
+    }
+  }
+  incision_gate_.accept(msg.utime, msg.seq);
+  const Eigen::Vector3d centre(msg.centre[0], msg.centre[1], msg.centre[2]);
+  if (in_rcm) {
+    incision_guard_.accept(msg, now);
+  } else {
+    incision_guard_.reset(centre, now);
+  }
+  incision_point_ = centre;
+  incision_velocity_ = Eigen::Vector3d(msg.linear_velocity[0], msg.linear_velocity[1], msg.linear_velocity[2]);
+  incision_seq_ = msg.seq;
+  incision_time_ = now;
+  return v;
+}
+
+Verdict ControllerCore::on_tool_motion(const tool_motion_t& msg, int64_t now, int64_t wall) {
+  Verdict v = service::check_tool_motion(msg);
+  if (v.ok() && std::abs(msg.insertion_speed) > config_.max_insertion_speed) {
+    v = Verdict::reject(Reject::kOutOfRange, "insertion_speed %g m/s: expected |v| <= %g m/s", msg.insertion_speed,
+                        config_.max_insertion_speed);
+  }
+  for (int i = 0; i < 3 && v.ok(); ++i) {
+    if (std::abs(msg.angular_velocity[i]) > config_.max_angular_rate) {
+      v = Verdict::reject(Reject::kOutOfRange, "angular_velocity[%d] %g rad/s: expected |w| <= %g rad/s", i,
+                          msg.angular_velocity[i], config_.max_angular_rate);
+    }
+  }
+  if (v.ok()) v = tool_gate_.admit(msg.utime, msg.seq, wall);
+  if (!v.ok()) return v;
+  tool_motion_ =
+      Eigen::Vector4d(msg.insertion_speed, msg.angular_velocity[0], msg.angular_velocity[1], msg.angular_velocity[2]);
+  tool_seq_ = msg.seq;
+  tool_time_ = now;
+  return v;
+}
+
+Verdict ControllerCore::on_plan(const plan_t& msg, int64_t /*now*/, int64_t wall) {
+  Verdict v = service::check_plan(msg, arm_, config_.plan_limit_tolerance);
+  if (v.ok()) v = plan_gate_.admit(msg.utime, msg.seq, wall);
+  if (!v.ok()) return v;
+  plan_ = msg;  // allocates only when a larger plan arrives; not applied until a TRACK request
+  has_plan_ = true;
+  return v;
+}
+
+// --- mode requests -------------------------------------------------------------------------------
+
+Verdict ControllerCore::refuse(const controller_request_t& msg, const Verdict& why) {
+  ++refused_;
+  events_.add(EventLevel::kWarn, "refused %s request from '%.40s' (seq %lld): %s",
+              to_string(static_cast<ControllerMode>(msg.mode)), msg.who.c_str(), static_cast<long long>(msg.seq),
+              why.what());
+  return why;
+}
+
+Verdict ControllerCore::on_request(const controller_request_t& msg, int64_t now, int64_t wall) {
+  Verdict v = service::check_controller_request(msg);
+  if (v.ok()) v = request_gate_.admit(msg.utime, msg.seq, wall);
+  if (!v.ok()) return v;
+  const auto requested = static_cast<ControllerMode>(msg.mode);
+  if (requested == ControllerMode::kHold) {
+    hold_at_arm("requested", now);
+    return v;
+  }
+  if (const char* why = latch_.motion_refusal(now); why != nullptr) {
+    return refuse(msg, Verdict::reject(Reject::kWrongMode, "mode %d request refused: %s", msg.mode, why));
+  }
+  if (!commanding_ || !state_fresh(now)) {
+    return refuse(msg, Verdict::reject(Reject::kWrongMode, "mode %d request refused: no fresh joint state", msg.mode));
+  }
+  return requested == ControllerMode::kTrack ? accept_track(msg, now) : accept_rcm(msg);
+}
+
+Verdict ControllerCore::accept_track(const controller_request_t& msg, int64_t now) {
+  // <= 0 means 1 (controller_request_t); anything else must be a slow-down within reason.
+  const double scale = msg.time_scale > 0.0 ? msg.time_scale : 1.0;
+  if (scale < 1.0 || scale > kMaxTimeScale) {
+    return refuse(msg, Verdict::reject(Reject::kOutOfRange,
+                                       "mode %d request refused: time_scale %g: expected <= 0 (= 1) or in [1, %g]",
+                                       msg.mode, msg.time_scale, kMaxTimeScale));
+  }
+  auto wrong_mode = [&msg](const char* why) {
+    return Verdict::reject(Reject::kWrongMode, "mode %d request refused: %s", msg.mode, why);
+  };
+  if (!has_plan_) return refuse(msg, wrong_mode("no valid plan received"));
+  if (msg.plan_seq >= 0 && msg.plan_seq != plan_.seq) return refuse(msg, wrong_mode("plan_seq is not the latest plan"));
+  double error = 0.0;
+  for (int i = 0; i < dof_; ++i) {
+    error = std::max(error, std::abs(plan_.positions[static_cast<std::size_t>(i)] - q_meas_[i]));
+  }
+  if (error > config_.plan_start_tolerance) {
+    return refuse(msg, wrong_mode("plan does not start at the current joint state"));
+  }
+  if (Verdict speed = check_plan_speed(plan_, arm_, scale, config_.plan_speed_tolerance); !speed.ok()) {
+    return refuse(msg, speed);
+  }
+  track_plan_ = plan_;
+  track_scale_ = scale;
+  // The plan starts up to plan_start_tolerance away: ramp there from where the arm is, then play it.
+  JointVector first = q_meas_;
+  for (int i = 0; i < dof_; ++i) first[i] = track_plan_.positions[static_cast<std::size_t>(i)];
+  start_ramp(q_meas_, first, now);
+  track_start_ = ramp_end_;
+  if (mode_ == ControllerMode::kRcm) incision_guard_.release_anchor();
+  mode_ = ControllerMode::kTrack;
+  events_.add(EventLevel::kInfo, "mode track: plan '%.40s' seq %lld (%lld points, %.3g s x %g), start ramp %.3g s",
+              track_plan_.name.c_str(), static_cast<long long>(track_plan_.seq),
+              static_cast<long long>(track_plan_.num_points), track_plan_.time_from_start.back(), track_scale_,
+              static_cast<double>(ramp_end_ - now) * 1e-6);
+  return Verdict::accept();
+}
+
+Verdict ControllerCore::accept_rcm(const controller_request_t& msg) {
+  update_measured_rcm();
+  if (!(measured_rcm_.x_c_norm < config_.rcm_entry_tolerance)) {
+    return refuse(msg, Verdict::reject(Reject::kWrongMode,
+                                       "mode %d request refused: RCM error %.3g m at the measured state: expected "
+                                       "below rcm_entry_tolerance %.3g m",
+                                       msg.mode, measured_rcm_.x_c_norm, config_.rcm_entry_tolerance));
+  }
+  const double gain = msg.rcm_gain > 0.0 ? msg.rcm_gain : config_.rcm_gain;
+  if (gain < config_.min_rcm_gain || gain > kMaxRcmGain) {
+    return refuse(msg, Verdict::reject(Reject::kOutOfRange,
+                                       "mode %d request refused: rcm_gain %g 1/s: expected in [min_rcm_gain %g, %g] "
+                                       "1/s (a small gain leaves the RCM error uncorrected)",
+                                       msg.mode, gain, config_.min_rcm_gain, kMaxRcmGain));
+  }
+  if (gain / config_.rate > kMaxGainPerTick) {
+    return refuse(msg, Verdict::reject(Reject::kOutOfRange,
+                                       "mode %d request refused: rcm_gain %g 1/s x period %g s above %g (the discrete "
+                                       "loop would overshoot)",
+                                       msg.mode, gain, 1.0 / config_.rate, kMaxGainPerTick));
+  }
+  if (gain != law_.options().gain) law_ = RcmLaw(arm_, law_options(gain));
+  // Integrate from where the arm is: the entry check above was made there, not at an older hold.
+  ramping_ = false;
+  q_cmd_ = q_meas_;
+  for (int i = 0; i < dof_; ++i) {
+    const JointModel& joint = arm_.joints[static_cast<std::size_t>(i)];
+    q_cmd_[i] = std::clamp(q_cmd_[i], joint.q_min, joint.q_max);
+  }
+  qd_cmd_.setZero();
+  incision_guard_.anchor(incision_point_);
+  rcm_error_since_ = -1;
+  mode_ = ControllerMode::kRcm;
+  events_.add(EventLevel::kInfo, "mode rcm: |x_c| %.3g m, gain %g 1/s, from '%.40s'", measured_rcm_.x_c_norm, gain,
+              msg.who.c_str());
+  return Verdict::accept();
+}
+
+Verdict check_plan_speed(const plan_t& plan, const ArmModel& arm, double time_scale, double tolerance) {
+  const auto nj = static_cast<std::size_t>(std::min<int64_t>(plan.num_joints, arm.dof()));
+  for (std::size_t k = 0; k + 1 < static_cast<std::size_t>(plan.num_points); ++k) {
+    const double span = (plan.time_from_start[k + 1] - plan.time_from_start[k]) * time_scale;
+    for (std::size_t j = 0; j < nj; ++j) {
+      const double speed = std::abs(plan.positions[(k + 1) * nj + j] - plan.positions[k * nj + j]) / span;
+      const double limit = arm.joints[j].max_velocity;
+      if (!(speed <= limit * (1.0 + tolerance))) {
+        return Verdict::reject(Reject::kOutOfRange,
+                               "TRACK refused: plan '%.24s' segment %zu (points %zu-%zu) joint %zu: speed %.4g rad/s "
+                               "at time_scale %g exceeds max_velocity %.4g rad/s (+%g%%)",
+                               plan.name.c_str(), k, k, k + 1, j + 1, speed, time_scale, limit, 100.0 * tolerance);
+      }
+    }
+  }
+  return Verdict::accept();
+}
+
+// --- safety --------------------------------------------------------------------------------------
+
+Verdict ControllerCore::on_safety(const safety_t& msg, int64_t now, int64_t wall) {
+  Verdict v = service::check_safety(msg);
+  // Before the gate: another writer's seq/utime must not block the monitor's messages.
+  if (v.ok() && msg.source != config_.safety_source) {
+    v = Verdict::reject(Reject::kOutOfRange, "source '%.40s': expected '%.40s' (safety_source)", msg.source.c_str(),
+                        config_.safety_source.c_str());
+  }
+  if (v.ok()) v = safety_gate_.admit(msg.utime, msg.seq, wall);
+  if (!v.ok()) return v;
+  on_latch_event(latch_.follower_verdict(msg, now), now);
+  return v;
+}
+
+Verdict ControllerCore::on_safety_command(const safety_command_t& msg, int64_t now, int64_t wall) {
+  Verdict v = service::check_safety_command(msg);
+  if (v.ok()) v = safety_command_gate_.admit(msg.utime, msg.seq, wall);
+  if (!v.ok()) return v;
+  const LatchEvent event = latch_.follower_command(msg, now);
+  if (event == LatchEvent::kIgnored) {
+    events_.add(EventLevel::kInfo, "clear request from '%.40s' (seq %lld): released once the monitor names it",
+                msg.who.c_str(), static_cast<long long>(msg.seq));
+  } else {
+    on_latch_event(event, now);
+  }
+  return v;
+}
+
+void ControllerCore::on_latch_event(LatchEvent event, int64_t now) {
+  if (event == LatchEvent::kLatched) {
+    ignored_logged_ = false;
+    events_.add(EventLevel::kWarn, "stop latched (%s): %s; holding", service::safety_cause_name(latch_.cause()),
+                latch_.reason());
+    // On the transition only: repeated STOPs must not move the hold point.
+    hold_at_arm("safety stop", now);
+  } else if (event == LatchEvent::kReleased) {
+    events_.add(EventLevel::kInfo, "stop released: the monitor accepted a clear sent after it; requests accepted");
+  } else if (event == LatchEvent::kIgnored && !ignored_logged_) {
+    ignored_logged_ = true;
+    events_.add(EventLevel::kWarn,
+                "monitor verdict names no clear received since the stop (refused, older, or a restarted monitor): "
+                "still latched (%s) until `trocar safety clear`",
+                service::safety_cause_name(latch_.cause()));
+  }
+}
+
+void ControllerCore::latch_stop(int8_t cause, const char* reason, int64_t now) {
+  on_latch_event(latch_.latch(cause, reason, now), now);
+  if (mode_ != ControllerMode::kHold) hold_at_arm(service::safety_cause_name(cause), now);
+}
+
+}  // namespace trocar

@@ -1,0 +1,293 @@
+#pragma once
+
+// ControllerCore: every decision of trocar-rcm-controller, with no LCM, no logging and no clock.
+// Inputs are decoded messages with the receiver's monotonic receive time `now` and its wall clock
+// `wall` (only for the freshness gates, which judge a message's utime); step(now) fills the joint
+// command and, when due, rcm_status_t. What it decided (mode changes, stops latched and released,
+// refused requests, faults) goes into events(), which the node logs. RcmControllerNode
+// (rcm_controller.hpp) owns the LcmNode and calls it.
+
+#include <array>
+#include <cstddef>
+#include <cstdint>
+#include <numbers>
+#include <string>
+
+#include <Eigen/Core>
+
+#include "trocar/arm_model.hpp"
+#include "trocar/controller_request_t.hpp"
+#include "trocar/incision_t.hpp"
+#include "trocar/joint_command_t.hpp"
+#include "trocar/joint_state_t.hpp"
+#include "trocar/kinematics.hpp"
+#include "trocar/plan_t.hpp"
+#include "trocar/rcm_law.hpp"
+#include "trocar/rcm_status_t.hpp"
+#include "trocar/safety_command_t.hpp"
+#include "trocar/safety_t.hpp"
+#include "trocar/scenario.hpp"
+#include "trocar/service/incision_guard.hpp"
+#include "trocar/service/safety_latch.hpp"
+#include "trocar/service/validation.hpp"
+#include "trocar/tool_motion_t.hpp"
+#include "trocar/types.hpp"
+
+namespace trocar {
+
+//! Controller mode; values equal joint_command_t::MODE_*.
+enum class ControllerMode : int8_t { kHold = 0, kTrack = 1, kRcm = 2 };
+
+//! Short name of a mode ("hold", "track", "rcm").
+const char* to_string(ControllerMode mode);
+
+//! Largest controller_request_t.time_scale a TRACK request may ask for [-].
+inline constexpr double kMaxTimeScale = 20.0;
+
+//! Largest RCM gain x control period the integrating command loop accepts [-].
+inline constexpr double kMaxGainPerTick = 0.25;
+
+//! Rejects (kOutOfRange) a plan some segment of which moves a joint faster than its max_velocity
+//! x (1 + `tolerance`) when played at `time_scale` (segment speed |Δq| / (Δt x time_scale)); the
+//! text names the plan, the segment, the joint (1-based), the speed and the limit. No allocation.
+service::Verdict check_plan_speed(const plan_t& plan, const ArmModel& arm, double time_scale, double tolerance);
+
+//! Settings of the controller's decisions, in SI units.
+struct ControllerConfig {
+  double rate = 500.0;        //!< control rate, [1, 1000]; sets the RCM gain bound and dt clamp [Hz]
+  double status_rate = 50.0;  //!< rcm_status_t rate, <= rate [Hz]
+  //! Joint state older than this is stale: hold. 10 periods of a 50 Hz servo bridge, so that the
+  //! jitter of a serial status loop does not drop a real arm out of RCM [s].
+  double state_timeout = 0.2;
+  double tool_motion_timeout = 0.2;                    //!< tool motion older than this counts as v_u = 0 [s]
+  double rcm_entry_tolerance = 1e-3;                   //!< RCM is entered only when ‖x_c‖ is below this [m]
+  double limit_band = 5.0 * std::numbers::pi / 180.0;  //!< speed falls linearly to 0 in this band [rad]
+  double state_limit_tolerance = 2.0 * std::numbers::pi / 180.0;  //!< joint states further out are rejected [rad]
+  double plan_limit_tolerance = 1e-6;                             //!< plan points further out are rejected [rad]
+  double plan_start_tolerance = 2.0 * std::numbers::pi / 180.0;   //!< TRACK refused if plan[0] is further from q [rad]
+  double max_insertion_speed = 0.05;                              //!< |v_u[0]| above this is rejected [m/s]
+  double max_angular_rate = 1.0;                                  //!< |v_u[1..3]| above this is rejected [rad/s]
+  double rcm_gain = 50.0;                                         //!< default RCM error gain K_c [1/s]
+  //! Lowest K_c accepted, configured or requested: a tiny gain switches the correction off [1/s].
+  double min_rcm_gain = 1.0;
+  double max_rcm_error = 3e-3;         //!< in RCM, measured ‖x_c‖ above this ... [m]
+  double rcm_error_timeout = 0.1;      //!< ... for this long: HOLD and a latched stop (CAUSE_RCM_ERROR) [s]
+  double plan_speed_tolerance = 0.01;  //!< TRACK refused if a segment is faster than max_velocity x (1 + this) [-]
+  //! A ramp from where the arm is (TRACK start, HOLD on a stale state) moves every joint at most at
+  //! this fraction of its max_velocity [-].
+  double ramp_speed_scale = 0.5;
+  bool require_safety = true;   //!< without a fresh safety_t from safety_source: refuse TRACK/RCM, hold
+  double safety_timeout = 0.5;  //!< a monitor silent this long is lost: a latched stop [s]
+  std::string safety_source = "distance_monitor";  //!< safety_t.source obeyed; others are out_of_range
+  double max_incision_speed = 0.05;                //!< |incision linear_velocity| and centre speed bound [m/s]
+  double max_incision_angular_rate = 1.0;          //!< |incision angular_velocity| above this is rejected [rad/s]
+  double incision_timeout = 0.2;     //!< incision velocity older than this counts as 0 (the pose never expires) [s]
+  double max_incision_jump = 5e-3;   //!< RCM: centre motion allowed at once, on top of speed x receive time [m]
+  double max_incision_drift = 0.02;  //!< RCM: centre distance from where RCM began allowed in all [m]
+  //! TRACK/RCM/HOLD: a joint further than this from its command is "not following" [rad]. The servo
+  //! lag at full speed is v_max · τ (lab_arm, arm_sim: 60°/s · 0.02 s = 1.2°).
+  double max_tracking_error = 5.0 * std::numbers::pi / 180.0;
+  //! Not following for longer than this: HOLD where the arm is [s].
+  double tracking_timeout = 0.25;
+
+  //! The incision bounds as the shared guard takes them.
+  service::IncisionLimits incision_limits() const;
+  //! @throw trocar::ConfigError naming the field, the value and what was expected.
+  void validate() const;
+};
+
+//! Log level of a ControllerEvent.
+enum class EventLevel : int8_t { kInfo, kWarn, kError };
+
+//! One thing the core decided, for the node's log.
+struct ControllerEvent {
+  //! Longest text kept, terminating NUL included [bytes].
+  static constexpr std::size_t kTextSize = 200;
+  EventLevel level = EventLevel::kInfo;  //!< how the node logs it
+  std::array<char, kTextSize> text{};    //!< NUL-terminated description
+  //! The description.
+  const char* what() const { return text.data(); }
+};
+
+//! The events since the node last cleared them. Fixed capacity, no allocation: when full, later
+//! events are counted in dropped() instead of kept.
+class EventList {
+ public:
+  static constexpr std::size_t kCapacity = 16;  //!< events kept between two clear() [-]
+
+  //! Adds a printf-formatted event (truncated to ControllerEvent::kTextSize - 1).
+  void add(EventLevel level, const char* format, ...) __attribute__((format(printf, 3, 4)));
+  //! Events kept [count].
+  std::size_t size() const { return size_; }
+  //! Event `i` (< size()), oldest first.
+  const ControllerEvent& operator[](std::size_t i) const { return events_[i]; }
+  //! Events lost because the list was full, since construction [count].
+  int64_t dropped() const { return dropped_; }
+  //! Forgets the events kept.
+  void clear() { size_ = 0; }
+
+ private:
+  std::array<ControllerEvent, kCapacity> events_{};
+  std::size_t size_ = 0;
+  int64_t dropped_ = 0;
+};
+
+//! What one ControllerCore::step() filled in.
+struct StepOutput {
+  bool command = false;  //!< the joint command (false before the first joint state: nothing to hold)
+  bool status = false;   //!< rcm_status_t (status_rate is due)
+};
+
+//! The controller's decisions. Integration in RCM is from the *commanded* state (q_cmd += q̇ dt
+//! with q̇ from RcmLaw at q_cmd), so the servo lag and quantisation of the arm do not feed back into
+//! the integrator; entry into RCM, its supervision and rcm_status_t use the *measured* state. Every
+//! motion starts from where the arm was measured: a TRACK start ramps from there to the plan within
+//! the joint speed limits, RCM integrates from there. A stale joint state holds where the arm was
+//! last measured, reached from the last command by a ramp. The stop latch is a SafetyLatch in its
+//! follower role. Never throws or allocates after construction, except on_plan() for a larger plan
+//! and on_request() when an RCM request changes the gain (it rebuilds the law).
+class ControllerCore {
+ public:
+  //! `incision` is the default incision (scenario), replaced by live incision_t; `now` is the
+  //! monotonic start time [us].
+  //! @throw trocar::ConfigError when the config or the incision is invalid.
+  ControllerCore(ArmModel arm, const IncisionSpec& incision, ControllerConfig config, int64_t now);
+
+  // Inputs: each validated (check_*, bounds, freshness against `wall` [us]) and applied when
+  // accepted; `now` is the monotonic receive time [us].
+
+  //! Measured joint state; the first one becomes the hold position.
+  service::Verdict on_state(const joint_state_t& msg, int64_t now, int64_t wall);
+  //! Live incision; in RCM its centre's motion is bounded (IncisionGuard): a rejection holds and
+  //! latches a stop (CAUSE_INCISION).
+  service::Verdict on_incision(const incision_t& msg, int64_t now, int64_t wall);
+  //! Operator motion v_u.
+  service::Verdict on_tool_motion(const tool_motion_t& msg, int64_t now, int64_t wall);
+  //! Plan for the next TRACK request.
+  service::Verdict on_plan(const plan_t& msg, int64_t now, int64_t wall);
+  //! Mode request; refused ones are kWrongMode or kOutOfRange and counted in refused().
+  service::Verdict on_request(const controller_request_t& msg, int64_t now, int64_t wall);
+  //! The monitor's verdict (only from config.safety_source).
+  service::Verdict on_safety(const safety_t& msg, int64_t now, int64_t wall);
+  //! An operator's REQUEST_STOP (latches) or REQUEST_CLEAR (remembered until the monitor names it);
+  //! older than service::kSafetyCommandMaxAge is stale.
+  service::Verdict on_safety_command(const safety_command_t& msg, int64_t now, int64_t wall);
+
+  //! One control step at `now` [us]: timeouts and supervision, then the mode's command. Fills
+  //! `command` (not its utime) once a joint state was seen, and `status` (not its utime nor the
+  //! rejected_* counters, which the node keeps) when status_rate is due.
+  StepOutput step(int64_t now, joint_command_t& command, rcm_status_t& status);
+
+  //! A joint_command_t sized for the arm (set-up time; allocates).
+  joint_command_t make_command_message() const;
+  //! An rcm_status_t whose stop_reason has room for any reason (set-up time; allocates).
+  static rcm_status_t make_status_message();
+
+  //! Events since the last events().clear(); the node logs and clears them.
+  EventList& events() { return events_; }
+  //! Current mode.
+  ControllerMode mode() const { return mode_; }
+  //! Commanded joint positions [rad].
+  const JointVector& commanded() const { return q_cmd_; }
+  //! Commanded joint velocities [rad/s].
+  const JointVector& commanded_velocity() const { return qd_cmd_; }
+  //! The incision point in use [m].
+  const Eigen::Vector3d& incision_point() const { return incision_point_; }
+  //! The stop latch (follower role).
+  const service::SafetyLatch& latch() const { return latch_; }
+  //! True when TRACK/RCM are allowed at `now` [us] (latch released, monitor fresh when required).
+  bool allows_motion(int64_t now) const { return latch_.allows_motion(now); }
+  //! Safety in one word at `now` [us]: "stop" (latched or monitor STOP), "missing", "warn", "ok".
+  const char* safety_word(int64_t now) const;
+  //! Mode requests refused (wrong mode, safety, no plan, bounds) [count].
+  int64_t refused() const { return refused_; }
+  //! Holds because the measured joints stayed too far from the commanded ones [count].
+  int64_t tracking_faults() const { return tracking_faults_; }
+  //! Joint commands filled [count].
+  int64_t commands() const { return command_seq_; }
+  //! Control steps run [count].
+  int64_t cycles() const { return cycles_; }
+  //! seq of the last accepted joint state, -1 before the first.
+  int64_t state_seq() const { return state_seq_; }
+  //! The arm model.
+  const ArmModel& arm() const { return arm_; }
+
+ private:
+  bool state_fresh(int64_t now) const;
+  service::Verdict refuse(const controller_request_t& msg, const service::Verdict& why);
+  service::Verdict accept_track(const controller_request_t& msg, int64_t now);
+  service::Verdict accept_rcm(const controller_request_t& msg);
+  void on_latch_event(service::LatchEvent event, int64_t now);
+  void latch_stop(int8_t cause, const char* reason, int64_t now);
+  void hold_at_arm(const char* why, int64_t now);
+  void start_ramp(const JointVector& from, const JointVector& to, int64_t now);
+  bool ramp_step(int64_t now);
+  void step_hold(int64_t now);
+  void step_track(int64_t now);
+  void step_rcm(int64_t now, double dt);
+  void limit_velocity(JointVector& qd, double dt) const;
+  void check_timeouts(int64_t now);
+  void check_tracking(int64_t now);
+  void supervise_rcm(int64_t now);
+  void update_measured_rcm();
+  void fill_command(joint_command_t& msg);
+  void fill_status(int64_t now, rcm_status_t& msg);
+
+  ArmModel arm_;
+  Kinematics kin_;
+  ControllerConfig config_;
+  RcmLaw law_;
+  int dof_;
+  EventList events_;
+
+  // inputs
+  service::FreshnessGate state_gate_, incision_gate_, tool_gate_, plan_gate_, request_gate_, safety_gate_;
+  service::FreshnessGate safety_command_gate_{service::kSafetyCommandMaxAge};
+  service::SafetyLatch latch_;
+  bool ignored_logged_ = false;  // "OK without an accepted clear" logged once per latch
+  bool safety_live_ = false;     // the monitor was fresh at the last step (for logging the transitions)
+  JointVector q_meas_;
+  int64_t state_seq_ = -1;
+  int64_t state_time_ = 0;  // monotonic receipt time [us]
+  bool has_state_ = false;
+  service::IncisionGuard incision_guard_;
+  Eigen::Vector3d incision_point_;
+  Eigen::Vector3d incision_velocity_ = Eigen::Vector3d::Zero();
+  int64_t incision_seq_ = -1;
+  int64_t incision_time_ = 0;  // monotonic receipt time [us]
+  Eigen::Vector4d tool_motion_ = Eigen::Vector4d::Zero();
+  int64_t tool_seq_ = -1;
+  int64_t tool_time_ = 0;
+  plan_t plan_{};
+  bool has_plan_ = false;
+
+  // controller
+  ControllerMode mode_ = ControllerMode::kHold;
+  bool commanding_ = false;  // a hold position exists (first joint state seen)
+  JointVector q_cmd_, qd_cmd_, hold_;
+  JointVector ramp_from_, ramp_to_, ramp_velocity_;
+  int64_t ramp_start_ = 0;
+  int64_t ramp_end_ = 0;  // monotonic time the ramp reaches ramp_to_ [us]
+  bool ramping_ = false;
+  plan_t track_plan_{};
+  int64_t track_start_ = 0;  // monotonic time of plan time 0, after the start ramp [us]
+  double track_scale_ = 1.0;
+  int64_t last_step_ = 0;
+  int64_t next_status_ = 0;
+  int64_t status_period_us_;
+  int64_t tracking_since_ = -1;   // monotonic time the tracking error first exceeded its bound [us]
+  int64_t rcm_error_since_ = -1;  // monotonic time ‖x_c‖ first exceeded max_rcm_error in RCM [us]
+  int64_t refused_ = 0;
+  int64_t tracking_faults_ = 0;
+  int64_t command_seq_ = 0;
+  int64_t status_seq_ = 0;
+  int64_t cycles_ = 0;
+  RcmState measured_rcm_;
+  Eigen::Vector3d measured_tip_ = Eigen::Vector3d::Zero();
+  ArmFrames frames_;
+  Jacobian jac_;
+  RcmInput rcm_input_;
+  RcmOutput rcm_output_;
+};
+
+}  // namespace trocar

@@ -1,0 +1,304 @@
+// ControllerCore: the control step. Timeouts and supervision first (monitor lost, joint state
+// stale, arm not following, RCM error), then the command of the mode: HOLD (possibly ramping to
+// where the arm was last measured), TRACK (a start ramp, then the plan by time), RCM (the law
+// integrated from the commanded state), and the messages it fills.
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+
+#include "controller_core.hpp"
+#include "trocar/config_value.hpp"
+
+namespace trocar {
+
+using config::to_us;
+using service::LatchEvent;
+
+void ControllerCore::hold_at_arm(const char* why, int64_t now) {
+  if (mode_ != ControllerMode::kHold) events_.add(EventLevel::kInfo, "mode hold (%s)", why);
+  if (mode_ == ControllerMode::kRcm) incision_guard_.release_anchor();
+  mode_ = ControllerMode::kHold;
+  tracking_since_ = -1;
+  rcm_error_since_ = -1;
+  if (!commanding_) return;  // no joint state yet: nothing to hold
+  hold_ = q_meas_;
+  for (int i = 0; i < dof_; ++i) {
+    const JointModel& joint = arm_.joints[static_cast<std::size_t>(i)];
+    hold_[i] = std::clamp(hold_[i], joint.q_min, joint.q_max);
+  }
+  if (state_fresh(now)) {
+    // The arm is there: commanding it is no motion.
+    ramping_ = false;
+    q_cmd_ = hold_;
+    qd_cmd_.setZero();
+  } else {
+    // Where the arm is now is unknown: it may have followed the commands since it was last measured
+    // or not. Hold where it was measured (never ahead of it), reached from the last command by a
+    // ramp within the speed limits, so that an arm that did follow moves back smoothly.
+    start_ramp(q_cmd_, hold_, now);
+  }
+}
+
+void ControllerCore::start_ramp(const JointVector& from, const JointVector& to, int64_t now) {
+  ramp_from_ = from;  // `from` may be q_cmd_: copy before q_cmd_ changes
+  ramp_to_ = to;
+  double duration = 0.0;  // the slowest joint at ramp_speed_scale x its max_velocity sets it [s]
+  for (int i = 0; i < dof_; ++i) {
+    const double speed = config_.ramp_speed_scale * arm_.joints[static_cast<std::size_t>(i)].max_velocity;
+    duration = std::max(duration, std::abs(ramp_to_[i] - ramp_from_[i]) / speed);
+  }
+  // Rounded up to whole microseconds, so no joint is faster than its bound.
+  const auto duration_us = static_cast<int64_t>(std::ceil(duration * 1e6));
+  ramp_start_ = now;
+  ramp_end_ = now + duration_us;
+  ramping_ = duration_us > 0;
+  if (ramping_) {
+    ramp_velocity_ = (ramp_to_ - ramp_from_) / (static_cast<double>(duration_us) * 1e-6);
+  } else {
+    ramp_velocity_.setZero();
+  }
+  q_cmd_ = ramp_from_;
+  qd_cmd_ = ramp_velocity_;
+}
+
+bool ControllerCore::ramp_step(int64_t now) {
+  if (!ramping_) return false;
+  if (now >= ramp_end_) {
+    ramping_ = false;
+    q_cmd_ = ramp_to_;
+    qd_cmd_.setZero();
+    return false;
+  }
+  const double t = static_cast<double>(std::max<int64_t>(0, now - ramp_start_)) * 1e-6;
+  q_cmd_ = ramp_from_ + ramp_velocity_ * t;
+  qd_cmd_ = ramp_velocity_;
+  return true;
+}
+
+void ControllerCore::step_hold(int64_t now) {
+  if (ramp_step(now)) return;
+  q_cmd_ = hold_;
+  qd_cmd_.setZero();
+}
+
+void ControllerCore::step_track(int64_t now) {
+  if (ramp_step(now)) return;
+  const plan_t& p = track_plan_;
+  const double t = static_cast<double>(std::max<int64_t>(0, now - track_start_)) * 1e-6 / track_scale_;
+  const auto n = static_cast<std::size_t>(p.num_points);
+  const auto nj = static_cast<std::size_t>(dof_);
+  std::size_t k = 0;
+  while (k + 1 < n && p.time_from_start[k + 1] <= t) ++k;
+  if (k + 1 >= n) {  // past the end: hold the last point
+    for (std::size_t j = 0; j < nj; ++j) q_cmd_[static_cast<int>(j)] = p.positions[k * nj + j];
+    qd_cmd_.setZero();
+    return;
+  }
+  const double t0 = p.time_from_start[k];
+  const double span = p.time_from_start[k + 1] - t0;
+  const double s = std::clamp((t - t0) / span, 0.0, 1.0);
+  for (std::size_t j = 0; j < nj; ++j) {
+    const double a = p.positions[k * nj + j];
+    const double b = p.positions[(k + 1) * nj + j];
+    q_cmd_[static_cast<int>(j)] = a + s * (b - a);
+    qd_cmd_[static_cast<int>(j)] = (b - a) / (span * track_scale_);
+  }
+}
+
+void ControllerCore::limit_velocity(JointVector& qd, double dt) const {
+  // One factor for every joint keeps the direction of q̇, hence A q̇ ∝ ẋ_c,d: the RCM error still
+  // decays while the arm slows down in the band and stops at a limit.
+  double scale = 1.0;
+  for (int i = 0; i < dof_; ++i) {
+    const JointModel& joint = arm_.joints[static_cast<std::size_t>(i)];
+    if (qd[i] == 0.0) continue;
+    const double room = qd[i] > 0.0 ? joint.q_max - q_cmd_[i] : q_cmd_[i] - joint.q_min;
+    if (room <= 0.0) {
+      scale = 0.0;
+      break;
+    }
+    if (config_.limit_band > 0.0 && room < config_.limit_band) {
+      scale = std::min(scale, room / config_.limit_band);
+    }
+    scale = std::min(scale, room / (std::abs(qd[i]) * dt));  // never step past the limit
+  }
+  qd *= scale;
+}
+
+void ControllerCore::step_rcm(int64_t now, double dt) {
+  kin_.forward(q_cmd_, frames_);
+  kin_.jacobian(frames_, jac_);
+  rcm_input_.incision_point = incision_point_;
+  rcm_input_.incision_velocity = incision_velocity_;
+  // The pose of a still incision (1 Hz) stays valid; only its velocity expires.
+  const bool incision_moving = incision_seq_ >= 0 && now - incision_time_ <= to_us(config_.incision_timeout);
+  if (!incision_moving) rcm_input_.incision_velocity.setZero();
+  const bool tool_fresh = tool_seq_ >= 0 && now - tool_time_ <= to_us(config_.tool_motion_timeout);
+  rcm_input_.tool_motion = tool_fresh ? tool_motion_ : Eigen::Vector4d::Zero();
+  rcm_input_.joint_positions = q_cmd_;
+  if (law_.step(frames_, jac_, rcm_input_, rcm_output_) == Status::kInvalidInput) {
+    events_.add(EventLevel::kError, "the RCM law rejected its input at the commanded state; holding");
+    hold_at_arm("RCM law rejected its input", now);
+    step_hold(now);
+    return;
+  }
+  qd_cmd_ = rcm_output_.joint_velocity;
+  limit_velocity(qd_cmd_, dt);
+  q_cmd_ += qd_cmd_ * dt;
+  for (int i = 0; i < dof_; ++i) {
+    const JointModel& joint = arm_.joints[static_cast<std::size_t>(i)];
+    q_cmd_[i] = std::clamp(q_cmd_[i], joint.q_min, joint.q_max);
+  }
+}
+
+void ControllerCore::update_measured_rcm() {
+  if (!has_state_) return;
+  kin_.forward(q_meas_, frames_);
+  measured_rcm_ = compute_rcm_state(frames_, incision_point_);
+  measured_tip_ = frames_.tool().translation();
+}
+
+void ControllerCore::check_timeouts(int64_t now) {
+  // A monitor that was there and went silent is a stop, latched like any other.
+  on_latch_event(latch_.follower_update(now), now);
+  if (commanding_ && mode_ != ControllerMode::kHold && !state_fresh(now)) {
+    events_.add(EventLevel::kWarn, "no valid joint state for %g s: holding where the arm was last measured",
+                config_.state_timeout);
+    hold_at_arm("joint state stale", now);
+  }
+  if (config_.require_safety) {
+    const bool live = latch_.monitor_fresh(now);
+    if (live != safety_live_) {
+      if (live) {
+        events_.add(EventLevel::kInfo, "safety_t from '%.40s' heard: TRACK/RCM requests allowed unless stopped",
+                    config_.safety_source.c_str());
+      } else if (latch_.has_monitor()) {
+        events_.add(EventLevel::kWarn, "no safety_t from '%.40s' for %g s: holding, TRACK/RCM refused",
+                    config_.safety_source.c_str(), config_.safety_timeout);
+      }
+      safety_live_ = live;
+    }
+  }
+  if (mode_ != ControllerMode::kHold) {
+    if (const char* why = latch_.motion_refusal(now); why != nullptr) {
+      events_.add(EventLevel::kWarn, "%s: holding", why);
+      hold_at_arm("safety", now);
+    }
+  }
+}
+
+void ControllerCore::check_tracking(int64_t now) {
+  // The commanded state runs ahead of an arm that stalls (a blocked joint, a bridge that drops
+  // commands): when it catches up it would sweep the tool sideways through the incision. Checked in
+  // HOLD too, so that a hold reached without measurements (stale state) is verified once they return.
+  if (!commanding_ || !state_fresh(now)) {
+    tracking_since_ = -1;
+    return;
+  }
+  int worst = 0;
+  const double error = (q_cmd_ - q_meas_).cwiseAbs().maxCoeff(&worst);
+  if (error <= config_.max_tracking_error) {
+    tracking_since_ = -1;
+    return;
+  }
+  if (tracking_since_ < 0) tracking_since_ = now;
+  if (now - tracking_since_ < to_us(config_.tracking_timeout)) return;
+  ++tracking_faults_;
+  events_.add(EventLevel::kError,
+              "arm not following in %s: joint %d is %.3g rad from its command (bound %.3g rad) for %.3g s; holding "
+              "where it is",
+              to_string(mode_), worst + 1, error, config_.max_tracking_error,
+              static_cast<double>(now - tracking_since_) * 1e-6);
+  hold_at_arm("arm not following", now);
+}
+
+void ControllerCore::supervise_rcm(int64_t now) {
+  if (mode_ != ControllerMode::kRcm || !state_fresh(now)) {
+    rcm_error_since_ = -1;
+    return;
+  }
+  update_measured_rcm();
+  if (measured_rcm_.x_c_norm <= config_.max_rcm_error) {
+    rcm_error_since_ = -1;
+    return;
+  }
+  // Above the bound, or not computable (NaN): the tool is leaving the incision.
+  if (rcm_error_since_ < 0) rcm_error_since_ = now;
+  if (now - rcm_error_since_ < to_us(config_.rcm_error_timeout)) return;
+  char reason[service::SafetyLatch::kReasonSize];
+  std::snprintf(reason, sizeof reason, "|x_c| %.3g m above max_rcm_error %.3g m for %.3g s in RCM",
+                measured_rcm_.x_c_norm, config_.max_rcm_error, static_cast<double>(now - rcm_error_since_) * 1e-6);
+  events_.add(EventLevel::kError, "%s", reason);
+  latch_stop(safety_t::CAUSE_RCM_ERROR, reason, now);
+}
+
+StepOutput ControllerCore::step(int64_t now, joint_command_t& command, rcm_status_t& status) {
+  StepOutput out;
+  ++cycles_;
+  const double dt = std::clamp(static_cast<double>(now - last_step_) * 1e-6, 0.0, 4.0 / config_.rate);
+  last_step_ = now;
+  check_timeouts(now);
+  check_tracking(now);
+  supervise_rcm(now);
+  switch (mode_) {
+    case ControllerMode::kHold:
+      step_hold(now);
+      break;
+    case ControllerMode::kTrack:
+      step_track(now);
+      break;
+    case ControllerMode::kRcm:
+      step_rcm(now, dt);
+      break;
+  }
+  if (commanding_) {
+    fill_command(command);
+    out.command = true;
+  }
+  if (now >= next_status_) {
+    next_status_ = now + status_period_us_;
+    update_measured_rcm();
+    fill_status(now, status);
+    out.status = true;
+  }
+  return out;
+}
+
+void ControllerCore::fill_command(joint_command_t& msg) {
+  msg.seq = command_seq_++;
+  msg.mode = static_cast<int8_t>(mode_);
+  msg.source_seq = state_seq_;
+  msg.num_joints = dof_;
+  msg.positions.resize(static_cast<std::size_t>(dof_));  // no-op for a make_command_message() message
+  msg.velocities.resize(static_cast<std::size_t>(dof_));
+  for (int i = 0; i < dof_; ++i) {
+    msg.positions[static_cast<std::size_t>(i)] = q_cmd_[i];
+    msg.velocities[static_cast<std::size_t>(i)] = qd_cmd_[i];
+  }
+}
+
+void ControllerCore::fill_status(int64_t now, rcm_status_t& s) {
+  s.seq = status_seq_++;
+  s.mode = static_cast<int8_t>(mode_);
+  // A latched stop, and a required monitor that is silent, are reported as the stop they are.
+  const bool stopped = latch_.latched() || (config_.require_safety && !latch_.monitor_fresh(now));
+  s.safety_state = stopped ? safety_t::STATE_STOP : latch_.monitor_state();
+  s.stop_latched = latch_.latched();
+  s.stop_cause = latch_.cause();
+  s.stop_reason = latch_.reason();  // within the capacity make_status_message() reserved
+  const bool known = has_state_;
+  const double nan = std::nan("");
+  s.x_c[0] = known ? measured_rcm_.x_c[0] : nan;
+  s.x_c[1] = known ? measured_rcm_.x_c[1] : nan;
+  s.x_c_norm = known ? measured_rcm_.x_c_norm : nan;
+  s.insertion_depth = known ? measured_rcm_.depth : nan;
+  for (int i = 0; i < 3; ++i) {
+    s.tip_position[i] = known ? measured_tip_[i] : nan;
+    s.incision_point[i] = incision_point_[i];
+  }
+  s.joint_state_seq = state_seq_;
+  s.incision_seq = incision_seq_;
+  s.tool_motion_seq = tool_seq_;
+}
+
+}  // namespace trocar

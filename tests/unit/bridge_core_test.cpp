@@ -1,0 +1,501 @@
+// BridgeCore (trocar-bridge's decisions) driven directly with explicit times, no LCM: its far end is
+// the firmware's own safety logic (firmware::ServoSupervisor, compiled for the host), so arming,
+// disarming, slew and watchdog answer exactly as on the board.
+#include "bridge_core.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <memory>
+#include <numbers>
+#include <string>
+#include <vector>
+
+#include "servo_supervisor.h"
+#include "trocar/error.hpp"
+
+namespace trocar::bridge {
+namespace {
+
+using service::kSafetyCommandMaxAge;
+
+constexpr int64_t kMs = 1000;                     // [us]
+constexpr int64_t kTick = 20 * kMs;               // 50 Hz [us]
+constexpr int64_t kWall = 1'700'000'000'000'000;  // wall clock = monotonic + kWall [us]
+constexpr double kRoundingUs = 1.0;               // a ramped pulse is rounded to whole µs
+
+ArmModel lab_arm() { return load_arm_model(std::string(TROCAR_SOURCE_DIR) + "/config/arms/lab_arm.yaml"); }
+Calibration lab_calibration() {
+  return load_calibration(std::string(TROCAR_SOURCE_DIR) + "/config/calibration/lab_arm.yaml");
+}
+
+const std::vector<double> kPoseA = {0.1, 1.0, 0.5, -0.2, -0.3, 1.5};
+const std::vector<double> kPoseB = {-0.4, 0.6, 1.2, 0.3, 0.2, 0.5};
+
+//! BridgeCore wired to the firmware's ServoSupervisor through a perfect line, on one manual clock.
+class Rig {
+ public:
+  explicit Rig(BridgeConfig config = {}, ArmModel arm = lab_arm())
+      : cal_(lab_calibration()), core_(std::move(arm), cal_, config, now_) {
+    state_ = core_.make_state_message();
+  }
+
+  // --- time ----------------------------------------------------------------------------------
+  //! n servo periods: the firmware's frame and watchdog, then the bridge's tick.
+  void step(int n = 1) {
+    for (int i = 0; i < n; ++i) {
+      now_ += kTick;
+      fw_ms_ += 20;
+      fw_->step_frames(1);
+      wire::Packet reply{};
+      if (port_open_ && fw_->poll(fw_ms_, &reply)) deliver(reply);
+      core_.tick(now_);
+      pump();
+    }
+  }
+  //! n periods with the monitor's OK and `q` commanded in each.
+  void run(const std::vector<double>& q, int n) {
+    for (int i = 0; i < n; ++i) {
+      monitor(safety_t::STATE_OK);
+      command(q);
+      step();
+    }
+  }
+
+  // --- inputs --------------------------------------------------------------------------------
+  service::Verdict command(const std::vector<double>& q) {
+    joint_command_t c{};
+    c.utime = kWall + now_;
+    c.seq = command_seq_++;
+    c.mode = joint_command_t::MODE_TRACK;
+    c.num_joints = 6;
+    c.positions = q;
+    c.velocities.assign(6, 0.0);
+    const service::Verdict v = core_.on_command(c, now_, kWall + now_);
+    pump();
+    return v;
+  }
+  //! A monitor verdict naming the clear it accepted last (none until accept()).
+  service::Verdict monitor(std::int8_t state, std::int8_t cause = safety_t::CAUSE_NONE, int64_t seq = -1) {
+    safety_t s{};
+    s.utime = kWall + now_;
+    s.seq = seq >= 0 ? seq : monitor_seq_++;
+    s.state = state;
+    s.cause = cause;
+    s.latched = state == safety_t::STATE_STOP;
+    s.reason = state == safety_t::STATE_STOP ? "link 4 clearance 0.001 m < 0.002 m" : "";
+    s.source = "distance_monitor";
+    s.clear_utime = accepted_.utime;
+    s.clear_seq = accepted_.seq;
+    const service::Verdict v = core_.on_safety(s, now_, kWall + now_);
+    pump();
+    return v;
+  }
+  //! An operator's safety command sent `age` [us] ago; returns its id.
+  service::ClearId operate(std::int8_t request, int64_t age = 0, service::Verdict* verdict = nullptr) {
+    safety_command_t c{};
+    c.utime = kWall + now_ - age;
+    c.seq = operator_seq_++;
+    c.request = request;
+    c.who = "test";
+    c.reason = "unit test";
+    const service::Verdict v = core_.on_safety_command(c, now_, kWall + now_);
+    if (verdict != nullptr) *verdict = v;
+    pump();
+    return {c.utime, c.seq};
+  }
+  //! The monitor accepts `clear`: its verdicts name it from now on.
+  void accept(const service::ClearId& clear) { accepted_ = clear; }
+  //! An operator's clear that the monitor accepts at once.
+  void clear() { accept(operate(safety_command_t::REQUEST_CLEAR)); }
+  //! The board resets (power glitch, a DTR pulse): a new firmware on the same open port.
+  void reset_firmware() {
+    fw_ = std::make_unique<firmware::ServoSupervisor>(wire::kBoardAtmega328p);
+    fw_ms_ = 0;
+  }
+
+  // --- what happened -------------------------------------------------------------------------
+  Pulses expected(const std::vector<double>& q) const {
+    Pulses p{};
+    EXPECT_EQ(cal_.to_pulses(q.data(), p), MapStatus::kOk);
+    return p;
+  }
+  Pulses applied() const {
+    Pulses p{};
+    for (std::size_t i = 0; i < p.size(); ++i) p[i] = fw_->applied_us()[i];
+    return p;
+  }
+  //! Pulses of every non-hold command sent, in order.
+  const std::vector<Pulses>& moves() const { return moves_; }
+  int count(wire::PacketType type) const {
+    int n = 0;
+    for (const auto& p : sent_) n += p.type == type ? 1 : 0;
+    return n;
+  }
+  bool logged(const std::string& part) const {
+    for (const auto& e : events_) {
+      if (e.find(part) != std::string::npos) return true;
+    }
+    return false;
+  }
+
+  BridgeCore& core() { return core_; }
+  firmware::ServoSupervisor& fw() { return *fw_; }
+  const bridge_status_t& status() const { return status_; }
+  const joint_state_t& state() const { return state_; }
+  int64_t now() const { return now_; }
+  void advance(int64_t dt) { now_ += dt; }
+  bool port_present = true;
+
+ private:
+  void deliver(const wire::Packet& reply) { core_.on_frame(wire::Status::kOk, reply, now_); }
+  void pump() {
+    for (int round = 0; round < 16; ++round) {
+      const BridgeOutput out = core_.take_output();
+      if (out.empty()) return;
+      for (std::size_t i = 0; i < out.event_count; ++i) events_.emplace_back(out.events[i].text.data());
+      if (out.close_port) port_open_ = false;
+      if (out.open_port) {
+        port_open_ = port_present;
+        if (port_open_) {
+          core_.on_port_opened("/dev/sim", now_);
+        } else {
+          core_.on_port_failed("cannot open /dev/sim: No such file or directory", now_);
+        }
+      }
+      for (std::size_t i = 0; port_open_ && i < out.packet_count; ++i) {
+        const wire::Packet& p = out.packets[i];
+        sent_.push_back(p);
+        if (p.type == wire::PacketType::kCommand && (p.command.flags & wire::kCommandFlagHold) == 0) {
+          Pulses q{};
+          for (std::size_t j = 0; j < q.size(); ++j) q[j] = p.command.pulse_us[j];
+          moves_.push_back(q);
+        }
+        wire::Packet reply{};
+        if (fw_->handle(p, fw_ms_, &reply)) deliver(reply);
+      }
+      if (out.publish_state) core_.fill_state(state_, kWall + now_);
+      if (out.publish_status) core_.fill_status(status_, kWall + now_);
+    }
+  }
+
+  int64_t now_ = 1'000'000;
+  std::uint32_t fw_ms_ = 0;
+  Calibration cal_;
+  BridgeCore core_;
+  std::unique_ptr<firmware::ServoSupervisor> fw_ = std::make_unique<firmware::ServoSupervisor>(wire::kBoardAtmega328p);
+  bool port_open_ = false;
+  service::ClearId accepted_{};
+  int64_t command_seq_ = 0, monitor_seq_ = 0, operator_seq_ = 0;
+  std::vector<wire::Packet> sent_;
+  std::vector<Pulses> moves_;
+  std::vector<std::string> events_;
+  joint_state_t state_{};
+  bridge_status_t status_{};
+};
+
+BridgeConfig auto_arm() {
+  BridgeConfig c;
+  c.auto_arm = true;
+  return c;
+}
+
+//! Largest change of any joint between consecutive commanded pulses, per joint [µs].
+std::array<double, 6> largest_steps(const std::vector<Pulses>& moves, std::size_t from) {
+  std::array<double, 6> worst{};
+  for (std::size_t k = from + 1; k < moves.size(); ++k) {
+    for (std::size_t j = 0; j < 6; ++j) {
+      worst[j] = std::max(worst[j], std::abs(static_cast<double>(moves[k][j]) - static_cast<double>(moves[k - 1][j])));
+    }
+  }
+  return worst;
+}
+
+// --- arming and the latch ------------------------------------------------------------------------
+
+TEST(BridgeCore, StartsLatchedAndArmsOnlyWhenTheMonitorNamesAClearItReceived) {
+  Rig rig;
+  rig.run(kPoseA, 10);
+  EXPECT_EQ(rig.core().link_state(), LinkState::kConnected);
+  EXPECT_TRUE(rig.core().latch().latched());
+  EXPECT_EQ(rig.count(wire::PacketType::kArm), 0);
+  const service::ClearId clear = rig.operate(safety_command_t::REQUEST_CLEAR);
+  rig.run(kPoseA, 10);
+  EXPECT_FALSE(rig.core().armed()) << "a clear the monitor has not accepted releases nothing";
+  rig.accept(clear);
+  rig.run(kPoseA, 60);
+  EXPECT_TRUE(rig.core().armed());
+  EXPECT_FALSE(rig.core().latch().latched());
+  EXPECT_EQ(rig.applied(), rig.expected(kPoseA));
+}
+
+TEST(BridgeCore, AClearTheMonitorDidNotAcceptReleasesNothingWhateverComesNext) {
+  Rig rig(auto_arm());
+  rig.run(kPoseA, 60);
+  ASSERT_TRUE(rig.core().armed());
+  rig.monitor(safety_t::STATE_STOP, safety_t::CAUSE_CLEARANCE);
+  rig.step();
+  ASSERT_TRUE(rig.core().latch().latched());
+  const service::ClearId refused = rig.operate(safety_command_t::REQUEST_CLEAR);  // the monitor refuses it
+  rig.accept({refused.utime, refused.seq + 7});  // it names another clear (one it accepted elsewhere)
+  rig.run(kPoseB, 10);
+  rig.monitor(safety_t::STATE_STOP, safety_t::CAUSE_CLEARANCE);  // and a later stop
+  rig.accept(refused);
+  rig.monitor(safety_t::STATE_STOP, safety_t::CAUSE_CLEARANCE);  // naming it, but still STOP
+  rig.step(5);
+  EXPECT_TRUE(rig.core().latch().latched());
+  EXPECT_FALSE(rig.core().armed());
+  EXPECT_EQ(rig.applied(), rig.expected(kPoseA)) << "pulses held";
+  rig.clear();
+  rig.run(kPoseB, 5);
+  EXPECT_TRUE(rig.core().armed()) << "a clear received after the stop and accepted releases it";
+}
+
+TEST(BridgeCore, AClearReceivedBeforeTheStopDoesNotReleaseIt) {
+  Rig rig(auto_arm());
+  rig.run(kPoseA, 20);
+  const service::ClearId early = rig.operate(safety_command_t::REQUEST_CLEAR);
+  rig.accept(early);
+  rig.run(kPoseA, 2);
+  rig.monitor(safety_t::STATE_STOP, safety_t::CAUSE_JOINT_LIMIT);
+  rig.run(kPoseA, 10);  // OK verdicts naming the clear from before the stop
+  EXPECT_TRUE(rig.core().latch().latched());
+  EXPECT_FALSE(rig.core().armed());
+}
+
+TEST(BridgeCore, MonitorStopLatchesWithItsCauseAndDisarmsHoldingThePulses) {
+  Rig rig(auto_arm());
+  rig.run(kPoseA, 60);
+  ASSERT_TRUE(rig.core().armed());
+  rig.command(kPoseB);
+  rig.monitor(safety_t::STATE_STOP, safety_t::CAUSE_CLEARANCE);
+  EXPECT_EQ(rig.count(wire::PacketType::kDisarm), 1) << "disarmed on the verdict, not a tick later";
+  EXPECT_EQ(rig.fw().state(), wire::ArmState::kDisarmed);
+  rig.run(kPoseB, 10);
+  EXPECT_EQ(rig.applied(), rig.expected(kPoseA));
+  EXPECT_EQ(rig.core().latch().cause(), safety_t::CAUSE_CLEARANCE);
+  EXPECT_EQ(rig.core().forwarding(), Forwarding::kNotArmed);
+  EXPECT_TRUE(rig.logged("stop latched (clearance): monitor stop")) << "logged with its cause";
+}
+
+TEST(BridgeCore, AnOperatorStopLatchesAndDisarmsWithoutTheMonitor) {
+  Rig rig(auto_arm());
+  rig.run(kPoseA, 60);
+  ASSERT_TRUE(rig.core().armed());
+  rig.operate(safety_command_t::REQUEST_STOP);
+  EXPECT_EQ(rig.count(wire::PacketType::kDisarm), 1);
+  rig.run(kPoseB, 10);  // the monitor still says OK
+  EXPECT_FALSE(rig.core().armed());
+  EXPECT_EQ(rig.core().latch().cause(), safety_t::CAUSE_OPERATOR);
+  EXPECT_EQ(rig.applied(), rig.expected(kPoseA));
+}
+
+TEST(BridgeCore, ASilentMonitorIsALatchedStopOnceItWasSeen) {
+  Rig rig(auto_arm());
+  for (int i = 0; i < 60; ++i) {  // no monitor yet: the start pose goes out, nothing latches
+    rig.command(kPoseA);
+    rig.step();
+  }
+  EXPECT_TRUE(rig.core().armed());
+  EXPECT_FALSE(rig.core().latch().latched());
+  EXPECT_EQ(rig.core().forwarding(), Forwarding::kSafetyMissing);
+  rig.run(kPoseA, 10);
+  ASSERT_EQ(rig.core().forwarding(), Forwarding::kForwarding);
+  for (int i = 0; i < 30; ++i) {  // silent for 0.6 s > safety_timeout 0.5 s
+    rig.command(kPoseB);
+    rig.step();
+  }
+  EXPECT_TRUE(rig.core().latch().latched());
+  EXPECT_EQ(rig.core().latch().cause(), safety_t::CAUSE_MONITOR_LOST);
+  EXPECT_FALSE(rig.core().armed());
+  EXPECT_EQ(rig.fw().state(), wire::ArmState::kDisarmed);
+  rig.run(kPoseB, 10);
+  EXPECT_FALSE(rig.core().armed()) << "the monitor's return is no clear";
+}
+
+TEST(BridgeCore, ARestartedMonitorIsALatchedStop) {
+  Rig rig(auto_arm());
+  rig.run(kPoseA, 20);
+  ASSERT_TRUE(rig.core().armed());
+  rig.monitor(safety_t::STATE_OK, safety_t::CAUSE_NONE, 0);  // seq back to 0, newer utime
+  EXPECT_TRUE(rig.core().latch().latched());
+  EXPECT_EQ(rig.core().latch().cause(), safety_t::CAUSE_MONITOR_LOST);
+  EXPECT_FALSE(rig.core().armed());
+}
+
+TEST(BridgeCore, SafetyCommandsOlderThanTheOneAgeLimitAreRefused) {
+  Rig rig(auto_arm());
+  rig.run(kPoseA, 20);
+  service::Verdict v;
+  rig.operate(safety_command_t::REQUEST_STOP, kSafetyCommandMaxAge + kMs, &v);
+  EXPECT_EQ(v.reason, service::Reject::kStale) << v.what();
+  EXPECT_TRUE(rig.core().armed());
+  rig.operate(safety_command_t::REQUEST_STOP, kSafetyCommandMaxAge - 10 * kMs, &v);
+  EXPECT_TRUE(v.ok()) << v.what();
+  EXPECT_FALSE(rig.core().armed());
+  // A clear 1.5 s old (accepted by the bridge's old 2 s limit) is refused; the monitor naming it
+  // releases nothing.
+  const service::ClearId old_clear = rig.operate(safety_command_t::REQUEST_CLEAR, 1'500 * kMs, &v);
+  EXPECT_EQ(v.reason, service::Reject::kStale) << v.what();
+  rig.accept(old_clear);
+  rig.run(kPoseA, 10);
+  EXPECT_TRUE(rig.core().latch().latched());
+}
+
+TEST(BridgeCore, AnOperatorStopAfterAClearFromAClockAheadStillLatches) {
+  Rig rig(auto_arm());
+  rig.run(kPoseA, 20);
+  ASSERT_TRUE(rig.core().armed());
+  service::Verdict v;
+  rig.operate(safety_command_t::REQUEST_CLEAR, -500 * kMs, &v);  // a host 0.5 s ahead
+  ASSERT_TRUE(v.ok()) << v.what();
+  rig.operate(safety_command_t::REQUEST_STOP, 0, &v);  // a correct clock, after it
+  EXPECT_TRUE(v.ok()) << v.what();
+  EXPECT_TRUE(rig.core().latch().latched());
+  EXPECT_FALSE(rig.core().armed());
+}
+
+TEST(BridgeCore, WithoutRequiredSafetyAndNoMonitorEverAClearReleasesDirectly) {
+  BridgeConfig config;
+  config.require_safety = false;
+  Rig rig(config);
+  for (int i = 0; i < 10; ++i) {
+    rig.command(kPoseA);
+    rig.step();
+  }
+  EXPECT_FALSE(rig.core().armed());
+  rig.operate(safety_command_t::REQUEST_CLEAR);
+  for (int i = 0; i < 60; ++i) {
+    rig.command(kPoseA);
+    rig.step();
+  }
+  EXPECT_TRUE(rig.core().armed());
+  EXPECT_EQ(rig.applied(), rig.expected(kPoseA));
+}
+
+TEST(BridgeCore, AutoArmArmsOnlyAFirmwareAtPowerUpAndOnlyAtTheFirstConnection) {
+  Rig rig(auto_arm());
+  rig.run(kPoseA, 5);
+  EXPECT_TRUE(rig.core().armed());
+  EXPECT_EQ(rig.core().arm_attempts(), 1);
+  rig.port_present = false;
+  rig.core().on_link_lost("unplugged", rig.now());
+  rig.run(kPoseA, 5);
+  rig.port_present = true;
+  rig.reset_firmware();
+  rig.run(kPoseA, 150);
+  EXPECT_EQ(rig.core().link_state(), LinkState::kConnected);
+  EXPECT_FALSE(rig.core().armed()) << "not after a reconnect";
+  EXPECT_EQ(rig.core().latch().cause(), safety_t::CAUSE_INTERNAL);
+  EXPECT_NE(std::string(rig.core().latch().reason()).find("link lost"), std::string::npos)
+      << rig.core().latch().reason();
+}
+
+TEST(BridgeCore, BridgeStatusCarriesArmedAndTheLatchedStop) {
+  Rig rig(auto_arm());
+  rig.run(kPoseA, 10);
+  EXPECT_TRUE(rig.status().armed);
+  EXPECT_FALSE(rig.status().stop_latched);
+  rig.monitor(safety_t::STATE_STOP, safety_t::CAUSE_CLEARANCE);
+  rig.step();
+  EXPECT_FALSE(rig.status().armed);
+  EXPECT_TRUE(rig.status().stop_latched);
+  EXPECT_EQ(rig.status().stop_cause, safety_t::CAUSE_CLEARANCE);
+  EXPECT_NE(rig.status().stop_reason.find("clearance 0.001 m"), std::string::npos) << rig.status().stop_reason;
+  rig.clear();
+  rig.run(kPoseA, 3);
+  EXPECT_TRUE(rig.status().armed);
+  EXPECT_FALSE(rig.status().stop_latched);
+  EXPECT_EQ(rig.status().stop_cause, safety_t::CAUSE_NONE);
+  EXPECT_EQ(rig.status().stop_reason, "");
+}
+
+// --- ramps ---------------------------------------------------------------------------------------
+
+TEST(BridgeCore, EachJointIsRampedAtItsOwnSpeedLimitAndTheFirmwareSlewIsTheFastest) {
+  ArmModel arm = lab_arm();
+  const double speeds[6] = {0.5, 1.0, 0.25, 1.0, 2.0, 0.8};  // [rad/s]
+  for (std::size_t j = 0; j < 6; ++j) arm.joints[j].max_velocity = speeds[j];
+  Rig rig(auto_arm(), arm);
+  rig.run(kPoseA, 200);
+  ASSERT_EQ(rig.applied(), rig.expected(kPoseA));
+  EXPECT_EQ(rig.core().firmware_slew(), static_cast<std::uint32_t>(std::ceil(2.0 * 318.3098862)));
+  const std::size_t from = rig.moves().size() - 1;
+  rig.run(kPoseB, 300);
+  EXPECT_EQ(rig.applied(), rig.expected(kPoseB));
+  const auto worst = largest_steps(rig.moves(), from);
+  for (std::size_t j = 0; j < 6; ++j) {
+    const double limit = speeds[j] * 318.3098862 * 0.02;  // [µs per period]
+    EXPECT_LE(worst[j], limit + kRoundingUs) << "joint " << j + 1;
+    EXPECT_GE(worst[j], limit - kRoundingUs) << "joint " << j + 1 << " moves at its limit";
+  }
+}
+
+TEST(BridgeCore, AfterACommandGapMotionResumesFromTheReportedPulseWithinTheSpeedLimit) {
+  Rig rig(auto_arm());
+  rig.run(kPoseA, 60);
+  ASSERT_EQ(rig.applied(), rig.expected(kPoseA));
+  for (int i = 0; i < 15; ++i) {  // 0.3 s without commands: hold
+    rig.monitor(safety_t::STATE_OK);
+    rig.step();
+  }
+  EXPECT_EQ(rig.core().forwarding(), Forwarding::kNoCommand);
+  const std::size_t from = rig.moves().size() - 1;
+  rig.run(kPoseB, 1);  // the target moved on meanwhile
+  const double limit = rig.core().joint_slew()[2] * 0.02;
+  const Pulses a = rig.expected(kPoseA);
+  ASSERT_GT(rig.moves().size(), from + 1);
+  for (std::size_t j = 0; j < 6; ++j) {
+    EXPECT_LE(std::abs(static_cast<double>(rig.moves()[from + 1][j]) - a[j]), limit + kRoundingUs) << "joint " << j + 1;
+  }
+}
+
+TEST(BridgeCore, AfterAFirmwareResetTheFirstCommandsRampFromTheLastReportedPulse) {
+  Rig rig(auto_arm());
+  rig.run(kPoseA, 60);
+  const Pulses a = rig.applied();
+  ASSERT_EQ(a, rig.expected(kPoseA));
+  rig.reset_firmware();  // the port stays open; the board comes back disarmed without pulses
+  rig.run(kPoseB, 5);
+  EXPECT_FALSE(rig.core().armed());
+  EXPECT_NE(std::string(rig.core().latch().reason()).find("firmware reset"), std::string::npos)
+      << rig.core().latch().reason();
+  const std::size_t from = rig.moves().size();
+  rig.clear();
+  rig.run(kPoseB, 3);
+  ASSERT_TRUE(rig.core().armed());
+  ASSERT_GT(rig.moves().size(), from + 1);
+  EXPECT_EQ(rig.moves()[from], a) << "the first pulses are where the arm was, not the rest pose";
+  const double limit = rig.core().joint_slew()[0] * 0.02;
+  const auto worst = largest_steps(rig.moves(), from);
+  for (std::size_t j = 0; j < 6; ++j) EXPECT_LE(worst[j], limit + kRoundingUs) << "joint " << j + 1;
+}
+
+TEST(BridgeCore, APowerUpFirmwareGetsTheRestPoseFirstNeverAControllerTarget) {
+  Rig rig(auto_arm());
+  rig.run(kPoseB, 8);  // open, ping/config, arm, then the first pulses
+  ASSERT_FALSE(rig.moves().empty());
+  const JointVector mid = lab_arm().mid_range();
+  EXPECT_EQ(rig.moves().front(), rig.expected({mid[0], mid[1], mid[2], mid[3], mid[4], mid[5]}));
+}
+
+// --- config --------------------------------------------------------------------------------------
+
+TEST(BridgeCore, ConfigRefusesAFirmwareSlewAboveTheFastestJoint) {
+  BridgeConfig c;
+  c.slew_us_per_s = 2000;
+  try {
+    c.validate(lab_arm(), lab_calibration());
+    FAIL() << "accepted";
+  } catch (const ConfigError& e) {
+    EXPECT_NE(std::string(e.what()).find("slew_us_per_s = 2000: expected a finite value in [10, 334]"),
+              std::string::npos)
+        << e.what();
+  }
+  c.slew_us_per_s = 300;
+  EXPECT_NO_THROW(c.validate(lab_arm(), lab_calibration()));
+}
+
+}  // namespace
+}  // namespace trocar::bridge

@@ -1,0 +1,755 @@
+// MonitorCore driven with explicit receive times, no LCM: clearance and joint-limit verdicts, the
+// authority latch (stop, refused and accepted clears, the clear named in every verdict), stale
+// joint states and commands, a lost, restarted or duplicated controller (PeerWatch), and the
+// incision bounded over receive time (a walk is not followed).
+#include "monitor_core.hpp"
+
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <limits>
+#include <memory>
+#include <string>
+
+#include "allocation_counter.hpp"
+#include "monitor_messages.hpp"
+#include "test_support.hpp"
+#include "trocar/approach_planner.hpp"
+#include "trocar/error.hpp"
+#include "trocar/scenario.hpp"
+
+namespace trocar {
+namespace {
+
+using service::Reject;
+
+constexpr int64_t kMs = 1000;                           // [us]
+constexpr int64_t kStep = 10 * kMs;                     // joint state period in these tests: 100 Hz [us]
+constexpr int64_t kWallOffset = 1'700'000'000'000'000;  // wall clock = monotonic + this [us]
+constexpr double kTol = 1e-12;                          // [m]
+const std::string kScenario = test::scenario_path("report.yaml");
+using test::kDeg;
+
+ArmModel lab_arm() { return load_arm_model(test::arm_path("lab_arm.yaml")); }
+
+//! The report's start [5, 75, 20, 45, -30, 45] deg: clear of the report ring.
+JointVector start_pose() { return load_scenario(kScenario).start; }
+
+//! The start pose with joint 1 turned 60 deg: the links swing far from where they were.
+JointVector turned_pose() {
+  JointVector q = start_pose();
+  q[0] += 60.0 * kDeg;
+  return q;
+}
+
+bool contains(const std::string& text, const std::string& part) { return text.find(part) != std::string::npos; }
+
+class MonitorCoreTest : public testing::Test {
+ protected:
+  //! A core with `config`; the report ring unless config has one or `with_ring` is false.
+  void make(DistanceMonitorConfig config = {}, bool with_ring = true) {
+    if (!config.incision && with_ring) config.incision = load_scenario(kScenario).incision;
+    core_ = std::make_unique<MonitorCore>(lab_arm(), config, now_);
+    take(core_->update(now_, wall()));
+  }
+
+  int64_t wall() const { return now_ + kWallOffset; }
+
+  //! Records what an output asks to publish; returns its verdict.
+  service::Verdict take(const MonitorOutput& out) {
+    if (out.safety) {
+      safety_ = core_->safety();
+      ++safeties_;
+    }
+    if (out.clearance) {
+      clearance_ = core_->clearance();
+      ++clearances_;
+    }
+    core_->clear_events();
+    return out.verdict;
+  }
+
+  joint_state_t state(const JointVector& q) { return in_.state(q, wall()); }
+  joint_command_t command(const JointVector& q) { return in_.command(q, wall()); }
+
+  //! `steps` periods: advance, the joint state `q` (unless !with_state), a command, the update.
+  void run(const JointVector& q, int steps, bool with_state = true, bool with_command = false) {
+    for (int k = 0; k < steps; ++k) {
+      now_ += kStep;
+      if (with_state) {
+        EXPECT_TRUE(take(core_->on_joint_state(state(q), now_, wall())).ok());
+      }
+      if (with_command) {
+        EXPECT_TRUE(take(core_->on_joint_command(command(q), now_, wall())).ok());
+      }
+      take(core_->update(now_, wall()));
+    }
+  }
+
+  //! A safety command stamped now + `age_offset` [us] with the next seq.
+  safety_command_t safety_command(int8_t request, int64_t age_offset = 0) {
+    return in_.operator_command(request, wall() + age_offset);
+  }
+  service::Verdict send(const safety_command_t& msg) { return take(core_->on_safety_command(msg, now_, wall())); }
+  service::Verdict send(const incision_t& msg) { return take(core_->on_incision(msg, now_, wall())); }
+  service::Verdict send(const heartbeat_t& msg) { return take(core_->on_heartbeat(msg, now_, wall())); }
+
+  heartbeat_t controller_heartbeat(int32_t pid, double period = 0.05, const char* state = "running") {
+    return in_.heartbeat(pid, period, state, wall());
+  }
+
+  //! `ring` as an incision_t stamped now with the next seq.
+  incision_t incision(const Ring& ring) { return in_.incision_of(ring, wall()); }
+
+  //! The report ring moved so that its core circle passes through the middle of link `link`'s
+  //! first capsule at pose q: the link penetrates it.
+  static IncisionSpec ring_on_link(const JointVector& q, int link) {
+    const Kinematics kin(lab_arm());
+    ArmFrames frames;
+    EXPECT_EQ(kin.forward(q, frames), Status::kOk);
+    ArmCapsules capsules;
+    kin.capsules(frames, capsules);
+    IncisionSpec spec = load_scenario(kScenario).incision;
+    for (int k = 0; k < capsules.count; ++k) {
+      const Capsule& c = capsules.items[static_cast<std::size_t>(k)];
+      if (c.link != link) continue;
+      spec.center = 0.5 * (c.p0 + c.p1) - spec.radius * spec.rotation.col(0);  // c(0) = C + r n_c
+      return spec;
+    }
+    ADD_FAILURE() << "link " << link << " has no capsule";
+    return spec;
+  }
+
+  //! A core whose configured ring is on link 4 at the start pose (a clearance STOP there), after
+  //! the stop latched; the turned pose is clear of that ring.
+  void latch_on_link() {
+    DistanceMonitorConfig config;
+    config.incision = ring_on_link(start_pose(), 4);
+    make(config);
+    run(start_pose(), 2);
+    ASSERT_EQ(safety_.state, safety_t::STATE_STOP) << safety_.reason;
+    ASSERT_EQ(safety_.cause, safety_t::CAUSE_CLEARANCE) << safety_.reason;
+  }
+
+  int64_t now_ = 5'000'000;
+  std::unique_ptr<MonitorCore> core_;
+  safety_t safety_{};
+  int safeties_ = 0;
+  clearance_t clearance_{};
+  int clearances_ = 0;
+  test::MonitorInputs in_;
+};
+
+// --- verdicts ------------------------------------------------------------------------------------
+
+TEST_F(MonitorCoreTest, StartPoseWithTheReportRingIsOkWithClearanceAndNamesNoClear) {
+  make();
+  EXPECT_EQ(safeties_, 1);                         // the first verdict at once
+  EXPECT_EQ(safety_.state, safety_t::STATE_WARN);  // no joint state yet
+  run(start_pose(), 10);
+  EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+  EXPECT_FALSE(safety_.latched);
+  EXPECT_EQ(safety_.source, "distance_monitor");
+  EXPECT_EQ(safety_.clear_seq, -1);
+  EXPECT_EQ(safety_.clear_utime, 0);
+  EXPECT_EQ(clearances_, 10);
+  ASSERT_EQ(clearance_.link_clearances.size(), 7u);
+  EXPECT_GT(clearance_.min_clearance, 0.005);
+  EXPECT_NEAR(clearance_.link_clearances[static_cast<std::size_t>(clearance_.min_link)], clearance_.min_clearance,
+              kTol);
+  double sum = 0.0;
+  for (double t : clearance_.joint_limit_terms) sum += t;
+  EXPECT_NEAR(clearance_.joint_limit_metric, sum, kTol);
+  EXPECT_EQ(clearance_.joint_state_seq, in_.last_state_seq());
+  EXPECT_EQ(core_->states_evaluated(), 10);
+}
+
+TEST_F(MonitorCoreTest, TheReportApproachPoseWithTheToolThroughTheRingIsOk) {
+  const Scenario scenario = load_scenario(kScenario);
+  const IncisionSpec& spec = scenario.incision;
+  ApproachSettings settings;
+  settings.standoff = scenario.standoff;
+  settings.clearance_margin = scenario.clearance_margin;
+  const ApproachPlanner planner(Kinematics(lab_arm()),
+                                make_ring(spec.center, spec.rotation, spec.radius, spec.tube_radius), settings);
+  const ApproachPlan plan = planner.plan(scenario.start, scenario.runs);
+  ASSERT_TRUE(plan.ok) << plan.failure;
+  make();
+  run(plan.goal, 10);
+  EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+  EXPECT_GT(clearance_.min_clearance, 0.005);
+  EXPECT_NEAR(clearance_.min_clearance, planner.clearance(plan.goal), kTol);
+}
+
+TEST_F(MonitorCoreTest, ClearanceBetweenTheThresholdsIsAWarnAndBelowStopIsALatchedStop) {
+  make();
+  run(start_pose(), 1);
+  const double c0 = clearance_.min_clearance;
+
+  DistanceMonitorConfig warn;
+  warn.clearance_warn = c0 + 0.001;
+  warn.clearance_stop = c0 - 0.001;
+  make(warn);
+  run(start_pose(), 5);
+  EXPECT_EQ(safety_.state, safety_t::STATE_WARN);
+  EXPECT_EQ(safety_.cause, safety_t::CAUSE_CLEARANCE);
+  EXPECT_FALSE(safety_.latched);
+  EXPECT_TRUE(contains(safety_.reason, "below warn threshold")) << safety_.reason;
+
+  DistanceMonitorConfig stop;
+  stop.clearance_warn = c0 + 0.002;
+  stop.clearance_stop = c0 + 0.001;
+  make(stop);
+  const int64_t first_state = wall() + kStep;
+  run(start_pose(), 5);
+  EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
+  EXPECT_EQ(safety_.cause, safety_t::CAUSE_CLEARANCE);
+  EXPECT_TRUE(safety_.latched);
+  EXPECT_EQ(safety_.latched_utime, first_state);
+  EXPECT_TRUE(contains(safety_.reason, "below stop threshold")) << safety_.reason;
+}
+
+TEST_F(MonitorCoreTest, JointOutsideItsLimitsIsAStopNotARejection) {
+  make();
+  run(start_pose(), 2);
+  JointVector q = start_pose();
+  q[1] = lab_arm().joints[1].q_max + 0.01;
+  run(q, 1);
+  EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
+  EXPECT_EQ(safety_.cause, safety_t::CAUSE_JOINT_LIMIT);
+  EXPECT_TRUE(contains(safety_.reason, "joint 2")) << safety_.reason;
+  EXPECT_EQ(clearance_.min_margin_joint, 1);
+  EXPECT_NEAR(clearance_.min_joint_margin, -0.01, 1e-9);
+
+  DistanceMonitorConfig tolerant;
+  tolerant.joint_limit_tolerance = 0.02;
+  make(tolerant);
+  run(q, 3);
+  EXPECT_NE(safety_.state, safety_t::STATE_STOP) << safety_.reason;
+}
+
+TEST_F(MonitorCoreTest, WithoutAnIncisionTheVerdictIsAWarnNeverOkAndTheFirstIncisionIsTaken) {
+  make({}, /*with_ring=*/false);
+  run(start_pose(), 20);
+  EXPECT_EQ(safety_.state, safety_t::STATE_WARN) << safety_.reason;
+  EXPECT_EQ(safety_.cause, safety_t::CAUSE_STALE_INPUT);
+  EXPECT_TRUE(contains(safety_.reason, "no incision known: clearance not evaluated")) << safety_.reason;
+  EXPECT_TRUE(contains(safety_.reason, "TROCAR_INCISION")) << safety_.reason;
+  EXPECT_EQ(clearances_, 0);
+  // Joint limits are still watched.
+  JointVector q = start_pose();
+  q[0] = lab_arm().joints[0].q_max + 0.01;
+  run(q, 1);
+  EXPECT_EQ(safety_.cause, safety_t::CAUSE_JOINT_LIMIT);
+  // No ring to bound the first incision against: it is taken wherever it is.
+  const IncisionSpec spec = load_scenario(kScenario).incision;
+  EXPECT_TRUE(send(incision(make_ring(spec.center, spec.rotation, spec.radius, spec.tube_radius))).ok());
+  run(start_pose(), 2);
+  EXPECT_TRUE(send(safety_command(safety_command_t::REQUEST_CLEAR)).ok());
+  EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+  EXPECT_GT(clearances_, 0);
+}
+
+TEST_F(MonitorCoreTest, SafetyIsPublishedAtItsFixedRateAndAtOnceOnAChange) {
+  make();
+  run(start_pose(), 2);
+  const int before = safeties_;
+  run(start_pose(), 100);  // 1 s at 20 Hz
+  EXPECT_NEAR(safeties_ - before, 20, 1);
+  const int64_t seq = safety_.seq;
+  now_ += kMs;
+  send(safety_command(safety_command_t::REQUEST_STOP));
+  EXPECT_EQ(safety_.seq, seq + 1);
+  EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
+  EXPECT_EQ(safety_.utime, wall());
+}
+
+// --- the latch and its clear ---------------------------------------------------------------------
+
+TEST_F(MonitorCoreTest, AStopLatchesAndARefusedClearReleasesNothingAndNamesNothingNew) {
+  latch_on_link();
+  const int64_t latched_at = safety_.latched_utime;
+  const safety_command_t refused = safety_command(safety_command_t::REQUEST_CLEAR);
+  EXPECT_TRUE(send(refused).ok());  // valid and fresh: refused by the condition, not by validation
+  EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
+  EXPECT_TRUE(safety_.latched);
+  EXPECT_EQ(safety_.clear_seq, -1);  // the refused clear is not named
+  EXPECT_EQ(safety_.clear_utime, 0);
+  EXPECT_EQ(core_->clears_refused(), 1);
+  run(turned_pose(), 20);  // the cause goes away: still latched, still nothing named
+  ASSERT_GT(clearance_.min_clearance, 0.005) << "the turned pose must be clear of the ring";
+  EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
+  EXPECT_TRUE(safety_.latched);
+  EXPECT_EQ(safety_.latched_utime, latched_at);
+  EXPECT_EQ(safety_.clear_seq, -1);
+}
+
+TEST_F(MonitorCoreTest, AnAcceptedClearIsNamedInTheNextSafetyVerdictAndInEveryOneAfter) {
+  latch_on_link();
+  send(safety_command(safety_command_t::REQUEST_CLEAR));  // refused: on the link
+  run(turned_pose(), 5);
+  const int before = safeties_;
+  const safety_command_t clear = safety_command(safety_command_t::REQUEST_CLEAR);
+  EXPECT_TRUE(send(clear).ok());
+  EXPECT_EQ(safeties_, before + 1);  // published at once
+  EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+  EXPECT_FALSE(safety_.latched);
+  EXPECT_EQ(safety_.latched_utime, 0);
+  EXPECT_EQ(safety_.clear_seq, clear.seq);
+  EXPECT_EQ(safety_.clear_utime, clear.utime);
+  run(turned_pose(), 50);
+  EXPECT_EQ(safety_.clear_seq, clear.seq);  // every later verdict names it
+  EXPECT_EQ(safety_.clear_utime, clear.utime);
+  // A later refused clear does not replace it.
+  run(start_pose(), 1);
+  ASSERT_EQ(safety_.state, safety_t::STATE_STOP);
+  send(safety_command(safety_command_t::REQUEST_CLEAR));
+  EXPECT_EQ(safety_.clear_seq, clear.seq);
+  EXPECT_EQ(core_->clears_refused(), 2);
+}
+
+TEST_F(MonitorCoreTest, AClearWithNothingLatchedAndNoCauseIsAcceptedAndNamed) {
+  make();
+  run(start_pose(), 5);
+  ASSERT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+  ASSERT_FALSE(core_->latch().latched());
+  const int before = safeties_;
+  const safety_command_t clear = safety_command(safety_command_t::REQUEST_CLEAR);
+  EXPECT_TRUE(send(clear).ok());
+  EXPECT_EQ(safeties_, before + 1);
+  EXPECT_EQ(safety_.clear_seq, clear.seq);
+  EXPECT_EQ(safety_.clear_utime, clear.utime);
+  EXPECT_EQ(safety_.state, safety_t::STATE_OK);
+  EXPECT_EQ(core_->clears_refused(), 0);
+}
+
+TEST_F(MonitorCoreTest, AClearWhileAStopConditionHoldsButBeforeItLatchedIsRefused) {
+  make();
+  run(start_pose(), 5);
+  now_ += 300 * kMs;  // no joint state for 0.3 s > 0.2 s: stale, not yet latched by an update
+  send(safety_command(safety_command_t::REQUEST_CLEAR));
+  EXPECT_EQ(safety_.clear_seq, -1);
+  EXPECT_EQ(core_->clears_refused(), 1);
+  EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
+  EXPECT_EQ(safety_.cause, safety_t::CAUSE_STALE_INPUT);
+}
+
+TEST_F(MonitorCoreTest, AnOperatorStopLatchesUntilAFreshClearAndAStaleOrReplayedClearIsRejected) {
+  make();
+  run(start_pose(), 3);
+  const safety_command_t early_clear = safety_command(safety_command_t::REQUEST_CLEAR);
+  send(early_clear);
+  run(start_pose(), 1);
+  EXPECT_TRUE(send(safety_command(safety_command_t::REQUEST_STOP)).ok());
+  EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
+  EXPECT_EQ(safety_.cause, safety_t::CAUSE_OPERATOR);
+  EXPECT_TRUE(safety_.latched);
+  EXPECT_TRUE(contains(safety_.reason, "monitor_test")) << safety_.reason;
+  run(start_pose(), 10);
+  EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
+
+  // The clear from before the stop again, one older than the one age limit, one from the future.
+  EXPECT_EQ(send(early_clear).reason, Reject::kOutOfOrder);
+  EXPECT_EQ(send(safety_command(safety_command_t::REQUEST_CLEAR, -service::kSafetyCommandMaxAge - kMs)).reason,
+            Reject::kStale);
+  EXPECT_EQ(send(safety_command(safety_command_t::REQUEST_CLEAR, 2'000 * kMs)).reason, Reject::kOutOfRange);
+  safety_command_t unknown = safety_command(safety_command_t::REQUEST_CLEAR);
+  unknown.request = 7;
+  EXPECT_EQ(send(unknown).reason, Reject::kOutOfRange);
+  EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
+  EXPECT_EQ(safety_.clear_seq, early_clear.seq);  // still the one accepted before the stop
+  EXPECT_EQ(core_->clears_refused(), 0);
+
+  // Just inside the age limit (and newer than the stop): accepted.
+  run(start_pose(), 200);
+  const safety_command_t clear = safety_command(safety_command_t::REQUEST_CLEAR, -service::kSafetyCommandMaxAge + kMs);
+  EXPECT_TRUE(send(clear).ok());
+  EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+  EXPECT_EQ(safety_.clear_seq, clear.seq);
+}
+
+TEST_F(MonitorCoreTest, TheFirstCauseStaysLatchedWhenAnotherStopComesOnTop) {
+  make();
+  run(start_pose(), 3);
+  send(safety_command(safety_command_t::REQUEST_STOP));
+  JointVector q = start_pose();
+  q[1] = lab_arm().joints[1].q_max + 0.01;
+  run(q, 2);
+  EXPECT_EQ(safety_.cause, safety_t::CAUSE_OPERATOR);
+  send(safety_command(safety_command_t::REQUEST_CLEAR));  // refused: the joint limit holds
+  EXPECT_TRUE(safety_.latched);
+  EXPECT_EQ(core_->clears_refused(), 1);
+  run(start_pose(), 2);
+  EXPECT_TRUE(safety_.latched);  // gone, but latched until a clear
+  send(safety_command(safety_command_t::REQUEST_CLEAR));
+  EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+}
+
+// --- stale inputs, controller ---------------------------------------------------------------------
+
+TEST_F(MonitorCoreTest, AStaleJointStateLatchesAStopThatOutlivesFreshStates) {
+  make();
+  run(start_pose(), 5);
+  ASSERT_EQ(safety_.state, safety_t::STATE_OK);
+  run(start_pose(), 25, /*with_state=*/false);  // 250 ms > 0.2 s
+  EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
+  EXPECT_EQ(safety_.cause, safety_t::CAUSE_STALE_INPUT);
+  EXPECT_TRUE(contains(safety_.reason, "joint state stale")) << safety_.reason;
+  run(start_pose(), 5);
+  EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
+  send(safety_command(safety_command_t::REQUEST_CLEAR));
+  EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+}
+
+TEST_F(MonitorCoreTest, NoJointStateAtAllIsAWarnThenAStopAfterTheTimeout) {
+  make();
+  run(start_pose(), 5, false);
+  EXPECT_EQ(safety_.state, safety_t::STATE_WARN);
+  run(start_pose(), 20, false);
+  EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
+  EXPECT_TRUE(contains(safety_.reason, "no joint state received")) << safety_.reason;
+}
+
+TEST_F(MonitorCoreTest, ReplayModeTakesRecordedStatesHoweverOldButStillChecksTheirOrder) {
+  DistanceMonitorConfig config;
+  config.replay = true;
+  make(config);
+  constexpr int64_t kDay = 86'400'000'000;  // [us]
+  joint_state_t msg = state(start_pose());
+  msg.utime -= kDay;
+  now_ += kStep;
+  EXPECT_TRUE(take(core_->on_joint_state(msg, now_, wall())).ok());
+  msg.utime -= 1;
+  EXPECT_EQ(take(core_->on_joint_state(msg, now_, wall())).reason, Reject::kOutOfOrder);
+
+  make();
+  const int before = clearances_;
+  msg = state(start_pose());
+  msg.utime -= kDay;
+  EXPECT_EQ(take(core_->on_joint_state(msg, now_, wall())).reason, Reject::kStale);
+  EXPECT_EQ(clearances_, before);
+}
+
+TEST_F(MonitorCoreTest, JointCommandsThatStopMeanTheControllerIsLost) {
+  make();
+  run(start_pose(), 10, true, /*with_command=*/true);
+  ASSERT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+  run(start_pose(), 15);  // 150 ms: within the timeout
+  EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+  run(start_pose(), 10);
+  EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
+  EXPECT_EQ(safety_.cause, safety_t::CAUSE_STALE_INPUT);
+  EXPECT_TRUE(contains(safety_.reason, "controller lost: no joint command for")) << safety_.reason;
+  send(safety_command(safety_command_t::REQUEST_CLEAR));
+  EXPECT_EQ(core_->clears_refused(), 1);
+  run(start_pose(), 2, true, true);
+  send(safety_command(safety_command_t::REQUEST_CLEAR));
+  EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+}
+
+TEST_F(MonitorCoreTest, AControllerHeartbeatMissingForThreePeriodsIsAControllerLostStop) {
+  make();
+  EXPECT_TRUE(send(controller_heartbeat(101)).ok());
+  run(start_pose(), 10);  // 100 ms < 3 periods of 50 ms
+  EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+  run(start_pose(), 10);
+  EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
+  EXPECT_EQ(safety_.cause, safety_t::CAUSE_STALE_INPUT);
+  EXPECT_TRUE(contains(safety_.reason, "controller lost: no rcm_controller heartbeat")) << safety_.reason;
+  send(safety_command(safety_command_t::REQUEST_CLEAR));  // still lost
+  EXPECT_EQ(core_->clears_refused(), 1);
+  EXPECT_TRUE(send(controller_heartbeat(101)).ok());  // back (same pid): the latch stays until a clear
+  run(start_pose(), 1);
+  EXPECT_TRUE(safety_.latched);
+  send(safety_command(safety_command_t::REQUEST_CLEAR));
+  EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+}
+
+TEST_F(MonitorCoreTest, OtherServicesHeartbeatsAreNoEvidenceAndAStoppingControllerIsLostAtOnce) {
+  make();
+  heartbeat_t planner = controller_heartbeat(7);
+  planner.service = "planner";
+  EXPECT_TRUE(send(planner).ok());
+  run(start_pose(), 30);
+  EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;  // the planner is not watched
+  EXPECT_TRUE(send(controller_heartbeat(101, 0.5)).ok());
+  run(start_pose(), 1);
+  EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+  EXPECT_TRUE(send(controller_heartbeat(101, 0.5, "stopping; rejected=0")).ok());
+  EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
+  EXPECT_TRUE(contains(safety_.reason, "is stopping")) << safety_.reason;
+}
+
+TEST_F(MonitorCoreTest, ARestartedControllerIsANewWriterAndLatchesAStop) {
+  make();
+  send(controller_heartbeat(101, 0.01));
+  run(start_pose(), 2);
+  ASSERT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+  // pid 101 is gone (50 ms > 3 x 10 ms) and its successor speaks before any timeout check ran:
+  // no gap was seen, but a new pid is a new writer of joint commands.
+  now_ += 50 * kMs;
+  EXPECT_TRUE(send(controller_heartbeat(202, 0.01)).ok());
+  EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
+  EXPECT_TRUE(safety_.latched);
+  EXPECT_TRUE(contains(safety_.reason, "controller restarted: rcm_controller pid 202 after pid 101")) << safety_.reason;
+  send(controller_heartbeat(202, 0.01));
+  run(start_pose(), 1);
+  EXPECT_TRUE(safety_.latched);
+  send(controller_heartbeat(202, 0.01));
+  send(safety_command(safety_command_t::REQUEST_CLEAR));  // 202 alive, one writer: accepted
+  EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+}
+
+TEST_F(MonitorCoreTest, TwoLiveControllersAreAStopThatHoldsWhileBothAreAlive) {
+  make();
+  send(controller_heartbeat(101, 0.5));
+  run(start_pose(), 2);
+  ASSERT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+  send(controller_heartbeat(202, 0.5));
+  EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
+  EXPECT_TRUE(contains(safety_.reason, "two rcm_controller alive")) << safety_.reason;
+  send(safety_command(safety_command_t::REQUEST_CLEAR));
+  EXPECT_EQ(core_->clears_refused(), 1);
+  // pid 101 stops sending; 202 goes on: after 101's deadline, one writer again.
+  for (int k = 0; k < 8; ++k) {
+    run(start_pose(), 25);
+    send(controller_heartbeat(202, 0.5));
+  }
+  send(safety_command(safety_command_t::REQUEST_CLEAR));
+  EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+}
+
+TEST_F(MonitorCoreTest, StaleReplayedOrNonFiniteControllerHeartbeatsDoNotKeepItAlive) {
+  make();
+  const heartbeat_t hb = controller_heartbeat(101);
+  send(hb);
+  run(start_pose(), 5);
+  EXPECT_EQ(send(hb).reason, Reject::kOutOfOrder);
+  heartbeat_t old = controller_heartbeat(101);
+  old.utime -= 2'000 * kMs;
+  EXPECT_EQ(send(old).reason, Reject::kStale);
+  heartbeat_t bad = controller_heartbeat(101);
+  bad.period = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_EQ(send(bad).reason, Reject::kNonFinite);
+  bad.period = 0.0;
+  EXPECT_EQ(send(bad).reason, Reject::kOutOfRange);
+  run(start_pose(), 15);
+  EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
+  EXPECT_TRUE(contains(safety_.reason, "controller lost")) << safety_.reason;
+}
+
+// --- incisions ------------------------------------------------------------------------------------
+
+TEST_F(MonitorCoreTest, TwentyIncisionsWithOneUtimeEachFourPointNineMillimetresFurtherDoNotWalkTheRing) {
+  make();
+  run(start_pose(), 5);
+  ASSERT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+  const service::IncisionLimits& limits = core_->config().incision_limits;
+  const Eigen::Vector3d start = core_->ring()->center;
+  const Eigen::Vector3d direction = Eigen::Vector3d::UnitZ();
+  Ring ring = *core_->ring();
+  incision_t msg = incision(ring);
+  const int64_t t0 = now_;
+  int accepted = 0;
+  for (int k = 1; k <= 20; ++k) {
+    now_ += kMs;   // a burst: 1 ms apart on arrival
+    msg.seq += 1;  // same utime, seq + 1: in order for the freshness gate
+    for (int i = 0; i < 3; ++i) msg.centre[i] = start[i] + 0.0049 * k * direction[i];
+    if (send(msg).ok()) ++accepted;
+  }
+  const double elapsed = static_cast<double>(now_ - t0) * 1e-6;
+  const double moved = (core_->ring()->center - start).norm();
+  EXPECT_LE(moved, limits.max_jump + limits.max_speed * elapsed + kTol);
+  EXPECT_LT(accepted, 20);
+  EXPECT_EQ(core_->incisions_bounded(), 20 - accepted);
+  EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
+  EXPECT_EQ(safety_.cause, safety_t::CAUSE_INCISION);
+  EXPECT_TRUE(safety_.latched);
+  EXPECT_TRUE(contains(safety_.reason, "incision rejected: centre moved")) << safety_.reason;
+
+  // An incision back at the ring in use (within the bound) ends the cause; then a clear is
+  // accepted and the ring has not moved.
+  run(start_pose(), 2);
+  ring.center = core_->ring()->center;
+  EXPECT_TRUE(send(incision(ring)).ok());
+  send(safety_command(safety_command_t::REQUEST_CLEAR));
+  EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+  EXPECT_TRUE(core_->ring()->center.isApprox(ring.center));
+}
+
+TEST_F(MonitorCoreTest, AClearConfirmsARejectedIncisionAndIsJudgedAgainstTheConfirmedRing) {
+  make();
+  run(start_pose(), 5);
+  Ring ring = *core_->ring();
+  ring.center.z() += 0.01;  // 10 mm at once: rejected, a STOP
+  EXPECT_EQ(send(incision(ring)).reason, Reject::kOutOfRange);
+  ASSERT_EQ(safety_.cause, safety_t::CAUSE_INCISION);
+  run(start_pose(), 2);
+  const int before = clearances_;
+  // Only the incision stops: the operator's clear confirms where it is now, and is accepted.
+  const safety_command_t clear = safety_command(safety_command_t::REQUEST_CLEAR);
+  send(clear);
+  EXPECT_TRUE(core_->ring()->center.isApprox(ring.center));
+  EXPECT_EQ(clearances_, before + 1);  // the last joint state measured against the confirmed ring
+  EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+  EXPECT_EQ(safety_.clear_seq, clear.seq);
+  // Bounded from the confirmed ring on: 1 mm further is followed.
+  ring.center.z() += 0.001;
+  EXPECT_TRUE(send(incision(ring)).ok());
+
+  // A rejected incision onto the arm: the clear confirms it, then is refused for the clearance.
+  DistanceMonitorConfig config;
+  config.incision_limits.max_jump = 0.0;
+  config.incision_limits.max_speed = 0.0;
+  make(config);
+  run(start_pose(), 5);
+  const IncisionSpec on_link = ring_on_link(start_pose(), 4);
+  EXPECT_EQ(send(incision(make_ring(on_link.center, on_link.rotation, on_link.radius, on_link.tube_radius))).reason,
+            Reject::kOutOfRange);
+  send(safety_command(safety_command_t::REQUEST_CLEAR));
+  EXPECT_TRUE(core_->ring()->center.isApprox(on_link.center));
+  EXPECT_LT(clearance_.min_clearance, 0.0);
+  EXPECT_TRUE(safety_.latched);
+  EXPECT_EQ(core_->clears_refused(), 1);
+  EXPECT_TRUE(contains(safety_.reason, "incision rejected")) << safety_.reason;  // the first cause stays
+}
+
+TEST_F(MonitorCoreTest, AnIncisionMovingWithinTheSpeedBoundIsFollowed) {
+  make();
+  run(start_pose(), 2);
+  Ring ring = *core_->ring();
+  const Eigen::Vector3d start = ring.center;
+  for (int k = 1; k <= 200; ++k) {  // 2 s at 100 Hz, 40 mm/s along y
+    run(start_pose(), 1);
+    ring.center = start + Eigen::Vector3d(0.0, 0.04 * k * 0.01, 0.0);
+    incision_t msg = incision(ring);
+    msg.linear_velocity[1] = 0.04;
+    ASSERT_TRUE(send(msg).ok()) << "step " << k;
+  }
+  EXPECT_NEAR((core_->ring()->center - start).norm(), 0.08, 1e-9);
+  EXPECT_EQ(core_->incisions_bounded(), 0);
+  EXPECT_NE(safety_.cause, safety_t::CAUSE_INCISION) << safety_.reason;
+}
+
+TEST_F(MonitorCoreTest, IncisionLimitsAreConfigurableAndAnnouncedVelocitiesBounded) {
+  DistanceMonitorConfig config;
+  config.incision_limits.max_jump = 0.03;
+  make(config);
+  run(start_pose(), 2);
+  Ring ring = *core_->ring();
+  ring.center.x() += 0.02;  // 20 mm at once: beyond the default 5 mm, within 30 mm
+  EXPECT_TRUE(send(incision(ring)).ok());
+  EXPECT_TRUE(core_->ring()->center.isApprox(ring.center));
+  incision_t fast = incision(ring);
+  fast.linear_velocity[0] = 0.06;  // > 0.05 m/s
+  EXPECT_EQ(send(fast).reason, Reject::kOutOfRange);
+  incision_t spinning = incision(ring);
+  spinning.angular_velocity[2] = 1.5;  // > 1 rad/s
+  EXPECT_EQ(send(spinning).reason, Reject::kOutOfRange);
+  EXPECT_EQ(core_->incisions_bounded(), 2);
+  EXPECT_EQ(safety_.cause, safety_t::CAUSE_INCISION);
+}
+
+TEST_F(MonitorCoreTest, AMalformedIncisionIsRejectedWithoutTouchingTheRingOrTheLatch) {
+  make();
+  run(start_pose(), 3);
+  const Ring before = *core_->ring();
+  incision_t thick = incision(before);
+  thick.tube_radius = thick.radius;  // not a ring: make_ring would throw, the core must not
+  EXPECT_EQ(send(thick).reason, Reject::kOutOfRange);
+  incision_t flat = incision(before);
+  flat.radius = 0.0;
+  EXPECT_EQ(send(flat).reason, Reject::kOutOfRange);
+  incision_t nan = incision(before);
+  nan.centre[0] = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_EQ(send(nan).reason, Reject::kNonFinite);
+  incision_t old = incision(before);
+  old.utime -= 2'000 * kMs;
+  EXPECT_EQ(send(old).reason, Reject::kStale);
+  run(start_pose(), 2);
+  EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;  // shape and age: not a motion
+  EXPECT_EQ(core_->incisions_bounded(), 0);
+  EXPECT_TRUE(core_->ring()->center.isApprox(before.center));
+  // Not an order point either: a valid one stamped before the bad ones still applies.
+  incision_t earlier = incision(before);
+  earlier.utime = thick.utime - 1;
+  EXPECT_TRUE(send(earlier).ok());
+}
+
+#if TROCAR_COUNT_ALLOCATIONS
+TEST_F(MonitorCoreTest, JointStatesIncisionsAndTimeoutsDoNotAllocate) {
+  make();
+  run(start_pose(), 3);
+  joint_state_t msg = state(start_pose());
+  JointVector q = start_pose();
+  q[1] = lab_arm().joints[1].q_max + 0.01;
+  joint_state_t beyond = state(q);
+  incision_t ring = incision(*core_->ring());
+  // The counter itself works.
+  g_allocations = 0;
+  g_counting = true;
+  std::string heap(64, 'x');
+  g_counting = false;
+  EXPECT_GT(g_allocations.load(), 0);
+  g_allocations = 0;
+  g_counting = true;
+  for (int k = 0; k < 50; ++k) {
+    now_ += kStep;
+    msg.utime = wall();
+    msg.seq = beyond.seq + 1 + k;
+    core_->on_joint_state(msg, now_, wall());
+    ring.utime = wall();
+    ring.seq += 1;
+    core_->on_incision(ring, now_, wall());
+    core_->update(now_, wall());
+    core_->clear_events();
+  }
+  now_ += 300 * kMs;  // stale: a STOP with its reason text
+  core_->update(now_, wall());
+  beyond.utime = wall();
+  beyond.seq = msg.seq + 1;
+  core_->on_joint_state(beyond, now_, wall());  // a joint limit on top
+  core_->update(now_, wall());
+  g_counting = false;
+  EXPECT_EQ(g_allocations.load(), 0);
+  EXPECT_TRUE(core_->latch().latched());
+}
+#endif
+
+// --- configuration --------------------------------------------------------------------------------
+
+TEST(MonitorCoreConfig, RejectsBadValuesNamingTheFieldAndTheExpectation) {
+  DistanceMonitorConfig config;
+  config.clearance_warn = 0.001;  // below stop
+  try {
+    config.validate();
+    FAIL() << "expected a ConfigError";
+  } catch (const ConfigError& e) {
+    EXPECT_TRUE(contains(e.what(), "distance_monitor: clearance_warn = 0.001")) << e.what();
+    EXPECT_TRUE(contains(e.what(), "[0.002, 1] m")) << e.what();
+  }
+  config = DistanceMonitorConfig{};
+  config.stale_timeout = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_THROW(config.validate(), ConfigError);
+  config = DistanceMonitorConfig{};
+  config.incision_limits.max_jump = 1.0;
+  try {
+    config.validate();
+    FAIL() << "expected a ConfigError";
+  } catch (const ConfigError& e) {
+    EXPECT_TRUE(contains(e.what(), "max_incision_jump = 1")) << e.what();
+  }
+  config = DistanceMonitorConfig{};
+  config.safety_channel.clear();
+  EXPECT_THROW(config.validate(), ConfigError);
+}
+
+TEST(MonitorCoreConfig, IncisionLimitDefaultsEqualTheControllers) {
+  const DistanceMonitorConfig config;
+  EXPECT_EQ(config.incision_limits.max_speed, 0.05);
+  EXPECT_EQ(config.incision_limits.max_angular_rate, 1.0);
+  EXPECT_EQ(config.incision_limits.max_jump, 5e-3);
+}
+
+}  // namespace
+}  // namespace trocar

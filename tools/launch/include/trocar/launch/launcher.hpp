@@ -1,0 +1,90 @@
+#pragma once
+
+// Starts a SystemDescription one service at a time under a Supervisor, each once the one before
+// it is ready, and keeps a system off a bus where another system's services already send
+// heartbeats (two controllers must never drive one arm). Also picks a bus of its own for
+// `trocar demo`.
+
+#include <sys/types.h>
+
+#include <cstdint>
+#include <functional>
+#include <string>
+#include <vector>
+
+#include "trocar/error.hpp"
+#include "trocar/launch/supervisor.hpp"
+#include "trocar/launch/system.hpp"
+#include "trocar/service/clock.hpp"
+#include "trocar/service/lcm_node.hpp"
+#include "trocar/service/peer_watch.hpp"
+
+namespace trocar::launch {
+
+//! What is heard on a bus: every heartbeat writer (service::PeerWatch) and the joint states.
+class BusWatch {
+ public:
+  //! Subscribes on `node` to <prefix>TROCAR_HEARTBEAT and <prefix>TROCAR_JOINT_STATE (inputs
+  //! validated); `clock` stamps the receive times.
+  BusWatch(service::LcmNode& node, const std::string& channel_prefix, const service::Clock& clock);
+
+  //! Every heartbeat writer heard.
+  const service::PeerWatch& peers() const { return peers_; }
+  //! True when the last heartbeat of `service` from process `pid` says "running".
+  bool running(const std::string& service, pid_t pid) const;
+  //! Joint states received [count].
+  int64_t joint_states() const { return joint_states_; }
+  //! Writers alive now whose pid is none of `ours`: another system on this bus.
+  std::vector<service::Peer> strangers(const std::vector<pid_t>& ours) const;
+  //! The heartbeat channel watched.
+  const std::string& heartbeat_channel() const { return heartbeat_channel_; }
+
+ private:
+  const service::Clock& clock_;
+  std::string heartbeat_channel_;
+  service::PeerWatch peers_;
+  int64_t joint_states_ = 0;
+};
+
+//! "rcm_controller (pid 123), arm_sim (pid 456)".
+std::string describe_peers(const std::vector<service::Peer>& peers);
+
+//! A start that failed once it had begun: a service died, was not ready in time, another
+//! system appeared, or the wait was interrupted. (Setup errors are plain trocar::Error.)
+class LaunchError : public Error {
+ public:
+  //! Builds the error with a complete, user-facing message.
+  explicit LaunchError(const std::string& message) : Error(message) {}
+};
+
+//! How start_system waits and what it calls on the way.
+struct LaunchSettings {
+  double ready_timeout = 30.0;  //!< each service must be ready within this of its own start [s]
+  //! Called after each start, with the run dir's record (pid, log, scheduling).
+  std::function<void(const ServiceLaunch&, const ServiceRecord&)> on_started;
+  //! Called once a service is ready, `seconds` after its start [s].
+  std::function<void(const ServiceLaunch&, const ServiceRecord&, double seconds)> on_ready;
+};
+
+//! Default time refuse_other_systems() listens: more than two heartbeat periods at the
+//! services' default 2 Hz [s].
+inline constexpr double kListenForOtherSystems = 1.2;
+
+//! Listens `seconds` [s] on `node` and refuses a bus where another system runs.
+//! @throw trocar::Error naming the URL and every live heartbeat writer (service and pid).
+void refuse_other_systems(service::LcmNode& node, const BusWatch& watch, double seconds = kListenForOtherSystems);
+
+//! Starts every service of `system` in order under `supervisor`, each once the one before it
+//! is ready (its Readiness), while listening on `node`.
+//! @throw LaunchError when a service dies while starting or is not ready within the timeout
+//! (naming it, its exit status and log), another system's heartbeat appears, or a stop was
+//! requested (service::stop_requested()); trocar::Error when a service cannot be spawned.
+void start_system(const SystemDescription& system, Supervisor& supervisor, service::LcmNode& node,
+                  const BusWatch& watch, const LaunchSettings& settings);
+
+//! The LCM URL of a bus of its own: trocar's multicast group on a UDP port that no socket of
+//! this host is bound to ("udpm://239.255.76.67:<port>?ttl=0"), so no other trocar system is on it.
+//! @throw trocar::Error when no port can be had.
+std::string free_lcm_url();
+
+}  // namespace trocar::launch
