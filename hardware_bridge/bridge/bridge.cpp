@@ -73,7 +73,7 @@ void Bridge::drain() {
       std::string error;
       if (transport_->open(error)) {
         accumulator_.reset();
-        core_.on_port_opened(transport_->port(), clock_.now());
+        core_.on_port_opened(transport_->port(), transport_->pseudo_terminal(), clock_.now());
       } else {
         core_.on_port_failed(error, clock_.now());
       }

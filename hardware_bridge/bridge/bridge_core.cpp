@@ -181,7 +181,7 @@ service::Verdict BridgeCore::on_safety(const safety_t& msg, int64_t now, int64_t
   if (!v.ok()) return v;
   const LatchEvent e = latch_.follower_verdict(msg, now);
   if (e == LatchEvent::kLatched) {
-    on_latch_event(e);
+    on_latch_event(e, now);
   } else if (e == LatchEvent::kReleased) {
     event(EventLevel::kInfo, "stop released: the monitor accepted the clear (utime %lld, seq %lld); arming",
           static_cast<long long>(msg.clear_utime), static_cast<long long>(msg.clear_seq));
@@ -206,7 +206,7 @@ service::Verdict BridgeCore::on_safety_command(const safety_command_t& msg, int6
   }
   const LatchEvent e = latch_.follower_command(msg, now);
   if (e == LatchEvent::kLatched) {
-    on_latch_event(e);
+    on_latch_event(e, now);
   } else if (e == LatchEvent::kIgnored) {
     event(EventLevel::kInfo, "clear request from '%s' noted: arming once the monitor names it as accepted",
           msg.who.c_str());
@@ -216,12 +216,12 @@ service::Verdict BridgeCore::on_safety_command(const safety_command_t& msg, int6
 
 // --- latch ---------------------------------------------------------------------------------------
 
-void BridgeCore::on_latch_event(LatchEvent e) {
+void BridgeCore::on_latch_event(LatchEvent e, int64_t now) {
   if (e != LatchEvent::kLatched) return;
   event(EventLevel::kWarn, "stop latched (%s): %s; %s", service::safety_cause_name(latch_.cause()), latch_.reason(),
         armed_ ? "disarming the firmware (pulses held)" : "the firmware is not armed");
   status_dirty_ = true;
-  enforce_latch();
+  enforce_latch(now);
 }
 
 void BridgeCore::latch_own(const char* reason, int64_t now) {
@@ -229,10 +229,10 @@ void BridgeCore::latch_own(const char* reason, int64_t now) {
     event(EventLevel::kWarn, "stop latched: %s; re-arm with `trocar safety clear`", reason);
     status_dirty_ = true;
   }
-  enforce_latch();
+  enforce_latch(now);
 }
 
-void BridgeCore::enforce_latch() {
+void BridgeCore::enforce_latch(int64_t now) {
   if (!latch_.latched()) return;
   arm_pending_until_ = -1;
   arm_sent_ = false;
@@ -241,7 +241,12 @@ void BridgeCore::enforce_latch() {
   armed_ = false;
   status_dirty_ = true;
   forwarding_ = Forwarding::kSafetyStop;
-  send(make_disarm(0));  // pulses held; the firmware refuses commands too
+  send_disarm(now);  // pulses held; the firmware refuses commands too
+}
+
+void BridgeCore::send_disarm(int64_t now) {
+  last_disarm_ = now;
+  send(make_disarm(0));
 }
 
 void BridgeCore::start_arming(int64_t now) {
@@ -252,7 +257,7 @@ void BridgeCore::start_arming(int64_t now) {
 // --- the servo period ----------------------------------------------------------------------------
 
 void BridgeCore::tick(int64_t now) {
-  on_latch_event(latch_.follower_update(now));
+  on_latch_event(latch_.follower_update(now), now);
   switch (link_) {
     case LinkState::kDisconnected:
       forwarding_ = Forwarding::kNoLink;
@@ -286,7 +291,7 @@ void BridgeCore::tick_connected(int64_t now) {
     lose_link("no frame from the firmware within the link timeout", now);
     return;
   }
-  enforce_latch();
+  enforce_latch(now);
   if (tick_arming(now)) return;  // the status answering the arm arrives before the next tick
   const bool want_status = ticks_ % status_every_ == 0;
   if (want_status && rtt_sent_ >= 0 && now - rtt_sent_ > kRttAnswerLost) rtt_sent_ = -1;

@@ -9,9 +9,13 @@
 // Arming follows the one stop latch (service::SafetyLatch, follower role): a monitor STOP, an
 // operator's REQUEST_STOP, a silent or restarted monitor, a firmware FAULT or reset and a lost link
 // latch and disarm the firmware (pulses held); only a monitor verdict naming a clear this bridge
-// received after latching releases it, and then the bridge arms. Motion only ramps: every command
-// moves each pulse by at most the joint's max_velocity x us_per_rad, from the pulses the firmware
-// reports applying whenever motion starts or resumes.
+// received after latching releases it, and then the bridge arms. A firmware that reports ARMED
+// while the latch is set or this bridge did not arm it is disarmed again until it reports otherwise.
+// The firmware is armed only after it acknowledged this bridge's configuration since its power-up:
+// a reset seen on an open port (pulses gone, clock gone back) or a refused configuration sends the
+// link back to connecting. Motion only ramps: every command moves each pulse by at most the joint's
+// max_velocity x us_per_rad, from the pulses the firmware reports applying whenever motion starts
+// or resumes.
 
 #include <array>
 #include <cstddef>
@@ -41,7 +45,7 @@ struct BridgeConfig {
   bool require_safety = true;                      //!< forward only while a fresh safety_t from the monitor allows it
   double safety_timeout = 0.5;                     //!< a monitor silent this long is lost (a latched stop) [s]
   std::string safety_source = "distance_monitor";  //!< only safety_t from this source are obeyed
-  bool auto_arm = false;                           //!< arm at the first connection if the firmware is at power-up
+  bool auto_arm = false;  //!< arm at the first connection if the firmware is at power-up (pseudo-terminals only)
   double arm_request_window = 2.0;  //!< after a release, arm if the link and safety allow within this [s]
   std::vector<double> initial;      //!< first pose after arming a firmware with no pulses; empty = mid-range [rad]
   double connect_timeout = 3.0;     //!< ping this long for a pong before reopening [s]
@@ -147,8 +151,9 @@ class BridgeCore {
 
   // --- serial link ----------------------------------------------------------------------------
 
-  //! The port `port` was opened (after output.open_port) at `now` [us].
-  void on_port_opened(const std::string& port, int64_t now);
+  //! The port `port` was opened (after output.open_port) at `now` [us]; `pseudo_terminal` when it is
+  //! one (the simulated firmware's: the only kind --auto-arm may arm).
+  void on_port_opened(const std::string& port, bool pseudo_terminal, int64_t now);
   //! Opening failed with `error` (names the port) at `now` [us]; retried after the backoff.
   void on_port_failed(const std::string& error, int64_t now);
   //! One frame from the firmware at `now` [us]: kOk with its packet, or why it was dropped.
@@ -219,9 +224,13 @@ class BridgeCore {
   void send(const wire::Packet& packet);
   void set_link(LinkState state);
   void lose_link(const char* why, int64_t now);
-  void on_latch_event(service::LatchEvent e);
+  void on_latch_event(service::LatchEvent e, int64_t now);
   void latch_own(const char* reason, int64_t now);
-  void enforce_latch();
+  void enforce_latch(int64_t now);
+  void send_disarm(int64_t now);
+  void disarm_stray_arm(const wire::StatusBody& s, int64_t now);
+  bool firmware_reset(const wire::StatusBody& s) const;
+  void configure_again(int64_t now);
   void start_arming(int64_t now);
   void on_pong(const wire::PongBody& pong);
   void on_status(const wire::StatusBody& s, int64_t now);
@@ -255,6 +264,7 @@ class BridgeCore {
   std::uint16_t config_seq_ = 0;
   int64_t last_rx_ = 0;
   bool first_connection_ = true;
+  bool found_armed_ = false;  // a configuration was refused: another session had armed the firmware
   int64_t opens_ = 0;
   std::string port_;        // port opened last
   std::string last_error_;  // last open failure, logged once
@@ -270,6 +280,8 @@ class BridgeCore {
   int64_t arm_sent_at_ = 0;
   int64_t arm_pending_until_ = -1;
   int64_t arm_attempts_ = 0;
+  int64_t last_disarm_ = -(int64_t{1} << 50);  // when a disarm was last sent [us]
+  bool disarming_ = false;                     // disarming a firmware that reports ARMED unasked
   wire::StatusBody last_fw_counters_{};
   bool have_fw_counters_ = false;
   Pulses applied_{};

@@ -1,5 +1,6 @@
-// BridgeCore, the serial link: port open and loss, reconnect backoff, ping/pong, configuration,
-// firmware statuses (state, counters, applied pulses). See bridge_core.hpp.
+// BridgeCore, the serial link: port open and loss, reconnect backoff, ping/pong, configuration (again
+// after a firmware reset or a refusal), firmware statuses (state, counters, applied pulses, a stray
+// ARMED disarmed). See bridge_core.hpp.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -13,7 +14,8 @@ namespace {
 
 using config::to_us;
 
-constexpr int64_t kPingPeriod = 100'000;  // ping while connecting [us]
+constexpr int64_t kPingPeriod = 100'000;   // ping while connecting [us]
+constexpr int64_t kDisarmRetry = 100'000;  // the firmware still reports ARMED: disarm again [us]
 
 // Accumulates a firmware counter that counts from power-up and wraps at 2^32: adds the increase
 // since `last` (a smaller value means a new power-up: the whole value is new).
@@ -35,16 +37,21 @@ void BridgeCore::set_link(LinkState state) {
   }
 }
 
-void BridgeCore::on_port_opened(const std::string& port, int64_t now) {
+void BridgeCore::on_port_opened(const std::string& port, bool pseudo_terminal, int64_t now) {
   last_error_.clear();
   if (++opens_ > 1) ++status_msg_.reconnects;
   port_ = port;
   configured_ = false;
   have_fw_status_ = false;
   connect_started_ = now;
-  last_ping_ = now - 1'000'000;
+  last_ping_ = now - kPingPeriod;
   set_link(LinkState::kConnecting);
   out_.flush = true;
+  if (first_connection_ && config_.auto_arm && !pseudo_terminal) {
+    // --auto-arm arms without an operator's clear: for the simulated firmware only, never an arm.
+    event(EventLevel::kError, "--auto-arm refused: %s is not a pseudo-terminal (a real serial device)", port.c_str());
+    latch_own("--auto-arm refused: the port is not a pseudo-terminal", now);
+  }
 }
 
 void BridgeCore::on_port_failed(const std::string& error, int64_t now) {
@@ -122,13 +129,58 @@ void BridgeCore::on_pong(const wire::PongBody& pong) {
   configured_ = true;
 }
 
+bool BridgeCore::firmware_reset(const wire::StatusBody& s) const {
+  if (link_ != LinkState::kConnected || !have_fw_counters_) return false;
+  // Only a power-up takes the pulses away; millis() only counts up (wrapping after 49.7 days).
+  const bool pulses_gone = fw_outputs_active_ && (s.flags & wire::kStatusFlagOutputsActive) == 0;
+  const bool clock_back = static_cast<std::int32_t>(s.uptime_ms - last_fw_counters_.uptime_ms) < 0;
+  return pulses_gone || clock_back;
+}
+
+void BridgeCore::configure_again(int64_t now) {
+  // A firmware after a reset runs its power-up defaults (slew 2000 us/s, pulses 500..2500 us):
+  // back to connecting, so it is configured before anything can arm it.
+  event(EventLevel::kWarn, "firmware on %s reset (its pulses are gone or its clock went back): configuring it again",
+        port_.c_str());
+  armed_ = false;  // a reset firmware is disarmed: nothing to send
+  latch_own("firmware reset (power-up state, no pulses, default configuration)", now);
+  arm_sent_ = false;
+  have_prev_q_ = false;
+  rtt_sent_ = -1;
+  ramp_valid_ = false;
+  configured_ = false;
+  connect_started_ = now;
+  last_ping_ = now - kPingPeriod;
+  set_link(LinkState::kConnecting);
+}
+
+void BridgeCore::disarm_stray_arm(const wire::StatusBody& s, int64_t now) {
+  // ARMED while a stop is latched or without this bridge having armed it: a stop crossed the arm
+  // packet on the line, a disarm was lost, or an earlier session left it armed. Disarm it (pulses
+  // held) until a status shows it is not.
+  const bool ours = armed_ || arm_sent_;
+  if (s.state != wire::ArmState::kArmed || (ours && !latch_.latched())) {
+    disarming_ = false;
+    return;
+  }
+  if (now - last_disarm_ < kDisarmRetry) return;
+  if (!disarming_) {
+    event(EventLevel::kWarn, "firmware on %s reports ARMED while %s: disarming it (pulses held)", port_.c_str(),
+          latch_.latched() ? "a stop is latched" : "this bridge has not armed it");
+  }
+  disarming_ = true;
+  send_disarm(now);
+}
+
 void BridgeCore::on_status(const wire::StatusBody& s, int64_t now) {
+  const bool reset = firmware_reset(s);
   track_firmware_state(s);
   if (rtt_sent_ >= 0 && s.ack_seq == rtt_seq_) {
     status_msg_.round_trip_time = static_cast<double>(now - rtt_sent_) * 1e-6;
     status_msg_.round_trip_time_max = std::max(status_msg_.round_trip_time_max, status_msg_.round_trip_time);
     rtt_sent_ = -1;
   }
+  if (reset) configure_again(now);
   const auto ack_type = static_cast<wire::PacketType>(s.ack_type);
   if (link_ == LinkState::kConnecting && configured_ && ack_type == wire::PacketType::kConfig &&
       s.ack_seq == config_seq_) {
@@ -140,7 +192,7 @@ void BridgeCore::on_status(const wire::StatusBody& s, int64_t now) {
     if (s.ack_result == wire::RequestResult::kOk && s.state == wire::ArmState::kArmed) {
       armed_ = true;
       arm_pending_until_ = -1;
-          ramp_valid_ = false;
+      ramp_valid_ = false;
       status_dirty_ = true;
       event(EventLevel::kInfo, "firmware armed");
     }
@@ -155,6 +207,7 @@ void BridgeCore::on_status(const wire::StatusBody& s, int64_t now) {
       latch_own("firmware disarmed by another host: pulses held", now);
     }
   }
+  disarm_stray_arm(s, now);
   record_state(s);
 }
 
@@ -181,22 +234,34 @@ void BridgeCore::on_config_ack(const wire::StatusBody& s, int64_t now) {
     lose_link("configuration refused", now);
     return;
   }
-  if (s.ack_result == wire::RequestResult::kRefusedArmed) {
-    event(EventLevel::kWarn,
-          "firmware is ARMED by an earlier host session: configuration not applied; it will not "
-          "move until its watchdog trips and this bridge is armed");
+  if (s.ack_result != wire::RequestResult::kOk) {
+    // Refused because an earlier session left it ARMED: on_status() disarms it, the next pong
+    // sends the configuration again. Nothing arms a firmware that runs another configuration.
+    if (s.ack_result == wire::RequestResult::kRefusedArmed && !found_armed_) {
+      event(EventLevel::kWarn,
+            "firmware on %s is ARMED by an earlier host session: configuration refused; "
+            "disarming it (pulses held), then configuring again",
+            port_.c_str());
+    } else if (s.ack_result != wire::RequestResult::kRefusedArmed) {
+      event(EventLevel::kWarn, "firmware on %s answered the configuration with result %u: sending it again",
+            port_.c_str(), static_cast<unsigned>(s.ack_result));
+    }
+    found_armed_ = found_armed_ || s.ack_result == wire::RequestResult::kRefusedArmed;
+    configured_ = false;
+    return;
   }
   armed_ = false;
   backoff_s_ = config_.reconnect_min;
   set_link(LinkState::kConnected);
   if (first_connection_ && config_.auto_arm && !latch_.latched()) {
-    if (s.state == wire::ArmState::kDisarmed && !fw_outputs_active_) {
+    if (s.state == wire::ArmState::kDisarmed && !fw_outputs_active_ && !found_armed_) {
       event(EventLevel::kInfo, "--auto-arm: firmware at power-up (disarmed, no pulses): arming, start pose first");
       start_arming(now);
     } else {
       char reason[service::SafetyLatch::kReasonSize];
       std::snprintf(reason, sizeof reason, "--auto-arm refused: the firmware is %s with %s (not at power-up)",
-                    to_string(s.state).data(), fw_outputs_active_ ? "pulses held" : "no pulses");
+                    found_armed_ ? "found ARMED by an earlier session" : to_string(s.state).data(),
+                    fw_outputs_active_ ? "pulses held" : "no pulses");
       latch_own(reason, now);
     }
   }

@@ -5,7 +5,6 @@
 #include <cmath>
 #include <fstream>
 #include <numbers>
-#include <set>
 #include <sstream>
 
 #include "trocar/config_value.hpp"
@@ -91,18 +90,8 @@ void Calibration::validate() const {
 }
 
 Calibration parse_calibration(const std::string& yaml_text, const std::string& source) {
-  YAML::Node root;
-  try {
-    root = YAML::Load(yaml_text);
-  } catch (const YAML::Exception& e) {
-    throw ConfigError("calibration: " + source + ": cannot parse YAML: " + e.what());
-  }
-  if (!root.IsMap()) fail(source, "(top level)", "expected a map with arm and joints");
-  static const std::set<std::string> kTop = {"arm", "description", "joints"};
-  for (const auto& entry : root) {
-    const auto key = entry.first.as<std::string>();
-    if (!kTop.contains(key)) fail(source, key, "unknown key (expected arm, description, joints)");
-  }
+  const YAML::Node root = config::parse_yaml_map(yaml_text, kComponent, source, "a map with arm and joints");
+  config::reject_unknown_keys(root, {"arm", "description", "joints"}, kComponent, source);
   Calibration c;
   c.source = source;
   if (!root["arm"] || !root["arm"].IsScalar()) fail(source, "arm", "missing: expected the arm model name");
@@ -112,19 +101,12 @@ Calibration parse_calibration(const std::string& yaml_text, const std::string& s
   if (joints.size() != wire::kChannelCount) {
     fail(source, "joints", std::to_string(joints.size()) + " entries: expected 6 (one per servo channel)");
   }
-  static const std::set<std::string> kJoint = {"name", "zero_us", "direction", "us_per_rad", "us_per_deg",
-                                               "min_us", "max_us"};
   for (std::size_t i = 0; i < joints.size(); ++i) {
     const YAML::Node j = joints[i];
     const int k = static_cast<int>(i);
     if (!j.IsMap()) fail(source, "joints[" + std::to_string(i) + "]", "expected a map");
-    for (const auto& entry : j) {
-      const auto key = entry.first.as<std::string>();
-      if (!kJoint.contains(key)) {
-        fail(source, joint_field(k, key.c_str()),
-             "unknown key (expected name, zero_us, direction, us_per_rad or us_per_deg, min_us, max_us)");
-      }
-    }
+    config::reject_unknown_keys(j, {"name", "zero_us", "direction", "us_per_rad", "us_per_deg", "min_us", "max_us"},
+                                kComponent, source, joint_field(k, ""));
     for (const char* required : {"zero_us", "direction", "min_us", "max_us"}) {
       if (!j[required]) fail(source, joint_field(k, required), "missing");
     }

@@ -58,7 +58,8 @@ int main(int argc, char** argv) {
                "forward commands without any safety_t (bench use only; a STOP is still obeyed)");
   app.add_flag("--auto-arm", config.auto_arm,
                "arm at the first connection if the firmware is at power-up (disarmed, no pulses); never after a "
-               "reconnect, a FAULT or a stop");
+               "reconnect, a FAULT or a stop. The simulated firmware's pseudo-terminal only: refused on a real "
+               "serial device");
   app.add_option("--arm-request-window", config.arm_request_window,
                  "after a stop is released, arm if the link is up and safety allows within this [s]")
       ->capture_default_str();
@@ -93,6 +94,7 @@ int main(int argc, char** argv) {
     if (!initial_rad.empty()) config.initial = initial_rad;
     config.validate(arm, calibration);
     std::unique_ptr<Transport> link = make_transport(port, transport, baud, usb_ids_from_flag(usb_id));
+    if (config.auto_arm) check_auto_arm_port(*link);
     Bridge bridge(std::move(arm), std::move(calibration), std::move(config), std::move(link), options, clock);
     return bridge.run();
   });

@@ -118,32 +118,40 @@ bool SerialPortTransport::open(std::string& error) {
   current_ = name;
   const int lock_fd = open_serial_port(name, error);
   if (lock_fd < 0) return false;
+  // Every way out of here closes the port. With HUPCL the last close drops DTR and the next open
+  // resets an Uno, and sp_open() sets HUPCL (libserialport 0.1.1): clear it first, and again
+  // through lock_fd (the settings belong to the port) after libserialport had the port.
+  clear_hupcl(lock_fd);
   sp_port* port = nullptr;
-  if (sp_get_port_by_name(name.c_str(), &port) != SP_OK) {
-    error = "libserialport: no port " + name + ": " + last_error();
+  const auto fail = [&](const std::string& why) {
+    if (port != nullptr) {
+      sp_close(port);  // not the last close: lock_fd still holds the port
+      sp_free_port(port);
+    }
+    clear_hupcl(lock_fd);
     ::close(lock_fd);
+    error = why;
     return false;
+  };
+  if (sp_get_port_by_name(name.c_str(), &port) != SP_OK) {
+    port = nullptr;
+    return fail("libserialport: no port " + name + ": " + last_error());
   }
   if (sp_open(port, SP_MODE_READ_WRITE) != SP_OK) {
-    error = "libserialport: cannot open " + name + ": " + last_error();
-    sp_free_port(port);
-    ::close(lock_fd);
-    return false;
+    const std::string why = "libserialport: cannot open " + name + ": " + last_error();
+    sp_free_port(port);  // sp_open() closed what it opened
+    port = nullptr;
+    return fail(why);
   }
   const bool configured = sp_set_baudrate(port, baud_) == SP_OK && sp_set_bits(port, 8) == SP_OK &&
                           sp_set_parity(port, SP_PARITY_NONE) == SP_OK && sp_set_stopbits(port, 1) == SP_OK &&
                           sp_set_flowcontrol(port, SP_FLOWCONTROL_NONE) == SP_OK;
   int fd = -1;
-  if (configured && sp_get_port_handle(port, &fd) != SP_OK) fd = -1;
-  if (!configured || fd < 0 || !keep_dtr_and_exclude(fd, name, error)) {
-    if (!configured || fd < 0) {
-      error = "libserialport: cannot configure " + name + " for " + std::to_string(baud_) + " baud 8N1: " + last_error();
-    }
-    sp_close(port);
-    sp_free_port(port);
-    ::close(lock_fd);
-    return false;
+  if (!configured || sp_get_port_handle(port, &fd) != SP_OK || fd < 0) {
+    return fail("libserialport: cannot configure " + name + " for " + std::to_string(baud_) +
+                " baud 8N1: " + last_error());
   }
+  if (!keep_dtr_and_exclude(fd, name, error)) return fail(error);
   sp_flush(port, SP_BUF_BOTH);
   port_ = port;
   fd_ = fd;
@@ -157,7 +165,10 @@ void SerialPortTransport::close() {
     sp_close(port_);
     sp_free_port(port_);
   }
-  if (lock_fd_ >= 0) ::close(lock_fd_);
+  if (lock_fd_ >= 0) {
+    clear_hupcl(lock_fd_);  // the last close: it must not drop DTR
+    ::close(lock_fd_);
+  }
   port_ = nullptr;
   fd_ = -1;
   lock_fd_ = -1;
@@ -206,6 +217,22 @@ std::unique_ptr<Transport> make_transport(const std::string& port, const std::st
   }
   if (serialport) return std::make_unique<SerialPortTransport>(port, baud, std::move(ids));
   return std::make_unique<TermiosTransport>(port, baud);
+}
+
+void check_auto_arm_port(const Transport& link) {
+  const std::string& port = link.port();
+  const char* why = nullptr;
+  if (dynamic_cast<const SerialPortTransport*>(&link) != nullptr) {
+    why = "a real serial device (libserialport transport)";
+  } else if (::access(port.c_str(), F_OK) != 0) {
+    why = "it does not exist";
+  } else if (!is_pseudo_terminal_path(port)) {
+    why = "not a /dev/pts device";
+  }
+  if (why == nullptr) return;
+  throw ConfigError("bridge: --auto-arm refused: port " + port + " is not a pseudo-terminal (" + why +
+                    "): it arms without an operator's clear and is for the simulated firmware only "
+                    "(trocar-firmware-sim --pty-link); on a real arm, arm with `trocar safety clear`");
 }
 
 }  // namespace trocar::bridge

@@ -57,7 +57,7 @@ std::optional<PortInfo> find_port(const std::vector<PortInfo>& ports, const std:
 //! "auto": find_port() over list_ports() with `ids` on every open(), so a board that comes back
 //! under another name (ttyACM1) is found again. Exclusive and without hang-up on close as
 //! TermiosTransport: the lock is taken (open_serial_port()) before libserialport touches the line
-//! settings, and HUPCL, which sp_open() sets, is cleared again.
+//! settings, and HUPCL, which sp_open() sets, is cleared again before any close (a failed open too).
 class SerialPortTransport final : public Transport {
  public:
   //! A transport for `port` (path or "auto") at `baud` [baud]; opens nothing yet.
@@ -73,6 +73,7 @@ class SerialPortTransport final : public Transport {
   IoStatus read(std::span<std::uint8_t> out, std::size_t& n) override;
   IoStatus write(std::span<const std::uint8_t> bytes) override;
   const std::string& port() const override { return current_; }
+  bool pseudo_terminal() const override { return false; }  // libserialport cannot open one
 
  private:
   std::string requested_;
@@ -91,5 +92,11 @@ class SerialPortTransport final : public Transport {
 //! not a standard rate (termios would take B0, which hangs up the line: DTR drops, an Uno resets).
 std::unique_ptr<Transport> make_transport(const std::string& port, const std::string& transport, int baud,
                                           std::vector<UsbId> ids);
+
+//! --auto-arm arms without an operator's clear, so it is for the simulated firmware's
+//! pseudo-terminal only (trocar-firmware-sim --pty-link). Opens nothing.
+//! @throw trocar::ConfigError naming the port unless `link` is a termios transport whose port is
+//! (a link to) an existing pseudo-terminal.
+void check_auto_arm_port(const Transport& link);
 
 }  // namespace trocar::bridge

@@ -37,6 +37,12 @@ speed_t to_speed(int baud) {
 
 bool is_hangup_errno(int e) { return e == EIO || e == ENXIO || e == ENODEV || e == EPIPE || e == EBADF; }
 
+bool is_pty_slave(const struct stat& st) {
+  if (!S_ISCHR(st.st_mode)) return false;
+  const unsigned m = major(st.st_rdev);
+  return m >= 136 && m <= 143;  // UNIX98_PTY_SLAVE_MAJOR .. + 7
+}
+
 }  // namespace
 
 const char* to_string(IoStatus status) {
@@ -67,20 +73,25 @@ int open_serial_port(const std::string& path, std::string& error) {
 
 bool is_pseudo_terminal(int fd) {
   struct stat st {};
-  if (::fstat(fd, &st) != 0 || !S_ISCHR(st.st_mode)) return false;
-  const unsigned m = major(st.st_rdev);
-  return m >= 136 && m <= 143;  // UNIX98_PTY_SLAVE_MAJOR .. + 7
+  return ::fstat(fd, &st) == 0 && is_pty_slave(st);
+}
+
+bool is_pseudo_terminal_path(const std::string& path) {
+  struct stat st {};
+  return ::stat(path.c_str(), &st) == 0 && is_pty_slave(st);
+}
+
+bool clear_hupcl(int fd) {
+  termios tio{};
+  if (::tcgetattr(fd, &tio) != 0) return false;
+  if ((tio.c_cflag & HUPCL) == 0) return true;
+  tio.c_cflag &= ~static_cast<tcflag_t>(HUPCL);
+  return ::tcsetattr(fd, TCSANOW, &tio) == 0;
 }
 
 bool keep_dtr_and_exclude(int fd, const std::string& path, std::string& error) {
-  termios tio{};
-  if (::tcgetattr(fd, &tio) != 0) {
-    error = path + " is not a terminal (tcgetattr: " + std::strerror(errno) + ")";
-    return false;
-  }
-  tio.c_cflag &= ~static_cast<tcflag_t>(HUPCL);
-  if (::tcsetattr(fd, TCSANOW, &tio) != 0) {
-    error = "cannot clear HUPCL on " + path + " (tcsetattr: " + std::strerror(errno) + ")";
+  if (!clear_hupcl(fd)) {
+    error = "cannot clear HUPCL on " + path + " (" + std::strerror(errno) + ")";
     return false;
   }
   if (!is_pseudo_terminal(fd) && ::ioctl(fd, TIOCEXCL) != 0) {
@@ -94,10 +105,13 @@ TermiosTransport::TermiosTransport(std::string path, int baud) : path_(std::move
 
 TermiosTransport::~TermiosTransport() { close(); }
 
+bool TermiosTransport::pseudo_terminal() const { return fd_ >= 0 && is_pseudo_terminal(fd_); }
+
 bool TermiosTransport::open(std::string& error) {
   close();
   const int fd = open_serial_port(path_, error);
   if (fd < 0) return false;
+  clear_hupcl(fd);  // first, so that no close below drops DTR
   termios tio{};
   if (::tcgetattr(fd, &tio) != 0) {
     error = path_ + " is not a terminal (tcgetattr: " + std::strerror(errno) + ")";

@@ -42,6 +42,8 @@ class Transport {
   virtual IoStatus write(std::span<const std::uint8_t> bytes) = 0;
   //! The port in use or requested, e.g. "/dev/ttyACM0", for status messages.
   virtual const std::string& port() const = 0;
+  //! True while the open port is a pseudo-terminal (the simulated firmware's, never a real arm's).
+  virtual bool pseudo_terminal() const = 0;
 };
 
 //! Serial line over plain termios: raw 8N1, no flow control, `baud` (a standard rate; ptys ignore
@@ -64,6 +66,7 @@ class TermiosTransport final : public Transport {
   IoStatus read(std::span<std::uint8_t> out, std::size_t& n) override;
   IoStatus write(std::span<const std::uint8_t> bytes) override;
   const std::string& port() const override { return path_; }
+  bool pseudo_terminal() const override;
 
  private:
   std::string path_;
@@ -80,15 +83,22 @@ bool is_supported_baud(int baud);
 //! Returns the descriptor, or -1 with `error` naming the port and the reason ("... is in use ...").
 int open_serial_port(const std::string& path, std::string& error);
 
-//! On an open serial descriptor: clears HUPCL, so closing the port does not drop DTR (an Uno's
-//! auto-reset fires on DTR: with HUPCL every reopen, e.g. a reconnect, would reset the board), and
-//! on a real tty sets TIOCEXCL, so other programs (a serial monitor, avrdude) cannot open it while
-//! we hold it. Not on a pseudo-terminal: there the flag outlives a killed holder (the master keeps
-//! the tty), and the next bridge could never open it again; the flock() covers our own processes.
-//! DTR itself is never pulsed. Returns false with `error` set when the settings cannot be applied.
+//! Clears HUPCL on an open serial descriptor (termios belong to the port, not the descriptor), so
+//! the last close of the port does not drop DTR: an Uno's auto-reset fires on DTR, and with HUPCL
+//! every reopen (a reconnect, a failed open retried) would reset the board. False when it cannot.
+bool clear_hupcl(int fd);
+
+//! On an open serial descriptor: clears HUPCL (clear_hupcl()) and on a real tty sets TIOCEXCL, so
+//! other programs (a serial monitor, avrdude) cannot open it while we hold it. Not on a
+//! pseudo-terminal: there the flag outlives a killed holder (the master keeps the tty), and the next
+//! bridge could never open it again; the flock() covers our own processes. DTR itself is never
+//! pulsed. Returns false with `error` set when the settings cannot be applied.
 bool keep_dtr_and_exclude(int fd, const std::string& path, std::string& error);
 
 //! True when `fd` is the slave side of a Unix98 pseudo-terminal (/dev/pts/N).
 bool is_pseudo_terminal(int fd);
+//! True when `path` (or what a symlink there points to) is the slave side of a Unix98
+//! pseudo-terminal; opens nothing (an open would raise DTR on a real port).
+bool is_pseudo_terminal_path(const std::string& path);
 
 }  // namespace trocar::bridge

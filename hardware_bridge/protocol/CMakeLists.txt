@@ -7,6 +7,7 @@ add_library(trocar::bridge_protocol ALIAS trocar_bridge_protocol)
 target_include_directories(trocar_bridge_protocol PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
                                                          $<BUILD_INTERFACE:${TROCAR_PROTOCOL_CORE_DIR}>)
 target_compile_features(trocar_bridge_protocol PUBLIC cxx_std_20)
+target_link_libraries(trocar_bridge_protocol PRIVATE trocar::model)  # name_in() for the names of enums
 trocar_set_warnings(trocar_bridge_protocol)
 
 if(TROCAR_BUILD_TESTS)

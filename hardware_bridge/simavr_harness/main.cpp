@@ -43,19 +43,19 @@ int main(int argc, char** argv) {
   std::vector<std::string> pins;
   std::string pty_file;
   std::string pty_link;
+  app.option_defaults()->always_capture_default();  // --help shows every default
   app.add_option("elf", options.elf, "firmware ELF (build/hardware_bridge/firmware/uno/trocar_firmware.elf)")
       ->required()
       ->check(CLI::ExistingFile);
-  app.add_option("--mmcu", options.mmcu, "simavr core: atmega328p (Uno) or atmega2560 (Mega)")->capture_default_str();
-  app.add_option("--frequency", options.frequency_hz, "CPU clock [Hz]")->capture_default_str();
-  app.add_option("--baud", options.baud, "UART speed the bytes are paced at [baud]")->capture_default_str();
-  app.add_option("--pins", pins, "servo pins in channel order, e.g. PD2,PD3 (default: Arduino D2..D7)")->delimiter(',');
-  app.add_option("--speed", options.speed, "simulated seconds per wall second; 0 = as fast as possible")
-      ->capture_default_str();
-  app.add_option("--report-period", options.report_period_s, "simulated time between two pulse reports [s]")
-      ->capture_default_str();
-  app.add_option("--duration", options.duration_s, "stop after this simulated time [s]; 0 = until SIGINT/SIGTERM")
-      ->capture_default_str();
+  app.add_option("--mmcu", options.mmcu, "simavr core: atmega328p (Uno) or atmega2560 (Mega)");
+  app.add_option("--frequency", options.frequency_hz, "CPU clock [Hz]");
+  app.add_option("--baud", options.baud, "UART speed the bytes are paced at [baud]");
+  app.add_option("--pins", pins, "servo pins in channel order, e.g. PD2,PD3 (default: Arduino D2..D7)")
+      ->delimiter(',')
+      ->default_str("");  // the empty list means the Arduino pins named in the text
+  app.add_option("--speed", options.speed, "simulated seconds per wall second; 0 = as fast as possible");
+  app.add_option("--report-period", options.report_period_s, "simulated time between two pulse reports [s]");
+  app.add_option("--duration", options.duration_s, "stop after this simulated time [s]; 0 = until SIGINT/SIGTERM");
   app.add_option("--pty-file", pty_file, "also write the pseudo-terminal path to this file");
   app.add_option("--pty-link", pty_link, "also make this path a symlink to the pseudo-terminal");
   CLI11_PARSE(app, argc, argv);

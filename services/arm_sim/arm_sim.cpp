@@ -5,7 +5,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <set>
 #include <sstream>
 #include <utility>
 
@@ -136,24 +135,11 @@ void ArmSimConfig::validate(const ArmModel& arm) const {
 }
 
 void load_arm_sim_config(const std::string& path, ArmSimConfig& config) {
-  YAML::Node root;
-  try {
-    root = YAML::LoadFile(path);
-  } catch (const YAML::Exception& e) {
-    throw ConfigError("arm_sim: " + path + ": cannot read YAML: " + e.what());
-  }
-  if (!root.IsMap()) yaml_fail(path, "(top level)", "expected a map of settings");
-  static const std::set<std::string> kKeys = {"units",           "publish_rate", "time_constant",
-                                              "rate_limit",      "quantum",      "command_timeout",
-                                              "limit_tolerance", "initial",      "description"};
-  for (const auto& entry : root) {
-    const auto key = entry.first.as<std::string>();
-    if (!kKeys.contains(key)) {
-      yaml_fail(path, key,
-                "unknown key (expected units, publish_rate, time_constant, rate_limit, "
-                "quantum, command_timeout, limit_tolerance, initial, description)");
-    }
-  }
+  const YAML::Node root = config::load_yaml_map(path, "arm_sim", "a map of settings");
+  config::reject_unknown_keys(root,
+                              {"units", "publish_rate", "time_constant", "rate_limit", "quantum", "command_timeout",
+                               "limit_tolerance", "initial", "description"},
+                              "arm_sim", path);
   double angle = 1.0;
   if (const YAML::Node units = root["units"]) {
     if (!units.IsMap()) yaml_fail(path, "units", "expected {angle: rad|deg}");

@@ -25,25 +25,17 @@ int main(int argc, char** argv) {
   app.add_option("--config", config_path,
                  "arm_sim YAML (services/arm_sim/arm_sim.yaml); flags override it")
       ->check(CLI::ExistingFile);
-  app.add_option_function<double>(
-      "--rate", [&](double v) { flags.publish_rate = v; },
-      "joint state publish and integration rate [Hz] (default 500)");
-  app.add_option_function<double>(
-      "--time-constant", [&](double v) { flags.time_constant = v; },
-      "servo first-order lag, 0 = none [s] (default 0.02)");
-  app.add_option(
-         "--rate-limit-deg-s", flags.rate_limit_deg_s,
-         "joint speed limit, one value or one per joint [deg/s] (default: arm max_velocity)")
+  // The std::optional flags stay empty unless given: then they override the config file.
+  app.add_option("--rate", flags.publish_rate, "joint state publish and integration rate [Hz] (default 500)");
+  app.add_option("--time-constant", flags.time_constant, "servo first-order lag, 0 = none [s] (default 0.02)");
+  app.add_option("--rate-limit-deg-s", flags.rate_limit_deg_s,
+                 "joint speed limit, one value or one per joint [deg/s] (default: arm max_velocity)")
       ->delimiter(',');
-  app.add_option_function<double>(
-      "--quantum-deg", [&](double v) { flags.quantum_deg = v; },
-      "command resolution, 0 = off [deg] (default 0.18)");
-  app.add_option_function<double>(
-      "--command-timeout", [&](double v) { flags.command_timeout = v; },
-      "reject older commands; hold after this long without one [s] (default 0.1)");
-  app.add_option_function<double>(
-      "--limit-tolerance-deg", [&](double v) { flags.limit_tolerance_deg = v; },
-      "accept (and clamp) commands this far past a joint limit [deg]");
+  app.add_option("--quantum-deg", flags.quantum_deg, "command resolution, 0 = off [deg] (default 0.18)");
+  app.add_option("--command-timeout", flags.command_timeout,
+                 "reject older commands; hold after this long without one [s] (default 0.1)");
+  app.add_option("--limit-tolerance-deg", flags.limit_tolerance_deg,
+                 "accept (and clamp) commands this far past a joint limit [deg]");
   auto* initial_deg =
       app.add_option("--initial-deg", flags.initial_deg,
                      "initial joint positions, one per joint [deg] (default mid-range)")

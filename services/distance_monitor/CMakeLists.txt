@@ -1,12 +1,12 @@
 # trocar-distance-monitor: clearance and joint-limit monitoring with a latched safety stop.
 # trocar::monitor_core holds every decision and links no LCM (tests/unit/monitor_core_test.cpp);
 # trocar::distance_monitor is the thin LCM node (tests/unit/distance_monitor_test.cpp, memq://).
-add_library(trocar_monitor_core STATIC monitor_core.cpp)
+add_library(trocar_monitor_core STATIC monitor_core.cpp monitor_evaluation.cpp monitor_incision.cpp)
 add_library(trocar::monitor_core ALIAS trocar_monitor_core)
 target_include_directories(trocar_monitor_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_features(trocar_monitor_core PUBLIC cxx_std_20)
 target_link_libraries(trocar_monitor_core PUBLIC trocar::service_core trocar::distance trocar::kinematics
-                      trocar::model)
+                      trocar::model PRIVATE trocar::rcm)
 trocar_set_warnings(trocar_monitor_core)
 
 add_library(trocar_distance_monitor_lib STATIC distance_monitor.cpp)

@@ -23,7 +23,7 @@ struct EventLog {
 };
 
 //! Indexed by MonitorEventKind.
-constexpr std::array<EventLog, 13> kEventLogs = {{
+constexpr std::array<EventLog, 15> kEventLogs = {{
     {spdlog::level::err, "STOP latched"},
     {spdlog::level::info, "released"},
     {spdlog::level::warn, "also a stop (the first cause stays latched)"},
@@ -35,6 +35,8 @@ constexpr std::array<EventLog, 13> kEventLogs = {{
     {spdlog::level::info, "first incision"},
     {spdlog::level::warn, "incision rejected, ring in use kept"},
     {spdlog::level::warn, "incision confirmed"},
+    {spdlog::level::info, "tool inserted"},
+    {spdlog::level::info, "tool out"},
     {spdlog::level::warn, "controller"},
     {spdlog::level::warn, "controller"},
 }};
@@ -59,10 +61,11 @@ DistanceMonitorNode::DistanceMonitorNode(ArmModel arm, DistanceMonitorConfig con
   const ArmModel& a = core_.arm();
   spdlog::info(
       "arm {} ({} joints) on {}: {} -> {}, {}; clearance stop {} m, warn {} m, joint limit tolerance {} rad, "
-      "stale {} s, command stale {} s, controller '{}'; incision speed <= {} m/s, jump <= {} m",
+      "stale {} s, command stale {} s, controller '{}'; incision speed <= {} m/s, jump <= {} m, drift <= {} m "
+      "while the tool is inserted (deeper than {} m)",
       a.name, a.dof(), node_.url(), c.state_channel, c.clearance_channel, c.safety_channel, c.clearance_stop,
       c.clearance_warn, c.joint_limit_tolerance, c.stale_timeout, c.command_stale_timeout, c.controller_service,
-      c.incision_limits.max_speed, c.incision_limits.max_jump);
+      c.incision_limits.max_speed, c.incision_limits.max_jump, c.incision_limits.max_drift, c.insertion_tolerance);
   if (c.replay) spdlog::warn("replay mode: input ages are not checked; this monitor must not guard a live arm");
   if (const auto& ring = core_.ring()) {
     spdlog::info("ring centre ({:.4f}, {:.4f}, {:.4f}) m, radius {} m, tube {} m", ring->center.x(), ring->center.y(),
@@ -110,6 +113,7 @@ std::string DistanceMonitorNode::status() const {
   out += " states=" + std::to_string(core_.states_evaluated());
   out += " clears_refused=" + std::to_string(core_.clears_refused());
   out += " incisions_bounded=" + std::to_string(core_.incisions_bounded());
+  out += core_.tool_inserted() ? " inserted=1" : " inserted=0";
   out += ' ';
   out += node_.rejection_summary();
   return out;

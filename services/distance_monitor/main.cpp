@@ -48,6 +48,13 @@ int main(int argc, char** argv) {
   app.add_option("--max-incision-jump", limits.max_jump,
                  "incision centre motion allowed at once on top of speed x elapsed [m]")
       ->capture_default_str();
+  app.add_option("--max-incision-drift", limits.max_drift,
+                 "while the tool is inserted: incision centre distance from where it went in; also the farthest a "
+                 "clear confirms a rejected incision [m]")
+      ->capture_default_str();
+  app.add_option("--insertion-tolerance", config.insertion_tolerance,
+                 "the tool is inserted when its tip is past the incision centre by more than this [m]")
+      ->capture_default_str();
   app.add_flag("--replay", config.replay,
                "inputs come from lcm-logplayer: do not reject them for their (recorded) age; analysis only, never "
                "as the safety monitor of a live arm");
@@ -63,11 +70,13 @@ int main(int argc, char** argv) {
   trocar::service::add_service_options(app, options);
   CLI11_PARSE(app, argc, argv);
 
-  return trocar::service::run_service("trocar-distance-monitor", trocar::kDistanceMonitorService, options, channels, [&](const trocar::service::Clock& clock) {
+  const auto run = [&](const trocar::service::Clock& clock) {
     trocar::ArmModel arm = trocar::load_arm_model(arm_path);
     if (!scenario_path.empty()) config.incision = trocar::load_scenario(scenario_path).incision;
     config.validate();
     trocar::DistanceMonitorNode monitor(std::move(arm), std::move(config), options, clock);
     return monitor.run();
-  });
+  };
+  return trocar::service::run_service("trocar-distance-monitor", trocar::kDistanceMonitorService, options, channels,
+                                      run);
 }

@@ -14,8 +14,6 @@ namespace trocar {
 namespace {
 
 constexpr const char* kComponent = "distance_monitor";
-//! Clearance reported for a link that has no capsule (zero length): far, but finite [m].
-constexpr double kNoCapsuleClearance = 1e9;
 //! An incision older than this when it arrives is a replay or a stuck writer, not the ring now:
 //! rejected (stale) so the ring in use stays [us].
 constexpr int64_t kIncisionMaxAge = 1'000'000;
@@ -39,13 +37,19 @@ double seconds(int64_t us) { return static_cast<double>(us) * 1e-6; }
 }  // namespace
 
 void DistanceMonitorConfig::validate() const {
-  config::check_range(kComponent, "clearance_stop", clearance_stop, -1.0, 1.0, "m");
-  config::check_range(kComponent, "clearance_warn", clearance_warn, clearance_stop, 1.0, "m");
-  config::check_range(kComponent, "joint_limit_tolerance", joint_limit_tolerance, 0.0, 0.5, "rad");
-  config::check_positive(kComponent, "stale_timeout", stale_timeout, 60.0, "s");
-  config::check_positive(kComponent, "command_stale_timeout", command_stale_timeout, 60.0, "s");
-  config::check_positive(kComponent, "safety_rate", safety_rate, 1000.0, "Hz");
-  config::check_positive(kComponent, "loop_rate", loop_rate, 10000.0, "Hz");
+  // Ranges in which supervision still means something. A negative stop clearance lets a link sink
+  // into the ring; a timeout beyond 1 s lets the arm move that long unwatched (60 deg at lab_arm's
+  // joint speed); a safety rate below 5 Hz starves the followers' 0.5 s watch of the monitor; a
+  // loop below 20 Hz notices a stale input 50 ms late or more; a joint 0.1 rad beyond its limit
+  // is not a tolerance any more.
+  config::check_range(kComponent, "clearance_stop", clearance_stop, 0.0, 0.2, "m");
+  config::check_range(kComponent, "clearance_warn", clearance_warn, clearance_stop, 0.5, "m");
+  config::check_range(kComponent, "joint_limit_tolerance", joint_limit_tolerance, 0.0, 0.1, "rad");
+  config::check_range(kComponent, "stale_timeout", stale_timeout, 0.01, 1.0, "s");
+  config::check_range(kComponent, "command_stale_timeout", command_stale_timeout, 0.01, 1.0, "s");
+  config::check_range(kComponent, "safety_rate", safety_rate, 5.0, 1000.0, "Hz");
+  config::check_range(kComponent, "loop_rate", loop_rate, 20.0, 10000.0, "Hz");
+  config::check_range(kComponent, "insertion_tolerance", insertion_tolerance, 0.0, 0.01, "m");
   incision_limits.validate(kComponent);
   if (controller_service.empty()) {
     throw ConfigError("distance_monitor: controller_service is empty: expected a service name");
@@ -83,7 +87,8 @@ MonitorCore::MonitorCore(ArmModel arm, DistanceMonitorConfig config, int64_t now
       state_gate_(config_.replay ? 0 : config::to_us(config_.stale_timeout)),
       command_gate_(config_.replay ? 0 : config::to_us(config_.command_stale_timeout)),
       incision_gate_(config_.replay ? 0 : kIncisionMaxAge),
-      safety_command_gate_(service::kSafetyCommandMaxAge),  // an operator's command is live, replay or not
+      // An operator's command is live, replay or not. A stop is applied however far ahead its
+      // writer's clock is (max_future 0); a clear from the future is not (its age would be unknown).
       controller_hb_gate_(config_.replay ? 0 : kHeartbeatMaxAge),
       start_time_(now),
       stale_us_(config::to_us(config_.stale_timeout)),
@@ -93,7 +98,7 @@ MonitorCore::MonitorCore(ArmModel arm, DistanceMonitorConfig config, int64_t now
     ring_ = ring_from(*config_.incision);
     // The configured ring is where the incision is at start: the first incision_t may move it by
     // max_jump at most, as every later one.
-    incision_guard_.reset(ring_->center, now);
+    incision_guard_.reset(ring_->center, ring_->rotation, ring_->radius, ring_->tube_radius, now);
   }
   const int dof = arm_.dof();
   q_ = JointVector::Zero(dof);
@@ -148,90 +153,58 @@ MonitorOutput MonitorCore::on_joint_command(const joint_command_t& msg, int64_t 
   return out;
 }
 
-MonitorOutput MonitorCore::on_incision(const incision_t& msg, int64_t now, int64_t now_wall) {
-  MonitorOutput out;
-  out.verdict = service::check_incision(msg);
-  if (!out.verdict.ok()) return out;
-  Ring ring;
-  try {
-    Eigen::Matrix3d rotation;
-    for (int i = 0; i < 3; ++i) {
-      for (int j = 0; j < 3; ++j) rotation(i, j) = msg.rotation[static_cast<std::size_t>(3 * i + j)];
-    }
-    ring =
-        make_ring(Eigen::Vector3d(msg.centre[0], msg.centre[1], msg.centre[2]), rotation, msg.radius, msg.tube_radius);
-  } catch (const std::exception& e) {
-    // make_ring is the authority on what a ring is; check_incision applies the same bounds, and
-    // this keeps any future disagreement a counted rejection (before the gate, so the ring in use
-    // and the latch stay) instead of an exception.
-    out.verdict = service::Verdict::reject(service::Reject::kOutOfRange, "%s", e.what());
-    return out;
-  }
-  out.verdict = incision_gate_.check(msg.utime, msg.seq, now_wall);
-  if (!out.verdict.ok()) return out;
-  const service::Verdict bounded = incision_guard_.check(msg, now);
-  if (!bounded.ok()) {
-    // A well-formed, current report of an incision elsewhere: the ring in use stays (a walk or a
-    // jump is not followed), but the clearance is measured against a ring that may be wrong.
-    ++incisions_bounded_;
-    incision_refused_ = true;
-    pending_ring_ = ring;
-    pending_utime_ = msg.utime;
-    pending_seq_ = msg.seq;
-    incision_condition_.set(safety_t::STATE_STOP, safety_t::CAUSE_INCISION, "incision rejected: %s", bounded.what());
-    event(MonitorEventKind::kIncisionRejected, safety_t::CAUSE_INCISION, "%s (rejected: %lld)", bounded.what(),
-          static_cast<long long>(incisions_bounded_));
-    out.verdict = bounded;
-    publish(out, now, now_wall, true);
-    return out;
-  }
-  incision_gate_.accept(msg.utime, msg.seq);
-  incision_guard_.accept(msg, now);
-  if (!ring_) {
-    event(MonitorEventKind::kIncisionFirst, safety_t::CAUSE_NONE, "from %s: centre (%.4f, %.4f, %.4f) m, radius %.6g m",
-          config_.incision_channel.c_str(), ring.center.x(), ring.center.y(), ring.center.z(), ring.radius);
-  }
-  ring_ = ring;
-  incision_refused_ = false;
-  publish(out, now, now_wall, false);
-  return out;
-}
-
 MonitorOutput MonitorCore::on_safety_command(const safety_command_t& msg, int64_t now, int64_t now_wall) {
   MonitorOutput out;
   out.verdict = service::check_safety_command(msg);
-  if (out.verdict.ok()) out.verdict = safety_command_gate_.admit(msg.utime, msg.seq, now_wall);
+  if (out.verdict.ok()) out.verdict = safety_command_gate_.admit(msg, now_wall);
   if (!out.verdict.ok()) return out;
+  if (msg.request == safety_command_t::REQUEST_STOP) {
+    event(MonitorEventKind::kOperatorStop, safety_t::CAUSE_OPERATOR, "from '%.40s': %.120s", msg.who.c_str(),
+          msg.reason.c_str());
+    if (latch_.authority_command(msg, true, now) == service::LatchEvent::kLatched) note_latched(now_wall);
+  } else {
+    apply_clear(msg, now, out);
+  }
+  // At once: the followers wait for the verdict that names this clear (or carries this stop).
+  publish(out, now, now_wall, true);
+  return out;
+}
+
+bool MonitorCore::clear_refused(const safety_command_t& msg, int64_t now, Condition& why, bool& reevaluated) {
+  why = current_condition(now, /*with_incision=*/false);
+  if (why.state == safety_t::STATE_STOP) return true;
+  if (!pose_evaluated_) {
+    // A monitor that has not measured the arm yet (just started or restarted, no ring, or a
+    // first ring that arrived after the last joint state) has nothing to vouch for.
+    why.set(safety_t::STATE_STOP, safety_t::CAUSE_STALE_INPUT,
+            "no joint state evaluated against a ring yet (%s): the monitor vouches only for what it measured",
+            last_state_time_ < 0 ? "none received" : (ring_ ? "the first ring came after it" : "no incision known"));
+    return true;
+  }
+  if (incision_refused_) {
+    // Only the rejected incision stops: the operator's clear confirms where it is now (within
+    // max_incision_drift). The last joint state is measured against it before the clear is
+    // judged, so a confirmed ring on the arm still refuses the clear.
+    if (!confirm_pending(msg, now, why)) return true;
+    reevaluated = evaluate_pose();
+  }
+  why = current_condition(now);
+  return why.state == safety_t::STATE_STOP || !pose_evaluated_;
+}
+
+void MonitorCore::apply_clear(const safety_command_t& msg, int64_t now, MonitorOutput& out) {
   // The reason of the latch this clear would release, kept for the log line.
   std::array<char, service::SafetyLatch::kReasonSize> was{};
   std::snprintf(was.data(), was.size(), "%s", latch_.reason());
   const int8_t was_cause = latch_.cause();
+  Condition why;
   bool reevaluated = false;
-  if (msg.request == safety_command_t::REQUEST_CLEAR && incision_refused_ &&
-      current_condition(now, /*with_incision=*/false).state != safety_t::STATE_STOP) {
-    // Only the rejected incision stops: the operator's clear confirms where it is now. The ring
-    // moves there at once and the last joint state is measured against it before the clear is
-    // judged, so a confirmed ring on the arm still refuses the clear.
-    const double moved = (pending_ring_.center - ring_->center).norm();
-    ring_ = pending_ring_;
-    incision_guard_.reset(pending_ring_.center, now);
-    incision_gate_.accept(pending_utime_, pending_seq_);
-    incision_refused_ = false;
-    event(MonitorEventKind::kIncisionConfirmed, safety_t::CAUSE_INCISION,
-          "by the clear from '%.40s': centre (%.4f, %.4f, %.4f) m, %.4g m from the ring it replaces", msg.who.c_str(),
-          ring_->center.x(), ring_->center.y(), ring_->center.z(), moved);
-    if (last_state_time_ >= 0) reevaluated = evaluate_pose();
-  }
-  const Condition now_condition = current_condition(now);
-  const bool persists = now_condition.state == safety_t::STATE_STOP;
-  const service::LatchEvent result = latch_.authority_command(msg, persists, now);
-  if (msg.request == safety_command_t::REQUEST_STOP) {
-    event(MonitorEventKind::kOperatorStop, safety_t::CAUSE_OPERATOR, "from '%.40s': %.120s", msg.who.c_str(),
-          msg.reason.c_str());
-    if (result == service::LatchEvent::kLatched) note_latched(now_wall);
-  } else if (result == service::LatchEvent::kRefused) {
-    event(MonitorEventKind::kClearRefused, now_condition.cause, "from '%.40s': %s (refused clears: %lld)",
-          msg.who.c_str(), now_condition.reason.data(), static_cast<long long>(latch_.clears_refused()));
+  const bool refused = clear_refused(msg, now, why, reevaluated);
+  out.clearance = reevaluated;
+  const service::LatchEvent result = latch_.authority_command(msg, refused, now);
+  if (result == service::LatchEvent::kRefused) {
+    event(MonitorEventKind::kClearRefused, why.cause, "from '%.40s': %s (refused clears: %lld)", msg.who.c_str(),
+          why.reason.data(), static_cast<long long>(latch_.clears_refused()));
   } else if (result == service::LatchEvent::kReleased) {
     stop_wall_utime_ = 0;
     event(MonitorEventKind::kReleased, was_cause, "by the clear from '%.40s' (seq %lld); was: %s", msg.who.c_str(),
@@ -241,10 +214,6 @@ MonitorOutput MonitorCore::on_safety_command(const safety_command_t& msg, int64_
           "from '%.40s' (seq %lld): no stop latched; named as the clear accepted last", msg.who.c_str(),
           static_cast<long long>(msg.seq));
   }
-  // At once: the followers wait for the verdict that names this clear (or carries this stop).
-  out.clearance = reevaluated;
-  publish(out, now, now_wall, true);
-  return out;
 }
 
 MonitorOutput MonitorCore::on_heartbeat(const heartbeat_t& msg, int64_t now, int64_t now_wall) {
@@ -287,98 +256,6 @@ MonitorOutput MonitorCore::update(int64_t now, int64_t now_wall) {
   MonitorOutput out;
   publish(out, now, now_wall, false);
   return out;
-}
-
-bool MonitorCore::evaluate(const joint_state_t& msg) {
-  for (int i = 0; i < arm_.dof(); ++i) q_[i] = msg.positions[static_cast<std::size_t>(i)];
-  ++states_;
-  clearance_msg_.utime = msg.utime;
-  clearance_msg_.joint_state_seq = msg.seq;
-  return evaluate_pose();
-}
-
-bool MonitorCore::evaluate_pose() {
-  const int dof = arm_.dof();
-  joint_limit_terms(arm_, q_, terms_);
-  clearance_msg_.joint_limit_metric = joint_limit_metric(arm_, q_);
-  for (int i = 0; i < dof; ++i) clearance_msg_.joint_limit_terms[static_cast<std::size_t>(i)] = terms_[i];
-  clearance_msg_.min_joint_margin = min_joint_margin(arm_, q_);
-  int worst_joint = 0;
-  double worst_margin = std::numeric_limits<double>::infinity();
-  for (int i = 0; i < dof; ++i) {
-    const JointModel& joint = arm_.joints[static_cast<std::size_t>(i)];
-    const double margin = std::min(q_[i] - joint.q_min, joint.q_max - q_[i]);
-    if (margin < worst_margin) {
-      worst_margin = margin;
-      worst_joint = i;
-    }
-  }
-  clearance_msg_.min_margin_joint = worst_joint;
-
-  state_condition_.state = safety_t::STATE_OK;
-  state_condition_.cause = safety_t::CAUSE_NONE;
-  state_condition_.reason[0] = '\0';
-  // Joint limits first: a joint outside its range is a stop whatever the clearance.
-  if (worst_margin < -config_.joint_limit_tolerance) {
-    const JointModel& joint = arm_.joints[static_cast<std::size_t>(worst_joint)];
-    state_condition_.set(safety_t::STATE_STOP, safety_t::CAUSE_JOINT_LIMIT,
-                         "joint %d at %.6g rad is %.6g rad outside its limits [%.6g, %.6g] rad (tolerance %.6g rad)",
-                         worst_joint + 1, q_[worst_joint], -worst_margin, joint.q_min, joint.q_max,
-                         config_.joint_limit_tolerance);
-  }
-
-  if (!ring_) {
-    // Nothing to measure against: the clearance bound is unknown, so the verdict must not be OK.
-    // A WARN (not a STOP): a missing incision is a missing input (like the joint state before the
-    // first one), not a failure; the followers refuse motion on it (WARN with STALE_INPUT).
-    if (state_condition_.state == safety_t::STATE_OK) {
-      state_condition_.set(safety_t::STATE_WARN, safety_t::CAUSE_STALE_INPUT,
-                           "no incision known: clearance not evaluated (waiting for %.80s)",
-                           config_.incision_channel.c_str());
-    }
-    return false;
-  }
-  if (kin_.forward(q_, frames_) != Status::kOk) {
-    state_condition_.set(safety_t::STATE_STOP, safety_t::CAUSE_INTERNAL, "forward kinematics failed");
-    return false;
-  }
-  kin_.capsules(frames_, capsules_);
-  if (arm_clearance(capsules_, *ring_, arm_clearance_) != Status::kOk || !std::isfinite(arm_clearance_.clearance)) {
-    state_condition_.set(safety_t::STATE_STOP, safety_t::CAUSE_INTERNAL, "clearance computation failed");
-    return false;
-  }
-  std::fill(clearance_msg_.link_clearances.begin(), clearance_msg_.link_clearances.end(), kNoCapsuleClearance);
-  for (int k = 0; k < arm_clearance_.count; ++k) {
-    const int link = capsules_.items[static_cast<std::size_t>(k)].link;
-    if (link < 1 || link > dof + 1) continue;
-    double& slot = clearance_msg_.link_clearances[static_cast<std::size_t>(link - 1)];
-    slot = std::min(slot, arm_clearance_.per_capsule[static_cast<std::size_t>(k)]);
-  }
-  clearance_msg_.seq = clearance_seq_++;
-  clearance_msg_.min_clearance = arm_clearance_.clearance;
-  clearance_msg_.min_link = arm_clearance_.link - 1;
-  for (int j = 0; j < 3; ++j) {
-    clearance_msg_.arm_point[j] = arm_clearance_.arm_point[j];
-    clearance_msg_.ring_point[j] = arm_clearance_.ring_point[j];
-  }
-
-  if (state_condition_.state == safety_t::STATE_STOP) return true;
-  const double c = arm_clearance_.clearance;
-  if (c >= config_.clearance_warn) return true;  // the common case: no text to build
-  char link[32];
-  if (arm_clearance_.link == dof + 1) {
-    std::snprintf(link, sizeof link, "the tool (link %d)", dof + 1);
-  } else {
-    std::snprintf(link, sizeof link, "link %d", arm_clearance_.link);
-  }
-  if (c < config_.clearance_stop) {
-    state_condition_.set(safety_t::STATE_STOP, safety_t::CAUSE_CLEARANCE,
-                         "clearance %.6g m of %s below stop threshold %.6g m", c, link, config_.clearance_stop);
-  } else {
-    state_condition_.set(safety_t::STATE_WARN, safety_t::CAUSE_CLEARANCE,
-                         "clearance %.6g m of %s below warn threshold %.6g m", c, link, config_.clearance_warn);
-  }
-  return true;
 }
 
 bool MonitorCore::controller_condition(int64_t now, Condition& out) const {

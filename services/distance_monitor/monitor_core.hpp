@@ -4,9 +4,14 @@
 // every link (capsule) to the incision ring (torus) and the joint-limit metric (clearance_t); the
 // safety verdict (OK / WARN / latched STOP with cause and reason, safety_t) from the clearance,
 // the joint limits, stale inputs, a lost or duplicated controller and an incision that moved
-// more than it may. The stop latch is service::SafetyLatch in its authority role: a STOP is
-// released only by an operator's REQUEST_CLEAR received while no stop condition holds, and every
-// safety_t names the clear accepted last so that the followers (controller, bridge) release.
+// more than it may (while the tool is inserted, also more than max_incision_drift from where it
+// went in). The stop latch is service::SafetyLatch in its authority role: a STOP is released only
+// by an operator's REQUEST_CLEAR received while no stop condition holds and after the monitor
+// has measured a fresh joint state against a ring itself, and every safety_t names the clear
+// accepted last so that the followers (controller, bridge) release.
+//
+// Files: monitor_core.cpp (inputs, latch, verdict), monitor_evaluation.cpp (clearance, joint
+// limits, insertion), monitor_incision.cpp (incisions and the clear that confirms one).
 //
 // Pure: decoded messages go in with the monotonic receive time and the receiver's wall clock
 // (for message ages and utime stamps); what to publish and what to log comes out. No LCM, no
@@ -55,10 +60,13 @@ struct DistanceMonitorConfig {
   std::string controller_service = "rcm_controller";
   double safety_rate = 20.0;  //!< safety_t publish rate (also on every change) [Hz]
   double loop_rate = 100.0;   //!< rate of the timeout checks [Hz]
-  //! Bounds on incision_t: announced velocities and the centre's motion over receive time. The
-  //! defaults equal the controller's, so both keep the same ring. (max_drift is not used: the
-  //! monitor does not know when RCM begins.)
+  //! Bounds on incision_t: announced velocities, the centre's motion over receive time and, while
+  //! the tool is inserted, its distance from the centre where the tool went in (max_drift; also
+  //! the farthest a clear may confirm a rejected incision). The defaults equal the controller's.
   service::IncisionLimits incision_limits;
+  //! The tool is inserted while its tip is past the incision centre by more than this along the
+  //! tool axis, with the axis inside the ring [m].
+  double insertion_tolerance = 1e-3;
   //! Replay of a recording (lcm-logplayer): message utimes are the recording's, so their age is not
   //! checked (order still is); stale inputs are judged by arrival time as always. Analysis only.
   bool replay = false;
@@ -72,8 +80,9 @@ struct DistanceMonitorConfig {
   std::string clearance_channel = channel::kClearance;           //!< clearance_t output
   std::string safety_channel = channel::kSafety;                 //!< safety_t output
 
-  //! Checks every value (finite, warn >= stop, timeouts and rates > 0, incision limits, ring
-  //! valid, channels set).
+  //! Checks every value against a range where supervision still works (clearance_stop >= 0,
+  //! timeouts <= 1 s, rates fast enough for the followers' watch, incision limits, ring valid,
+  //! channels set).
   //! @throw trocar::ConfigError naming the field, the value and what was expected.
   void validate() const;
 };
@@ -91,6 +100,8 @@ enum class MonitorEventKind : int8_t {
   kIncisionFirst,        //!< the first ring (text = centre and radius)
   kIncisionRejected,     //!< an incision moved more than the limits allow (text = by how much)
   kIncisionConfirmed,    //!< an operator's clear moved the ring to the newest rejected incision
+  kToolInserted,         //!< the tool went in: the incision's drift is bounded from here (text = where)
+  kToolWithdrawn,        //!< the tool is out: the drift bound is released
   kControllerRestarted,  //!< the controller's heartbeat came from a new pid
   kControllerDuplicate,  //!< two controllers alive under one name
 };
@@ -118,6 +129,8 @@ class MonitorCore {
  public:
   //! Most events kept between two clear_events() [count]; later ones are counted as dropped.
   static constexpr std::size_t kMaxEvents = 16;
+  //! Clearance reported for a link that has no capsule (zero length): far, but finite [m].
+  static constexpr double kNoCapsuleClearance = 1e9;
 
   //! A monitor started at monotonic `now` [us]: the joint state is stale if none arrives within
   //! stale_timeout. The first update() publishes the first verdict.
@@ -133,10 +146,12 @@ class MonitorCore {
   //! ring in use is kept, and a STOP (CAUSE_INCISION) holds until an incision within the bounds is
   //! accepted again or an operator's clear confirms the newest rejected one (on_safety_command).
   MonitorOutput on_incision(const incision_t& msg, int64_t now, int64_t now_wall);
-  //! An operator's command (older than service::kSafetyCommandMaxAge: stale). REQUEST_STOP
-  //! latches; REQUEST_CLEAR is accepted when no stop condition holds (latched or not) and is then
-  //! named in every later safety_t. When a rejected incision is the only stop condition, the clear
-  //! first confirms it: the ring moves there and the last joint state is measured against it.
+  //! An operator's command, admitted by service::SafetyCommandGate (a stop by its age only, a
+  //! clear within the age limit and applied once); REQUEST_STOP latches; REQUEST_CLEAR is accepted when no stop condition holds (latched or not) and a
+  //! fresh joint state was measured against a ring; it is then named in every later safety_t.
+  //! When a rejected incision is the only stop condition and lies within max_incision_drift of
+  //! the ring in use (and of where the tool went in, while inserted), the clear first confirms
+  //! it: the ring moves there and the last joint state is measured against it.
   MonitorOutput on_safety_command(const safety_command_t& msg, int64_t now, int64_t now_wall);
   //! A heartbeat; only config.controller_service's count (liveness, restart, duplicates).
   MonitorOutput on_heartbeat(const heartbeat_t& msg, int64_t now, int64_t now_wall);
@@ -157,6 +172,8 @@ class MonitorCore {
   int64_t clears_refused() const { return latch_.clears_refused(); }
   //! Incisions rejected for their motion or announced velocity (IncisionGuard) [count].
   int64_t incisions_bounded() const { return incisions_bounded_; }
+  //! True while the tool is inserted (the incision's drift is bounded from where it went in).
+  bool tool_inserted() const { return anchored_; }
   //! What happened since the last clear_events(), oldest first.
   std::span<const MonitorEvent> events() const { return {events_.data(), event_count_}; }
   //! Forgets the events (the node calls it after logging them).
@@ -179,6 +196,17 @@ class MonitorCore {
 
   bool evaluate(const joint_state_t& msg);
   bool evaluate_pose();
+  //! Anchors the incision guard when the tool goes in, releases it when the tool is out.
+  void track_insertion();
+  //! Age (both), future, seq and once (clears) of an operator's command at wall time `now_wall`.
+  //! Judges an operator's clear and applies what the latch decides.
+  void apply_clear(const safety_command_t& msg, int64_t now, MonitorOutput& out);
+  //! True (with the reason in `why`) when a clear at `now` must be refused; may confirm the
+  //! newest rejected incision first (`reevaluated`: the pose was measured against it).
+  bool clear_refused(const safety_command_t& msg, int64_t now, Condition& why, bool& reevaluated);
+  //! Moves the ring to the newest rejected incision when it lies within max_drift; else false
+  //! with the reason in `why`.
+  bool confirm_pending(const safety_command_t& msg, int64_t now, Condition& why);
   Condition current_condition(int64_t now, bool with_incision = true) const;
   bool controller_condition(int64_t now, Condition& out) const;
   //! Latches what the current condition requires and marks safety_t for publishing in `out`.
@@ -197,10 +225,13 @@ class MonitorCore {
   service::FreshnessGate state_gate_;
   service::FreshnessGate command_gate_;
   service::FreshnessGate incision_gate_;
-  service::FreshnessGate safety_command_gate_;
+  service::SafetyCommandGate safety_command_gate_;  // no order across writers; a clear applied once
   service::FreshnessGate controller_hb_gate_;
 
-  Condition state_condition_;  // conditions that depend on the last joint state
+  Condition state_condition_;    // conditions that depend on the last joint state
+  bool pose_evaluated_ = false;  // the last joint state was measured against a ring
+  bool anchored_ = false;        // the tool is inserted: incision_guard_ bounds the drift from anchor_
+  Eigen::Vector3d anchor_ = Eigen::Vector3d::Zero();  // ring centre when the tool went in [m]
   // The newest well-formed incision moved more than allowed: the ring in use may be wrong.
   bool incision_refused_ = false;
   Condition incision_condition_;

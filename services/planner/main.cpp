@@ -25,26 +25,21 @@ int main(int argc, char** argv) {
   constexpr double kDeg = std::numbers::pi / 180.0;
   double settle_tolerance_deg = config.runner.settle_tolerance / kDeg;
 
-  app.add_option("--scenario", scenario_path, "scenario YAML")->check(CLI::ExistingFile)->capture_default_str();
+  app.option_defaults()->always_capture_default();  // --help shows every default
+  app.add_option("--scenario", scenario_path, "scenario YAML")->check(CLI::ExistingFile);
   app.add_option("--arm", arm_path, "arm model YAML (default: the scenario's arm)")->check(CLI::ExistingFile);
   app.add_flag("--exit-when-done", config.exit_when_done,
                "exit at the end of the scenario: 0 when done, 1 when failed or aborted");
-  app.add_option("--rate", config.runner.rate, "loop, tool motion and moving-incision rate [Hz]")
-      ->capture_default_str();
+  app.add_option("--rate", config.runner.rate, "loop, tool motion and moving-incision rate [Hz]");
   app.add_option("--velocity-fraction", config.approach.velocity_fraction,
-                 "fraction of the joint speed limits plans may use")
-      ->capture_default_str();
-  app.add_option("--ramp-time", config.approach.ramp_time, "smooth speed ramp at each start and stop [s]")
-      ->capture_default_str();
-  app.add_option("--settle-tolerance-deg", settle_tolerance_deg, "a plan's end is reached within this [deg]")
-      ->capture_default_str();
+                 "fraction of the joint speed limits plans may use");
+  app.add_option("--ramp-time", config.approach.ramp_time, "smooth speed ramp at each start and stop [s]");
+  app.add_option("--settle-tolerance-deg", settle_tolerance_deg, "a plan's end is reached within this [deg]");
   app.add_option("--settle-timeout", config.runner.settle_timeout,
-                 "the arm must settle this long after a plan's end [s]")
-      ->capture_default_str();
-  app.add_option("--start-timeout", config.runner.start_timeout, "fail when not ready after this, 0 = wait forever [s]")
-      ->capture_default_str();
-  app.add_option("--plan-timeout", config.runner.plan_timeout, "a step fails when its plan takes longer [s]")
-      ->capture_default_str();
+                 "the arm must settle this long after a plan's end [s]");
+  app.add_option("--start-timeout", config.runner.start_timeout,
+                 "fail when not ready after this, 0 = wait forever [s]");
+  app.add_option("--plan-timeout", config.runner.plan_timeout, "a step fails when its plan takes longer [s]");
   config.declare_channels(channels);
   channels.add_to(app);
   trocar::service::add_service_options(app, options);

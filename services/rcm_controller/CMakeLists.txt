@@ -1,7 +1,7 @@
 # trocar::controller_core: every decision of the controller (modes, plan interpolation, ramps,
 # incision bounds, the stop latch, supervision), pure: no LCM, no logging, no clock, so that
 # tests/unit/controller_core_test.cpp drives it with explicit times and links no liblcm.
-add_library(trocar_controller_core STATIC controller_core.cpp controller_step.cpp)
+add_library(trocar_controller_core STATIC controller_core.cpp controller_safety.cpp controller_step.cpp)
 add_library(trocar::controller_core ALIAS trocar_controller_core)
 target_include_directories(trocar_controller_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_features(trocar_controller_core PUBLIC cxx_std_20)

@@ -1,5 +1,6 @@
-// ControllerCore: configuration, inputs, mode requests and the stop latch. The control step
-// (ramps, TRACK, RCM, supervision, the messages it fills) is in controller_step.cpp.
+// ControllerCore: configuration, inputs and mode requests. The stop latch (safety verdicts,
+// operator commands, the controller's own causes) is in controller_safety.cpp, the control step
+// (ramps, TRACK, RCM, supervision, the messages it fills) in controller_step.cpp.
 #include "controller_core.hpp"
 
 #include <algorithm>
@@ -23,6 +24,8 @@ using service::Verdict;
 constexpr const char* kComponent = "rcm_controller";
 // Highest RCM gain a request or the config may ask for [1/s].
 constexpr double kMaxRcmGain = 1000.0;
+// An RCM request this close to the end of the TRACK plan is entered at its end [us].
+constexpr int64_t kRcmDeferral = 250'000;
 
 RcmOptions law_options(double gain) {
   RcmOptions options;
@@ -52,30 +55,43 @@ service::IncisionLimits ControllerConfig::incision_limits() const {
 }
 
 void ControllerConfig::validate() const {
+  // The upper bounds are what still supervises something (review 1.7): a joint state 0.5 s old is
+  // 30 deg of blind motion at 60 deg/s; a port is a few mm wide; a silent monitor for more than
+  // 1 s (10 of its periods, the one safety command age) no longer watches the clearance.
   check_range(kComponent, "rate", rate, 1.0, 1000.0, "Hz");
   check_range(kComponent, "status_rate", status_rate, 0.1, rate, "Hz (at most the control rate)");
-  check_range(kComponent, "state_timeout", state_timeout, 1e-3, 10.0, "s");
-  check_range(kComponent, "tool_motion_timeout", tool_motion_timeout, 1e-3, 10.0, "s");
-  check_range(kComponent, "rcm_entry_tolerance", rcm_entry_tolerance, 0.0, 0.05, "m");
+  check_range(kComponent, "state_timeout", state_timeout, 1e-3, 0.5, "s");
+  check_range(kComponent, "tool_motion_timeout", tool_motion_timeout, 1e-3, 0.5, "s (v_u is a dead-man input)");
+  check_range(kComponent, "rcm_entry_tolerance", rcm_entry_tolerance, 0.0, 3e-3, "m");
+  check_range(kComponent, "depth_tolerance", depth_tolerance, 0.0, 5e-3, "m");
   check_range(kComponent, "limit_band", limit_band, 0.0, 1.0, "rad");
-  check_range(kComponent, "state_limit_tolerance", state_limit_tolerance, 0.0, 0.5, "rad");
-  check_range(kComponent, "plan_limit_tolerance", plan_limit_tolerance, 0.0, 0.1, "rad");
-  check_range(kComponent, "plan_start_tolerance", plan_start_tolerance, 0.0, 3.2, "rad");
-  check_range(kComponent, "max_insertion_speed", max_insertion_speed, 0.0, 1.0, "m/s");
-  check_range(kComponent, "max_angular_rate", max_angular_rate, 0.0, 10.0, "rad/s");
-  check_range(kComponent, "min_rcm_gain", min_rcm_gain, 1e-3, kMaxRcmGain, "1/s");
+  check_range(kComponent, "state_limit_tolerance", state_limit_tolerance, 0.0, 0.1, "rad");
+  check_range(kComponent, "plan_limit_tolerance", plan_limit_tolerance, 0.0, 0.01, "rad");
+  // A TRACK start ramps in joint space from the command to plan[0], with no collision check.
+  check_range(kComponent, "plan_start_tolerance", plan_start_tolerance, 0.0, 5.0 * std::numbers::pi / 180.0,
+              "rad (5 deg)");
+  check_range(kComponent, "max_insertion_speed", max_insertion_speed, 0.0, 0.1, "m/s");
+  check_range(kComponent, "max_angular_rate", max_angular_rate, 0.0, 2.0, "rad/s");
+  // Below 1/s the RCM error decays over seconds: the correction is as good as off.
+  check_range(kComponent, "min_rcm_gain", min_rcm_gain, 1.0, kMaxRcmGain, "1/s");
   check_range(kComponent, "rcm_gain", rcm_gain, min_rcm_gain, kMaxRcmGain, "1/s (from min_rcm_gain)");
   // Entering RCM at an error the supervision already calls a fault would latch a stop at once.
-  check_range(kComponent, "max_rcm_error", max_rcm_error, std::max(rcm_entry_tolerance, 1e-5), 0.05,
+  check_range(kComponent, "max_rcm_error", max_rcm_error, std::max(rcm_entry_tolerance, 1e-5), 5e-3,
               "m (above rcm_entry_tolerance)");
-  check_range(kComponent, "rcm_error_timeout", rcm_error_timeout, 0.0, 10.0, "s");
-  check_range(kComponent, "plan_speed_tolerance", plan_speed_tolerance, 0.0, 0.5, "(relative)");
+  check_range(kComponent, "rcm_error_timeout", rcm_error_timeout, 0.0, 0.5, "s");
+  check_range(kComponent, "plan_speed_tolerance", plan_speed_tolerance, 0.0, 0.1, "(relative)");
   check_range(kComponent, "ramp_speed_scale", ramp_speed_scale, 0.01, 1.0, "(of max_velocity)");
-  check_range(kComponent, "safety_timeout", safety_timeout, 1e-3, 10.0, "s");
+  check_range(kComponent, "safety_timeout", safety_timeout, 0.05, 1.0, "s (the monitor publishes at 10 Hz)");
+  // Tighter than what IncisionLimits accepts for any service: the controller pivots about the point.
+  check_range(kComponent, "max_incision_speed", max_incision_speed, 0.0, 0.1, "m/s");
+  check_range(kComponent, "max_incision_angular_rate", max_incision_angular_rate, 0.0, 2.0, "rad/s");
+  check_range(kComponent, "max_incision_jump", max_incision_jump, 0.0, 0.01, "m");
+  check_range(kComponent, "max_incision_drift", max_incision_drift, 0.0, 0.05, "m");
   incision_limits().validate(kComponent);
-  check_range(kComponent, "incision_timeout", incision_timeout, 1e-3, 10.0, "s");
-  check_range(kComponent, "max_tracking_error", max_tracking_error, 1e-4, 1.0, "rad");
-  check_range(kComponent, "tracking_timeout", tracking_timeout, 1e-3, 10.0, "s");
+  check_range(kComponent, "incision_timeout", incision_timeout, 1e-3, 1.0, "s");
+  check_range(kComponent, "max_tracking_error", max_tracking_error, 1e-4, 10.0 * std::numbers::pi / 180.0,
+              "rad (10 deg)");
+  check_range(kComponent, "tracking_timeout", tracking_timeout, 1e-3, 1.0, "s");
   if (safety_source.empty()) {
     throw ConfigError(
         "rcm_controller: safety_source is empty: expected the safety_t.source to obey, e.g. "
@@ -118,6 +134,7 @@ ControllerCore::ControllerCore(ArmModel arm, const IncisionSpec& incision, Contr
       latch_(service::MonitorWatchConfig{to_us(config_.safety_timeout), config_.require_safety}),
       incision_guard_(config_.incision_limits()),
       incision_point_(incision.center),
+      incision_radius_(incision.radius),
       status_period_us_(to_us(1.0 / config_.status_rate)) {
   if (!incision.center.allFinite()) {
     throw ConfigError("rcm_controller: incision centre is not finite: expected a point [m]");
@@ -178,39 +195,46 @@ Verdict ControllerCore::on_state(const joint_state_t& msg, int64_t now, int64_t 
   state_time_ = now;
   has_state_ = true;
   if (!commanding_) {
+    // No command before this one: the first is where the arm is.
     commanding_ = true;
-    hold_at_arm("first joint state", now);
+    q_cmd_ = q_meas_;
+    clamp_to_limits(q_cmd_);
+    hold_ = q_cmd_;
+    qd_cmd_.setZero();
   }
   return v;
 }
 
 Verdict ControllerCore::on_incision(const incision_t& msg, int64_t now, int64_t wall) {
-  // Shape and announced velocities, with no history: out of RCM that is all that is bounded (a
-  // moved incision is a new one to approach, and nothing pivots about it).
+  // Shape and announced velocities, with no history: with the tool out that is all that is bounded
+  // (a moved incision is a new one to approach, and nothing pivots about it).
   Verdict v = service::IncisionGuard(incision_guard_.limits()).check(msg, now);
   // Checked, not admitted yet: a rejected jump must not advance the gate past the incision in use.
   if (v.ok()) v = incision_gate_.check(msg.utime, msg.seq, wall);
   if (!v.ok()) return v;
-  const bool in_rcm = mode_ == ControllerMode::kRcm;
-  if (in_rcm) {
+  // From the first RCM entry until the tool is out, in every mode: a HOLD in between (the
+  // planner's return) must not let the incision walk and the next RCM entry anchor there.
+  const bool guarded = mode_ == ControllerMode::kRcm || engaged_;
+  if (guarded) {
     // Motion over receive time and drift since RCM entry: a walk of small steps is caught too.
     v = incision_guard_.check(msg, now);
     if (!v.ok()) {
       // Not applied. Pivoting about a point that is no longer the incision is worse than stopping.
-      events_.add(EventLevel::kError, "incision seq %lld rejected in RCM: %s", static_cast<long long>(msg.seq),
-                  v.what());
+      events_.add(EventLevel::kError, "incision seq %lld rejected with the tool at the incision (%s): %s",
+                  static_cast<long long>(msg.seq), to_string(mode_), v.what());
       latch_stop(safety_t::CAUSE_INCISION, v.what(), now);
       return v;
     }
   }
   incision_gate_.accept(msg.utime, msg.seq);
   const Eigen::Vector3d centre(msg.centre[0], msg.centre[1], msg.centre[2]);
-  if (in_rcm) {
+  if (guarded) {
     incision_guard_.accept(msg, now);
   } else {
     incision_guard_.reset(centre, now);
   }
   incision_point_ = centre;
+  incision_radius_ = msg.radius;
   incision_velocity_ = Eigen::Vector3d(msg.linear_velocity[0], msg.linear_velocity[1], msg.linear_velocity[2]);
   incision_seq_ = msg.seq;
   incision_time_ = now;
@@ -262,8 +286,9 @@ Verdict ControllerCore::on_request(const controller_request_t& msg, int64_t now,
   if (v.ok()) v = request_gate_.admit(msg.utime, msg.seq, wall);
   if (!v.ok()) return v;
   const auto requested = static_cast<ControllerMode>(msg.mode);
+  rcm_pending_ = false;  // the latest request counts
   if (requested == ControllerMode::kHold) {
-    hold_at_arm("requested", now);
+    freeze("requested");
     return v;
   }
   if (const char* why = latch_.motion_refusal(now); why != nullptr) {
@@ -272,7 +297,16 @@ Verdict ControllerCore::on_request(const controller_request_t& msg, int64_t now,
   if (!commanding_ || !state_fresh(now)) {
     return refuse(msg, Verdict::reject(Reject::kWrongMode, "mode %d request refused: no fresh joint state", msg.mode));
   }
-  return requested == ControllerMode::kTrack ? accept_track(msg, now) : accept_rcm(msg);
+  return requested == ControllerMode::kTrack ? accept_track(msg, now) : accept_rcm(msg, now);
+}
+
+bool ControllerCore::command_moving(int64_t now) const {
+  // A start from a moving command would bend its path at once; from a still one it is continuous.
+  constexpr double kStillSpeed = 0.01;  // a command slower than this on every joint is still [rad/s]
+  if (ramping_) return true;
+  if (mode_ == ControllerMode::kTrack) return now < track_end_;
+  if (mode_ == ControllerMode::kRcm) return qd_cmd_.cwiseAbs().maxCoeff() > kStillSpeed;
+  return false;
 }
 
 Verdict ControllerCore::accept_track(const controller_request_t& msg, int64_t now) {
@@ -288,24 +322,45 @@ Verdict ControllerCore::accept_track(const controller_request_t& msg, int64_t no
   };
   if (!has_plan_) return refuse(msg, wrong_mode("no valid plan received"));
   if (msg.plan_seq >= 0 && msg.plan_seq != plan_.seq) return refuse(msg, wrong_mode("plan_seq is not the latest plan"));
+  if (command_moving(now)) {
+    return refuse(msg, wrong_mode("the command is still moving (a TRACK or a ramp not finished, or RCM motion): "
+                                  "request HOLD first"));
+  }
+  update_measured_rcm();
+  update_engagement();
+  if (inserted_) {
+    // TRACK is an approach in free space: in the incision a joint-space path sweeps the tool sideways.
+    return refuse(msg,
+                  Verdict::reject(Reject::kWrongMode,
+                                  "mode %d request refused: the tool is %.3g m past the incision point "
+                                  "(depth_tolerance %.3g m): withdraw it under RCM first",
+                                  msg.mode, std::max(measured_rcm_.depth, anchor_rcm_.depth), config_.depth_tolerance));
+  }
   double error = 0.0;
+  double from_command = 0.0;
   for (int i = 0; i < dof_; ++i) {
-    error = std::max(error, std::abs(plan_.positions[static_cast<std::size_t>(i)] - q_meas_[i]));
+    const double start = plan_.positions[static_cast<std::size_t>(i)];
+    error = std::max(error, std::abs(start - q_meas_[i]));
+    from_command = std::max(from_command, std::abs(start - q_cmd_[i]));
   }
   if (error > config_.plan_start_tolerance) {
     return refuse(msg, wrong_mode("plan does not start at the current joint state"));
+  }
+  if (from_command > config_.plan_start_tolerance) {
+    return refuse(msg, wrong_mode("plan does not start at the current command (the arm is not where it was told)"));
   }
   if (Verdict speed = check_plan_speed(plan_, arm_, scale, config_.plan_speed_tolerance); !speed.ok()) {
     return refuse(msg, speed);
   }
   track_plan_ = plan_;
   track_scale_ = scale;
-  // The plan starts up to plan_start_tolerance away: ramp there from where the arm is, then play it.
-  JointVector first = q_meas_;
+  // The plan starts up to plan_start_tolerance away: ramp there from the (still) command, so that the
+  // command stays continuous, then play it.
+  JointVector first = q_cmd_;
   for (int i = 0; i < dof_; ++i) first[i] = track_plan_.positions[static_cast<std::size_t>(i)];
-  start_ramp(q_meas_, first, now);
+  start_ramp(q_cmd_, first, now);
   track_start_ = ramp_end_;
-  if (mode_ == ControllerMode::kRcm) incision_guard_.release_anchor();
+  track_end_ = track_start_ + static_cast<int64_t>(std::ceil(track_plan_.time_from_start.back() * track_scale_ * 1e6));
   mode_ = ControllerMode::kTrack;
   events_.add(EventLevel::kInfo, "mode track: plan '%.40s' seq %lld (%lld points, %.3g s x %g), start ramp %.3g s",
               track_plan_.name.c_str(), static_cast<long long>(track_plan_.seq),
@@ -314,14 +369,7 @@ Verdict ControllerCore::accept_track(const controller_request_t& msg, int64_t no
   return Verdict::accept();
 }
 
-Verdict ControllerCore::accept_rcm(const controller_request_t& msg) {
-  update_measured_rcm();
-  if (!(measured_rcm_.x_c_norm < config_.rcm_entry_tolerance)) {
-    return refuse(msg, Verdict::reject(Reject::kWrongMode,
-                                       "mode %d request refused: RCM error %.3g m at the measured state: expected "
-                                       "below rcm_entry_tolerance %.3g m",
-                                       msg.mode, measured_rcm_.x_c_norm, config_.rcm_entry_tolerance));
-  }
+Verdict ControllerCore::accept_rcm(const controller_request_t& msg, int64_t now) {
   const double gain = msg.rcm_gain > 0.0 ? msg.rcm_gain : config_.rcm_gain;
   if (gain < config_.min_rcm_gain || gain > kMaxRcmGain) {
     return refuse(msg, Verdict::reject(Reject::kOutOfRange,
@@ -335,20 +383,59 @@ Verdict ControllerCore::accept_rcm(const controller_request_t& msg) {
                                        "loop would overshoot)",
                                        msg.mode, gain, 1.0 / config_.rate, kMaxGainPerTick));
   }
+  // The law is not used before RCM: rebuilt here, outside the control step, also for a deferred entry.
   if (gain != law_.options().gain) law_ = RcmLaw(arm_, law_options(gain));
-  // Integrate from where the arm is: the entry check above was made there, not at an older hold.
-  ramping_ = false;
-  q_cmd_ = q_meas_;
-  for (int i = 0; i < dof_; ++i) {
-    const JointModel& joint = arm_.joints[static_cast<std::size_t>(i)];
-    q_cmd_[i] = std::clamp(q_cmd_[i], joint.q_min, joint.q_max);
+  std::snprintf(rcm_requester_.data(), rcm_requester_.size(), "%s", msg.who.c_str());
+  if (mode_ != ControllerMode::kRcm && command_moving(now)) {
+    // The requester's clock says the plan ended (it started it earlier than this controller did, by the
+    // message latency and the start ramp): enter at the plan's end, from the still command.
+    if (mode_ == ControllerMode::kTrack && !ramping_ && track_end_ - now <= kRcmDeferral) {
+      rcm_pending_ = true;
+      events_.add(EventLevel::kInfo, "rcm request from '%.40s': entered at the plan's end in %.3g s",
+                  rcm_requester_.data(), static_cast<double>(track_end_ - now) * 1e-6);
+      return Verdict::accept();
+    }
+    return refuse(msg, Verdict::reject(Reject::kWrongMode,
+                                       "mode %d request refused: the command is still moving (a TRACK or a ramp "
+                                       "not finished): request RCM once it has ended",
+                                       msg.mode));
   }
-  qd_cmd_.setZero();
-  incision_guard_.anchor(incision_point_);
-  rcm_error_since_ = -1;
+  const Verdict v = enter_rcm();
+  return v.ok() ? v : refuse(msg, v);
+}
+
+Verdict ControllerCore::enter_rcm() {
+  // An RCM request in RCM changes the gain and goes on from the command; from another mode RCM starts
+  // at the command too (continuous), once it is still.
+  const bool continuing = mode_ == ControllerMode::kRcm;
+  update_measured_rcm();
+  if (!(measured_rcm_.x_c_norm < config_.rcm_entry_tolerance)) {
+    return Verdict::reject(Reject::kWrongMode,
+                           "mode %d request refused: RCM error %.3g m at the measured state: expected below "
+                           "rcm_entry_tolerance %.3g m",
+                           controller_request_t::MODE_RCM, measured_rcm_.x_c_norm, config_.rcm_entry_tolerance);
+  }
+  if (!continuing) {
+    // The law integrates from the command: it must be on the incision as well as the arm.
+    kin_.forward(q_cmd_, frames_);
+    const RcmState commanded = compute_rcm_state(frames_, incision_point_);
+    update_measured_rcm();  // frames_ back to the measured state
+    if (!(commanded.x_c_norm < config_.rcm_entry_tolerance)) {
+      return Verdict::reject(Reject::kWrongMode,
+                             "mode %d request refused: RCM error %.3g m at the commanded state (the arm is not where "
+                             "it was told): expected below rcm_entry_tolerance %.3g m",
+                             controller_request_t::MODE_RCM, commanded.x_c_norm, config_.rcm_entry_tolerance);
+    }
+    // q_cmd_ stays: the law integrates from the command, checked above to be on the incision.
+    ramping_ = false;
+    qd_cmd_.setZero();
+  }
+  // The first entry anchors the drift bound; later entries (after a HOLD, a return) keep it.
+  if (!engaged_) engage();
   mode_ = ControllerMode::kRcm;
-  events_.add(EventLevel::kInfo, "mode rcm: |x_c| %.3g m, gain %g 1/s, from '%.40s'", measured_rcm_.x_c_norm, gain,
-              msg.who.c_str());
+  rcm_pending_ = false;
+  events_.add(EventLevel::kInfo, "mode rcm: |x_c| %.3g m, gain %g 1/s, from '%.40s'", measured_rcm_.x_c_norm,
+              law_.options().gain, rcm_requester_.data());
   return Verdict::accept();
 }
 
@@ -368,58 +455,6 @@ Verdict check_plan_speed(const plan_t& plan, const ArmModel& arm, double time_sc
     }
   }
   return Verdict::accept();
-}
-
-// --- safety --------------------------------------------------------------------------------------
-
-Verdict ControllerCore::on_safety(const safety_t& msg, int64_t now, int64_t wall) {
-  Verdict v = service::check_safety(msg);
-  // Before the gate: another writer's seq/utime must not block the monitor's messages.
-  if (v.ok() && msg.source != config_.safety_source) {
-    v = Verdict::reject(Reject::kOutOfRange, "source '%.40s': expected '%.40s' (safety_source)", msg.source.c_str(),
-                        config_.safety_source.c_str());
-  }
-  if (v.ok()) v = safety_gate_.admit(msg.utime, msg.seq, wall);
-  if (!v.ok()) return v;
-  on_latch_event(latch_.follower_verdict(msg, now), now);
-  return v;
-}
-
-Verdict ControllerCore::on_safety_command(const safety_command_t& msg, int64_t now, int64_t wall) {
-  Verdict v = service::check_safety_command(msg);
-  if (v.ok()) v = safety_command_gate_.admit(msg.utime, msg.seq, wall);
-  if (!v.ok()) return v;
-  const LatchEvent event = latch_.follower_command(msg, now);
-  if (event == LatchEvent::kIgnored) {
-    events_.add(EventLevel::kInfo, "clear request from '%.40s' (seq %lld): released once the monitor names it",
-                msg.who.c_str(), static_cast<long long>(msg.seq));
-  } else {
-    on_latch_event(event, now);
-  }
-  return v;
-}
-
-void ControllerCore::on_latch_event(LatchEvent event, int64_t now) {
-  if (event == LatchEvent::kLatched) {
-    ignored_logged_ = false;
-    events_.add(EventLevel::kWarn, "stop latched (%s): %s; holding", service::safety_cause_name(latch_.cause()),
-                latch_.reason());
-    // On the transition only: repeated STOPs must not move the hold point.
-    hold_at_arm("safety stop", now);
-  } else if (event == LatchEvent::kReleased) {
-    events_.add(EventLevel::kInfo, "stop released: the monitor accepted a clear sent after it; requests accepted");
-  } else if (event == LatchEvent::kIgnored && !ignored_logged_) {
-    ignored_logged_ = true;
-    events_.add(EventLevel::kWarn,
-                "monitor verdict names no clear received since the stop (refused, older, or a restarted monitor): "
-                "still latched (%s) until `trocar safety clear`",
-                service::safety_cause_name(latch_.cause()));
-  }
-}
-
-void ControllerCore::latch_stop(int8_t cause, const char* reason, int64_t now) {
-  on_latch_event(latch_.latch(cause, reason, now), now);
-  if (mode_ != ControllerMode::kHold) hold_at_arm(service::safety_cause_name(cause), now);
 }
 
 }  // namespace trocar

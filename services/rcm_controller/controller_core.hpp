@@ -59,9 +59,14 @@ struct ControllerConfig {
   //! Joint state older than this is stale: hold. 10 periods of a 50 Hz servo bridge, so that the
   //! jitter of a serial status loop does not drop a real arm out of RCM [s].
   double state_timeout = 0.2;
-  double tool_motion_timeout = 0.2;                    //!< tool motion older than this counts as v_u = 0 [s]
-  double rcm_entry_tolerance = 1e-3;                   //!< RCM is entered only when ‖x_c‖ is below this [m]
-  double limit_band = 5.0 * std::numbers::pi / 180.0;  //!< speed falls linearly to 0 in this band [rad]
+  double tool_motion_timeout = 0.2;   //!< tool motion older than this counts as v_u = 0 [s]
+  double rcm_entry_tolerance = 1e-3;  //!< RCM is entered only when ‖x_c‖ (measured and commanded) is below this [m]
+  //! The tool is inserted when its tip is more than this past the incision point (TRACK refused and
+  //! held, ‖x_c‖ supervised in every mode), and out again when more than this before it (the
+  //! incision bounds kept since RCM entry are released). The planner's return moves in joint space
+  //! from |depth| <= 2 mm [m].
+  double depth_tolerance = 2e-3;
+  double limit_band = 5.0 * std::numbers::pi / 180.0;             //!< speed falls linearly to 0 in this band [rad]
   double state_limit_tolerance = 2.0 * std::numbers::pi / 180.0;  //!< joint states further out are rejected [rad]
   double plan_limit_tolerance = 1e-6;                             //!< plan points further out are rejected [rad]
   double plan_start_tolerance = 2.0 * std::numbers::pi / 180.0;   //!< TRACK refused if plan[0] is further from q [rad]
@@ -70,20 +75,21 @@ struct ControllerConfig {
   double rcm_gain = 50.0;                                         //!< default RCM error gain K_c [1/s]
   //! Lowest K_c accepted, configured or requested: a tiny gain switches the correction off [1/s].
   double min_rcm_gain = 1.0;
-  double max_rcm_error = 3e-3;         //!< in RCM, measured ‖x_c‖ above this ... [m]
+  double max_rcm_error = 3e-3;         //!< in RCM or with the tool inserted, measured ‖x_c‖ above this ... [m]
   double rcm_error_timeout = 0.1;      //!< ... for this long: HOLD and a latched stop (CAUSE_RCM_ERROR) [s]
   double plan_speed_tolerance = 0.01;  //!< TRACK refused if a segment is faster than max_velocity x (1 + this) [-]
-  //! A ramp from where the arm is (TRACK start, HOLD on a stale state) moves every joint at most at
-  //! this fraction of its max_velocity [-].
+  //! A ramp (TRACK start from the command to the plan, HOLD re-syncing the command to an arm that
+  //! did not follow) moves every joint at most at this fraction of its max_velocity [-].
   double ramp_speed_scale = 0.5;
   bool require_safety = true;   //!< without a fresh safety_t from safety_source: refuse TRACK/RCM, hold
   double safety_timeout = 0.5;  //!< a monitor silent this long is lost: a latched stop [s]
   std::string safety_source = "distance_monitor";  //!< safety_t.source obeyed; others are out_of_range
   double max_incision_speed = 0.05;                //!< |incision linear_velocity| and centre speed bound [m/s]
   double max_incision_angular_rate = 1.0;          //!< |incision angular_velocity| above this is rejected [rad/s]
-  double incision_timeout = 0.2;     //!< incision velocity older than this counts as 0 (the pose never expires) [s]
-  double max_incision_jump = 5e-3;   //!< RCM: centre motion allowed at once, on top of speed x receive time [m]
-  double max_incision_drift = 0.02;  //!< RCM: centre distance from where RCM began allowed in all [m]
+  double incision_timeout = 0.2;  //!< incision velocity older than this counts as 0 (the pose never expires) [s]
+  //! From RCM entry until the tool is out: centre motion allowed at once, on top of speed x receive time [m]
+  double max_incision_jump = 5e-3;
+  double max_incision_drift = 0.02;  //!< ... and centre distance from where RCM first began allowed in all [m]
   //! TRACK/RCM/HOLD: a joint further than this from its command is "not following" [rad]. The servo
   //! lag at full speed is v_max · τ (lab_arm, arm_sim: 60°/s · 0.02 s = 1.2°).
   double max_tracking_error = 5.0 * std::numbers::pi / 180.0;
@@ -140,12 +146,19 @@ struct StepOutput {
 
 //! The controller's decisions. Integration in RCM is from the *commanded* state (q_cmd += q̇ dt
 //! with q̇ from RcmLaw at q_cmd), so the servo lag and quantisation of the arm do not feed back into
-//! the integrator; entry into RCM, its supervision and rcm_status_t use the *measured* state. Every
-//! motion starts from where the arm was measured: a TRACK start ramps from there to the plan within
-//! the joint speed limits, RCM integrates from there. A stale joint state holds where the arm was
-//! last measured, reached from the last command by a ramp. The stop latch is a SafetyLatch in its
-//! follower role. Never throws or allocates after construction, except on_plan() for a larger plan
-//! and on_request() when an RCM request changes the gain (it rebuilds the law).
+//! the integrator; entry into RCM, its supervision and rcm_status_t use the *measured* state.
+//! The command is continuous: no step larger than max_velocity x dt on any joint, whatever starts
+//! or stops. Every stop (HOLD request, latched stop, stale joint state, a TRACK that reaches into
+//! the incision) freezes the command where it is; TRACK and RCM start from the command, and only
+//! once it is still (a TRACK finished, no ramp); an arm that did not follow (not-following check,
+//! also in HOLD, also after a stale state) is re-synced by a ramp from the command to where it is.
+//! The tool is *engaged* from the first RCM entry (or when found inserted) until it is out again
+//! (depth < -depth_tolerance for the incision in use and for the one at entry): meanwhile the
+//! incision's motion and drift stay bounded in every mode, TRACK is refused while it is inserted,
+//! and ‖x_c‖ is supervised while it is inserted. The stop latch is a SafetyLatch in its follower
+//! role; the controller re-latches its own CAUSE_RCM_ERROR when a clear arrives while the error
+//! persists. Never throws or allocates after construction, except on_plan() for a larger plan
+//! and on_request() (a TRACK copies the plan; an RCM request that changes the gain rebuilds the law).
 class ControllerCore {
  public:
   //! `incision` is the default incision (scenario), replaced by live incision_t; `now` is the
@@ -158,19 +171,22 @@ class ControllerCore {
 
   //! Measured joint state; the first one becomes the hold position.
   service::Verdict on_state(const joint_state_t& msg, int64_t now, int64_t wall);
-  //! Live incision; in RCM its centre's motion is bounded (IncisionGuard): a rejection holds and
-  //! latches a stop (CAUSE_INCISION).
+  //! Live incision; in RCM and while the tool is engaged its centre's motion is bounded
+  //! (IncisionGuard): a rejection holds and latches a stop (CAUSE_INCISION).
   service::Verdict on_incision(const incision_t& msg, int64_t now, int64_t wall);
   //! Operator motion v_u.
   service::Verdict on_tool_motion(const tool_motion_t& msg, int64_t now, int64_t wall);
   //! Plan for the next TRACK request.
   service::Verdict on_plan(const plan_t& msg, int64_t now, int64_t wall);
-  //! Mode request; refused ones are kWrongMode or kOutOfRange and counted in refused().
+  //! Mode request; refused ones are kWrongMode or kOutOfRange and counted in refused(). An RCM
+  //! request that arrives less than 0.25 s before the TRACK plan's end is entered at the end (the
+  //! requester started the plan earlier than this controller did), unless another request or a
+  //! stop comes first.
   service::Verdict on_request(const controller_request_t& msg, int64_t now, int64_t wall);
   //! The monitor's verdict (only from config.safety_source).
   service::Verdict on_safety(const safety_t& msg, int64_t now, int64_t wall);
-  //! An operator's REQUEST_STOP (latches) or REQUEST_CLEAR (remembered until the monitor names it);
-  //! older than service::kSafetyCommandMaxAge is stale.
+  //! An operator's REQUEST_STOP (latches) or REQUEST_CLEAR (remembered until the monitor names it):
+  //! admitted by service::SafetyCommandGate (age only, a stop never out of order, a clear once).
   service::Verdict on_safety_command(const safety_command_t& msg, int64_t now, int64_t wall);
 
   //! One control step at `now` [us]: timeouts and supervision, then the mode's command. Fills
@@ -195,6 +211,10 @@ class ControllerCore {
   const Eigen::Vector3d& incision_point() const { return incision_point_; }
   //! The stop latch (follower role).
   const service::SafetyLatch& latch() const { return latch_; }
+  //! The tool is at or in the incision (from RCM entry until it is out): incision bounds kept.
+  bool tool_engaged() const { return engaged_; }
+  //! The tool is engaged and more than depth_tolerance past the incision point: no TRACK.
+  bool tool_inserted() const { return inserted_; }
   //! True when TRACK/RCM are allowed at `now` [us] (latch released, monitor fresh when required).
   bool allows_motion(int64_t now) const { return latch_.allows_motion(now); }
   //! Safety in one word at `now` [us]: "stop" (latched or monitor STOP), "missing", "warn", "ok".
@@ -214,12 +234,19 @@ class ControllerCore {
 
  private:
   bool state_fresh(int64_t now) const;
+  bool command_moving(int64_t now) const;
   service::Verdict refuse(const controller_request_t& msg, const service::Verdict& why);
   service::Verdict accept_track(const controller_request_t& msg, int64_t now);
-  service::Verdict accept_rcm(const controller_request_t& msg);
-  void on_latch_event(service::LatchEvent event, int64_t now);
+  service::Verdict accept_rcm(const controller_request_t& msg, int64_t now);
+  service::Verdict enter_rcm();
+  void on_latch_event(service::LatchEvent event);
   void latch_stop(int8_t cause, const char* reason, int64_t now);
-  void hold_at_arm(const char* why, int64_t now);
+  bool rcm_error_persists(int8_t cause, int64_t now, char* reason, std::size_t size);
+  void clamp_to_limits(JointVector& q) const;
+  void freeze(const char* why);
+  void resync_to_arm(const char* why, int64_t now);
+  void engage();
+  void update_engagement();
   void start_ramp(const JointVector& from, const JointVector& to, int64_t now);
   bool ramp_step(int64_t now);
   void step_hold(int64_t now);
@@ -228,7 +255,7 @@ class ControllerCore {
   void limit_velocity(JointVector& qd, double dt) const;
   void check_timeouts(int64_t now);
   void check_tracking(int64_t now);
-  void supervise_rcm(int64_t now);
+  void supervise_rcm_error(int64_t now);
   void update_measured_rcm();
   void fill_command(joint_command_t& msg);
   void fill_status(int64_t now, rcm_status_t& msg);
@@ -242,7 +269,7 @@ class ControllerCore {
 
   // inputs
   service::FreshnessGate state_gate_, incision_gate_, tool_gate_, plan_gate_, request_gate_, safety_gate_;
-  service::FreshnessGate safety_command_gate_{service::kSafetyCommandMaxAge};
+  service::SafetyCommandGate safety_command_gate_;
   service::SafetyLatch latch_;
   bool ignored_logged_ = false;  // "OK without an accepted clear" logged once per latch
   bool safety_live_ = false;     // the monitor was fresh at the last step (for logging the transitions)
@@ -252,6 +279,10 @@ class ControllerCore {
   bool has_state_ = false;
   service::IncisionGuard incision_guard_;
   Eigen::Vector3d incision_point_;
+  double incision_radius_;  // ring radius: a tool axis further from the point is not through it [m]
+  bool engaged_ = false;    // the tool is at or in the incision: guard and anchor kept
+  bool inserted_ = false;   // engaged and more than depth_tolerance past the incision
+  Eigen::Vector3d anchor_point_ = Eigen::Vector3d::Zero();  // the incision at the first RCM entry [m]
   Eigen::Vector3d incision_velocity_ = Eigen::Vector3d::Zero();
   int64_t incision_seq_ = -1;
   int64_t incision_time_ = 0;  // monotonic receipt time [us]
@@ -270,19 +301,23 @@ class ControllerCore {
   int64_t ramp_end_ = 0;  // monotonic time the ramp reaches ramp_to_ [us]
   bool ramping_ = false;
   plan_t track_plan_{};
-  int64_t track_start_ = 0;  // monotonic time of plan time 0, after the start ramp [us]
+  int64_t track_start_ = 0;               // monotonic time of plan time 0, after the start ramp [us]
+  int64_t track_end_ = 0;                 // monotonic time of the plan's last point [us]
+  bool rcm_pending_ = false;              // an RCM request to enter at track_end_
+  std::array<char, 48> rcm_requester_{};  // who asked for RCM last (for the log)
   double track_scale_ = 1.0;
   int64_t last_step_ = 0;
   int64_t next_status_ = 0;
   int64_t status_period_us_;
   int64_t tracking_since_ = -1;   // monotonic time the tracking error first exceeded its bound [us]
-  int64_t rcm_error_since_ = -1;  // monotonic time ‖x_c‖ first exceeded max_rcm_error in RCM [us]
+  int64_t rcm_error_since_ = -1;  // monotonic time ‖x_c‖ first exceeded max_rcm_error, supervised [us]
   int64_t refused_ = 0;
   int64_t tracking_faults_ = 0;
   int64_t command_seq_ = 0;
   int64_t status_seq_ = 0;
   int64_t cycles_ = 0;
   RcmState measured_rcm_;
+  RcmState anchor_rcm_;  // the measured tool relative to anchor_point_ (while engaged)
   Eigen::Vector3d measured_tip_ = Eigen::Vector3d::Zero();
   ArmFrames frames_;
   Jacobian jac_;

@@ -1,7 +1,8 @@
 // ControllerCore: the control step. Timeouts and supervision first (monitor lost, joint state
-// stale, arm not following, RCM error), then the command of the mode: HOLD (possibly ramping to
-// where the arm was last measured), TRACK (a start ramp, then the plan by time), RCM (the law
-// integrated from the commanded state), and the messages it fills.
+// stale, where the tool is relative to the incision, arm not following, RCM error), then the
+// command of the mode: HOLD (frozen, or ramping to an arm that did not follow), TRACK (a start
+// ramp, then the plan by time), RCM (the law integrated from the commanded state), and the
+// messages it fills.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -14,28 +15,77 @@ namespace trocar {
 using config::to_us;
 using service::LatchEvent;
 
-void ControllerCore::hold_at_arm(const char* why, int64_t now) {
-  if (mode_ != ControllerMode::kHold) events_.add(EventLevel::kInfo, "mode hold (%s)", why);
-  if (mode_ == ControllerMode::kRcm) incision_guard_.release_anchor();
-  mode_ = ControllerMode::kHold;
-  tracking_since_ = -1;
-  rcm_error_since_ = -1;
-  if (!commanding_) return;  // no joint state yet: nothing to hold
-  hold_ = q_meas_;
+void ControllerCore::clamp_to_limits(JointVector& q) const {
   for (int i = 0; i < dof_; ++i) {
     const JointModel& joint = arm_.joints[static_cast<std::size_t>(i)];
-    hold_[i] = std::clamp(hold_[i], joint.q_min, joint.q_max);
+    q[i] = std::clamp(q[i], joint.q_min, joint.q_max);
   }
-  if (state_fresh(now)) {
-    // The arm is there: commanding it is no motion.
-    ramping_ = false;
-    q_cmd_ = hold_;
-    qd_cmd_.setZero();
-  } else {
-    // Where the arm is now is unknown: it may have followed the commands since it was last measured
-    // or not. Hold where it was measured (never ahead of it), reached from the last command by a
-    // ramp within the speed limits, so that an arm that did follow moves back smoothly.
-    start_ramp(q_cmd_, hold_, now);
+}
+
+void ControllerCore::freeze(const char* why) {
+  if (mode_ != ControllerMode::kHold) {
+    events_.add(EventLevel::kInfo, "mode hold (%s)", why);
+  } else if (ramping_) {
+    events_.add(EventLevel::kInfo, "hold: ramp stopped (%s)", why);
+  }
+  mode_ = ControllerMode::kHold;
+  rcm_pending_ = false;
+  if (!commanding_) return;  // no joint state yet: nothing to hold
+  // Where the command is, not where the arm was measured: a lagging or old measurement is behind
+  // the arm, and jumping back to it would reverse the arm at once. The arm stops within its lag.
+  ramping_ = false;
+  clamp_to_limits(q_cmd_);
+  hold_ = q_cmd_;
+  qd_cmd_.setZero();
+}
+
+void ControllerCore::resync_to_arm(const char* why, int64_t now) {
+  freeze(why);
+  if (!commanding_) return;
+  // The arm is not where it was told (it stalled, or slipped): bring the command to it, within the
+  // speed limits, so that an arm that starts to follow again is not swept to the old command.
+  hold_ = q_meas_;
+  clamp_to_limits(hold_);
+  start_ramp(q_cmd_, hold_, now);
+  tracking_since_ = -1;
+}
+
+void ControllerCore::engage() {
+  engaged_ = true;
+  anchor_point_ = incision_point_;
+  anchor_rcm_ = measured_rcm_;
+  incision_guard_.anchor(incision_point_);
+}
+
+void ControllerCore::update_engagement() {
+  if (!has_state_) return;
+  const double tol = config_.depth_tolerance;
+  if (!engaged_) {
+    // Not entered through RCM (a controller started with the tool in, a TRACK that went in): the
+    // tool axis passes through the ring and the incision point lies on the shaft, behind the tip.
+    const Pose& tip = frames_.tool();
+    const double shaft = tip.linear().col(2).dot(
+        tip.translation() - frames_.frames[static_cast<std::size_t>(std::max(dof_ - 1, 0))].translation());
+    const bool through = measured_rcm_.depth > tol && measured_rcm_.depth <= std::max(shaft, arm_.tool_length) &&
+                         measured_rcm_.x_c_norm < incision_radius_;
+    if (!through) {
+      inserted_ = false;
+      return;
+    }
+    engage();
+    events_.add(EventLevel::kWarn, "tool found %.3g m in the incision in %s: incision bounds and |x_c| supervision on",
+                measured_rcm_.depth, to_string(mode_));
+  }
+  // Past the point in use or the one at entry: a walked incision must not make the tool look out.
+  const double deepest = std::max(measured_rcm_.depth, anchor_rcm_.depth);
+  inserted_ = !(deepest <= tol);  // NaN counts as inserted
+  const bool out = measured_rcm_.depth < -tol && anchor_rcm_.depth < -tol;
+  if (out && mode_ != ControllerMode::kRcm) {
+    engaged_ = false;
+    inserted_ = false;
+    incision_guard_.release_anchor();
+    events_.add(EventLevel::kInfo, "tool out of the incision (depth %.3g m): incision bounds released",
+                measured_rcm_.depth);
   }
 }
 
@@ -138,33 +188,33 @@ void ControllerCore::step_rcm(int64_t now, double dt) {
   rcm_input_.joint_positions = q_cmd_;
   if (law_.step(frames_, jac_, rcm_input_, rcm_output_) == Status::kInvalidInput) {
     events_.add(EventLevel::kError, "the RCM law rejected its input at the commanded state; holding");
-    hold_at_arm("RCM law rejected its input", now);
+    freeze("RCM law rejected its input");
     step_hold(now);
     return;
   }
   qd_cmd_ = rcm_output_.joint_velocity;
   limit_velocity(qd_cmd_, dt);
   q_cmd_ += qd_cmd_ * dt;
-  for (int i = 0; i < dof_; ++i) {
-    const JointModel& joint = arm_.joints[static_cast<std::size_t>(i)];
-    q_cmd_[i] = std::clamp(q_cmd_[i], joint.q_min, joint.q_max);
-  }
+  clamp_to_limits(q_cmd_);
 }
 
 void ControllerCore::update_measured_rcm() {
   if (!has_state_) return;
   kin_.forward(q_meas_, frames_);
   measured_rcm_ = compute_rcm_state(frames_, incision_point_);
+  anchor_rcm_ = engaged_ ? compute_rcm_state(frames_, anchor_point_) : measured_rcm_;
   measured_tip_ = frames_.tool().translation();
 }
 
 void ControllerCore::check_timeouts(int64_t now) {
   // A monitor that was there and went silent is a stop, latched like any other.
-  on_latch_event(latch_.follower_update(now), now);
-  if (commanding_ && mode_ != ControllerMode::kHold && !state_fresh(now)) {
-    events_.add(EventLevel::kWarn, "no valid joint state for %g s: holding where the arm was last measured",
+  on_latch_event(latch_.follower_update(now));
+  if (commanding_ && (mode_ != ControllerMode::kHold || ramping_) && !state_fresh(now)) {
+    // Where the arm is now is unknown: no motion blind. The command freezes; when states return the
+    // not-following check re-syncs it to an arm that did not follow.
+    events_.add(EventLevel::kWarn, "no valid joint state for %g s: holding, the command frozen where it is",
                 config_.state_timeout);
-    hold_at_arm("joint state stale", now);
+    freeze("joint state stale");
   }
   if (config_.require_safety) {
     const bool live = latch_.monitor_fresh(now);
@@ -182,7 +232,7 @@ void ControllerCore::check_timeouts(int64_t now) {
   if (mode_ != ControllerMode::kHold) {
     if (const char* why = latch_.motion_refusal(now); why != nullptr) {
       events_.add(EventLevel::kWarn, "%s: holding", why);
-      hold_at_arm("safety", now);
+      freeze("safety");
     }
   }
 }
@@ -190,8 +240,9 @@ void ControllerCore::check_timeouts(int64_t now) {
 void ControllerCore::check_tracking(int64_t now) {
   // The commanded state runs ahead of an arm that stalls (a blocked joint, a bridge that drops
   // commands): when it catches up it would sweep the tool sideways through the incision. Checked in
-  // HOLD too, so that a hold reached without measurements (stale state) is verified once they return.
-  if (!commanding_ || !state_fresh(now)) {
+  // HOLD too, so that a hold reached without measurements (stale state) is verified once they return;
+  // not while a re-sync ramp brings the command to the arm.
+  if (!commanding_ || !state_fresh(now) || (mode_ == ControllerMode::kHold && ramping_)) {
     tracking_since_ = -1;
     return;
   }
@@ -206,28 +257,30 @@ void ControllerCore::check_tracking(int64_t now) {
   ++tracking_faults_;
   events_.add(EventLevel::kError,
               "arm not following in %s: joint %d is %.3g rad from its command (bound %.3g rad) for %.3g s; holding "
-              "where it is",
+              "where it is (the command ramps there)",
               to_string(mode_), worst + 1, error, config_.max_tracking_error,
               static_cast<double>(now - tracking_since_) * 1e-6);
-  hold_at_arm("arm not following", now);
+  resync_to_arm("arm not following", now);
 }
 
-void ControllerCore::supervise_rcm(int64_t now) {
-  if (mode_ != ControllerMode::kRcm || !state_fresh(now)) {
+void ControllerCore::supervise_rcm_error(int64_t now) {
+  // In RCM, and in every mode while the tool is inserted (the measured state is current).
+  if ((mode_ != ControllerMode::kRcm && !inserted_) || !state_fresh(now)) {
     rcm_error_since_ = -1;
     return;
   }
-  update_measured_rcm();
   if (measured_rcm_.x_c_norm <= config_.max_rcm_error) {
     rcm_error_since_ = -1;
     return;
   }
   // Above the bound, or not computable (NaN): the tool is leaving the incision.
   if (rcm_error_since_ < 0) rcm_error_since_ = now;
-  if (now - rcm_error_since_ < to_us(config_.rcm_error_timeout)) return;
+  // Once latched (by this or another cause), a clear is checked against this error instead.
+  if (now - rcm_error_since_ < to_us(config_.rcm_error_timeout) || latch_.latched()) return;
   char reason[service::SafetyLatch::kReasonSize];
-  std::snprintf(reason, sizeof reason, "|x_c| %.3g m above max_rcm_error %.3g m for %.3g s in RCM",
-                measured_rcm_.x_c_norm, config_.max_rcm_error, static_cast<double>(now - rcm_error_since_) * 1e-6);
+  std::snprintf(reason, sizeof reason, "|x_c| %.3g m above max_rcm_error %.3g m for %.3g s in %s at depth %.3g m",
+                measured_rcm_.x_c_norm, config_.max_rcm_error, static_cast<double>(now - rcm_error_since_) * 1e-6,
+                to_string(mode_), measured_rcm_.depth);
   events_.add(EventLevel::kError, "%s", reason);
   latch_stop(safety_t::CAUSE_RCM_ERROR, reason, now);
 }
@@ -238,8 +291,27 @@ StepOutput ControllerCore::step(int64_t now, joint_command_t& command, rcm_statu
   const double dt = std::clamp(static_cast<double>(now - last_step_) * 1e-6, 0.0, 4.0 / config_.rate);
   last_step_ = now;
   check_timeouts(now);
+  const bool fresh = state_fresh(now);
+  if (fresh) {
+    update_measured_rcm();
+    update_engagement();
+  }
   check_tracking(now);
-  supervise_rcm(now);
+  supervise_rcm_error(now);
+  if (mode_ == ControllerMode::kTrack && inserted_) {
+    // TRACK is an approach in free space; going on would move the tool in the incision in joint space.
+    events_.add(EventLevel::kError, "TRACK took the tool %.3g m past the incision point (depth_tolerance %.3g m)",
+                std::max(measured_rcm_.depth, anchor_rcm_.depth), config_.depth_tolerance);
+    freeze("TRACK reached into the incision");
+  }
+  if (rcm_pending_ && mode_ == ControllerMode::kTrack && now >= track_end_) {
+    if (const service::Verdict v = enter_rcm(); !v.ok()) {
+      rcm_pending_ = false;
+      ++refused_;
+      events_.add(EventLevel::kWarn, "rcm request from '%.40s' refused at the plan's end: %s", rcm_requester_.data(),
+                  v.what());
+    }
+  }
   switch (mode_) {
     case ControllerMode::kHold:
       step_hold(now);
@@ -257,7 +329,7 @@ StepOutput ControllerCore::step(int64_t now, joint_command_t& command, rcm_statu
   }
   if (now >= next_status_) {
     next_status_ = now + status_period_us_;
-    update_measured_rcm();
+    if (!fresh) update_measured_rcm();
     fill_status(now, status);
     out.status = true;
   }

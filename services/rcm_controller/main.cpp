@@ -35,12 +35,18 @@ int main(int argc, char** argv) {
   option("--status-rate", c.status_rate, "rcm_status_t rate [Hz]");
   option("--state-timeout", c.state_timeout, "joint state stale after [s]");
   option("--tool-motion-timeout", c.tool_motion_timeout, "tool motion older than this is v_u = 0 [s]");
-  option("--rcm-entry-tolerance", c.rcm_entry_tolerance, "RCM entered only when |x_c| is below this [m]");
+  option("--rcm-entry-tolerance", c.rcm_entry_tolerance,
+         "RCM entered only when |x_c| (measured and commanded) is below this [m]");
+  option("--depth-tolerance", c.depth_tolerance,
+         "the tool is inserted beyond this depth past the incision point (no TRACK, |x_c| supervised in every "
+         "mode) and out beyond this depth before it (incision bounds released) [m]");
   option("--rcm-gain", c.rcm_gain, "default RCM error gain K_c [1/s]");
   option("--min-rcm-gain", c.min_rcm_gain, "lowest RCM gain accepted, configured or requested [1/s]");
-  option("--max-rcm-error", c.max_rcm_error, "in RCM, measured |x_c| above this for --rcm-error-timeout: stop [m]");
+  option("--max-rcm-error", c.max_rcm_error,
+         "in RCM or with the tool inserted, measured |x_c| above this for --rcm-error-timeout: stop [m]");
   option("--rcm-error-timeout", c.rcm_error_timeout, "see --max-rcm-error [s]");
-  option("--ramp-speed-scale", c.ramp_speed_scale, "ramps from the measured state run at this x max_velocity [-]");
+  option("--ramp-speed-scale", c.ramp_speed_scale,
+         "ramps (TRACK start, re-sync to an arm that did not follow) run at this x max_velocity [-]");
   option("--max-insertion-speed", c.max_insertion_speed, "tool motion bound [m/s]");
   option("--max-angular-rate", c.max_angular_rate, "tool motion bound [rad/s]");
   app.add_flag("--require-safety,!--no-require-safety", c.require_safety,
@@ -55,8 +61,10 @@ int main(int argc, char** argv) {
   option("--incision-timeout", c.incision_timeout,
          "incision velocity older than this counts as 0; the pose does not expire [s]");
   option("--max-incision-jump", c.max_incision_jump,
-         "in RCM, centre motion allowed at once on top of --max-incision-speed x receive time [m]");
-  option("--max-incision-drift", c.max_incision_drift, "in RCM, centre distance from where RCM began allowed [m]");
+         "from RCM entry until the tool is out, centre motion allowed at once on top of --max-incision-speed x "
+         "receive time [m]");
+  option("--max-incision-drift", c.max_incision_drift,
+         "from RCM entry until the tool is out, centre distance from where RCM first began allowed [m]");
   app.add_option_function<double>(
       "--max-tracking-error-deg", [&c](double deg) { c.max_tracking_error = deg * std::numbers::pi / 180.0; },
       "a joint further than this from its command is not following [deg] (default 5)");
@@ -71,12 +79,14 @@ int main(int argc, char** argv) {
   trocar::service::add_service_options(app, options);
   CLI11_PARSE(app, argc, argv);
 
-  return trocar::service::run_service("trocar-rcm-controller", trocar::kRcmControllerService, options, channels, [&](const trocar::service::Clock& clock) {
-    trocar::ArmModel arm = trocar::load_arm_model(arm_path);
-    const trocar::Scenario scenario = trocar::load_scenario(scenario_path);
-    config.trigger = trigger == "state" ? trocar::ControlTrigger::kState : trocar::ControlTrigger::kRate;
-    config.validate();
-    trocar::RcmControllerNode controller(std::move(arm), scenario.incision, config, options, clock);
-    return controller.run();
-  });
+  return trocar::service::run_service(
+      "trocar-rcm-controller", trocar::kRcmControllerService, options, channels,
+      [&](const trocar::service::Clock& clock) {
+        trocar::ArmModel arm = trocar::load_arm_model(arm_path);
+        const trocar::Scenario scenario = trocar::load_scenario(scenario_path);
+        config.trigger = trigger == "state" ? trocar::ControlTrigger::kState : trocar::ControlTrigger::kRate;
+        config.validate();
+        trocar::RcmControllerNode controller(std::move(arm), scenario.incision, config, options, clock);
+        return controller.run();
+      });
 }

@@ -7,7 +7,8 @@ include(GoogleTest)
 add_library(trocar_integration_support STATIC process.cpp)
 target_include_directories(trocar_integration_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_features(trocar_integration_support PUBLIC cxx_std_20)
-target_link_libraries(trocar_integration_support PUBLIC trocar::launch_process)  # the one spawning helper
+target_link_libraries(trocar_integration_support PUBLIC trocar::launch_process  # the one spawning helper
+                                                        GTest::gtest)  # TempDir keeps a failed test's files
 trocar_set_warnings(trocar_integration_support)
 
 set(TROCAR_TEST_LOG_DIR ${CMAKE_CURRENT_BINARY_DIR}/logs)

@@ -16,7 +16,6 @@
 #include <cmath>
 #include <cstdint>
 #include <cstring>
-#include <functional>
 #include <lcm/lcm-cpp.hpp>
 #include <limits>
 #include <map>
@@ -28,6 +27,7 @@
 #include <vector>
 
 #include "process.hpp"
+#include "system_support.hpp"
 #include "trocar/arm_model.hpp"
 #include "trocar/controller_request_t.hpp"
 #include "trocar/heartbeat_t.hpp"
@@ -141,14 +141,12 @@ struct Expectation {
   int64_t n = 0;
 };
 
-class BadInput : public testing::Test {
+class BadInput : public BusTest {
  protected:
   void SetUp() override {
     arm_ = load_arm_model(std::string(TROCAR_SOURCE_DIR) + "/config/arms/lab_arm.yaml");
     incision_ = load_scenario(std::string(TROCAR_SOURCE_DIR) + "/config/scenarios/report.yaml").incision;
-    url_ = udpm_url(unique_port());
-    lcm_ = std::make_unique<lcm::LCM>(url_);
-    ASSERT_TRUE(lcm_->good()) << url_;
+    ASSERT_NO_FATAL_FAILURE(BusTest::SetUp());
     // Raw handlers that decode in try/catch: this test sends corrupt datagrams that a typed
     // lcm-cpp handler would throw on inside LCM's C dispatch.
     for (const char* channel :
@@ -157,8 +155,9 @@ class BadInput : public testing::Test {
     }
     sim_ = start(TROCAR_ARM_SIM_EXE, kArmSim, {});
     ASSERT_TRUE(pump_until([this] { return states_ > 0; }, kStartTimeout)) << "no joint state\n" << sim_->log();
-    // Generous monitor timeouts: a loaded machine must not make a stale-input STOP during the test.
-    monitor_ = start(TROCAR_DISTANCE_MONITOR_EXE, kMonitor, {"--stale-timeout", "2", "--command-stale-timeout", "2"});
+    // Generous monitor timeouts (the largest it accepts): a loaded machine must not make a
+    // stale-input STOP during the test.
+    monitor_ = start(TROCAR_DISTANCE_MONITOR_EXE, kMonitor, {"--stale-timeout", "1", "--command-stale-timeout", "1"});
     // --require-safety=false: the controller's safety state then changes only on a safety_t it
     // accepts, so an injected STOP that got through would show, and a late monitor would not.
     controller_ = start(TROCAR_RCM_CONTROLLER_EXE, kController, {"--require-safety=false"});
@@ -187,11 +186,7 @@ class BadInput : public testing::Test {
   }
 
   void TearDown() override {
-    if (HasFailure()) {
-      for (const auto* child : {sim_.get(), controller_.get(), monitor_.get()}) {
-        if (child != nullptr) std::cerr << "--- " << child->log_path() << " ---\n" << child->log();
-      }
-    }
+    if (HasFailure()) print_logs({sim_.get(), controller_.get(), monitor_.get()});
   }
 
   std::unique_ptr<ChildProcess> start(const char* exe, const std::string& name, std::vector<std::string> extra) {
@@ -203,18 +198,6 @@ class BadInput : public testing::Test {
   }
 
   bool all_running() { return sim_->running() && controller_->running() && monitor_->running(); }
-
-  bool pump_until(const std::function<bool()>& pred, double timeout_s) {
-    const double deadline = monotonic_s() + timeout_s;
-    while (monotonic_s() < deadline) {
-      lcm_->handleTimeout(5);
-      if (pred()) return true;
-    }
-    return pred();
-  }
-  void pump_for(double seconds) {
-    pump_until([] { return false; }, seconds);
-  }
 
   // --- what the services publish ------------------------------------------------------------
 
@@ -489,6 +472,38 @@ class BadInput : public testing::Test {
     return out;
   }
 
+  //! The timestamps every channel checks: `make()` stamped an hour ago is stale, an hour ahead is
+  //! out of range.
+  template <typename Make>
+  void send_bad_times(const std::string& channel, Make make) {
+    auto m = make();
+    m.utime -= kHour;
+    send(channel, m, "stale");
+    m = make();
+    m.utime += kHour;
+    send(channel, m, "out_of_range");
+  }
+
+  //! Sends `msg` changed by `edit` on `channel`: every service subscribed to it must count it under
+  //! `reason`.
+  template <typename T, typename Edit>
+  void send_changed(const std::string& channel, T msg, const std::string& reason, Edit edit) {
+    edit(msg);
+    send(channel, msg, reason);
+  }
+
+  //! Publishes the valid `reference` (accepted) and returns it 1 ms older under an injected seq:
+  //! not newer than what the receivers hold.
+  template <typename T>
+  T older_than(const std::string& channel, const T& reference) {
+    lcm_->publish(channel, &reference);
+    pump_for(0.05);
+    T m = reference;
+    m.seq = bad_seq();
+    m.utime -= kMs;
+    return m;
+  }
+
   //! Garbage every channel gets: random bytes, and a valid fingerprint with a truncated body.
   template <typename T>
   void send_garbage(const std::string& channel, const T& valid) {
@@ -499,8 +514,6 @@ class BadInput : public testing::Test {
 
   ArmModel arm_;
   IncisionSpec incision_;
-  std::string url_;
-  std::unique_ptr<lcm::LCM> lcm_;
   std::unique_ptr<ChildProcess> sim_;
   std::unique_ptr<ChildProcess> controller_;
   std::unique_ptr<ChildProcess> monitor_;
@@ -545,37 +558,23 @@ TEST_F(BadInput, EveryKindOnEverySubscribedChannelIsRejectedCountedAndNotApplied
     send(ch, with_i32(command(), kCommandNumJoints, dof, std::numeric_limits<int32_t>::max()), "bad_length");
     send(ch, with_i32(command(), kCommandNumJoints, dof, dof + 1), "bad_length");  // claims more than sent
     send(ch, truncated(command(), encode(command()).size() - 12), "bad_length");   // cut inside an array
-    joint_command_t m = command();
-    m.positions[2] = kNaN;
-    send(ch, m, "non_finite");
-    m = command();
-    m.velocities[0] = kInf;
-    send(ch, m, "non_finite");
-    m = command();
-    m.positions[1] = -kInf;
-    send(ch, m, "non_finite");
-    m = command();
-    m.positions[0] = q_max0 + 0.5;  // beyond the limit, also beyond the monitor's 0.1 rad tolerance
-    send(ch, m, "out_of_range");
-    m = command();
-    m.mode = 9;
-    send(ch, m, "out_of_range");
-    m = command();
-    m.num_joints = dof - 1;
-    m.positions.pop_back();
-    m.velocities.pop_back();
-    send(ch, m, "size_mismatch");
-    m = command();
-    m.num_joints = dof + 1;
-    m.positions.push_back(0.0);
-    m.velocities.push_back(0.0);
-    send(ch, m, "size_mismatch");
-    m = command();
-    m.utime -= kHour;
-    send(ch, m, "stale");
-    m = command();
-    m.utime += kHour;
-    send(ch, m, "out_of_range");
+    send_changed(ch, command(), "non_finite", [](auto& m) { m.positions[2] = kNaN; });
+    send_changed(ch, command(), "non_finite", [](auto& m) { m.velocities[0] = kInf; });
+    send_changed(ch, command(), "non_finite", [](auto& m) { m.positions[1] = -kInf; });
+    // Beyond the limit, also beyond the monitor's 0.1 rad tolerance.
+    send_changed(ch, command(), "out_of_range", [&](auto& m) { m.positions[0] = q_max0 + 0.5; });
+    send_changed(ch, command(), "out_of_range", [](auto& m) { m.mode = 9; });
+    send_changed(ch, command(), "size_mismatch", [&](auto& m) {
+      m.num_joints = dof - 1;
+      m.positions.pop_back();
+      m.velocities.pop_back();
+    });
+    send_changed(ch, command(), "size_mismatch", [&](auto& m) {
+      m.num_joints = dof + 1;
+      m.positions.push_back(0.0);
+      m.velocities.push_back(0.0);
+    });
+    send_bad_times(ch, [this] { return command(); });
     // A replay of the controller's latest command: one of the two copies is not newer (or, on a
     // starved machine, the replay is already stale).
     ASSERT_GT(controller_commands_, 0);
@@ -590,24 +589,15 @@ TEST_F(BadInput, EveryKindOnEverySubscribedChannelIsRejectedCountedAndNotApplied
     send(ch, with_i32(state(), kStateNumJoints, dof, -1), "bad_length");
     send(ch, with_i32(state(), kStateNumJoints, dof, std::numeric_limits<int32_t>::max()), "bad_length");
     send(ch, with_i32(state(), kStateNumJoints, dof, 100), "bad_length");
-    joint_state_t m = state();
-    m.positions[3] = kNaN;
-    send(ch, m, "non_finite");
-    m = state();
-    m.velocities[5] = -kInf;
-    send(ch, m, "non_finite");
-    m = state();
-    m.num_joints = dof - 1;
-    m.names.pop_back();
-    m.positions.pop_back();
-    m.velocities.pop_back();
-    send(ch, m, "size_mismatch");
-    m = state();
-    m.utime -= kHour;
-    send(ch, m, "stale");
-    m = state();
-    m.utime += kHour;
-    send(ch, m, "out_of_range");
+    send_changed(ch, state(), "non_finite", [](auto& m) { m.positions[3] = kNaN; });
+    send_changed(ch, state(), "non_finite", [](auto& m) { m.velocities[5] = -kInf; });
+    send_changed(ch, state(), "size_mismatch", [&](auto& m) {
+      m.num_joints = dof - 1;
+      m.names.pop_back();
+      m.positions.pop_back();
+      m.velocities.pop_back();
+    });
+    send_bad_times(ch, [this] { return state(); });
     joint_state_t replay = state_;
     send(ch, encode(replay), "out_of_order",
          {{kController, {"out_of_order", "stale"}}, {kMonitor, {"out_of_order", "stale"}}});
@@ -617,34 +607,20 @@ TEST_F(BadInput, EveryKindOnEverySubscribedChannelIsRejectedCountedAndNotApplied
   {
     const std::string ch = "TROCAR_INCISION";
     send_garbage(ch, incision(bad_seq()));
-    incision_t m = incision(bad_seq());
-    m.centre[1] = kNaN;
-    send(ch, m, "non_finite");
-    m = incision(bad_seq());
-    m.radius = kInf;
-    send(ch, m, "non_finite");
-    m = incision(bad_seq());
-    m.linear_velocity[2] = -kInf;
-    send(ch, m, "non_finite");
-    m = incision(bad_seq());
-    m.radius = -0.01;
-    send(ch, m, "out_of_range");
-    m = incision(bad_seq());
-    for (double& r : m.rotation) r *= 2.0;  // not orthonormal
-    send(ch, m, "out_of_range");
-    m = incision(bad_seq());
-    m.tube_radius = m.radius;  // a torus with no hole: make_ring() refuses it, so must check_incision
-    send(ch, m, "out_of_range");
-    m = incision(bad_seq());
-    m.utime += kHour;
-    send(ch, m, "out_of_range");
+    send_changed(ch, incision(bad_seq()), "non_finite", [](auto& m) { m.centre[1] = kNaN; });
+    send_changed(ch, incision(bad_seq()), "non_finite", [](auto& m) { m.radius = kInf; });
+    send_changed(ch, incision(bad_seq()), "non_finite", [](auto& m) { m.linear_velocity[2] = -kInf; });
+    send_changed(ch, incision(bad_seq()), "out_of_range", [](auto& m) { m.radius = -0.01; });
+    // Not orthonormal.
+    send_changed(ch, incision(bad_seq()), "out_of_range", [](auto& m) {
+      for (double& r : m.rotation) r *= 2.0;
+    });
+    // A torus with no hole: make_ring() refuses it, so must check_incision.
+    send_changed(ch, incision(bad_seq()), "out_of_range", [](auto& m) { m.tube_radius = m.radius; });
+    send_changed(ch, incision(bad_seq()), "out_of_range", [](auto& m) { m.utime += kHour; });
     // Order: a valid reference (the scenario's own incision: no change), then older ones.
     const incision_t reference = incision(ref_seq_++);
-    lcm_->publish(ch, &reference);
-    pump_for(0.05);
-    m = reference;
-    m.seq = bad_seq();
-    m.utime -= kMs;
+    auto m = older_than(ch, reference);
     send(ch, m, "out_of_order", {{kMonitor, {"out_of_order", "stale"}}});
     m.utime = reference.utime - kHour;
     // Both the monitor and the controller reject an incision older than 1 s as stale.
@@ -655,27 +631,12 @@ TEST_F(BadInput, EveryKindOnEverySubscribedChannelIsRejectedCountedAndNotApplied
   {
     const std::string ch = "TROCAR_TOOL_MOTION";
     send_garbage(ch, tool_motion(bad_seq()));
-    tool_motion_t m = tool_motion(bad_seq());
-    m.insertion_speed = kNaN;
-    send(ch, m, "non_finite");
-    m = tool_motion(bad_seq());
-    m.angular_velocity[1] = kInf;
-    send(ch, m, "non_finite");
-    m = tool_motion(bad_seq());
-    m.insertion_speed = 10.0;  // 10 m/s
-    send(ch, m, "out_of_range");
-    m = tool_motion(bad_seq());
-    m.utime -= kHour;
-    send(ch, m, "stale");
-    m = tool_motion(bad_seq());
-    m.utime += kHour;
-    send(ch, m, "out_of_range");
+    send_changed(ch, tool_motion(bad_seq()), "non_finite", [](auto& m) { m.insertion_speed = kNaN; });
+    send_changed(ch, tool_motion(bad_seq()), "non_finite", [](auto& m) { m.angular_velocity[1] = kInf; });
+    send_changed(ch, tool_motion(bad_seq()), "out_of_range", [](auto& m) { m.insertion_speed = 10.0; });  // 10 m/s
+    send_bad_times(ch, [this] { return tool_motion(bad_seq()); });
     const tool_motion_t reference = tool_motion(ref_seq_++);  // v_u = 0, unused in HOLD
-    lcm_->publish(ch, &reference);
-    pump_for(0.05);
-    m = reference;
-    m.seq = bad_seq();
-    m.utime -= kMs;
+    auto m = older_than(ch, reference);
     send(ch, m, "out_of_order", {{kController, {"out_of_order", "stale"}}});  // stale if this test is slow
   }
 
@@ -689,33 +650,24 @@ TEST_F(BadInput, EveryKindOnEverySubscribedChannelIsRejectedCountedAndNotApplied
     const std::size_t num_points = kPlanName + 4 + static_cast<std::size_t>(name_length) + 8;
     send(ch, with_i32(plan(bad_seq()), num_points, 2, -1), "bad_length");
     send(ch, with_i32(plan(bad_seq()), num_points, 2, std::numeric_limits<int32_t>::max()), "bad_length");
-    plan_t m = plan(bad_seq());
-    m.time_from_start[1] = kInf;
-    send(ch, m, "non_finite");
-    m = plan(bad_seq());
-    m.positions[7] = kNaN;
-    send(ch, m, "non_finite");
-    m = plan(bad_seq());
-    m.positions[static_cast<std::size_t>(dof)] = q_max0 + 0.5;
-    send(ch, m, "out_of_range");
-    m = plan(bad_seq());
-    m.time_from_start[0] = 0.5;
-    send(ch, m, "out_of_range");
-    m = plan(bad_seq());
-    m.num_points = 0;
-    m.time_from_start.clear();
-    m.num_values = 0;
-    m.positions.clear();
-    m.velocities.clear();
-    send(ch, m, "size_mismatch");
-    m = plan(bad_seq());
-    m.num_values = dof;  // not num_points * num_joints
-    m.positions.resize(static_cast<std::size_t>(dof));
-    m.velocities.resize(static_cast<std::size_t>(dof));
-    send(ch, m, "size_mismatch");
-    m = plan(bad_seq());
-    m.utime += kHour;
-    send(ch, m, "out_of_range");
+    send_changed(ch, plan(bad_seq()), "non_finite", [](auto& m) { m.time_from_start[1] = kInf; });
+    send_changed(ch, plan(bad_seq()), "non_finite", [](auto& m) { m.positions[7] = kNaN; });
+    send_changed(ch, plan(bad_seq()), "out_of_range",
+                 [&](auto& m) { m.positions[static_cast<std::size_t>(dof)] = q_max0 + 0.5; });
+    send_changed(ch, plan(bad_seq()), "out_of_range", [](auto& m) { m.time_from_start[0] = 0.5; });
+    send_changed(ch, plan(bad_seq()), "size_mismatch", [](auto& m) {
+      m.num_points = 0;
+      m.time_from_start.clear();
+      m.num_values = 0;
+      m.positions.clear();
+      m.velocities.clear();
+    });
+    send_changed(ch, plan(bad_seq()), "size_mismatch", [&](auto& m) {
+      m.num_values = dof;  // not num_points * num_joints
+      m.positions.resize(static_cast<std::size_t>(dof));
+      m.velocities.resize(static_cast<std::size_t>(dof));
+    });
+    send_changed(ch, plan(bad_seq()), "out_of_range", [](auto& m) { m.utime += kHour; });
     // Not one of those is a plan: TRACK must be refused.
     send("TROCAR_CONTROLLER_REQUEST", request(bad_seq(), controller_request_t::MODE_TRACK), "wrong_mode");
   }
@@ -726,27 +678,14 @@ TEST_F(BadInput, EveryKindOnEverySubscribedChannelIsRejectedCountedAndNotApplied
     send_garbage(ch, request(bad_seq()));
     send(ch, with_i32(request(bad_seq()), kRequestWho, 15, -1), "decode_exception");
     send(ch, with_i32(request(bad_seq()), kRequestWho, 15, std::numeric_limits<int32_t>::max()), "undecodable");
-    controller_request_t m = request(bad_seq(), controller_request_t::MODE_TRACK);
-    m.time_scale = kNaN;
-    send(ch, m, "non_finite");
-    m = request(bad_seq(), controller_request_t::MODE_RCM);
-    m.rcm_gain = kInf;
-    send(ch, m, "non_finite");
-    m = request(bad_seq());
-    m.mode = 9;
-    send(ch, m, "out_of_range");
-    m = request(bad_seq(), controller_request_t::MODE_RCM);
-    m.utime -= kHour;
-    send(ch, m, "stale");
-    m = request(bad_seq(), controller_request_t::MODE_RCM);
-    m.utime += kHour;
-    send(ch, m, "out_of_range");
+    send_changed(ch, request(bad_seq(), controller_request_t::MODE_TRACK), "non_finite",
+                 [](auto& m) { m.time_scale = kNaN; });
+    send_changed(ch, request(bad_seq(), controller_request_t::MODE_RCM), "non_finite",
+                 [](auto& m) { m.rcm_gain = kInf; });
+    send_changed(ch, request(bad_seq()), "out_of_range", [](auto& m) { m.mode = 9; });
+    send_bad_times(ch, [this] { return request(bad_seq(), controller_request_t::MODE_RCM); });
     const controller_request_t reference = request(ref_seq_++);  // HOLD while holding: no change
-    lcm_->publish(ch, &reference);
-    pump_for(0.05);
-    m = reference;
-    m.seq = bad_seq();
-    m.utime -= kMs;
+    auto m = older_than(ch, reference);
     m.mode = controller_request_t::MODE_RCM;
     send(ch, m, "out_of_order", {{kController, {"out_of_order", "stale"}}});
   }
@@ -758,18 +697,11 @@ TEST_F(BadInput, EveryKindOnEverySubscribedChannelIsRejectedCountedAndNotApplied
     const int32_t reason_length = static_cast<int32_t>(std::strlen("bad_input_test")) + 1;
     send(ch, with_i32(safety(), kSafetyReason, reason_length, -1), "decode_exception");
     send(ch, with_i32(safety(), kSafetyReason, reason_length, std::numeric_limits<int32_t>::max()), "undecodable");
-    safety_t m = safety();
-    m.state = 7;
-    send(ch, m, "out_of_range");
-    m = safety();
-    m.cause = 9;
-    send(ch, m, "out_of_range");
-    m = safety();
-    m.utime += kHour;
-    send(ch, m, "out_of_range");
-    m = safety();
-    m.utime -= kHour;  // older than 1 s: a replayed verdict
-    send(ch, m, "stale");
+    send_changed(ch, safety(), "out_of_range", [](auto& m) { m.state = 7; });
+    send_changed(ch, safety(), "out_of_range", [](auto& m) { m.cause = 9; });
+    send_changed(ch, safety(), "out_of_range", [](auto& m) { m.utime += kHour; });
+    // Older than 1 s: a replayed verdict.
+    send_changed(ch, safety(), "stale", [](auto& m) { m.utime -= kHour; });
   }
 
   // TROCAR_SAFETY_COMMAND: distance_monitor and rcm_controller (which takes clears from it). Every
@@ -782,20 +714,11 @@ TEST_F(BadInput, EveryKindOnEverySubscribedChannelIsRejectedCountedAndNotApplied
     send(ch, with_i32(safety_command(stop, bad_seq()), kSafetyCommandWho, who_length, -1), "decode_exception");
     send(ch, with_i32(safety_command(stop, bad_seq()), kSafetyCommandWho, who_length, 0x7fffffff), "undecodable");
     send(ch, safety_command(7, bad_seq()), "out_of_range");
-    safety_command_t m = safety_command(stop, bad_seq());
-    m.utime -= kHour;
-    send(ch, m, "stale");
-    m = safety_command(stop, bad_seq());
-    m.utime += kHour;
-    send(ch, m, "out_of_range");
+    send_bad_times(ch, [this, stop] { return safety_command(stop, bad_seq()); });
     // A clear while nothing is latched changes nothing; a stop stamped before it is not newer.
     const safety_command_t reference = safety_command(safety_command_t::REQUEST_CLEAR, ref_seq_++);
-    lcm_->publish(ch, &reference);
-    pump_for(0.05);
-    m = reference;
+    safety_command_t m = older_than(ch, reference);
     m.request = stop;
-    m.seq = bad_seq();
-    m.utime -= kMs;
     send(ch, m, "out_of_order", {{kMonitor, {"out_of_order", "stale"}}});
   }
 
@@ -806,24 +729,11 @@ TEST_F(BadInput, EveryKindOnEverySubscribedChannelIsRejectedCountedAndNotApplied
     const int32_t service_length = static_cast<int32_t>(std::strlen(kController)) + 1;
     send(ch, with_i32(heartbeat(), kHeartbeatService, service_length, -1), "decode_exception");
     send(ch, with_i32(heartbeat(), kHeartbeatService, service_length, 0x7fffffff), "undecodable");
-    heartbeat_t m = heartbeat();
-    m.period = kNaN;
-    send(ch, m, "non_finite");
-    m = heartbeat();
-    m.period = kInf;
-    send(ch, m, "non_finite");
-    m = heartbeat();
-    m.period = 0.0;
-    send(ch, m, "out_of_range");
-    m = heartbeat();
-    m.period = 1e6;
-    send(ch, m, "out_of_range");
-    m = heartbeat();
-    m.utime -= kHour;
-    send(ch, m, "stale");
-    m = heartbeat();
-    m.utime += kHour;
-    send(ch, m, "out_of_range");
+    send_changed(ch, heartbeat(), "non_finite", [](auto& m) { m.period = kNaN; });
+    send_changed(ch, heartbeat(), "non_finite", [](auto& m) { m.period = kInf; });
+    send_changed(ch, heartbeat(), "out_of_range", [](auto& m) { m.period = 0.0; });
+    send_changed(ch, heartbeat(), "out_of_range", [](auto& m) { m.period = 1e6; });
+    send_bad_times(ch, [this] { return heartbeat(); });
     ASSERT_TRUE(last_heartbeat_.count(kController));
     send(ch, encode(last_heartbeat_[kController]), "out_of_order", {{kMonitor, {"out_of_order", "stale"}}});
   }

@@ -15,8 +15,6 @@
 #include <unistd.h>
 
 #include <cmath>
-#include <filesystem>
-#include <fstream>
 #include <functional>
 #include <iostream>
 #include <lcm/lcm-cpp.hpp>
@@ -28,6 +26,7 @@
 #include <vector>
 
 #include "calibration.hpp"
+#include "firmware_harness.hpp"
 #include "process.hpp"
 #include "trocar/bridge/protocol.hpp"
 #include "trocar/bridge_status_t.hpp"
@@ -56,55 +55,11 @@ const std::string kCalibration = kSource + "/config/calibration/lab_arm.yaml";
 
 std::string log_path(const std::string& name) { return std::string(TROCAR_TEST_LOG_DIR) + "/bridge_firmware_" + name + ".log"; }
 
-//! The harness process and its JSON lines, read back from its log file (stdout and stderr).
-class Harness {
+//! The harness on the Uno ELF, its pty behind `link`, its output in the log `name`.
+class Harness : public trocar::integration::FirmwareHarness {
  public:
-  Harness(const std::string& link, const std::string& name) : log_(log_path(name)) {
-    std::filesystem::remove(link);
-    process_ = std::make_unique<ChildProcess>(TROCAR_FIRMWARE_SIM,
-                                              std::vector<std::string>{TROCAR_FIRMWARE_UNO_ELF, "--pty-link", link,
-                                                                       "--report-period", std::to_string(kReportPeriod)},
-                                              log_);
-    const double t0 = monotonic_s();
-    while (monotonic_s() - t0 < 20.0) {
-      poll_lines();
-      if (ready_) return;
-      usleep(10'000);
-    }
-    throw std::runtime_error("trocar-firmware-sim did not start: " + process_->log());
-  }
-  ~Harness() { stop(); }
-  void stop() {
-    if (process_) process_->stop(SIGTERM, 5.0);
-    process_.reset();
-  }
-  //! Parses the lines appended since the last call; returns the new "pulses" reports.
-  std::vector<nlohmann::json> poll_lines() {
-    std::vector<nlohmann::json> out;
-    std::ifstream in(log_);
-    in.seekg(static_cast<std::streamoff>(offset_));
-    std::string line;
-    while (std::getline(in, line)) {
-      if (in.eof()) break;  // partial last line: read it next time
-      offset_ += line.size() + 1;
-      auto j = nlohmann::json::parse(line, nullptr, false);
-      if (j.is_discarded() || !j.is_object() || !j.contains("event")) continue;
-      if (j["event"] == "ready") ready_ = true;
-      if (j["event"] == "pulses") {
-        reports_.push_back(j);
-        out.push_back(j);
-      }
-    }
-    return out;
-  }
-  const std::vector<nlohmann::json>& reports() const { return reports_; }
-
- private:
-  std::string log_;
-  std::unique_ptr<ChildProcess> process_;
-  std::size_t offset_ = 0;
-  bool ready_ = false;
-  std::vector<nlohmann::json> reports_;
+  Harness(const std::string& link, const std::string& name)
+      : FirmwareHarness(TROCAR_FIRMWARE_SIM, TROCAR_FIRMWARE_UNO_ELF, link, kReportPeriod, log_path(name)) {}
 };
 
 //! Largest |measured - expected| over one report, every pulse of every pin that had one (a 10 ms
@@ -291,54 +246,68 @@ std::string unique_link(const std::string& name) {
   return "/tmp/trocar-bridge-test-" + std::to_string(getpid()) + "-" + name;
 }
 
-TEST(BridgeFirmware, JointCommandsOnLcmBecomeTheCalibratedPulsesOnAllSixPins) {
-  const std::string link = unique_link("pulses");
-  Harness harness(link, "pulses_harness");
-  Rig rig;
-  auto bridge = rig.start_bridge(link, "pulses_bridge", true);
-  const Pulses a = rig.set_pose(kPoseA);
-  const auto err_a = rig.wait_settled(harness, a, 20.0);
-  ASSERT_TRUE(err_a) << bridge->log();
-  const Pulses b = rig.set_pose(kPoseB);  // up to 630 us away: 1.9 s at 333 us/s
-  const auto err_b = rig.wait_settled(harness, b, 20.0);
-  ASSERT_TRUE(err_b) << bridge->log();
-  std::cout << "[ figures  ] pulse error, worst over " << kSettled << " reports x 6 pins: pose A " << *err_a
+//! Every test starts with the harness and an auto-armed bridge on a link of its own, the pins
+//! settled at kPoseA.
+class BridgeFirmware : public testing::Test {
+ protected:
+  //! Starts the harness and the bridge on the link `name` (logs `name`_harness, `name`_bridge) and
+  //! waits for kPoseA's pulses; settled_error_ is the largest pulse error once settled [us].
+  void start_at_pose_a(const std::string& name) {
+    link_ = unique_link(name);
+    harness_ = std::make_unique<Harness>(link_, name + "_harness");
+    bridge_ = rig_.start_bridge(link_, name + "_bridge", true);
+    a_ = rig_.set_pose(kPoseA);
+    const auto settled = rig_.wait_settled(*harness_, a_, 20.0);
+    ASSERT_TRUE(settled) << bridge_->log();
+    settled_error_ = *settled;
+  }
+
+  Rig rig_;
+  std::string link_;
+  std::unique_ptr<Harness> harness_;
+  std::unique_ptr<ChildProcess> bridge_;
+  Pulses a_{};  //!< kPoseA's calibrated pulses
+  double settled_error_ = 0.0;
+};
+
+TEST_F(BridgeFirmware, JointCommandsOnLcmBecomeTheCalibratedPulsesOnAllSixPins) {
+  ASSERT_NO_FATAL_FAILURE(start_at_pose_a("pulses"));
+  const Pulses b = rig_.set_pose(kPoseB);  // up to 630 us away: 1.9 s at 333 us/s
+  const auto err_b = rig_.wait_settled(*harness_, b, 20.0);
+  ASSERT_TRUE(err_b) << bridge_->log();
+  std::cout << "[ figures  ] pulse error, worst over " << kSettled << " reports x 6 pins: pose A " << settled_error_
             << " us, pose B " << *err_b << " us\n";
-  ASSERT_TRUE(rig.pump_until([&] { return rig.state && std::abs(rig.state->positions[0] - kPoseB[0]) < 0.01; }, 5.0));
+  ASSERT_TRUE(
+      rig_.pump_until([&] { return rig_.state && std::abs(rig_.state->positions[0] - kPoseB[0]) < 0.01; }, 5.0));
   const trocar::bridge::Calibration cal = trocar::bridge::load_calibration(kCalibration);
   for (std::size_t i = 0; i < 6; ++i) {
-    EXPECT_NEAR(rig.state->positions[i], cal.to_angle(static_cast<int>(i), b[i]), 1e-9) << "joint " << i + 1;
+    EXPECT_NEAR(rig_.state->positions[i], cal.to_angle(static_cast<int>(i), b[i]), 1e-9) << "joint " << i + 1;
   }
-  EXPECT_EQ(rig.state->names[5], "joint6");
-  ASSERT_TRUE(rig.pump_until([&] { return rig.status && rig.status->round_trip_time > 0; }, 5.0));
-  EXPECT_EQ(rig.status->link_state, trocar::bridge_status_t::LINK_CONNECTED);
-  std::cout << "[ figures  ] round trip command -> status: last " << rig.status->round_trip_time * 1e3 << " ms, max "
-            << rig.status->round_trip_time_max * 1e3 << " ms\n";
-  EXPECT_EQ(bridge->stop(SIGTERM, 5.0).code, 0);
+  EXPECT_EQ(rig_.state->names[5], "joint6");
+  ASSERT_TRUE(rig_.pump_until([&] { return rig_.status && rig_.status->round_trip_time > 0; }, 5.0));
+  EXPECT_EQ(rig_.status->link_state, trocar::bridge_status_t::LINK_CONNECTED);
+  std::cout << "[ figures  ] round trip command -> status: last " << rig_.status->round_trip_time * 1e3 << " ms, max "
+            << rig_.status->round_trip_time_max * 1e3 << " ms\n";
+  EXPECT_EQ(bridge_->stop(SIGTERM, 5.0).code, 0);
 }
 
 // Finding: the firmware slewed at 2000 us/s (~360 deg/s), six times the joints' 60 deg/s, and the
 // bridge sent a far target whole. Measured on the pins: the pulse rate over every 0.1 s window.
-TEST(BridgeFirmware, AMoveIsRampedAtTheJointSpeedLimitOnThePins) {
+TEST_F(BridgeFirmware, AMoveIsRampedAtTheJointSpeedLimitOnThePins) {
   constexpr double kLimitUsPerS = 60.0 * 3.14159265358979 / 180.0 * 318.3098862;  // 333.3
   constexpr int kWindow = 10;                                                     // reports = 0.1 s
   constexpr double kFrameUs = kLimitUsPerS * 0.02;  // a 20 ms servo frame's step: window quantisation
-  const std::string link = unique_link("ramp");
-  Harness harness(link, "ramp_harness");
-  Rig rig;
-  auto bridge = rig.start_bridge(link, "ramp_bridge", true);
-  const Pulses a = rig.set_pose(kPoseA);
-  ASSERT_TRUE(rig.wait_settled(harness, a, 20.0)) << bridge->log();
-  harness.poll_lines();
-  const std::size_t from = harness.reports().size();
-  const Pulses b = rig.set_pose(kPoseB);
+  ASSERT_NO_FATAL_FAILURE(start_at_pose_a("ramp"));
+  harness_->poll_lines();
+  const std::size_t from = harness_->reports().size();
+  const Pulses b = rig_.set_pose(kPoseB);
   const double t0 = monotonic_s();
-  ASSERT_TRUE(rig.wait_settled(harness, b, 20.0)) << bridge->log();
+  ASSERT_TRUE(rig_.wait_settled(*harness_, b, 20.0)) << bridge_->log();
   const double took = monotonic_s() - t0 - kSettled * kReportPeriod;
-  const auto& r = harness.reports();
+  const auto& r = harness_->reports();
   double largest_move = 0.0;  // [us]
   for (std::size_t i = 0; i < 6; ++i) {
-    largest_move = std::max(largest_move, std::abs(static_cast<double>(b[i]) - static_cast<double>(a[i])));
+    largest_move = std::max(largest_move, std::abs(static_cast<double>(b[i]) - static_cast<double>(a_[i])));
   }
   double worst = 0.0;  // largest |change| of a pin's pulse over a window [us]
   for (std::size_t k = from + kWindow; k < r.size(); ++k) {
@@ -354,24 +323,19 @@ TEST(BridgeFirmware, AMoveIsRampedAtTheJointSpeedLimitOnThePins) {
             << " us (limit " << kLimitUsPerS * window_s << " us + one frame " << kFrameUs << " us)\n";
   EXPECT_LE(worst, kLimitUsPerS * window_s + kFrameUs + kPulseTolUs);
   EXPECT_GE(took, largest_move / kLimitUsPerS * 0.9) << "faster than the speed limit";
-  EXPECT_EQ(bridge->stop(SIGTERM, 5.0).code, 0);
+  EXPECT_EQ(bridge_->stop(SIGTERM, 5.0).code, 0);
 }
 
-TEST(BridgeFirmware, KilledBridgeHoldsPulsesFaultsAfterTheWatchdogAndARestartMovesNothingUntilReArmed) {
-  const std::string link = unique_link("kill");
-  Harness harness(link, "kill_harness");
-  Rig rig;
-  auto bridge = rig.start_bridge(link, "kill_bridge_1", true);
-  const Pulses a = rig.set_pose(kPoseA);
-  ASSERT_TRUE(rig.wait_settled(harness, a, 20.0)) << bridge->log();
-  bridge->stop(SIGKILL, 5.0);  // no disarm: the firmware's watchdog must act
-  RawLink observer(link);      // listens only: the unsolicited FAULT status
+TEST_F(BridgeFirmware, KilledBridgeHoldsPulsesFaultsAfterTheWatchdogAndARestartMovesNothingUntilReArmed) {
+  ASSERT_NO_FATAL_FAILURE(start_at_pose_a("kill"));
+  bridge_->stop(SIGKILL, 5.0);  // no disarm: the firmware's watchdog must act
+  RawLink observer(link_);      // listens only: the unsolicited FAULT status
   const auto fault = observer.wait_state(wire::ArmState::kFault, 3.0);
   ASSERT_TRUE(fault) << "no FAULT status after the bridge died";
   EXPECT_EQ(fault->fault, wire::FaultReason::kWatchdog);
   // Last command: the last report whose UART byte count grew (the observer writes nothing).
-  harness.poll_lines();
-  const auto& reports = harness.reports();
+  harness_->poll_lines();
+  const auto& reports = harness_->reports();
   double last_in_s = -1.0;
   for (std::size_t i = reports.size() - 1; i > 0; --i) {
     if (reports[i]["uart_bytes_in"].get<long>() != reports[i - 1]["uart_bytes_in"].get<long>()) {
@@ -384,34 +348,30 @@ TEST(BridgeFirmware, KilledBridgeHoldsPulsesFaultsAfterTheWatchdogAndARestartMov
   std::cout << "[ figures  ] watchdog: FAULT " << watchdog_ms << " ms (simulated time, ±" << kReportPeriod * 500
             << " ms) after the last command of the killed bridge\n";
   EXPECT_NEAR(watchdog_ms, kWatchdogMs, kWatchdogMs * kWatchdogTol);
-  ASSERT_TRUE(rig.wait_settled(harness, a, 5.0)) << "pulses not held after the bridge died";
+  ASSERT_TRUE(rig_.wait_settled(*harness_, a_, 5.0)) << "pulses not held after the bridge died";
 
   // A restarted bridge (even with --auto-arm) moves nothing: the firmware is in FAULT.
-  rig.status.reset();
-  auto second = rig.start_bridge(link, "kill_bridge_2", true);
-  rig.set_pose(kPoseB);
-  ASSERT_TRUE(rig.pump_until([&] { return rig.status && rig.status->link_state == trocar::bridge_status_t::LINK_CONNECTED; }, 10.0));
-  ASSERT_TRUE(rig.wait_settled(harness, a, 10.0)) << "the restarted bridge moved a servo without a re-arm";
-  rig.pump_until([] { return false; }, 1.0);
-  ASSERT_TRUE(rig.wait_settled(harness, a, 5.0)) << "the restarted bridge moved a servo without a re-arm";
-  EXPECT_NE(rig.bridge_heartbeat.find("armed=no"), std::string::npos) << rig.bridge_heartbeat;
-  rig.request_clear();
-  const Pulses b = rig.set_pose(kPoseB);
-  ASSERT_TRUE(rig.wait_settled(harness, b, 20.0)) << second->log();
+  rig_.status.reset();
+  auto second = rig_.start_bridge(link_, "kill_bridge_2", true);
+  rig_.set_pose(kPoseB);
+  ASSERT_TRUE(rig_.pump_until(
+      [&] { return rig_.status && rig_.status->link_state == trocar::bridge_status_t::LINK_CONNECTED; }, 10.0));
+  ASSERT_TRUE(rig_.wait_settled(*harness_, a_, 10.0)) << "the restarted bridge moved a servo without a re-arm";
+  rig_.pump_until([] { return false; }, 1.0);
+  ASSERT_TRUE(rig_.wait_settled(*harness_, a_, 5.0)) << "the restarted bridge moved a servo without a re-arm";
+  EXPECT_NE(rig_.bridge_heartbeat.find("armed=no"), std::string::npos) << rig_.bridge_heartbeat;
+  rig_.request_clear();
+  const Pulses b = rig_.set_pose(kPoseB);
+  ASSERT_TRUE(rig_.wait_settled(*harness_, b, 20.0)) << second->log();
   EXPECT_EQ(second->stop(SIGTERM, 5.0).code, 0);
 }
 
-TEST(BridgeFirmware, GarbageOnTheLineChangesNoPulse) {
-  const std::string link = unique_link("garbage");
-  Harness harness(link, "garbage_harness");
-  Rig rig;
-  auto bridge = rig.start_bridge(link, "garbage_bridge", true);
-  const Pulses a = rig.set_pose(kPoseA);
-  ASSERT_TRUE(rig.wait_settled(harness, a, 20.0)) << bridge->log();
+TEST_F(BridgeFirmware, GarbageOnTheLineChangesNoPulse) {
+  ASSERT_NO_FATAL_FAILURE(start_at_pose_a("garbage"));
   {
     // A second writer on the line: its bytes reach the firmware between the bridge's frames. The
     // bridge's flock() does not stop a plain open (TIOCEXCL, which would, is not used on a pty).
-    RawLink noise(link);
+    RawLink noise(link_);
     std::mt19937 rng(11);
     const double t0 = monotonic_s();
     while (monotonic_s() - t0 < 1.0) {
@@ -420,47 +380,60 @@ TEST(BridgeFirmware, GarbageOnTheLineChangesNoPulse) {
       for (std::size_t i = 0; i < n; ++i) junk.push_back(static_cast<std::uint8_t>(rng()));
       junk.push_back(0x00);
       noise.write_bytes(junk);
-      rig.pump_until([] { return false; }, 0.015);
+      rig_.pump_until([] { return false; }, 0.015);
     }
   }
-  harness.poll_lines();
-  const auto held = rig.wait_settled(harness, a, 5.0);
+  harness_->poll_lines();
+  const auto held = rig_.wait_settled(*harness_, a_, 5.0);
   ASSERT_TRUE(held) << "garbage moved a servo";
-  ASSERT_TRUE(rig.pump_until([&] { return rig.status && rig.status->framing_errors + rig.status->crc_errors > 0; }, 5.0));
-  std::cout << "[ figures  ] after 1 s of garbage: bridge_status crc_errors " << rig.status->crc_errors
-            << ", framing_errors " << rig.status->framing_errors << "; pulses within " << *held << " us\n";
-  EXPECT_NE(rig.bridge_heartbeat.find("armed=yes"), std::string::npos) << rig.bridge_heartbeat;
-  EXPECT_EQ(bridge->stop(SIGTERM, 5.0).code, 0);
+  ASSERT_TRUE(rig_.pump_until(
+      [&] { return rig_.status && rig_.status->framing_errors + rig_.status->crc_errors > 0; }, 5.0));
+  std::cout << "[ figures  ] after 1 s of garbage: bridge_status crc_errors " << rig_.status->crc_errors
+            << ", framing_errors " << rig_.status->framing_errors << "; pulses within " << *held << " us\n";
+  EXPECT_NE(rig_.bridge_heartbeat.find("armed=yes"), std::string::npos) << rig_.bridge_heartbeat;
+  EXPECT_EQ(bridge_->stop(SIGTERM, 5.0).code, 0);
 }
 
-TEST(BridgeFirmware, ClosingThePseudoTerminalTakesTheLinkDownAndTheBridgeRecoversWhenItReturns) {
-  const std::string link = unique_link("hangup");
-  auto harness = std::make_unique<Harness>(link, "hangup_harness_1");
-  Rig rig;
-  auto bridge = rig.start_bridge(link, "hangup_bridge", true);
-  const Pulses a = rig.set_pose(kPoseA);
-  ASSERT_TRUE(rig.wait_settled(*harness, a, 20.0)) << bridge->log();
-  harness->stop();  // the master side closes, the link path disappears
-  ASSERT_TRUE(rig.pump_until(
-      [&] { return rig.status && rig.status->link_state == trocar::bridge_status_t::LINK_DISCONNECTED; }, 10.0))
-      << bridge->log();
-  rig.pump_until([] { return false; }, 1.0);  // retries with backoff meanwhile
-  ASSERT_TRUE(bridge->running());
-  harness = std::make_unique<Harness>(link, "hangup_harness_2");  // a new pty behind the same link path
+TEST_F(BridgeFirmware, ClosingThePseudoTerminalTakesTheLinkDownAndTheBridgeRecoversWhenItReturns) {
+  ASSERT_NO_FATAL_FAILURE(start_at_pose_a("hangup"));
+  harness_->stop();  // the master side closes, the link path disappears
+  ASSERT_TRUE(rig_.pump_until(
+      [&] { return rig_.status && rig_.status->link_state == trocar::bridge_status_t::LINK_DISCONNECTED; }, 10.0))
+      << bridge_->log();
+  rig_.pump_until([] { return false; }, 1.0);  // retries with backoff meanwhile
+  ASSERT_TRUE(bridge_->running());
+  harness_ = std::make_unique<Harness>(link_, "hangup_harness_2");  // a new pty behind the same link path
   const double t_back = monotonic_s();
-  ASSERT_TRUE(rig.pump_until(
-      [&] { return rig.status && rig.status->link_state == trocar::bridge_status_t::LINK_CONNECTED; }, 15.0))
-      << bridge->log();
+  ASSERT_TRUE(rig_.pump_until(
+      [&] { return rig_.status && rig_.status->link_state == trocar::bridge_status_t::LINK_CONNECTED; }, 15.0))
+      << bridge_->log();
   const double reconnect_s = monotonic_s() - t_back;
-  EXPECT_GE(rig.status->reconnects, 1);
+  EXPECT_GE(rig_.status->reconnects, 1);
   std::cout << "[ figures  ] reconnect: link connected " << reconnect_s * 1e3
             << " ms after the pty returned (backoff <= 2 s)\n";
   // Fresh firmware, not re-armed: no pulses at all until asked.
-  rig.pump_until([] { return false; }, 1.0);
-  for (const auto& r : harness->poll_lines()) ASSERT_TRUE(no_pulses(r)) << r.dump();
-  rig.request_clear();
-  ASSERT_TRUE(rig.wait_settled(*harness, a, 20.0)) << bridge->log();
-  EXPECT_EQ(bridge->stop(SIGTERM, 5.0).code, 0);
+  rig_.pump_until([] { return false; }, 1.0);
+  for (const auto& r : harness_->poll_lines()) ASSERT_TRUE(no_pulses(r)) << r.dump();
+  rig_.request_clear();
+  ASSERT_TRUE(rig_.wait_settled(*harness_, a_, 20.0)) << bridge_->log();
+  EXPECT_EQ(bridge_->stop(SIGTERM, 5.0).code, 0);
+}
+
+// Finding: --auto-arm armed without any accepted clear whatever the port, a real arm's included. It
+// is for the simulated firmware's pseudo-terminal (trocar demo --arm-backend firmware-sim, the tests
+// above); on anything else trocar-bridge exits at start-up naming the port.
+TEST(TrocarBridge, AutoArmOnAnythingButAPseudoTerminalExitsAtStartUpNamingThePort) {
+  const std::vector<std::vector<std::string>> ports = {
+      {"--port", "auto"}, {"--port", "/dev/ttyACM7"}, {"--port", "/dev/null", "--transport", "termios"}};
+  for (const auto& port : ports) {
+    std::vector<std::string> args = port;
+    for (const char* a : {"--lcm-url", "memq://", "--auto-arm", "--calibration", kCalibration.c_str()}) args.emplace_back(a);
+    ChildProcess bridge(TROCAR_BRIDGE_EXE, args, log_path("auto_arm_refused"));
+    const auto end = bridge.wait(5.0);
+    EXPECT_TRUE(end.exited && end.code != 0) << port[1] << ": still running or exit 0\n" << bridge.log();
+    EXPECT_NE(bridge.log().find("--auto-arm"), std::string::npos) << bridge.log();
+    EXPECT_NE(bridge.log().find(port[1] + " is not a pseudo-terminal"), std::string::npos) << bridge.log();
+  }
 }
 
 }  // namespace

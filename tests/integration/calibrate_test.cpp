@@ -25,6 +25,7 @@
 #include <vector>
 
 #include "calibration.hpp"
+#include "firmware_harness.hpp"
 #include "process.hpp"
 
 namespace {
@@ -33,6 +34,7 @@ namespace fs = std::filesystem;
 using trocar::integration::ChildProcess;
 using trocar::integration::ExitStatus;
 using trocar::integration::monotonic_s;
+using trocar::integration::TempDir;
 
 constexpr double kPulseTolUs = 1.0;     // commanded vs measured pulse width [µs]
 constexpr double kReportPeriod = 0.01;  // harness report period [s]
@@ -42,67 +44,12 @@ constexpr double kTimeout = 30.0;       // any one wait [s]
 const std::string kSource = TROCAR_SOURCE_DIR;
 const std::string kFrom = kSource + "/config/calibration/lab_arm.yaml";
 
-//! A temporary directory, removed when the test passed.
-class TempDir {
+//! trocar-firmware-sim on the Uno ELF with its pty behind `dir`/fw.pty, its log `dir`/harness.log.
+class Harness : public trocar::integration::FirmwareHarness {
  public:
-  TempDir() {
-    char pattern[] = "/tmp/trocar-calibrate-test-XXXXXX";
-    if (mkdtemp(pattern) == nullptr) throw std::runtime_error("mkdtemp failed");
-    path_ = pattern;
-  }
-  ~TempDir() {
-    if (!::testing::Test::HasFailure()) {
-      std::error_code ec;
-      fs::remove_all(path_, ec);
-    } else {
-      std::cerr << "kept " << path_ << " (logs)\n";
-    }
-  }
-  const fs::path& path() const { return path_; }
-
- private:
-  fs::path path_;
-};
-
-//! trocar-firmware-sim on the Uno ELF with its pty behind `dir`/fw.pty; its JSON lines read back
-//! from its log.
-class Harness {
- public:
-  explicit Harness(const fs::path& dir) : link_((dir / "fw.pty").string()), log_((dir / "harness.log").string()) {
-    process_ =
-        std::make_unique<ChildProcess>(TROCAR_FIRMWARE_SIM,
-                                       std::vector<std::string>{TROCAR_FIRMWARE_UNO_ELF, "--pty-link", link_,
-                                                                "--report-period", std::to_string(kReportPeriod)},
-                                       log_);
-    const double t0 = monotonic_s();
-    while (monotonic_s() - t0 < 20.0) {
-      poll_lines();
-      if (ready_) return;
-      usleep(10'000);
-    }
-    throw std::runtime_error("trocar-firmware-sim did not start: " + process_->log());
-  }
-  ~Harness() {
-    if (process_) process_->stop(SIGTERM, 5.0);
-  }
-  const std::string& link() const { return link_; }
-
-  //! Parses the lines appended since the last call; returns the new "pulses" reports.
-  std::vector<nlohmann::json> poll_lines() {
-    std::vector<nlohmann::json> out;
-    std::ifstream in(log_);
-    in.seekg(static_cast<std::streamoff>(offset_));
-    std::string line;
-    while (std::getline(in, line)) {
-      if (in.eof()) break;  // partial last line: read it next time
-      offset_ += line.size() + 1;
-      auto j = nlohmann::json::parse(line, nullptr, false);
-      if (j.is_discarded() || !j.is_object() || !j.contains("event")) continue;
-      if (j["event"] == "ready") ready_ = true;
-      if (j["event"] == "pulses") out.push_back(j);
-    }
-    return out;
-  }
+  explicit Harness(const fs::path& dir)
+      : FirmwareHarness(TROCAR_FIRMWARE_SIM, TROCAR_FIRMWARE_UNO_ELF, (dir / "fw.pty").string(), kReportPeriod,
+                        (dir / "harness.log").string()) {}
 
   //! Waits until kSettled consecutive reports show every pulse of channel `channel` within
   //! kPulseTolUs of `expected_us`; returns the largest error over them, nullopt on timeout.
@@ -127,13 +74,6 @@ class Harness {
     }
     return std::nullopt;
   }
-
- private:
-  std::string link_;
-  std::string log_;
-  std::unique_ptr<ChildProcess> process_;
-  std::size_t offset_ = 0;
-  bool ready_ = false;
 };
 
 std::vector<std::string> calibrate_args(const Harness& h, const fs::path& out) {
@@ -207,7 +147,7 @@ ExitStatus run_with_keys(const Harness& h, const fs::path& dir, const std::strin
 }
 
 TEST(Calibrate, JogMovesThePinByTheJogAndTheKeysAreExactlyWhatTheWrittenFileHolds) {
-  TempDir dir;
+  TempDir dir("calibrate-test");
   Harness harness(dir.path());
   const fs::path out = dir.path() / "my_arm.yaml";
   const trocar::bridge::Calibration from = trocar::bridge::load_calibration(kFrom);
@@ -261,7 +201,7 @@ TEST(Calibrate, JogMovesThePinByTheJogAndTheKeysAreExactlyWhatTheWrittenFileHold
 }
 
 TEST(Calibrate, ABadKeyAPulseOutsideTheFirmwareRangeOrInvertedLimitsSayWhyAndWriteNothing) {
-  TempDir dir;
+  TempDir dir("calibrate-test");
   Harness harness(dir.path());
   struct Case {
     const char* name;
@@ -299,7 +239,7 @@ TEST(Calibrate, ABadKeyAPulseOutsideTheFirmwareRangeOrInvertedLimitsSayWhyAndWri
 
 // Finding: nothing stopped `trocar calibrate` from opening the port a running bridge drives.
 TEST(Calibrate, IsRefusedNamingThePortWhileABridgeHoldsIt) {
-  TempDir dir;
+  TempDir dir("calibrate-test");
   Harness harness(dir.path());
   ChildProcess bridge(TROCAR_BRIDGE_EXE,
                       {"--port", harness.link(), "--transport", "termios", "--lcm-url", "memq://", "--calibration",

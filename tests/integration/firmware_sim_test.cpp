@@ -320,6 +320,14 @@ std::optional<double> wait_settled(Simulator& sim, const Pulses& expected, Clock
 
 std::optional<wire::StatusBody> arm(Link& link) { return link.request_status(trocar::bridge::make_arm(0)); }
 
+//! Arms the firmware over `link` and streams `pose` until the pins settle on it (then the stream
+//! stops); the largest pulse error once settled, nullopt when arming or settling failed.
+std::optional<double> settle_armed(Simulator& sim, Link& link, const Pulses& pose) {
+  if (!arm(link)) return std::nullopt;
+  CommandStream stream(link, pose);
+  return wait_settled(sim, pose, 5s);
+}
+
 constexpr Pulses kFirstPose = {1100, 1250, 1400, 1550, 1700, 1850};
 constexpr Pulses kSecondPose = {1900, 1800, 1650, 1350, 1200, 1000};
 
@@ -413,11 +421,7 @@ TEST(FirmwareSim, SlewRateLimitsEveryStepAndClampsApplyTheLimits) {
 TEST(FirmwareSim, WatchdogFaultsAfter250msHoldsThePulsesAndRefusesMotionUntilRearmed) {
   Simulator sim(TROCAR_FIRMWARE_UNO_ELF);
   Link link(sim.pty());
-  ASSERT_TRUE(arm(link));
-  {
-    CommandStream stream(link, kFirstPose);
-    ASSERT_TRUE(wait_settled(sim, kFirstPose, 5s));
-  }
+  ASSERT_TRUE(settle_armed(sim, link, kFirstPose));
   // The host goes quiet after one last command, whose status gives the firmware clock at receipt.
   const int lag_before = sim.lag_events();
   const auto last = link.request_status(trocar::bridge::make_command(0, kFirstPose, wire::kCommandFlagRequestStatus));
@@ -496,9 +500,7 @@ TEST(FirmwareSim, ARestartedHostMovesNothingUntilItRearms) {
   Simulator sim(TROCAR_FIRMWARE_UNO_ELF);
   {
     Link first(sim.pty(), 1000);
-    ASSERT_TRUE(arm(first));
-    CommandStream stream(first, kFirstPose);
-    ASSERT_TRUE(wait_settled(sim, kFirstPose, 5s));
+    ASSERT_TRUE(settle_armed(sim, first, kFirstPose));
   }
   // A new host process: its sequence numbers restart at 0, behind the old host's, so even before the
   // watchdog trips its commands are stale.
@@ -523,9 +525,7 @@ TEST(FirmwareSim, MegaBuildDrivesTheSamePulsesOnItsPins) {
   const auto pong = link.receive_until([](const Packet& p) { return p.type == PacketType::kPong; }, 2s);
   ASSERT_TRUE(pong);
   EXPECT_EQ(pong->pong.board, wire::kBoardAtmega2560);
-  ASSERT_TRUE(arm(link));
-  CommandStream stream(link, kFirstPose);
-  const auto err = wait_settled(sim, kFirstPose, 5s);
+  const auto err = settle_armed(sim, link, kFirstPose);
   ASSERT_TRUE(err);
   std::cout << "[ figures  ] Mega: pulse error " << *err << " us\n";
 }

@@ -14,6 +14,7 @@
 #include <vector>
 
 #include "process.hpp"
+#include "system_support.hpp"
 #include "trocar/scenario_status_t.hpp"
 
 namespace trocar::integration {
@@ -48,21 +49,15 @@ std::string write_short_scenario() {
   return path.string();
 }
 
-class PlannerProcess : public testing::Test {
+class PlannerProcess : public BusTest {
  protected:
   void SetUp() override {
-    url_ = udpm_url(unique_port());
-    lcm_ = std::make_unique<lcm::LCM>(url_);
-    ASSERT_TRUE(lcm_->good()) << url_;
+    ASSERT_NO_FATAL_FAILURE(BusTest::SetUp());
     lcm_->subscribe("TROCAR_SCENARIO_STATUS", &PlannerProcess::on_status, this);
     scenario_ = write_short_scenario();
   }
   void TearDown() override {
-    if (HasFailure()) {
-      for (auto* p : {planner_.get(), controller_.get(), monitor_.get(), sim_.get()}) {
-        if (p) std::cerr << "--- " << p->log_path() << " ---\n" << p->log();
-      }
-    }
+    if (HasFailure()) print_logs({planner_.get(), controller_.get(), monitor_.get(), sim_.get()});
     std::filesystem::remove(scenario_);
   }
   void on_status(const lcm::ReceiveBuffer*, const std::string&, const scenario_status_t* msg) {
@@ -71,9 +66,7 @@ class PlannerProcess : public testing::Test {
     if (msg->state == scenario_status_t::STATE_RUNNING) kinds_.insert(msg->step_kind);
   }
 
-  std::string url_;
   std::string scenario_;
-  std::unique_ptr<lcm::LCM> lcm_;
   std::unique_ptr<ChildProcess> sim_, controller_, monitor_, planner_;
   scenario_status_t last_{};
   int64_t statuses_ = 0;
@@ -88,7 +81,7 @@ TEST_F(PlannerProcess, ShortScenarioApproachesRunsReturnsAndExitsZeroWithDone) {
   // the monitor) can drop the controller to HOLD or latch a stale-input stop in the middle of a step.
   controller_ = std::make_unique<ChildProcess>(
       TROCAR_RCM_CONTROLLER_EXE,
-      std::vector<std::string>{"--lcm-url", url_, "--state-timeout", "0.5", "--safety-timeout", "2"},
+      std::vector<std::string>{"--lcm-url", url_, "--state-timeout", "0.5", "--safety-timeout", "1"},
       log_path("controller"));
   // The controller requires a safety verdict before TRACK/RCM.
   monitor_ = std::make_unique<ChildProcess>(

@@ -1,9 +1,12 @@
 #include "process.hpp"
 
+#include <gtest/gtest.h>
+#include <stdlib.h>
 #include <time.h>
 #include <unistd.h>
 
 #include <fstream>
+#include <iostream>
 #include <sstream>
 #include <stdexcept>
 
@@ -64,6 +67,27 @@ std::string ChildProcess::log() const {
   std::ostringstream out;
   out << in.rdbuf();
   return out.str();
+}
+
+void print_logs(std::initializer_list<const ChildProcess*> processes) {
+  for (const ChildProcess* p : processes) {
+    if (p != nullptr) std::cerr << "--- " << p->log_path() << " ---\n" << p->log();
+  }
+}
+
+TempDir::TempDir(const std::string& name) {
+  std::string pattern = "/tmp/trocar-" + name + "-XXXXXX";
+  if (mkdtemp(pattern.data()) == nullptr) throw std::runtime_error("mkdtemp " + pattern + " failed");
+  path_ = pattern;
+}
+
+TempDir::~TempDir() {
+  if (::testing::Test::HasFailure()) {
+    std::cerr << "kept " << path_.string() << "\n";
+  } else {
+    std::error_code ec;
+    std::filesystem::remove_all(path_, ec);
+  }
 }
 
 int unique_port() {

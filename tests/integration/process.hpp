@@ -2,11 +2,14 @@
 
 // Helpers for integration tests that start real trocar processes: spawn with arguments and
 // output captured to a file (trocar::launch::Process), stop with a signal and check the exit,
-// and a unique LCM URL per test.
+// print their logs when a test failed, a temporary folder kept for a failed test, and a unique
+// LCM URL per test.
 
 #include <sys/types.h>
 
 #include <cstdint>
+#include <filesystem>
+#include <initializer_list>
 #include <string>
 #include <utility>
 #include <vector>
@@ -56,6 +59,26 @@ class ChildProcess {
   launch::Process process_;
   pid_t pid_ = -1;
   std::string log_path_;
+};
+
+//! Prints the log of each process to stderr, "--- <log path> ---" first; nullptr (not started) is
+//! skipped. For a failed test's TearDown.
+void print_logs(std::initializer_list<const ChildProcess*> processes);
+
+//! A folder /tmp/trocar-<name>-XXXXXX, removed with its content at the end of a test that passed,
+//! kept (and named on stderr) for one that failed.
+class TempDir {
+ public:
+  //! @throw std::runtime_error when the folder cannot be made.
+  explicit TempDir(const std::string& name);
+  ~TempDir();
+  TempDir(const TempDir&) = delete;
+  TempDir& operator=(const TempDir&) = delete;
+
+  const std::filesystem::path& path() const { return path_; }
+
+ private:
+  std::filesystem::path path_;
 };
 
 //! A UDP port no other concurrently running test picks: derived from the pid and a per-process

@@ -6,12 +6,10 @@
 // The recording is read back with lcm::LogFile. Nothing asserts how long anything took.
 #include <gtest/gtest.h>
 #include <signal.h>
-#include <stdlib.h>
 
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
-#include <functional>
 #include <iostream>
 #include <lcm/lcm-cpp.hpp>
 #include <map>
@@ -21,6 +19,7 @@
 #include <vector>
 
 #include "process.hpp"
+#include "system_support.hpp"
 #include "trocar/clearance_t.hpp"
 #include "trocar/controller_request_t.hpp"
 #include "trocar/heartbeat_t.hpp"
@@ -86,35 +85,17 @@ Recording read_recording(const std::string& path) {
 class Replay : public testing::Test {
  protected:
   void SetUp() override {
-    char pattern[] = "/tmp/trocar-replay-XXXXXX";
-    ASSERT_NE(mkdtemp(pattern), nullptr);
-    dir_ = pattern;
     record_url_ = udpm_url(unique_port());
     replay_url_ = udpm_url(unique_port());
     ASSERT_NE(record_url_, replay_url_);
   }
   void TearDown() override {
     if (HasFailure()) {
-      for (auto* p : {logger_.get(), sim_.get(), monitor_.get(), controller_.get(), fresh_.get(), player_.get()}) {
-        if (p) std::cerr << "--- " << p->log_path() << " ---\n" << p->log();
-      }
-      std::cerr << "kept " << dir_ << "\n";
-    } else {
-      std::error_code ec;
-      fs::remove_all(dir_, ec);
+      print_logs({logger_.get(), sim_.get(), monitor_.get(), controller_.get(), fresh_.get(), player_.get()});
     }
   }
 
-  static bool pump_until(lcm::LCM& lcm, const std::function<bool()>& pred, double timeout_s) {
-    const double deadline = monotonic_s() + timeout_s;
-    while (monotonic_s() < deadline) {
-      lcm.handleTimeout(5);
-      if (pred()) return true;
-    }
-    return pred();
-  }
-
-  fs::path dir_;
+  TempDir dir_{"replay"};
   std::string record_url_, replay_url_;
   std::unique_ptr<ChildProcess> logger_, sim_, monitor_, controller_, fresh_, player_;
 };
@@ -153,7 +134,7 @@ struct Listener {
 TEST_F(Replay, AFreshMonitorFedTheRecordedJointStatesPublishesTheRecordedClearance) {
   const std::string arm_path = kSource + "/config/arms/lab_arm.yaml";
   const std::string scenario = kSource + "/config/scenarios/report.yaml";
-  const std::string recording = (dir_ / "run.lcm").string();
+  const std::string recording = (dir_.path() / "run.lcm").string();
 
   // --- record a short run on record_url_ ---------------------------------------------------------
   {
@@ -181,44 +162,23 @@ TEST_F(Replay, AFreshMonitorFedTheRecordedJointStatesPublishesTheRecordedClearan
 
     // Joint 1 turns 20 deg: the links sweep past the ring, so the clearance changes.
     const std::vector<double> q0 = live.state.positions;
-    const int dof = static_cast<int>(q0.size());
-    plan_t plan{};
-    plan.utime = wall_utime();
-    plan.seq = 1;
-    plan.name = "replay test turn";
-    plan.joint_state_seq = live.state.seq;
-    plan.num_points = 2;
-    plan.num_joints = dof;
-    plan.time_from_start = {0.0, kPlanDuration};
-    plan.num_values = 2 * dof;
-    for (int k = 0; k < 2; ++k) {
-      for (int i = 0; i < dof; ++i) {
-        plan.positions.push_back(q0[static_cast<std::size_t>(i)] + (i == 0 && k == 1 ? 20.0 * kDeg : 0.0));
-        plan.velocities.push_back(0.0);
-      }
-    }
+    const plan_t plan = joint1_turn_plan(q0, live.state.seq, "replay test turn", 20.0 * kDeg, kPlanDuration, 0.0);
     live.lcm.publish("TROCAR_PLAN", &plan);
-    pump_until(live.lcm, [] { return false; }, 0.2);
-    controller_request_t track{};
-    track.utime = wall_utime();
-    track.seq = 1;
-    track.mode = controller_request_t::MODE_TRACK;
-    track.plan_seq = plan.seq;
-    track.time_scale = 1.0;
-    track.who = "replay_test";
+    pump_for(live.lcm, 0.2);
+    const controller_request_t track = track_request(plan, "replay_test");
     live.lcm.publish("TROCAR_CONTROLLER_REQUEST", &track);
     ASSERT_TRUE(pump_until(live.lcm, [&] { return live.status.mode == rcm_status_t::MODE_TRACK; }, 3.0))
         << "TRACK not entered";
     ASSERT_TRUE(pump_until(live.lcm, [&] { return std::abs(live.state.positions[0] - q0[0]) > 19.9 * kDeg; },
                            kPlanDuration + 10.0))
         << "the arm does not follow the plan";
-    pump_until(live.lcm, [] { return false; }, 0.3);  // a few still states at the end
+    pump_for(live.lcm, 0.3);  // a few still states at the end
 
     for (auto* p : {controller_.get(), monitor_.get(), sim_.get()}) {
       const ExitStatus exit = p->stop(SIGTERM, 5.0);
       EXPECT_TRUE(exit.exited && exit.code == 0) << p->log_path();
     }
-    pump_until(live.lcm, [] { return false; }, 0.3);  // datagrams in flight reach the logger
+    pump_for(live.lcm, 0.3);  // datagrams in flight reach the logger
     const ExitStatus exit = logger_->stop(SIGINT, 5.0);
     ASSERT_TRUE(exit.exited) << "lcm-logger did not end on SIGINT";
   }
@@ -251,7 +211,7 @@ TEST_F(Replay, AFreshMonitorFedTheRecordedJointStatesPublishesTheRecordedClearan
   while (player_->running() && monotonic_s() < deadline) replayed.lcm.handleTimeout(5);
   const ExitStatus played = player_->wait(1.0);
   ASSERT_TRUE(played.exited && played.code == 0) << "lcm-logplayer did not finish";
-  pump_until(replayed.lcm, [] { return false; }, 0.5);  // the last clearances
+  pump_for(replayed.lcm, 0.5);  // the last clearances
   EXPECT_GT(replayed.states, 0) << "lcm-logplayer published no joint state on " << replay_url_;
   const ExitStatus exit = fresh_->stop(SIGTERM, 5.0);
   EXPECT_TRUE(exit.exited && exit.code == 0) << fresh_->log_path();

@@ -101,26 +101,13 @@ bool wait_until(const std::function<bool()>& pred, double timeout_s) {
 
 class Spy : public testing::Test {
  protected:
-  void SetUp() override {
-    char pattern[] = "/tmp/trocar-spy-XXXXXX";
-    ASSERT_NE(mkdtemp(pattern), nullptr);
-    dir_ = pattern;
-    url_ = udpm_url(unique_port());
-  }
+  void SetUp() override { url_ = udpm_url(unique_port()); }
   void TearDown() override {
     // Everything this test started ends here, failed or not: spy first, then services, then X.
     for (auto* p : {spy_.get(), controller_.get(), monitor_.get(), sim_.get(), xvfb_.get()}) {
       if (p && p->running()) p->stop(SIGTERM, 5.0);
     }
-    if (HasFailure()) {
-      for (auto* p : {xvfb_.get(), spy_.get(), sim_.get(), monitor_.get(), controller_.get()}) {
-        if (p) std::cerr << "--- " << p->log_path() << " ---\n" << p->log();
-      }
-      std::cerr << "kept " << dir_ << "\n";
-    } else {
-      std::error_code ec;
-      fs::remove_all(dir_, ec);
-    }
+    if (HasFailure()) print_logs({xvfb_.get(), spy_.get(), sim_.get(), monitor_.get(), controller_.get()});
   }
 
   //! Runs `trocar args...` to its end with `env` added; its output in `output`.
@@ -190,7 +177,7 @@ class Spy : public testing::Test {
     ASSERT_TRUE(wait_running("rcm_controller"));
   }
 
-  fs::path dir_;
+  TempDir dir_{"spy"};
   std::string url_;
   std::unique_ptr<ChildProcess> xvfb_, sim_, monitor_, controller_, spy_;
 };
@@ -208,9 +195,10 @@ TEST_F(Spy, PrintCommandNamesJavaAndTheThreeJarsAndMissingPartsAreNamed) {
   EXPECT_TRUE(s.exited && s.code == 2) << out;
   EXPECT_NE(out.find("$DISPLAY is not set"), std::string::npos) << out;
 
-  s = trocar("bad_jar", {"spy", "--types-jar", (dir_ / "nope.jar").string()}, out, {"DISPLAY=:0"});
+  s = trocar("bad_jar", {"spy", "--types-jar", (dir_.path() / "nope.jar").string()}, out, {"DISPLAY=:0"});
   EXPECT_TRUE(s.exited && s.code == 2) << out;
-  EXPECT_NE(out.find("--types-jar " + (dir_ / "nope.jar").string() + ": no such file"), std::string::npos) << out;
+  EXPECT_NE(out.find("--types-jar " + (dir_.path() / "nope.jar").string() + ": no such file"), std::string::npos)
+      << out;
 }
 
 TEST_F(Spy, UnderXvfbFindsEveryProjectTypeAndDecodesTheLiveChannels) {
@@ -219,7 +207,7 @@ TEST_F(Spy, UnderXvfbFindsEveryProjectTypeAndDecodesTheLiveChannels) {
   start_system();
   if (HasFatalFailure()) return;
 
-  const fs::path table_path = dir_ / "spy-table.txt";
+  const fs::path table_path = dir_.path() / "spy-table.txt";
   spy_ = std::make_unique<ChildProcess>(
       TROCAR_EXE, std::vector<std::string>{"spy", "--lcm-url", url_}, log_path("trocar_spy"),
       std::vector<std::string>{"DISPLAY=" + display, "CLASSPATH=" + std::string(TROCAR_SPY_PROBE_JAR),
@@ -281,7 +269,7 @@ TEST_F(Spy, UnderXvfbFindsEveryProjectTypeAndDecodesTheLiveChannels) {
   table = parse_probe(read_file(table_path));
 
   // Screenshot of both windows (main table and the viewer), cropped to them.
-  const fs::path xwd = dir_ / "screen.xwd";
+  const fs::path xwd = dir_.path() / "screen.xwd";
   ChildProcess shot(TROCAR_XWD, {"-root", "-silent", "-display", display, "-out", xwd.string()}, log_path("xwd"));
   ASSERT_TRUE(shot.wait(30.0).exited) << shot.log();
   int width = 0, height = 0;

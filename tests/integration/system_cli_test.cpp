@@ -6,7 +6,6 @@
 // Timeouts are generous and nothing asserts how long anything took (shared, noisy machine).
 #include <gtest/gtest.h>
 #include <signal.h>
-#include <stdlib.h>
 
 #include <filesystem>
 #include <fstream>
@@ -133,10 +132,7 @@ struct FakeLatch {
 class SystemCliTest : public ::testing::Test {
  protected:
   void SetUp() override {
-    char pattern[] = "/tmp/trocar-system-cli-XXXXXX";
-    ASSERT_NE(mkdtemp(pattern), nullptr);
-    base_ = pattern;
-    run_dir_ = (base_ / "run").string();
+    run_dir_ = (base_.path() / "run").string();
     url_ = udpm_url(unique_port());
   }
   void TearDown() override {
@@ -145,17 +141,12 @@ class SystemCliTest : public ::testing::Test {
       Supervisor::stop_run_dir(run_dir_, 2.0);
     } catch (...) {
     }
-    if (!HasFailure()) {
-      std::error_code ec;
-      fs::remove_all(base_, ec);
-    } else {
-      std::cerr << "kept " << base_ << " (service logs in run/logs)\n";
-    }
+    if (HasFailure()) std::cerr << "service logs in " << run_dir_ << "/logs\n";
   }
   //! Runs `trocar args...` to its end; output in <base>/<label>.log.
   ExitStatus trocar(const std::string& label, const std::vector<std::string>& args, std::string& output,
                     const std::vector<std::string>& env = {}) {
-    ChildProcess child(TROCAR_EXE, args, (base_ / (label + ".log")).string(), env);
+    ChildProcess child(TROCAR_EXE, args, (base_.path() / (label + ".log")).string(), env);
     const ExitStatus status = child.wait(kCommandTimeout);
     output = child.log();
     return status;
@@ -164,14 +155,14 @@ class SystemCliTest : public ::testing::Test {
   ExitStatus safety(FakeLatch& fake, const std::string& label, std::vector<std::string> args, std::string& output) {
     args.insert(args.begin(), "safety");
     args.insert(args.end(), {"--lcm-url", url_});
-    ChildProcess child(TROCAR_EXE, args, (base_ / (label + ".log")).string());
+    ChildProcess child(TROCAR_EXE, args, (base_.path() / (label + ".log")).string());
     fake.serve(child);
     const ExitStatus status = child.wait(kCommandTimeout);
     output = child.log();
     return status;
   }
 
-  fs::path base_;
+  TempDir base_{"system-cli"};
   std::string run_dir_;
   std::string url_;
 };
@@ -228,7 +219,7 @@ TEST_F(SystemCliTest, UpStatusSafetyTeleopDown) {
     });
     const std::string command = "(echo w; sleep 1; echo i; sleep 1; echo q) | '" + std::string(TROCAR_EXE) +
                                 "' teleop --lcm-url '" + url_ + "'";
-    ChildProcess teleop("/bin/sh", {"-c", command}, (base_ / "teleop.log").string());
+    ChildProcess teleop("/bin/sh", {"-c", command}, (base_.path() / "teleop.log").string());
     const double end = monotonic_s() + kCommandTimeout;
     while (teleop.running() && monotonic_s() < end) node.handle_timeout(50);
     for (int i = 0; i < 20; ++i) node.handle_timeout(20);  // what is still in flight
@@ -262,7 +253,7 @@ TEST_F(SystemCliTest, UpStatusSafetyTeleopDown) {
 
 TEST_F(SystemCliTest, UpNamesAServiceThatDiesAtStartUpAndStopsTheOthers) {
   // Stand-ins beside a fake `--bin-dir`: the arm sim fails at once, the others would run forever.
-  const fs::path bin = base_ / "bin";
+  const fs::path bin = base_.path() / "bin";
   fs::create_directories(bin);
   auto script = [&](const char* name, const std::string& body) {
     std::ofstream(bin / name) << "#!/bin/sh\n" << body << "\n";
@@ -285,7 +276,7 @@ TEST_F(SystemCliTest, UpNamesAServiceThatDiesAtStartUpAndStopsTheOthers) {
 TEST_F(SystemCliTest, UpRefusesToStartWhenAnotherSystemsHeartbeatsAreOnItsUrlAndNamesThem) {
   FakeLatch other(url_);  // "another system": a monitor and a controller already on the URL
   ChildProcess up(TROCAR_EXE, {"up", "--no-planner", "--lcm-url", url_, "--run-dir", run_dir_},
-                  (base_ / "up-beside.log").string());
+                  (base_.path() / "up-beside.log").string());
   other.serve(up);
   const ExitStatus s = up.wait(kCommandTimeout);
   const std::string out = up.log();
@@ -355,34 +346,47 @@ TEST_F(SystemCliTest, SafetyStopNamesTheControllerThatDoesNotShowItsStopLatched)
 }
 
 TEST_F(SystemCliTest, SafetyClearReportsWhetherTheMonitorAcceptedItAndTheControllerReleased) {
-  std::string out;
-  {
+  struct Case {
+    const char* label;
+    bool accepts_clear;        // the monitor's answer
+    bool controller_releases;  // the controller's
+    std::vector<std::string> args;
+    int code;
+    std::vector<std::string> output;  // each in `trocar safety`'s output
+  };
+  const std::vector<Case> cases = {
+      {"clear-accepted",
+       true,
+       true,
+       {"clear"},
+       0,
+       {"cleared (was STOP (latched), cause operator", "distance_monitor (pid 5000) accepted the clear",
+        "rcm_controller (pid 5001): released its stop"}},
+      {"clear-refused",
+       false,
+       true,
+       {"clear", "--timeout", "1.5"},
+       1,
+       {"clear refused by distance_monitor (pid 5000)"}},
+      {"clear-not-released",
+       true,
+       false,
+       {"clear", "--timeout", "1.5"},
+       1,
+       {"distance_monitor (pid 5000) accepted the clear",
+        "rcm_controller (pid 5001): STILL LATCHED, stop latched, cause operator"}},
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.label);
     FakeLatch fake(url_);
     fake.monitor_latched = fake.controller_latched = true;
-    const ExitStatus s = safety(fake, "clear-accepted", {"clear"}, out);
-    EXPECT_TRUE(s.exited && s.code == 0) << out;
-    EXPECT_NE(out.find("cleared (was STOP (latched), cause operator"), std::string::npos) << out;
-    EXPECT_NE(out.find("distance_monitor (pid 5000) accepted the clear"), std::string::npos) << out;
-    EXPECT_NE(out.find("rcm_controller (pid 5001): released its stop"), std::string::npos) << out;
+    fake.accepts_clear = c.accepts_clear;
+    fake.controller_releases = c.controller_releases;
+    std::string out;
+    const ExitStatus s = safety(fake, c.label, c.args, out);
+    EXPECT_TRUE(s.exited && s.code == c.code) << out;
+    for (const std::string& text : c.output) EXPECT_NE(out.find(text), std::string::npos) << out;
     EXPECT_EQ(fake.clears, 1) << "a clear is one deliberate request, never repeated";
-  }
-  {
-    FakeLatch fake(url_);
-    fake.monitor_latched = fake.controller_latched = true;
-    fake.accepts_clear = false;
-    const ExitStatus s = safety(fake, "clear-refused", {"clear", "--timeout", "1.5"}, out);
-    EXPECT_TRUE(s.exited && s.code == 1) << out;
-    EXPECT_NE(out.find("clear refused by distance_monitor (pid 5000)"), std::string::npos) << out;
-  }
-  {
-    FakeLatch fake(url_);
-    fake.monitor_latched = fake.controller_latched = true;
-    fake.controller_releases = false;
-    const ExitStatus s = safety(fake, "clear-not-released", {"clear", "--timeout", "1.5"}, out);
-    EXPECT_TRUE(s.exited && s.code == 1) << out;
-    EXPECT_NE(out.find("distance_monitor (pid 5000) accepted the clear"), std::string::npos) << out;
-    EXPECT_NE(out.find("rcm_controller (pid 5001): STILL LATCHED, stop latched, cause operator"), std::string::npos)
-        << out;
   }
 }
 

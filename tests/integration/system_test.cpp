@@ -15,7 +15,6 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
-#include <functional>
 #include <iostream>
 #include <lcm/lcm-cpp.hpp>
 #include <memory>
@@ -25,6 +24,7 @@
 #include <vector>
 
 #include "process.hpp"
+#include "system_support.hpp"
 #include "trocar/arm_model.hpp"
 #include "trocar/controller_request_t.hpp"
 #include "trocar/heartbeat_t.hpp"
@@ -226,12 +226,10 @@ TEST(SystemDemo, ReportScenarioRunsOnTheSimulatedFirmwareThroughTheBridge) {
 }
 
 // The arm follows a slow plan when an incision is published whose ring passes through its forearm.
-class IncisionOntoTheArm : public testing::Test {
+class IncisionOntoTheArm : public BusTest {
  protected:
   void SetUp() override {
-    url_ = udpm_url(unique_port());
-    lcm_ = std::make_unique<lcm::LCM>(url_);
-    ASSERT_TRUE(lcm_->good()) << url_;
+    ASSERT_NO_FATAL_FAILURE(BusTest::SetUp());
     lcm_->subscribe("TROCAR_JOINT_STATE", &IncisionOntoTheArm::on_state, this);
     lcm_->subscribe("TROCAR_JOINT_COMMAND", &IncisionOntoTheArm::on_command, this);
     lcm_->subscribe("TROCAR_RCM_STATUS", &IncisionOntoTheArm::on_status, this);
@@ -239,23 +237,7 @@ class IncisionOntoTheArm : public testing::Test {
     lcm_->subscribe("TROCAR_HEARTBEAT", &IncisionOntoTheArm::on_heartbeat, this);
   }
   void TearDown() override {
-    if (HasFailure()) {
-      for (auto* p : {sim_.get(), monitor_.get(), controller_.get()}) {
-        if (p) std::cerr << "--- " << p->log_path() << " ---\n" << p->log();
-      }
-    }
-  }
-
-  bool pump_until(const std::function<bool()>& pred, double timeout_s) {
-    const double deadline = monotonic_s() + timeout_s;
-    while (monotonic_s() < deadline) {
-      lcm_->handleTimeout(5);
-      if (pred()) return true;
-    }
-    return pred();
-  }
-  void pump_for(double seconds) {
-    pump_until([] { return false; }, seconds);
+    if (HasFailure()) print_logs({sim_.get(), monitor_.get(), controller_.get()});
   }
 
   void on_state(const lcm::ReceiveBuffer*, const std::string&, const joint_state_t* msg) {
@@ -283,8 +265,6 @@ class IncisionOntoTheArm : public testing::Test {
     return std::find(running_.begin(), running_.end(), service) != running_.end();
   }
 
-  std::string url_;
-  std::unique_ptr<lcm::LCM> lcm_;
   std::unique_ptr<ChildProcess> sim_, monitor_, controller_;
   joint_state_t state_{};
   joint_command_t command_{};
@@ -322,30 +302,10 @@ TEST_F(IncisionOntoTheArm, LatchesAStopTheControllerHoldsAndTheArmStandsStill) {
   // A slow plan: joint 1 turns 30 deg in 6 s (5 deg/s, well inside lab_arm's 60 deg/s).
   const std::vector<double> q0 = state_.positions;
   const int dof = static_cast<int>(q0.size());
-  plan_t plan{};
-  plan.utime = wall_utime();
-  plan.seq = 1;
-  plan.name = "slow turn";
-  plan.joint_state_seq = state_.seq;
-  plan.num_points = 2;
-  plan.num_joints = dof;
-  plan.time_from_start = {0.0, 6.0};
-  plan.num_values = 2 * dof;
-  for (int k = 0; k < 2; ++k) {
-    for (int i = 0; i < dof; ++i) {
-      plan.positions.push_back(q0[static_cast<std::size_t>(i)] + (i == 0 && k == 1 ? 30.0 * kDeg : 0.0));
-      plan.velocities.push_back(i == 0 ? 5.0 * kDeg : 0.0);
-    }
-  }
+  const plan_t plan = joint1_turn_plan(q0, state_.seq, "slow turn", 30.0 * kDeg, 6.0, 5.0 * kDeg);
   lcm_->publish("TROCAR_PLAN", &plan);
   pump_for(0.2);
-  controller_request_t track{};
-  track.utime = wall_utime();
-  track.seq = 1;
-  track.mode = controller_request_t::MODE_TRACK;
-  track.plan_seq = plan.seq;
-  track.time_scale = 1.0;
-  track.who = "system_test";
+  controller_request_t track = track_request(plan, "system_test");
   lcm_->publish("TROCAR_CONTROLLER_REQUEST", &track);
   ASSERT_TRUE(pump_until([this] { return status_.mode == rcm_status_t::MODE_TRACK; }, 3.0)) << "TRACK not entered";
   ASSERT_TRUE(pump_until([this, &q0] { return std::abs(state_.positions[0] - q0[0]) > 5.0 * kDeg; }, 5.0))

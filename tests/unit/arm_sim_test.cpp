@@ -13,6 +13,7 @@
 #include <string>
 #include <vector>
 
+#include "thrown_message.hpp"
 #include "trocar/error.hpp"
 #include "trocar/heartbeat_t.hpp"
 #include "trocar/service/clock.hpp"
@@ -21,6 +22,7 @@ namespace trocar {
 namespace {
 
 using service::Reject;
+using test::thrown_message;
 
 constexpr double kTol = 1e-12;
 constexpr double kDeg = std::numbers::pi / 180.0;
@@ -54,6 +56,13 @@ joint_command_t command(const JointVector& q, int64_t now, int64_t seq) {
 
 service::Verdict send(ArmSim& sim, const joint_command_t& msg, int64_t now) {
   return sim.on_command(msg, now, now + kWall);
+}
+
+//! A sim (exact config) that started at time 0 and accepted a command towards `goal` then.
+ArmSim commanded_at_start(const ArmModel& arm, const JointVector& goal) {
+  ArmSim sim(arm, exact_config(), 0);
+  EXPECT_TRUE(send(sim, command(goal, 0, 0), 0).ok());
+  return sim;
 }
 
 //! Steps `sim` in kStepUs increments from its current time to `until` [us].
@@ -136,13 +145,11 @@ TEST(ArmSim, SmallStepConvergesWithTheFirstOrderLag) {
 
 TEST(ArmSim, ResultDoesNotDependOnTheStepSize) {
   const ArmModel arm = lab_arm();
-  ArmSim fine(arm, exact_config(), 0);
-  ArmSim coarse(arm, exact_config(), 0);
   JointVector goal = arm.mid_range();
   goal[0] += 3 * kDeg;
   goal[3] -= 0.7 * kDeg;
-  ASSERT_TRUE(send(fine, command(goal, 0, 0), 0).ok());
-  ASSERT_TRUE(send(coarse, command(goal, 0, 0), 0).ok());
+  ArmSim fine = commanded_at_start(arm, goal);
+  ArmSim coarse = commanded_at_start(arm, goal);
   for (int64_t t = 100; t <= 90 * kMs; t += 100) fine.step(t);
   coarse.step(90 * kMs);
   for (int i = 0; i < arm.dof(); ++i) {
@@ -195,12 +202,10 @@ TEST(ArmSim, QuantisedTargetIsClampedInsideTheJointLimits) {
 
 TEST(ArmSim, StaleCommandStreamHoldsTheLastPosition) {
   const ArmModel arm = lab_arm();
-  ArmSim sim(arm, exact_config(), 0);
-  ArmSim reference(arm, exact_config(), 0);
-  JointVector goal = sim.positions();
+  JointVector goal = arm.mid_range();  // where a sim starts
   goal[0] += 40 * kDeg;
-  ASSERT_TRUE(send(sim, command(goal, 0, 0), 0).ok());
-  ASSERT_TRUE(send(reference, command(goal, 0, 0), 0).ok());
+  ArmSim sim = commanded_at_start(arm, goal);
+  ArmSim reference = commanded_at_start(arm, goal);
   reference.step(100 * kMs);  // exactly when the 100 ms timeout expires
   run_until(sim, 400 * kMs);
   EXPECT_EQ(sim.motion(), ArmMotion::kHolding);
@@ -325,13 +330,7 @@ TEST(ArmSim, StateMessageCarriesTheStateAndSequence) {
 // --- configuration --------------------------------------------------------------------------
 
 std::string config_error(const ArmSimConfig& config) {
-  try {
-    config.validate(lab_arm());
-  } catch (const ConfigError& e) {
-    return e.what();
-  }
-  ADD_FAILURE() << "expected a ConfigError";
-  return {};
+  return thrown_message<ConfigError>([&] { config.validate(lab_arm()); }, "expected a ConfigError");
 }
 
 TEST(ArmSimConfig, RejectsValuesWithMessagesNamingFieldValueAndExpectation) {
@@ -404,21 +403,11 @@ TEST(ArmSimConfig, ShippedExampleFileLoadsAndValidates) {
 TEST(ArmSimConfig, YamlUnknownKeyOrBadNumberNamesTheField) {
   const TempFile typo("quantun: 0.1\n");
   ArmSimConfig config;
-  try {
-    load_arm_sim_config(typo.path(), config);
-    FAIL() << "expected a ConfigError";
-  } catch (const ConfigError& e) {
-    EXPECT_NE(std::string(e.what()).find("quantun: unknown key"), std::string::npos) << e.what();
-  }
+  std::string what = thrown_message<ConfigError>([&] { load_arm_sim_config(typo.path(), config); });
+  EXPECT_NE(what.find("quantun: unknown key"), std::string::npos) << what;
   const TempFile bad("time_constant: fast\n");
-  try {
-    load_arm_sim_config(bad.path(), config);
-    FAIL() << "expected a ConfigError";
-  } catch (const ConfigError& e) {
-    EXPECT_NE(std::string(e.what()).find("time_constant: 'fast' is not a number"),
-              std::string::npos)
-        << e.what();
-  }
+  what = thrown_message<ConfigError>([&] { load_arm_sim_config(bad.path(), config); });
+  EXPECT_NE(what.find("time_constant: 'fast' is not a number"), std::string::npos) << what;
 }
 
 TEST(ArmSimConfig, FlagsOverrideTheFileAndConvertUnits) {

@@ -50,6 +50,10 @@ class Rig {
       fw_->step_frames(1);
       wire::Packet reply{};
       if (port_open_ && fw_->poll(fw_ms_, &reply)) deliver(reply);
+      std::vector<wire::Packet> arrived;
+      arrived.swap(on_the_line_);
+      for (const wire::Packet& r : arrived) deliver(r);
+      if (!arrived.empty()) pump();
       core_.tick(now_);
       pump();
     }
@@ -109,6 +113,13 @@ class Rig {
   void accept(const service::ClearId& clear) { accepted_ = clear; }
   //! An operator's clear that the monitor accepts at once.
   void clear() { accept(operate(safety_command_t::REQUEST_CLEAR)); }
+  //! An earlier host session armed the firmware (and died): ARMED, default configuration.
+  void arm_firmware_elsewhere() {
+    wire::Packet arm = make_arm(0);
+    arm.seq = 7;
+    wire::Packet reply{};
+    fw_->handle(arm, fw_ms_, &reply);
+  }
   //! The board resets (power glitch, a DTR pulse): a new firmware on the same open port.
   void reset_firmware() {
     fw_ = std::make_unique<firmware::ServoSupervisor>(wire::kBoardAtmega328p);
@@ -120,6 +131,32 @@ class Rig {
     Pulses p{};
     EXPECT_EQ(cal_.to_pulses(q.data(), p), MapStatus::kOk);
     return p;
+  }
+  //! The configuration the firmware runs with (GET_CONFIG asked of a copy: the bridge's line and
+  //! the firmware's sequence numbers stay as they are).
+  wire::ConfigBody firmware_config() const {
+    firmware::ServoSupervisor copy = *fw_;
+    wire::Packet ask{};
+    ask.type = wire::PacketType::kGetConfig;
+    wire::Packet reply{};
+    EXPECT_TRUE(copy.handle(ask, fw_ms_, &reply));
+    return reply.config;
+  }
+  //! True when the firmware runs with the bridge's calibration limits and slew, not its defaults.
+  ::testing::AssertionResult configured_by_bridge() {
+    const wire::ConfigBody c = firmware_config();
+    if (c.slew_us_per_s != core_.firmware_slew()) {
+      return ::testing::AssertionFailure()
+             << "firmware slew " << c.slew_us_per_s << " us/s, bridge's " << core_.firmware_slew() << " us/s";
+    }
+    for (std::size_t j = 0; j < 6; ++j) {
+      if (c.pulse_min_us[j] != cal_.joints[j].min_us || c.pulse_max_us[j] != cal_.joints[j].max_us) {
+        return ::testing::AssertionFailure()
+               << "joint " << j + 1 << " pulse limits [" << c.pulse_min_us[j] << ", " << c.pulse_max_us[j]
+               << "] us, calibration [" << cal_.joints[j].min_us << ", " << cal_.joints[j].max_us << "] us";
+      }
+    }
+    return ::testing::AssertionSuccess();
   }
   Pulses applied() const {
     Pulses p{};
@@ -147,6 +184,12 @@ class Rig {
   int64_t now() const { return now_; }
   void advance(int64_t dt) { now_ += dt; }
   bool port_present = true;
+  //! The port is a pseudo-terminal (the simulated firmware's), as --auto-arm needs.
+  bool pseudo_terminal = true;
+  //! The firmware's answers reach the bridge one period later (serial latency), not at once.
+  bool delay_replies = false;
+  //! Disarm packets still to be lost on the line (not reaching the firmware) [count].
+  int lose_disarms = 0;
 
  private:
   void deliver(const wire::Packet& reply) { core_.on_frame(wire::Status::kOk, reply, now_); }
@@ -159,7 +202,7 @@ class Rig {
       if (out.open_port) {
         port_open_ = port_present;
         if (port_open_) {
-          core_.on_port_opened("/dev/sim", now_);
+          core_.on_port_opened("/dev/sim", pseudo_terminal, now_);
         } else {
           core_.on_port_failed("cannot open /dev/sim: No such file or directory", now_);
         }
@@ -172,8 +215,17 @@ class Rig {
           for (std::size_t j = 0; j < q.size(); ++j) q[j] = p.command.pulse_us[j];
           moves_.push_back(q);
         }
+        if (p.type == wire::PacketType::kDisarm && lose_disarms > 0) {
+          --lose_disarms;
+          continue;
+        }
         wire::Packet reply{};
-        if (fw_->handle(p, fw_ms_, &reply)) deliver(reply);
+        if (!fw_->handle(p, fw_ms_, &reply)) continue;
+        if (delay_replies) {
+          on_the_line_.push_back(reply);
+        } else {
+          deliver(reply);
+        }
       }
       if (out.publish_state) core_.fill_state(state_, kWall + now_);
       if (out.publish_status) core_.fill_status(status_, kWall + now_);
@@ -189,6 +241,7 @@ class Rig {
   service::ClearId accepted_{};
   int64_t command_seq_ = 0, monitor_seq_ = 0, operator_seq_ = 0;
   std::vector<wire::Packet> sent_;
+  std::vector<wire::Packet> on_the_line_;  // answers not yet delivered (delay_replies)
   std::vector<Pulses> moves_;
   std::vector<std::string> events_;
   joint_state_t state_{};
@@ -374,6 +427,103 @@ TEST(BridgeCore, WithoutRequiredSafetyAndNoMonitorEverAClearReleasesDirectly) {
   EXPECT_EQ(rig.applied(), rig.expected(kPoseA));
 }
 
+// Finding: a stop that arrived while the arm packet was on the line left the firmware ARMED under
+// a latched stop: the bridge ignored the ack and sent no disarm; the watchdog faulted it later.
+TEST(BridgeCore, AStopWhileTheArmPacketIsOnTheLineStillDisarmsTheFirmware) {
+  Rig rig(auto_arm());
+  rig.delay_replies = true;
+  for (int i = 0; i < 50 && rig.count(wire::PacketType::kArm) == 0; ++i) rig.step();
+  ASSERT_EQ(rig.count(wire::PacketType::kArm), 1);
+  ASSERT_EQ(rig.fw().state(), wire::ArmState::kArmed);
+  ASSERT_FALSE(rig.core().armed()) << "the ack is still on the line";
+  rig.operate(safety_command_t::REQUEST_STOP);
+  ASSERT_TRUE(rig.core().latch().latched());
+  rig.step(5);
+  EXPECT_EQ(rig.fw().state(), wire::ArmState::kDisarmed);
+  EXPECT_GE(rig.count(wire::PacketType::kDisarm), 1);
+  rig.step(20);  // 0.4 s: past the firmware's 0.25 s watchdog
+  EXPECT_EQ(rig.fw().state(), wire::ArmState::kDisarmed) << "disarmed, not left to fault";
+  EXPECT_FALSE(rig.core().armed());
+}
+
+// Finding: a disarm lost on the line was never sent again.
+TEST(BridgeCore, ADisarmLostOnTheLineIsSentAgainWhileTheFirmwareReportsArmed) {
+  Rig rig(auto_arm());
+  rig.run(kPoseA, 60);
+  ASSERT_TRUE(rig.core().armed());
+  rig.lose_disarms = 1;
+  rig.operate(safety_command_t::REQUEST_STOP);
+  ASSERT_EQ(rig.count(wire::PacketType::kDisarm), 1);
+  ASSERT_EQ(rig.fw().state(), wire::ArmState::kArmed) << "the disarm was lost";
+  rig.step(10);  // 0.2 s, inside the firmware's 0.25 s watchdog
+  EXPECT_EQ(rig.fw().state(), wire::ArmState::kDisarmed);
+  const int disarms = rig.count(wire::PacketType::kDisarm);
+  EXPECT_EQ(disarms, 2) << "sent again once, after the retry interval";
+  rig.step(25);
+  EXPECT_EQ(rig.count(wire::PacketType::kDisarm), disarms) << "not repeated once the firmware reports DISARMED";
+  EXPECT_EQ(rig.applied(), rig.expected(kPoseA));
+}
+
+// Finding: a configuration the firmware refused because an earlier session had left it ARMED was
+// taken as applied; the bridge later armed it with the firmware's defaults (slew 2000 us/s).
+TEST(BridgeCore, AConfigRefusedBecauseTheFirmwareWasLeftArmedIsSentAgainAfterADisarm) {
+  Rig rig;
+  rig.arm_firmware_elsewhere();
+  rig.run(kPoseA, 10);  // 0.2 s, inside the firmware's watchdog
+  EXPECT_EQ(rig.core().link_state(), LinkState::kConnected);
+  EXPECT_EQ(rig.fw().state(), wire::ArmState::kDisarmed) << "disarmed by the bridge, not left to its watchdog";
+  EXPECT_TRUE(rig.configured_by_bridge());
+  rig.clear();
+  rig.run(kPoseA, 60);
+  ASSERT_TRUE(rig.core().armed());
+  EXPECT_TRUE(rig.configured_by_bridge());
+  EXPECT_EQ(rig.applied(), rig.expected(kPoseA));
+}
+
+TEST(BridgeCore, AutoArmDoesNotArmAFirmwareFoundArmedByAnEarlierSession) {
+  Rig rig(auto_arm());
+  rig.arm_firmware_elsewhere();
+  rig.run(kPoseA, 20);
+  EXPECT_EQ(rig.core().link_state(), LinkState::kConnected);
+  EXPECT_TRUE(rig.configured_by_bridge());
+  EXPECT_FALSE(rig.core().armed());
+  EXPECT_EQ(rig.count(wire::PacketType::kArm), 0);
+  EXPECT_NE(std::string(rig.core().latch().reason()).find("--auto-arm refused"), std::string::npos)
+      << rig.core().latch().reason();
+}
+
+// Finding: after a reset on an open port the firmware ran its power-up defaults (slew 2000 us/s,
+// pulse limits 500..2500 us): the bridge configured it only while connecting, then re-armed it so.
+TEST(BridgeCore, AFirmwareResetOnAnOpenPortIsConfiguredAgainBeforeItIsArmed) {
+  Rig rig(auto_arm());
+  rig.run(kPoseA, 60);
+  ASSERT_TRUE(rig.configured_by_bridge());
+  rig.reset_firmware();
+  rig.run(kPoseB, 5);
+  EXPECT_TRUE(rig.core().latch().latched());
+  EXPECT_TRUE(rig.configured_by_bridge()) << "configured again before any clear";
+  rig.clear();
+  rig.run(kPoseB, 10);
+  ASSERT_TRUE(rig.core().armed());
+  EXPECT_TRUE(rig.configured_by_bridge());
+  EXPECT_EQ(rig.count(wire::PacketType::kConfig), 2);
+}
+
+// A reset of a firmware that never had pulses shows only in its clock going back.
+TEST(BridgeCore, AResetSeenOnlyInTheFirmwareClockGoingBackIsConfiguredAgain) {
+  Rig rig;
+  rig.run(kPoseA, 20);
+  ASSERT_TRUE(rig.configured_by_bridge());
+  rig.reset_firmware();
+  rig.run(kPoseA, 10);
+  EXPECT_TRUE(rig.configured_by_bridge());
+  rig.clear();
+  rig.run(kPoseA, 60);
+  ASSERT_TRUE(rig.core().armed());
+  EXPECT_TRUE(rig.configured_by_bridge());
+  EXPECT_EQ(rig.applied(), rig.expected(kPoseA));
+}
+
 TEST(BridgeCore, AutoArmArmsOnlyAFirmwareAtPowerUpAndOnlyAtTheFirstConnection) {
   Rig rig(auto_arm());
   rig.run(kPoseA, 5);
@@ -390,6 +540,21 @@ TEST(BridgeCore, AutoArmArmsOnlyAFirmwareAtPowerUpAndOnlyAtTheFirstConnection) {
   EXPECT_EQ(rig.core().latch().cause(), safety_t::CAUSE_INTERNAL);
   EXPECT_NE(std::string(rig.core().latch().reason()).find("link lost"), std::string::npos)
       << rig.core().latch().reason();
+}
+
+// Finding: --auto-arm armed without any accepted clear on whatever port it had, a real arm's too.
+TEST(BridgeCore, AutoArmIsRefusedOnAPortThatIsNotAPseudoTerminal) {
+  Rig rig(auto_arm());
+  rig.pseudo_terminal = false;
+  rig.run(kPoseA, 20);
+  EXPECT_EQ(rig.core().link_state(), LinkState::kConnected);
+  EXPECT_FALSE(rig.core().armed());
+  EXPECT_EQ(rig.count(wire::PacketType::kArm), 0);
+  EXPECT_TRUE(rig.logged("--auto-arm refused: /dev/sim is not a pseudo-terminal"));
+  rig.clear();
+  rig.run(kPoseA, 60);
+  EXPECT_TRUE(rig.core().armed()) << "an accepted clear arms it as usual";
+  EXPECT_EQ(rig.applied(), rig.expected(kPoseA));
 }
 
 TEST(BridgeCore, BridgeStatusCarriesArmedAndTheLatchedStop) {

@@ -51,6 +51,18 @@ std::vector<Packet> accepted(const Bytes& bytes) {
   return out;
 }
 
+// Every verdict but kIncomplete of a fresh accumulator fed `stream` byte by byte; `last` is the
+// last packet it decoded.
+std::vector<Status> verdicts_of(const Bytes& stream, Packet& last) {
+  wire::FrameAccumulator acc;
+  std::vector<Status> verdicts;
+  for (const std::uint8_t b : stream) {
+    const Status s = acc.push(b, &last);
+    if (s != Status::kIncomplete) verdicts.push_back(s);
+  }
+  return verdicts;
+}
+
 constexpr PacketType kAllTypes[] = {PacketType::kCommand, PacketType::kStatus,    PacketType::kPing,
                                     PacketType::kPong,    PacketType::kArm,       PacketType::kDisarm,
                                     PacketType::kConfig,  PacketType::kGetStatus, PacketType::kGetConfig};
@@ -400,13 +412,8 @@ TEST(BridgeAccumulator, ResynchronisesOnTheDelimiterAfterGarbage) {
   const Bytes f = encode(ping);
   Bytes stream = {0x13, 0x37, 0xFF, 0x42, 0x00};  // line noise ended by a delimiter
   stream.insert(stream.end(), f.begin(), f.end());
-  wire::FrameAccumulator acc;
   Packet p{};
-  std::vector<Status> verdicts;
-  for (const std::uint8_t b : stream) {
-    const Status s = acc.push(b, &p);
-    if (s != Status::kIncomplete) verdicts.push_back(s);
-  }
+  const std::vector<Status> verdicts = verdicts_of(stream, p);
   ASSERT_EQ(verdicts.size(), 2u);
   EXPECT_NE(verdicts[0], Status::kOk);
   EXPECT_EQ(verdicts[1], Status::kOk);
@@ -418,16 +425,8 @@ TEST(BridgeAccumulator, DropsAnOverlongFrameAndRecovers) {
   stream.push_back(0x00);
   const Bytes f = encode(trocar::bridge::make_get_config(5));
   stream.insert(stream.end(), f.begin(), f.end());
-  wire::FrameAccumulator acc;
   Packet p{};
-  std::vector<Status> verdicts;
-  for (const std::uint8_t b : stream) {
-    const Status s = acc.push(b, &p);
-    if (s != Status::kIncomplete) verdicts.push_back(s);
-  }
-  ASSERT_EQ(verdicts.size(), 2u);
-  EXPECT_EQ(verdicts[0], Status::kFramingError);
-  EXPECT_EQ(verdicts[1], Status::kOk);
+  EXPECT_EQ(verdicts_of(stream, p), (std::vector<Status>{Status::kFramingError, Status::kOk}));
   EXPECT_EQ(p.type, PacketType::kGetConfig);
 }
 

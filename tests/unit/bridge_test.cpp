@@ -28,6 +28,7 @@ constexpr double kAngleTol = 0.5 / 318.0;  // half a microsecond of pulse [rad]
 struct FakeFirmware {
   bool present = true;  // false: open() fails (port vanished)
   bool hangup = false;  // next read reports a hang-up
+  bool pty = true;      // the port is a pseudo-terminal (the simulated firmware's)
   bool is_open = false;
   wire::ArmState state = wire::ArmState::kDisarmed;
   bool outputs = false;
@@ -122,12 +123,16 @@ struct FakeFirmware {
     none.type = wire::PacketType::kCommand;
     reply_status(none, wire::RequestResult::kOk, true);
   }
-  //! The board resets with the port open: disarmed, no pulses, clock from zero.
+  //! The board resets with the port open: what the firmware holds in RAM is gone (ServoSupervisor's
+  //! constructor): disarmed, no pulses, default configuration, counters and clock from zero.
   void reset() {
     state = wire::ArmState::kDisarmed;
     outputs = false;
     applied = {};
+    config = wire::default_config();
     uptime_ms = 0;
+    trips = 0;
+    acc.reset();
   }
   int count(wire::PacketType type) const {
     int n = 0;
@@ -169,6 +174,7 @@ class FakeTransport final : public Transport {
     return IoStatus::kOk;
   }
   const std::string& port() const override { return port_; }
+  bool pseudo_terminal() const override { return fw_.is_open && fw_.pty; }
 
  private:
   FakeFirmware& fw_;
@@ -502,6 +508,13 @@ TEST_F(BridgeTest, AfterAFirmwareResetTheFirstCommandRampsFromTheLastReportedPul
   ASSERT_GT(fw_.moves.size(), from + 1);
   EXPECT_EQ(fw_.moves[from], expected(kPoseA)) << "the first pulses are where the arm was";
   EXPECT_LE(largest_step(from), kStepLimitUs);
+  // Re-armed with the bridge's configuration, not the power-up defaults (2000 us/s, 500..2500 us).
+  EXPECT_EQ(fw_.count(wire::PacketType::kConfig), 2);
+  EXPECT_EQ(fw_.config.slew_us_per_s, 334u);
+  for (std::size_t j = 0; j < 6; ++j) {
+    EXPECT_EQ(fw_.config.pulse_min_us[j], calibration_.joints[j].min_us) << "joint " << j + 1;
+    EXPECT_EQ(fw_.config.pulse_max_us[j], calibration_.joints[j].max_us) << "joint " << j + 1;
+  }
 }
 
 TEST_F(BridgeTest, HangupTakesTheLinkDownReconnectsWithBackoffAndWaitsForAnAcceptedClear) {

@@ -41,6 +41,22 @@ struct PtyMaster {
   }
 };
 
+//! A pty master and a TermiosTransport (115200 baud) opened on its slave side, unless `error` says
+//! why not.
+struct OpenedPty {
+  OpenedPty() : transport(master.slave, 115200) {
+    if (master.slave.empty()) {
+      error = "no pseudo-terminal from /dev/pts/ptmx";
+    } else {
+      opened = transport.open(error);
+    }
+  }
+  PtyMaster master;
+  TermiosTransport transport;
+  std::string error;
+  bool opened = false;
+};
+
 IoStatus read_until_data_or_status(TermiosTransport& t, std::array<std::uint8_t, 64>& buf, std::size_t& n) {
   for (int i = 0; i < 200; ++i) {
     const IoStatus s = t.read(buf, n);
@@ -51,26 +67,23 @@ IoStatus read_until_data_or_status(TermiosTransport& t, std::array<std::uint8_t,
 }
 
 TEST(TermiosTransport, CarriesBytesBothWaysOnAPseudoTerminal) {
-  PtyMaster master;
-  ASSERT_FALSE(master.slave.empty());
-  TermiosTransport t(master.slave, 115200);
-  std::string error;
-  ASSERT_TRUE(t.open(error)) << error;
+  OpenedPty pty;
+  ASSERT_TRUE(pty.opened) << pty.error;
   const std::uint8_t out[3] = {1, 0, 2};
-  ASSERT_EQ(t.write(out), IoStatus::kOk);
+  ASSERT_EQ(pty.transport.write(out), IoStatus::kOk);
   std::uint8_t got[8] = {};
-  pollfd pfd{master.fd, POLLIN, 0};
+  pollfd pfd{pty.master.fd, POLLIN, 0};
   ASSERT_EQ(::poll(&pfd, 1, 1000), 1);
-  EXPECT_EQ(::read(master.fd, got, sizeof(got)), 3);
+  EXPECT_EQ(::read(pty.master.fd, got, sizeof(got)), 3);
   EXPECT_EQ(got[2], 2);
   const std::uint8_t in[2] = {9, 8};
-  ASSERT_EQ(::write(master.fd, in, 2), 2);
+  ASSERT_EQ(::write(pty.master.fd, in, 2), 2);
   std::array<std::uint8_t, 64> buf{};
   std::size_t n = 0;
-  EXPECT_EQ(read_until_data_or_status(t, buf, n), IoStatus::kOk);
+  EXPECT_EQ(read_until_data_or_status(pty.transport, buf, n), IoStatus::kOk);
   EXPECT_EQ(n, 2u);
   n = 0;
-  EXPECT_EQ(t.read(buf, n), IoStatus::kOk);  // nothing pending is not a hang-up
+  EXPECT_EQ(pty.transport.read(buf, n), IoStatus::kOk);  // nothing pending is not a hang-up
   EXPECT_EQ(n, 0u);
 }
 
@@ -138,17 +151,14 @@ TEST(TermiosTransport, ASecondOpenOfTheSamePortIsRefusedNamingThePort) {
 }
 
 TEST(TermiosTransport, ReportsAHangupWhenTheMasterCloses) {
-  PtyMaster master;
-  ASSERT_FALSE(master.slave.empty());
-  TermiosTransport t(master.slave, 115200);
-  std::string error;
-  ASSERT_TRUE(t.open(error)) << error;
-  master.close();
+  OpenedPty pty;
+  ASSERT_TRUE(pty.opened) << pty.error;
+  pty.master.close();
   std::array<std::uint8_t, 64> buf{};
   std::size_t n = 0;
-  EXPECT_EQ(read_until_data_or_status(t, buf, n), IoStatus::kHangup);
+  EXPECT_EQ(read_until_data_or_status(pty.transport, buf, n), IoStatus::kHangup);
   const std::uint8_t out[1] = {0};
-  EXPECT_NE(t.write(out), IoStatus::kOk);
+  EXPECT_NE(pty.transport.write(out), IoStatus::kOk);
 }
 
 TEST(TermiosTransport, OpeningAVanishedPathFailsWithItsName) {
@@ -177,6 +187,28 @@ TEST(SerialPortTransport, ParsesUsbIdsAndFindsTheFirstMatchingPort) {
   std::string error;
   EXPECT_FALSE(t.open(error));
   EXPECT_NE(error.find("auto"), std::string::npos) << error;
+}
+
+// Finding: when libserialport failed after the port was open, the port was closed with HUPCL set
+// (a USB serial port starts with it, sp_open() sets it): the close dropped DTR and the next open
+// reset an Uno. libserialport cannot open a pty (ARCHITECTURE §4), which makes one the failure path.
+TEST(SerialPortTransport, AFailedOpenLeavesThePortWithoutHangupOnClose) {
+  PtyMaster master;
+  ASSERT_FALSE(master.slave.empty());
+  termios before{};
+  ASSERT_EQ(::tcgetattr(master.fd, &before), 0);
+  before.c_cflag |= HUPCL;  // as a ttyACM starts (on a master, the slave's settings)
+  ASSERT_EQ(::tcsetattr(master.fd, TCSANOW, &before), 0);
+  SerialPortTransport t(master.slave, 115200, {});
+  std::string error;
+  ASSERT_FALSE(t.open(error)) << "libserialport opened a pty";
+  EXPECT_FALSE(t.is_open());
+  EXPECT_NE(error.find(master.slave), std::string::npos) << error;
+  termios after{};
+  ASSERT_EQ(::tcgetattr(master.fd, &after), 0);
+  std::cout << "[ flags    ] " << master.slave << " after the failed open (" << error << "): " << describe_flags(after)
+            << "\n";
+  EXPECT_EQ(after.c_cflag & HUPCL, 0u) << "the close dropped DTR: an Uno resets on the next open";
 }
 
 }  // namespace

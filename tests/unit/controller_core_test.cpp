@@ -1,10 +1,12 @@
 // ControllerCore driven directly with explicit times (no LCM, no clock): a tiny kinematic arm
-// (joint state = last command, optionally frozen or offset) and a stand-in distance monitor that
-// publishes a verdict every 0.1 s naming the last clear it accepted. Modes, TRACK, RCM, incision
-// bounds, the stop latch in its follower role, supervision, and the review's findings (issue 9):
-// incision walk and drift, rcm_gain floor and RCM error supervision, ramps from the measured state,
-// a stale state held where the arm was measured, operator stop, monitor lost or restarted, clears
-// in every order.
+// (joint state = last command, or following it with a first-order lag; optionally frozen or
+// offset) and a stand-in distance monitor that publishes a verdict every 0.1 s naming the last
+// clear it accepted. Modes, TRACK, RCM, incision bounds, the stop latch in its follower role,
+// supervision, and the review's findings (issue 9 and review 1): incision walk and drift (also
+// during HOLD), rcm_gain floor and RCM error supervision (in every mode while the tool is in),
+// TRACK refused with the tool inserted, a command continuous on every start and stop (lagging
+// arm), a stale state freezes the command, operator stop from any clock, monitor lost or
+// restarted, clears in every order, configuration ranges, no allocation in step().
 #include "controller_core.hpp"
 
 #include <gtest/gtest.h>
@@ -17,6 +19,7 @@
 #include <string>
 #include <vector>
 
+#include "allocation_counter.hpp"
 #include "controller_messages.hpp"
 #include "trocar/error.hpp"
 
@@ -121,11 +124,23 @@ class ControllerCoreTest : public testing::Test {
     ++steps_;
     if (with_state) publish_state();
     previous_command_ = command_.positions;
+#if TROCAR_COUNT_ALLOCATIONS
+    g_counting = count_allocations_;
+#endif
     out_ = core_->step(now_, command_, status_);
+#if TROCAR_COUNT_ALLOCATIONS
+    g_counting = false;
+#endif
     if (out_.command) {
       ++commands_;
+      if (commands_ > 1) worst_step_ = std::max(worst_step_, last_step_speed_ratio());
       if (!frozen_) {
-        for (int i = 0; i < arm_.dof(); ++i) q_arm_[i] = command_.positions[static_cast<std::size_t>(i)];
+        // A servo with a first-order lag, or (lag_ = 0) an arm that is where it was commanded.
+        const double follow = lag_ > 0.0 ? 1.0 - std::exp(-static_cast<double>(kStepUs) * 1e-6 / lag_) : 1.0;
+        for (int i = 0; i < arm_.dof(); ++i) {
+          const double target = command_.positions[static_cast<std::size_t>(i)];
+          q_arm_[i] = lag_ > 0.0 ? q_arm_[i] + follow * (target - q_arm_[i]) : target;
+        }
       }
     }
     core_->events().clear();
@@ -156,6 +171,52 @@ class ControllerCoreTest : public testing::Test {
     for (int i = 0; i < 5; ++i) step();
     ASSERT_TRUE(request(controller_request_t::MODE_RCM).ok());
     ASSERT_EQ(core_->mode(), ControllerMode::kRcm);
+  }
+
+  //! In RCM: inserts at 4 cm/s until the arm is `depth` [m] past the incision point, then v_u = 0.
+  void insert_to(double depth) {
+    for (int i = 0; i < 5000 && rcm_at(q_arm_).depth < depth; ++i) run(1, 0.04);
+    publish_tool_motion(0.0);
+    step();
+    ASSERT_GE(rcm_at(q_arm_).depth, depth - 1e-3);
+    ASSERT_EQ(core_->mode(), ControllerMode::kRcm);
+  }
+
+  //! The tool axis n_t at `q`.
+  Eigen::Vector3d tool_axis(const JointVector& q) const {
+    const Kinematics kin(arm_);
+    ArmFrames frames;
+    kin.forward(q, frames);
+    return frames.tool().linear().col(2);
+  }
+
+  //! Offset of joint 1 that moves the tool axis `x_c` [m] off the incision at the arm's pose [rad].
+  double joint1_offset_for(double x_c) {
+    JointVector probe = q_arm_;
+    probe[0] += 1e-3;
+    return x_c / (rcm_at(probe).x_c_norm / 1e-3);
+  }
+
+  //! With a 20 ms arm lag from here: a TRACK turning `joint` at 0.9 x its max_velocity toward its
+  //! wider side, `points` points `segment` [s] apart, accepted.
+  void start_fast_track(int joint, int points, double segment) {
+    lag_ = 0.02;
+    for (int i = 0; i < 5; ++i) step();
+    const JointModel& j = arm_.joints[static_cast<std::size_t>(joint)];
+    const double sign = q_arm_[joint] < 0.5 * (j.q_min + j.q_max) ? 1.0 : -1.0;
+    ASSERT_TRUE(
+        core_->on_plan(make_plan(points, joint, sign * 0.9 * j.max_velocity * segment, segment), now_, wall()).ok());
+    ASSERT_TRUE(request(controller_request_t::MODE_TRACK).ok());
+  }
+
+  //! Steps until the stop latches (at most `limit` steps); returns the steps taken.
+  int steps_until_latched(int limit) {
+    int ticks = 0;
+    while (!core_->latch().latched() && ticks < limit) {
+      step();
+      ++ticks;
+    }
+    return ticks;
   }
 
   //! A plan from the arm's position: each later point moves joint `joint` by `dq` [rad] in `dt` [s].
@@ -211,6 +272,9 @@ class ControllerCoreTest : public testing::Test {
   ClearId accepted_{};                         // the clear the stand-in monitor names
   bool monitor_on_ = true;                     // the stand-in monitor publishes at 10 Hz
   bool frozen_ = false;                        // the stand-in arm ignores its commands
+  double lag_ = 0.0;                           // first-order lag of the stand-in arm, 0 = none [s]
+  double worst_step_ = 0.0;                    // largest last_step_speed_ratio() since reset [-]
+  bool count_allocations_ = false;             // count heap allocations inside core_->step()
   int8_t monitor_state_ = safety_t::STATE_OK;  // what it publishes
 };
 
@@ -419,7 +483,7 @@ TEST_F(ControllerCoreTest, RcmInsertionSlowsDownAndStopsAtAJointLimit) {
   EXPECT_EQ(core_->mode(), ControllerMode::kRcm);
 }
 
-TEST_F(ControllerCoreTest, ArmThatStopsFollowingMakesTheControllerHoldWhereItIs) {
+TEST_F(ControllerCoreTest, ArmThatStopsFollowingMakesTheControllerHoldWhereItIsReachedByARampFromTheCommand) {
   enter_rcm();
   frozen_ = true;  // the arm stops following its commands (a blocked joint, a bridge dropping them)
   const JointVector stuck = q_arm_;
@@ -431,9 +495,14 @@ TEST_F(ControllerCoreTest, ArmThatStopsFollowingMakesTheControllerHoldWhereItIs)
   }
   EXPECT_EQ(core_->mode(), ControllerMode::kHold);
   EXPECT_EQ(core_->tracking_faults(), 1);
-  // Held where the arm is, not where it was commanded: catching up would sweep the tool sideways.
-  EXPECT_LT((core_->commanded() - stuck).cwiseAbs().maxCoeff(), 1e-12);
   EXPECT_LT(ticks, 1000);  // the error bound plus the timeout: at 0.3 rad/s well under 2 s
+  // Held where the arm is, not where it was commanded: catching up would sweep the tool sideways.
+  // The command gets there by a ramp within the speed limits, not by a jump.
+  worst_step_ = 0.0;
+  for (int i = 0; i < 500; ++i) step();
+  EXPECT_LE(worst_step_, config_.ramp_speed_scale + 1e-9);
+  EXPECT_LT((core_->commanded() - stuck).cwiseAbs().maxCoeff(), 1e-12);
+  EXPECT_EQ(core_->tracking_faults(), 1);
 }
 
 // --- incision ---------------------------------------------------------------------------------------
@@ -488,9 +557,24 @@ TEST_F(ControllerCoreTest, BreathingIsAcceptedInRcmButAJumpIsRejectedHoldsAndLat
   EXPECT_TRUE(core_->latch().latched());
   EXPECT_EQ(core_->latch().cause(), safety_t::CAUSE_INCISION);
   EXPECT_NEAR(core_->incision_point()[0], scenario_.incision.center[0] + 0.003, kTol);  // not applied
-  // Out of RCM the jump is a new incision to approach: accepted (motion stays latched).
-  EXPECT_TRUE(publish_incision(offset + Eigen::Vector3d(0.02, 0, 0)).ok());
-  EXPECT_NEAR(core_->incision_point()[0], scenario_.incision.center[0] + 0.023, kTol);
+  // In HOLD with the tool still at the incision the bounds hold too (review 1.2).
+  EXPECT_TRUE(core_->tool_engaged());
+  EXPECT_EQ(publish_incision(offset + Eigen::Vector3d(0.02, 0, 0)).reason, Reject::kOutOfRange);
+  EXPECT_NEAR(core_->incision_point()[0], scenario_.incision.center[0] + 0.003, kTol);
+}
+
+// Once the tool is out of the incision (withdrawn under RCM, then HOLD), a moved incision is a new one
+// to approach: the bounds kept since RCM entry are released.
+TEST_F(ControllerCoreTest, WithdrawnToolReleasesTheIncisionBoundsAndAMovedIncisionIsANewOne) {
+  enter_rcm();
+  run(250, -0.02);  // 5 mm back out
+  request(controller_request_t::MODE_HOLD);
+  EXPECT_TRUE(core_->tool_engaged());  // RCM was left, but the tool's state is not evaluated yet
+  step();
+  EXPECT_FALSE(core_->tool_engaged());
+  EXPECT_TRUE(publish_incision(Eigen::Vector3d(0.03, 0, 0)).ok());
+  EXPECT_NEAR(core_->incision_point()[0], scenario_.incision.center[0] + 0.03, kTol);
+  EXPECT_FALSE(core_->latch().latched());
 }
 
 // Finding: twenty incision_t with the same utime and seq+1, each 4.9 mm further, moved the incision
@@ -638,8 +722,10 @@ TEST_F(ControllerCoreTest, TrackStartRampsFromTheMeasuredStateWithinTheJointSpee
   }
 }
 
-// Finding (RCM start): RCM integrated from an older hold, not from where the arm was measured.
-TEST_F(ControllerCoreTest, RcmStartsFromTheMeasuredStateNotFromAnOlderHold) {
+// Finding (RCM start): RCM integrated from an older hold the arm was not at. RCM now starts from the
+// command (so the command stays continuous, review 1.6), and only when the command, not only the
+// measured arm, is on the incision.
+TEST_F(ControllerCoreTest, RcmIsRefusedWhenTheCommandIsOffTheIncisionEvenWithTheMeasuredArmOnIt) {
   const JointVector approach = approach_pose();
   q_arm_ = approach;
   q_arm_[0] += 0.5 * kDeg;  // the hold is set here ...
@@ -648,39 +734,13 @@ TEST_F(ControllerCoreTest, RcmStartsFromTheMeasuredStateNotFromAnOlderHold) {
   q_arm_ = approach;
   for (int i = 0; i < 5; ++i) step();
   EXPECT_EQ(core_->tracking_faults(), 0);  // 0.5° is within the tracking bound
-  ASSERT_TRUE(request(controller_request_t::MODE_RCM).ok());
+  const JointVector held = core_->commanded();
+  const Verdict v = request(controller_request_t::MODE_RCM);
+  EXPECT_EQ(v.reason, Reject::kWrongMode);
+  EXPECT_NE(std::string(v.what()).find("at the commanded state"), std::string::npos) << v.what();
   step();
-  EXPECT_LT((commanded_positions() - approach).cwiseAbs().maxCoeff(), arm_.joints[0].max_velocity * kStepUs * 1e-6);
-}
-
-// Finding: a stale joint state held at the last *command*, ahead of the arm, with the not-following
-// check off. It now holds where the arm was last measured, reached by a ramp within the speed limits.
-TEST_F(ControllerCoreTest, StaleJointStateHoldsWhereTheArmWasLastMeasuredNotAtTheCommandAhead) {
-  for (int i = 0; i < 5; ++i) step();
-  ASSERT_TRUE(core_->on_plan(make_plan(2, 0, 0.5, 1.0), now_, wall()).ok());  // 0.5 rad/s
-  ASSERT_TRUE(request(controller_request_t::MODE_TRACK).ok());
-  for (int i = 0; i < 50; ++i) step();
-  const JointVector last_measured = reported_;  // what the last joint state reported
-  frozen_ = true;                               // the arm stalls and its state stops
-  int ticks = 0;
-  while (core_->mode() == ControllerMode::kTrack && ticks < 1000) {
-    step(false);
-    ++ticks;
-  }
+  EXPECT_LT((core_->commanded() - held).cwiseAbs().maxCoeff(), 1e-12);  // no jump to the measured state
   EXPECT_EQ(core_->mode(), ControllerMode::kHold);
-  EXPECT_LE(ticks, std::lround(config_.state_timeout / 0.002) + 1);
-  EXPECT_GT((commanded_positions() - last_measured).cwiseAbs().maxCoeff(), 0.05);  // the command ran ahead
-  double worst = last_step_speed_ratio();
-  for (int i = 0; i < 200; ++i) {
-    step(false);
-    worst = std::max(worst, last_step_speed_ratio());
-  }
-  EXPECT_LE(worst, config_.ramp_speed_scale + 1e-9);                             // back within the speed limits
-  EXPECT_LT((core_->commanded() - last_measured).cwiseAbs().maxCoeff(), 1e-12);  // where the arm was measured
-  EXPECT_EQ(command_.mode, joint_command_t::MODE_HOLD);
-  const int64_t before = commands_;
-  step(false);
-  EXPECT_EQ(commands_, before + 1);  // hold commands keep flowing
 }
 
 // Finding (supervision): in HOLD the not-following check was off; an arm that ends up away from its
@@ -696,8 +756,12 @@ TEST_F(ControllerCoreTest, ArmAwayFromItsHoldIsNoticedAndHeldWhereItIs) {
   }
   EXPECT_EQ(core_->tracking_faults(), 1);
   EXPECT_NEAR(ticks * 0.002, config_.tracking_timeout, 0.005);
+  worst_step_ = 0.0;
+  for (int i = 0; i < 200; ++i) step();  // 6° at half the joint speed: 0.2 s
+  EXPECT_LE(worst_step_, config_.ramp_speed_scale + 1e-9);
   EXPECT_LT((core_->commanded() - q_arm_).cwiseAbs().maxCoeff(), 1e-12);
   EXPECT_EQ(core_->mode(), ControllerMode::kHold);
+  EXPECT_EQ(core_->tracking_faults(), 1);
 }
 
 // --- the stop latch (follower) ----------------------------------------------------------------------
@@ -822,6 +886,13 @@ TEST_F(ControllerCoreTest, RefusedClearReleasesNothingInAnyOrderOfLaterMessages)
   for (int i = 0; i < 100; ++i) step();
   EXPECT_TRUE(core_->latch().latched());
   accepted_ = ClearId{};  // ... or the monitor restarts and names none
+  monitor_seq_ = 0;
+  safety(safety_t::STATE_OK);
+  for (int i = 0; i < 100; ++i) step();
+  EXPECT_TRUE(core_->latch().latched());
+  // ... or (review 1.10) a restarted monitor names the clear the old one refused: the controller
+  // received it before the restart, and a new monitor's acceptance of it is no evidence of safety.
+  accepted_ = ClearId{c1.utime, c1.seq};
   monitor_seq_ = 0;
   safety(safety_t::STATE_OK);
   for (int i = 0; i < 100; ++i) step();
@@ -971,6 +1042,366 @@ TEST_F(ControllerCoreTest, ConfigValuesOutOfRangeAreRejectedNamingTheField) {
   EXPECT_NE(message(c).find("ramp_speed_scale"), std::string::npos) << message(c);
   EXPECT_EQ(message(ControllerConfig{}), "accepted");
 }
+
+// --- review 1: TRACK at depth, |x_c| in every mode, HOLD keeps the incision bounds -------------------
+
+// Finding (review 1.1): TRACK was accepted with the tool inserted and swept it sideways: RCM, 6 cm in,
+// then a plan turning joint 1 by 10° that starts within the 2° start tolerance (|x_c| reached 31 mm).
+TEST_F(ControllerCoreTest, TrackIsRefusedWhileTheToolIsInsertedFromRcmAndFromHold) {
+  enter_rcm();
+  insert_to(0.06);
+  ASSERT_TRUE(core_->on_plan(make_plan(2, 0, 10.0 * kDeg, 1.0), now_, wall()).ok());
+  Verdict v = request(controller_request_t::MODE_TRACK);
+  EXPECT_EQ(v.reason, Reject::kWrongMode);
+  EXPECT_NE(std::string(v.what()).find("past the incision point"), std::string::npos) << v.what();
+  EXPECT_EQ(core_->mode(), ControllerMode::kRcm);
+  request(controller_request_t::MODE_HOLD);
+  for (int i = 0; i < 5; ++i) step();
+  EXPECT_EQ(request(controller_request_t::MODE_TRACK).reason, Reject::kWrongMode);
+  double worst = 0.0;
+  for (int i = 0; i < 600; ++i) {
+    step();
+    worst = std::max(worst, rcm_at(q_arm_).x_c_norm);
+  }
+  EXPECT_LT(worst, 1e-4);
+  EXPECT_FALSE(core_->latch().latched());
+}
+
+// Finding (review 1.1): TRACK is an approach in free space; a plan that carries the tool into the
+// incision is held as soon as the tool is past the incision point by more than the tolerance.
+TEST_F(ControllerCoreTest, TrackThatCarriesTheToolIntoTheIncisionHoldsAtTheDepthTolerance) {
+  q_arm_ = approach_pose();
+  for (int i = 0; i < 5; ++i) step();
+  // The joint that moves the tip furthest along the tool axis, turned so that the tool goes in.
+  int joint = 0;
+  double rate = 0.0;  // depth per rad [m/rad]
+  for (int j = 0; j < arm_.dof(); ++j) {
+    JointVector probe = q_arm_;
+    probe[j] += 1e-4;
+    const double d = (rcm_at(probe).depth - rcm_at(q_arm_).depth) / 1e-4;
+    if (std::abs(d) > std::abs(rate)) {
+      rate = d;
+      joint = j;
+    }
+  }
+  const double dq = std::copysign(0.01 / std::abs(rate), rate);  // 1 cm of depth in 1 s
+  ASSERT_TRUE(core_->on_plan(make_plan(2, joint, dq, 1.0), now_, wall()).ok());
+  ASSERT_TRUE(request(controller_request_t::MODE_TRACK).ok());
+  double deepest = 0.0;
+  for (int i = 0; i < 600; ++i) {
+    step();
+    deepest = std::max(deepest, rcm_at(q_arm_).depth);
+  }
+  EXPECT_EQ(core_->mode(), ControllerMode::kHold);
+  EXPECT_LT(deepest, 2e-3 + 1e-4);  // the default depth tolerance plus one step
+}
+
+// Finding (review 1.1): |x_c| was supervised in RCM only: in HOLD with the tool 3 cm in, a tool axis
+// 5 mm off the incision went unnoticed.
+TEST_F(ControllerCoreTest, RcmErrorIsSupervisedInHoldWhileTheToolIsInserted) {
+  enter_rcm();
+  insert_to(0.03);
+  request(controller_request_t::MODE_HOLD);
+  for (int i = 0; i < 5; ++i) step();
+  offset_[0] = joint1_offset_for(0.005);
+  const int ticks = steps_until_latched(500);
+  EXPECT_TRUE(core_->latch().latched());
+  EXPECT_EQ(core_->latch().cause(), safety_t::CAUSE_RCM_ERROR);
+  EXPECT_GE(ticks, 50);  // the 0.1 s timeout
+  EXPECT_LE(ticks, 52);
+}
+
+// Finding (review 1.1): a CAUSE_RCM_ERROR latch was released by any clear the monitor accepted while the
+// controller's own |x_c| was still above the bound.
+TEST_F(ControllerCoreTest, ClearDoesNotReleaseAnRcmErrorStopWhileTheErrorPersists) {
+  enter_rcm();
+  insert_to(0.03);
+  offset_[0] = joint1_offset_for(0.005);
+  steps_until_latched(500);
+  ASSERT_EQ(core_->latch().cause(), safety_t::CAUSE_RCM_ERROR);
+  clear_accepted();
+  safety(safety_t::STATE_OK);  // the monitor accepted the clear and names it
+  for (int i = 0; i < 10; ++i) step();
+  EXPECT_TRUE(core_->latch().latched());
+  EXPECT_EQ(status_.stop_cause, safety_t::CAUSE_RCM_ERROR);
+  EXPECT_NE(status_.stop_reason.find("still above max_rcm_error"), std::string::npos) << status_.stop_reason;
+  EXPECT_EQ(request(controller_request_t::MODE_RCM).reason, Reject::kWrongMode);
+  offset_[0] = 0.0;  // the tool is back on the incision: the next accepted clear releases
+  for (int i = 0; i < 10; ++i) step();
+  clear_accepted();
+  safety(safety_t::STATE_OK);
+  EXPECT_FALSE(core_->latch().latched());
+  EXPECT_TRUE(request(controller_request_t::MODE_RCM).ok());
+}
+
+// Finding (review 1.2): outside RCM every incision reset the guard, HOLD dropped the drift anchor and the
+// next RCM entry anchored anew: RCM, HOLD (as the planner's return step), then 125 incisions at 4 cm/s
+// along the tool axis were all accepted and RCM was re-entered about a point 10 cm away.
+TEST_F(ControllerCoreTest, IncisionWalkAlongTheToolAxisDuringHoldIsBoundedByTheDriftSinceRcmEntry) {
+  enter_rcm();
+  request(controller_request_t::MODE_HOLD);
+  const Eigen::Vector3d axis = tool_axis(q_arm_);
+  int accepted = 0;
+  for (int k = 1; k <= 125; ++k) {  // 50 Hz, 0.8 mm each: 4 cm/s, within max_incision_speed
+    if (publish_incision(axis * 0.0008 * k, axis * 0.04).ok()) ++accepted;
+    for (int i = 0; i < 10; ++i) step();
+  }
+  EXPECT_LE(accepted, 25);  // 2 cm at 0.8 mm per message
+  EXPECT_LE((core_->incision_point() - scenario_.incision.center).norm(), config_.max_incision_drift + kTol);
+  EXPECT_EQ(core_->latch().cause(), safety_t::CAUSE_INCISION);
+  clear_accepted();
+  safety(safety_t::STATE_OK);
+  ASSERT_FALSE(core_->latch().latched());
+  if (request(controller_request_t::MODE_RCM).ok()) {  // the point it pivots about is the bounded one
+    EXPECT_LE((core_->incision_point() - scenario_.incision.center).norm(), config_.max_incision_drift + kTol);
+  }
+}
+
+// Finding (review 1.2): a HOLD between two RCM entries reset the drift anchor to where the incision had
+// walked to; the drift is bounded from the first entry until the tool is out again.
+TEST_F(ControllerCoreTest, HoldBetweenTwoRcmEntriesDoesNotResetTheIncisionDriftAnchor) {
+  enter_rcm();
+  insert_to(0.01);
+  const Eigen::Vector3d v(0.0, 0.0, 0.02);  // 2 cm/s along base z, 0.4 mm per 20 ms message
+  Eigen::Vector3d offset = Eigen::Vector3d::Zero();
+  for (int k = 0; k < 38; ++k) {  // 1.5 cm, followed by the RCM law
+    offset += v * 0.02;
+    ASSERT_TRUE(publish_incision(offset, v).ok()) << k;
+    for (int i = 0; i < 10; ++i) step();
+  }
+  ASSERT_TRUE(publish_incision(offset).ok());
+  for (int i = 0; i < 200; ++i) step();
+  request(controller_request_t::MODE_HOLD);
+  for (int i = 0; i < 50; ++i) step();
+  ASSERT_TRUE(request(controller_request_t::MODE_RCM).ok());
+  bool rejected = false;
+  for (int k = 0; k < 30 && !rejected; ++k) {
+    offset += v * 0.02;
+    const Verdict verdict = publish_incision(offset, v);
+    if (!verdict.ok()) {
+      rejected = true;
+      EXPECT_NE(std::string(verdict.what()).find("max_incision_drift"), std::string::npos) << verdict.what();
+    }
+    for (int i = 0; i < 10; ++i) step();
+  }
+  EXPECT_TRUE(rejected);
+  EXPECT_LE((core_->incision_point() - scenario_.incision.center).norm(), config_.max_incision_drift + kTol);
+}
+
+// --- review 1: safety commands, continuity, stale states -----------------------------------------------
+
+// Finding (review 1.4): safety commands were ordered by utime across every writer (1 s into the future
+// allowed): after a clear from a host whose clock is 0.5 s ahead, a stop 0.1 s later from a correct clock
+// was out of order and nothing latched.
+TEST_F(ControllerCoreTest, OperatorStopLatchesAfterAClearFromAHostWhoseClockIsAhead) {
+  for (int i = 0; i < 5; ++i) step();
+  safety_command_t clear = operator_command(safety_command_t::REQUEST_CLEAR);
+  clear.utime = wall() + 500'000;
+  EXPECT_TRUE(core_->on_safety_command(clear, now_, wall()).ok());
+  for (int i = 0; i < 50; ++i) step();
+  const Verdict stop = core_->on_safety_command(operator_command(safety_command_t::REQUEST_STOP), now_, wall());
+  EXPECT_TRUE(stop.ok()) << stop.what();
+  EXPECT_TRUE(core_->latch().latched());
+  EXPECT_EQ(core_->latch().cause(), safety_t::CAUSE_OPERATOR);
+  // A clear is applied once: the same one again is a replay, and cannot release the new stop.
+  EXPECT_EQ(core_->on_safety_command(clear, now_, wall()).reason, Reject::kOutOfOrder);
+  accepted_ = ClearId{clear.utime, clear.seq};
+  safety(safety_t::STATE_OK);
+  EXPECT_TRUE(core_->latch().latched());
+}
+
+// Finding (review 1.5): with the joint state late, a latched stop set the command to the last measured
+// state (behind the arm) and a stale state then ramped toward it: TRACK at 0.9 v_max with a 20 ms lag,
+// telemetry lost while the arm still follows, the monitor's STOP: the command jumped and moved on.
+TEST_F(ControllerCoreTest, StopLatchedWhileTheJointStateIsLateFreezesTheCommand) {
+  start_fast_track(0, 2, 1.0);
+  for (int i = 0; i < 150; ++i) step();
+  for (int i = 0; i < 25; ++i) step(false);  // telemetry lost for 50 ms; the arm still follows
+  worst_step_ = 0.0;
+  safety(safety_t::STATE_STOP);
+  ASSERT_TRUE(core_->latch().latched());
+  const JointVector frozen = core_->commanded();
+  double moved = 0.0;
+  for (int i = 0; i < 150; ++i) {  // past the state timeout, with more stops
+    if (i == 50) core_->on_safety_command(operator_command(safety_command_t::REQUEST_STOP), now_, wall());
+    step(false);
+    moved = std::max(moved, (commanded_positions() - frozen).cwiseAbs().maxCoeff());
+  }
+  EXPECT_LE(worst_step_, 1.0);
+  EXPECT_LT(moved, 1e-12);
+  EXPECT_EQ(core_->mode(), ControllerMode::kHold);
+  for (int i = 0; i < 100; ++i) step();  // states return: the arm reached the frozen command
+  EXPECT_EQ(core_->tracking_faults(), 0);
+  EXPECT_LT((q_arm_ - frozen).cwiseAbs().maxCoeff(), 1e-6);
+}
+
+// Finding (review 1.5): a stale joint state ramped the command blind toward the last measured position;
+// now it freezes the command, and an arm found elsewhere when states return is re-synced by the
+// not-following check, by a ramp within the speed limits.
+TEST_F(ControllerCoreTest, StaleJointStateFreezesTheCommandAndTheNotFollowingCheckResyncsWhenStatesReturn) {
+  for (int i = 0; i < 5; ++i) step();
+  ASSERT_TRUE(core_->on_plan(make_plan(2, 0, 0.5, 1.0), now_, wall()).ok());  // 0.5 rad/s
+  ASSERT_TRUE(request(controller_request_t::MODE_TRACK).ok());
+  for (int i = 0; i < 50; ++i) step();
+  frozen_ = true;  // the arm stalls and its state stops
+  int ticks = 0;
+  while (core_->mode() == ControllerMode::kTrack && ticks < 1000) {
+    step(false);
+    ++ticks;
+  }
+  EXPECT_EQ(core_->mode(), ControllerMode::kHold);
+  EXPECT_LE(ticks, std::lround(config_.state_timeout / 0.002) + 1);
+  const JointVector frozen = core_->commanded();
+  EXPECT_GT((frozen - q_arm_).cwiseAbs().maxCoeff(), 0.05);  // the command ran ahead of the stalled arm
+  for (int i = 0; i < 200; ++i) {
+    step(false);
+    ASSERT_LT((core_->commanded() - frozen).cwiseAbs().maxCoeff(), 1e-12) << i;  // no blind motion
+  }
+  worst_step_ = 0.0;
+  for (int i = 0; i < 400; ++i) step();  // states return, the arm where it stalled
+  EXPECT_EQ(core_->tracking_faults(), 1);
+  EXPECT_LE(worst_step_, config_.ramp_speed_scale + 1e-9);
+  EXPECT_LT((core_->commanded() - q_arm_).cwiseAbs().maxCoeff(), 1e-12);  // where the arm is
+  EXPECT_EQ(command_.mode, joint_command_t::MODE_HOLD);
+}
+
+// Finding (review 1.6): an RCM request while the arm moved set the command to the measured state: TRACK
+// turning joint 6 at 0.9 v_max with a 20 ms lag, then RCM: the command jumped 9 x v_max dt back.
+TEST_F(ControllerCoreTest, RcmRequestWhileTrackMovesTheArmIsRefusedAndTheCommandStaysContinuous) {
+  q_arm_ = approach_pose();
+  start_fast_track(5, 3, 0.5);
+  for (int i = 0; i < 250; ++i) step();
+  ASSERT_LT(rcm_at(q_arm_).x_c_norm, config_.rcm_entry_tolerance);  // turning about the tool axis
+  worst_step_ = 0.0;
+  const Verdict v = request(controller_request_t::MODE_RCM);
+  EXPECT_EQ(v.reason, Reject::kWrongMode) << v.what();
+  for (int i = 0; i < 400; ++i) step();  // the plan ends, the arm settles
+  EXPECT_LE(worst_step_, 1.0 + config_.plan_speed_tolerance);
+  ASSERT_TRUE(request(controller_request_t::MODE_RCM).ok());
+  for (int i = 0; i < 250; ++i) {
+    if (i % 10 == 0) publish_tool_motion(0.01);
+    step();
+  }
+  EXPECT_LE(worst_step_, 1.0 + config_.plan_speed_tolerance);
+  EXPECT_EQ(core_->mode(), ControllerMode::kRcm);
+}
+
+// The planner asks for RCM when its own clock says the plan ended and the arm settled; the
+// controller's plan clock starts later (message latency, start ramp). A request that arrives shortly
+// before the plan's end is entered at the end (continuous), unless something stops the arm first.
+TEST_F(ControllerCoreTest, RcmRequestedJustBeforeTheTrackEndsIsEnteredAtThePlansEndUnlessAStopComesFirst) {
+  q_arm_ = approach_pose();
+  start_fast_track(5, 2, 0.2);
+  for (int i = 0; i < 80; ++i) step();  // 0.16 s of 0.2 s
+  worst_step_ = 0.0;
+  const Verdict v = request(controller_request_t::MODE_RCM);
+  EXPECT_TRUE(v.ok()) << v.what();
+  EXPECT_EQ(core_->mode(), ControllerMode::kTrack);  // the plan is played to its end first
+  int ticks = 0;
+  while (core_->mode() == ControllerMode::kTrack && ticks < 100) {
+    step();
+    ++ticks;
+  }
+  EXPECT_EQ(core_->mode(), ControllerMode::kRcm);
+  EXPECT_NEAR(ticks, 20, 2);  // at the plan's end
+  for (int i = 0; i < 100; ++i) step();
+  EXPECT_LE(worst_step_, 1.0 + config_.plan_speed_tolerance);
+  EXPECT_EQ(core_->refused(), 0);
+  // The same, but a HOLD request comes before the plan's end: no RCM after it.
+  request(controller_request_t::MODE_HOLD);
+  ASSERT_TRUE(core_->on_plan(make_plan(2, 5, -0.9 * arm_.joints[5].max_velocity * 0.2, 0.2), now_, wall()).ok());
+  for (int i = 0; i < 20; ++i) step();
+  ASSERT_TRUE(request(controller_request_t::MODE_TRACK).ok());
+  for (int i = 0; i < 80; ++i) step();
+  EXPECT_TRUE(request(controller_request_t::MODE_RCM).ok());
+  request(controller_request_t::MODE_HOLD);
+  for (int i = 0; i < 100; ++i) step();
+  EXPECT_EQ(core_->mode(), ControllerMode::kHold);
+}
+
+// Finding (review 1.6): a HOLD request or a stop while the arm moved set the command to the lagging
+// measured state, and a TRACK request ramped from it: every start and stop now continues from the
+// command, no step larger than max_velocity x dt.
+TEST_F(ControllerCoreTest, HoldTrackAndStopsWhileTheArmMovesKeepTheCommandWithinOneSpeedLimitStep) {
+  start_fast_track(1, 3, 0.5);
+  for (int i = 0; i < 100; ++i) step();
+  worst_step_ = 0.0;
+  const double back = (core_->commanded_velocity()[1] > 0.0 ? -0.45 : 0.45) * arm_.joints[1].max_velocity;
+  request(controller_request_t::MODE_HOLD);  // mid-plan, the arm 1° behind
+  for (int i = 0; i < 5; ++i) step();
+  EXPECT_LE(worst_step_, 1.0) << "HOLD request";
+  ASSERT_TRUE(core_->on_plan(make_plan(3, 1, back * 0.5, 0.5), now_, wall()).ok());  // from where the arm is
+  const Verdict track = request(controller_request_t::MODE_TRACK);                   // the arm still settling
+  EXPECT_TRUE(track.ok()) << track.what();
+  for (int i = 0; i < 150; ++i) step();
+  EXPECT_LE(worst_step_, 1.0 + config_.plan_speed_tolerance) << "TRACK request";
+  worst_step_ = 0.0;
+  safety(safety_t::STATE_STOP);  // mid-plan
+  for (int i = 0; i < 5; ++i) step();
+  EXPECT_LE(worst_step_, 1.0) << "monitor stop";
+  EXPECT_EQ(core_->mode(), ControllerMode::kHold);
+}
+
+// --- review 1: configuration, allocation, a restarted monitor -------------------------------------------
+
+// Finding (review 1.7): configuration could switch supervision off: min_rcm_gain down to 1e-3,
+// max_rcm_error up to 50 mm, rcm_error_timeout and safety_timeout up to 10 s, drift up to 0.5 m, jump up
+// to 0.1 m (and joint state, tool motion and tracking timeouts up to 10 s, a 180° plan start tolerance).
+TEST_F(ControllerCoreTest, ConfigurationThatWouldSwitchSupervisionOffIsRejectedNamingTheField) {
+  struct Case {
+    const char* field;
+    double ControllerConfig::*member;
+    double value;
+  };
+  const Case cases[] = {
+      {"min_rcm_gain", &ControllerConfig::min_rcm_gain, 1e-3},
+      {"max_rcm_error", &ControllerConfig::max_rcm_error, 0.05},
+      {"rcm_error_timeout", &ControllerConfig::rcm_error_timeout, 10.0},
+      {"safety_timeout", &ControllerConfig::safety_timeout, 10.0},
+      {"max_incision_drift", &ControllerConfig::max_incision_drift, 0.5},
+      {"max_incision_jump", &ControllerConfig::max_incision_jump, 0.1},
+      {"max_incision_speed", &ControllerConfig::max_incision_speed, 1.0},
+      {"state_timeout", &ControllerConfig::state_timeout, 10.0},
+      {"tool_motion_timeout", &ControllerConfig::tool_motion_timeout, 10.0},
+      {"tracking_timeout", &ControllerConfig::tracking_timeout, 10.0},
+      {"max_tracking_error", &ControllerConfig::max_tracking_error, 1.0},
+      {"plan_start_tolerance", &ControllerConfig::plan_start_tolerance, 3.0},
+      {"rcm_entry_tolerance", &ControllerConfig::rcm_entry_tolerance, 0.04},
+  };
+  for (const Case& c : cases) {
+    ControllerConfig config;
+    config.*c.member = c.value;
+    if (c.member == &ControllerConfig::min_rcm_gain) config.rcm_gain = 1.0;
+    if (c.member == &ControllerConfig::rcm_entry_tolerance) config.max_rcm_error = 0.045;
+    std::string message = "accepted";
+    try {
+      config.validate();
+    } catch (const ConfigError& e) {
+      message = e.what();
+    }
+    EXPECT_NE(message.find(std::string("rcm_controller: ") + c.field), std::string::npos)
+        << c.field << " = " << c.value << ": " << message;
+  }
+}
+
+#if TROCAR_COUNT_ALLOCATIONS
+// Finding (review 1.10): no test showed that ControllerCore::step() does not allocate (hot path).
+TEST_F(ControllerCoreTest, StepDoesNotAllocateInHoldTrackRcmOrWhenAStopLatches) {
+  q_arm_ = approach_pose();
+  g_allocations = 0;
+  count_allocations_ = true;
+  start_fast_track(5, 2, 0.5);           // HOLD, then TRACK turning the tool about its axis
+  for (int i = 0; i < 400; ++i) step();  // TRACK, then its end
+  ASSERT_TRUE(request(controller_request_t::MODE_RCM).ok());
+  run(300, 0.02, 0.1);  // RCM, inserting and pivoting
+  offset_[0] = joint1_offset_for(0.005);
+  steps_until_latched(100);  // the RCM error supervision latches a stop inside step()
+  ASSERT_TRUE(core_->latch().latched());
+  for (int i = 0; i < 100; ++i) step(i % 2 == 0);  // HOLD under the latch, with states missing
+  count_allocations_ = false;
+  EXPECT_EQ(g_allocations.load(), 0);
+}
+#endif
 
 }  // namespace
 }  // namespace trocar

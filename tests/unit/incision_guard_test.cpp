@@ -122,9 +122,53 @@ TEST(IncisionGuard, ShapeIsCheckedByCheckIncision) {
   EXPECT_NE(std::string(v.what()).find("tube_radius"), std::string::npos) << v.what();
 }
 
-TEST(IncisionGuard, FirstIncisionWithoutResetIsBoundedByShapeAndSpeedOnly) {
+TEST(IncisionGuard, FirstIncisionWithoutAnyResetIsBoundedByShapeAndSpeedOnly) {
   IncisionGuard guard;
   EXPECT_TRUE(guard.check(ring_at(1.0), 0).ok());
+}
+
+TEST(IncisionGuard, RingSizeOfALiveIncisionDoesNotChange) {
+  IncisionGuard guard;
+  guard.reset(ring_at(0.0), 0);
+  incision_t wider = ring_at(0.0, 1);
+  wider.radius = 0.30;  // same centre: a ring that no longer touches the link it was near
+  const Verdict v = guard.check(wider, 1 * kMs);
+  EXPECT_EQ(v.reason, Reject::kOutOfRange);
+  EXPECT_NE(std::string(v.what()).find("keeps its size"), std::string::npos) << v.what();
+  incision_t thinner = ring_at(0.0, 2);
+  thinner.tube_radius = 0.0;
+  EXPECT_FALSE(guard.check(thinner, 2 * kMs).ok());
+}
+
+TEST(IncisionGuard, SizeIsBoundedFromTheFirstAcceptedIncisionAfterACentreOnlyReset) {
+  IncisionGuard guard;
+  guard.reset(Eigen::Vector3d(0.0, -0.10653, 0.15187), 0);
+  const incision_t first = ring_at(0.0, 1);
+  ASSERT_TRUE(guard.check(first, kMs).ok());
+  guard.accept(first, kMs);
+  incision_t wider = ring_at(0.0, 2);
+  wider.radius = 0.05;
+  EXPECT_FALSE(guard.check(wider, 2 * kMs).ok());
+}
+
+TEST(IncisionGuard, RingFrameTurnIsBoundedOverReceiveTimeLikeTheCentre) {
+  IncisionGuard guard;  // 0.05 rad at once + 1 rad/s
+  guard.reset(ring_at(0.0), 0);
+  double applied = 0.0;
+  for (int i = 1; i <= 100; ++i) {  // 0.01 rad per ms about the ring's x axis: 10 rad/s asked
+    const double a = 0.01 * i;
+    incision_t msg = ring_at(0.0, i);
+    const Eigen::Matrix3d r0 = (Eigen::Matrix3d() << 0, 0, 1, 0, 1, 0, -1, 0, 0).finished();
+    const Eigen::Matrix3d r = r0 * Eigen::AngleAxisd(a, Eigen::Vector3d::UnitX()).toRotationMatrix();
+    for (int k = 0; k < 9; ++k) msg.rotation[k] = r(k / 3, k % 3);
+    const int64_t now = i * kMs;
+    if (guard.check(msg, now).ok()) {
+      guard.accept(msg, now);
+      applied = a;
+    }
+  }
+  EXPECT_LE(applied, 0.05 + 1.0 * 0.1 + 1e-9) << "the frame turned " << applied << " rad in 0.1 s";
+  EXPECT_GT(applied, 0.04);
 }
 
 TEST(IncisionLimits, ValidateNamesTheField) {

@@ -36,6 +36,13 @@ namespace fs = std::filesystem;
 
 const std::string kSource = TROCAR_SOURCE_DIR;
 
+//! The services of `system` by name, in start order.
+std::vector<std::string> service_names(const SystemDescription& system) {
+  std::vector<std::string> names;
+  for (const ServiceLaunch& s : system.services) names.push_back(s.spec.name);
+  return names;
+}
+
 class LaunchTest : public TempDirTest {
  protected:
   LaunchTest() : TempDirTest("trocar-launch-test") {}
@@ -159,13 +166,8 @@ TEST_F(LaunchTest, ExtraEnvironmentReplacesAVariableAndAMissingExecutableIsNamed
 
   SpawnOptions missing;
   missing.executable = "trocar-no-such-executable";
-  try {
-    Process never(missing);
-    FAIL() << "a missing executable was started";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("'trocar-no-such-executable' not found on $PATH"), std::string::npos)
-        << e.what();
-  }
+  const std::string what = thrown_message<Error>([&] { Process never(missing); }, "a missing executable was started");
+  EXPECT_NE(what.find("'trocar-no-such-executable' not found on $PATH"), std::string::npos) << what;
   std::ofstream(base_ / "not-executable") << "#!/bin/sh\n";
   missing.executable = (base_ / "not-executable").string();
   EXPECT_THROW(Process{missing}, Error);
@@ -180,9 +182,7 @@ TEST_F(LaunchTest, SimSystemIsArmSimMonitorControllerPlannerOnOneBusWithTheContr
   c.channel_prefix = "ARM2_";
   c.recording = (base_ / "rec.lcm").string();
   const SystemDescription system = describe_system(c);
-  std::vector<std::string> names;
-  for (const ServiceLaunch& s : system.services) names.push_back(s.spec.name);
-  EXPECT_EQ(names,
+  EXPECT_EQ(service_names(system),
             (std::vector<std::string>{"lcm_logger", "arm_sim", "distance_monitor", "rcm_controller", "planner"}));
   EXPECT_EQ(system.services[0].ready, Readiness::kStarted);
   EXPECT_EQ(system.arm.name, "lab_arm");
@@ -221,9 +221,7 @@ TEST_F(LaunchTest, FirmwareSystemStartsTheSimulatorThenTheBridgeReadyOnJointStat
   c.planner_exits_when_done = true;
   c.die_with_parent = true;
   const SystemDescription system = describe_system(c);
-  std::vector<std::string> names;
-  for (const ServiceLaunch& s : system.services) names.push_back(s.spec.name);
-  EXPECT_EQ(names,
+  EXPECT_EQ(service_names(system),
             (std::vector<std::string>{"firmware_sim", "bridge", "distance_monitor", "rcm_controller", "planner"}));
   EXPECT_EQ(system.services[0].ready, Readiness::kFileExists);
   EXPECT_EQ(system.services[0].ready_file, (fs::path(c.run_dir) / "firmware.pty").string());
@@ -242,14 +240,7 @@ TEST_F(LaunchTest, FirmwareSystemStartsTheSimulatorThenTheBridgeReadyOnJointStat
 
 TEST_F(LaunchTest, MissingPiecesABadBackendOrPrefixAndAJointCountMismatchAreRefusedByName) {
   stand_in("trocar-arm-sim");
-  auto message = [](const std::function<void()>& f) {
-    try {
-      f();
-    } catch (const Error& e) {
-      return std::string(e.what());
-    }
-    return std::string("(no error)");
-  };
+  auto message = [](const std::function<void()>& f) { return thrown_message<Error>(f); };
   SystemConfig c = config();
   EXPECT_NE(message([&] { describe_system(c); }).find("trocar-distance-monitor not found in"), std::string::npos);
   all_stand_ins();
@@ -312,15 +303,11 @@ TEST_F(LaunchTest, AServiceDyingOrNeverReadyWhileStartingIsALaunchErrorNamingIt)
   ServiceLaunch broken;
   broken.spec = {"broken", "/bin/sh", {"-c", "echo 'trocar-x: joint 2 outside its limits'; exit 2"}};
   dies.services = {broken};
-  try {
-    start_system(dies, supervisor, node, watch, {});
-    FAIL() << "no LaunchError";
-  } catch (const LaunchError& e) {
-    const std::string what = e.what();
-    EXPECT_NE(what.find("service broken"), std::string::npos) << what;
-    EXPECT_NE(what.find("exited with code 2"), std::string::npos) << what;
-    EXPECT_NE(what.find("joint 2 outside its limits"), std::string::npos) << what;
-  }
+  std::string what =
+      thrown_message<LaunchError>([&] { start_system(dies, supervisor, node, watch, {}); }, "no LaunchError");
+  EXPECT_NE(what.find("service broken"), std::string::npos) << what;
+  EXPECT_NE(what.find("exited with code 2"), std::string::npos) << what;
+  EXPECT_NE(what.find("joint 2 outside its limits"), std::string::npos) << what;
   supervisor.stop_all();  // forgets the dead one
   SystemDescription silent;
   ServiceLaunch mute;
@@ -328,14 +315,9 @@ TEST_F(LaunchTest, AServiceDyingOrNeverReadyWhileStartingIsALaunchErrorNamingIt)
   silent.services = {mute};
   LaunchSettings quick;
   quick.ready_timeout = 0.3;
-  try {
-    start_system(silent, supervisor, node, watch, quick);
-    FAIL() << "no LaunchError";
-  } catch (const LaunchError& e) {
-    EXPECT_NE(std::string(e.what()).find("no \"running\" heartbeat on TROCAR_HEARTBEAT from arm_sim within 0.3 s"),
-              std::string::npos)
-        << e.what();
-  }
+  what = thrown_message<LaunchError>([&] { start_system(silent, supervisor, node, watch, quick); }, "no LaunchError");
+  EXPECT_NE(what.find("no \"running\" heartbeat on TROCAR_HEARTBEAT from arm_sim within 0.3 s"), std::string::npos)
+      << what;
 }
 
 TEST_F(LaunchTest, HeartbeatsOfAnotherSystemOnTheBusAreRefusedNamingServiceAndPid) {
@@ -357,15 +339,11 @@ TEST_F(LaunchTest, HeartbeatsOfAnotherSystemOnTheBusAreRefusedNamingServiceAndPi
   hb.pid = 4244;
   hb.state = "stopping";  // a system going down is not in the way
   node.publish("TROCAR_HEARTBEAT", hb);
-  try {
-    refuse_other_systems(node, watch, 0.05);
-    FAIL() << "another system's heartbeats were accepted";
-  } catch (const Error& e) {
-    const std::string what = e.what();
-    EXPECT_NE(what.find("another trocar system is on memq://"), std::string::npos) << what;
-    EXPECT_NE(what.find("rcm_controller (pid 4242), arm_sim (pid 4243)"), std::string::npos) << what;
-    EXPECT_EQ(what.find("planner"), std::string::npos) << what;
-  }
+  const std::string what = thrown_message<Error>([&] { refuse_other_systems(node, watch, 0.05); },
+                                                 "another system's heartbeats were accepted");
+  EXPECT_NE(what.find("another trocar system is on memq://"), std::string::npos) << what;
+  EXPECT_NE(what.find("rcm_controller (pid 4242), arm_sim (pid 4243)"), std::string::npos) << what;
+  EXPECT_EQ(what.find("planner"), std::string::npos) << what;
   EXPECT_TRUE(watch.running("rcm_controller", 4242));
   EXPECT_FALSE(watch.running("rcm_controller", 4243)) << "readiness is the pid started, not any of that name";
   EXPECT_TRUE(watch.strangers({4242, 4243}).empty());

@@ -19,7 +19,11 @@
 #include <sstream>
 #include <string>
 
+#include "thrown_message.hpp"
+
 namespace trocar::launch::test {
+
+using trocar::test::thrown_message;
 
 //! Every wait of these tests gives up after this long [s]; nothing asserts how long anything took.
 inline constexpr double kWaitTimeout = 20.0;

@@ -10,6 +10,7 @@
 #include <limits>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "allocation_counter.hpp"
 #include "monitor_messages.hpp"
@@ -44,12 +45,45 @@ JointVector turned_pose() {
 
 bool contains(const std::string& text, const std::string& part) { return text.find(part) != std::string::npos; }
 
+//! Depth of the tool in the inserted pose [m].
+constexpr double kInsertedDepth = 0.03;
+
+//! The tool 3 cm deep in a ring: the report approach's goal (tip at the ring centre, along the ring
+//! axis) with the ring moved 3 cm back along the tool axis; and the stand-off pose of that plan.
+struct InsertedPose {
+  JointVector goal;      //!< tip kInsertedDepth past the ring centre [rad]
+  JointVector standoff;  //!< the tool out: tip 1 cm before the ring centre, on its axis [rad]
+  IncisionSpec ring;     //!< the ring the tool is inserted in
+  Eigen::Vector3d axis;  //!< tool axis n_t at the goal [-]
+};
+
+const InsertedPose& inserted_pose() {
+  static const InsertedPose pose = [] {
+    const Scenario scenario = load_scenario(kScenario);
+    const IncisionSpec& spec = scenario.incision;
+    ApproachSettings settings;
+    settings.standoff = scenario.standoff;
+    settings.clearance_margin = scenario.clearance_margin;
+    const Kinematics kin(lab_arm());
+    const ApproachPlanner planner(kin, make_ring(spec.center, spec.rotation, spec.radius, spec.tube_radius), settings);
+    const ApproachPlan plan = planner.plan(scenario.start, scenario.runs);
+    EXPECT_TRUE(plan.ok) << plan.failure;
+    ArmFrames frames;
+    EXPECT_EQ(kin.forward(plan.goal, frames), Status::kOk);
+    InsertedPose p{plan.goal, plan.standoff, spec, frames.tool().linear().col(2)};
+    p.ring.center = frames.tool().translation() - kInsertedDepth * p.axis;
+    return p;
+  }();
+  return pose;
+}
+
 class MonitorCoreTest : public testing::Test {
  protected:
   //! A core with `config`; the report ring unless config has one or `with_ring` is false.
   void make(DistanceMonitorConfig config = {}, bool with_ring = true) {
     if (!config.incision && with_ring) config.incision = load_scenario(kScenario).incision;
     core_ = std::make_unique<MonitorCore>(lab_arm(), config, now_);
+    events_.clear();
     take(core_->update(now_, wall()));
   }
 
@@ -65,8 +99,17 @@ class MonitorCoreTest : public testing::Test {
       clearance_ = core_->clearance();
       ++clearances_;
     }
+    for (const MonitorEvent& e : core_->events()) events_.push_back(e);
     core_->clear_events();
     return out.verdict;
+  }
+
+  //! Text of the last event of `kind` since make(), "" when none.
+  std::string last_event(MonitorEventKind kind) const {
+    for (auto it = events_.rbegin(); it != events_.rend(); ++it) {
+      if (it->kind == kind) return it->what();
+    }
+    return "";
   }
 
   joint_state_t state(const JointVector& q) { return in_.state(q, wall()); }
@@ -91,6 +134,22 @@ class MonitorCoreTest : public testing::Test {
     return in_.operator_command(request, wall() + age_offset);
   }
   service::Verdict send(const safety_command_t& msg) { return take(core_->on_safety_command(msg, now_, wall())); }
+
+  //! Sends a fresh clear and expects it refused: not named, `refused` clears refused in all.
+  void expect_clear_refused(int64_t refused) {
+    const safety_command_t clear = safety_command(safety_command_t::REQUEST_CLEAR);
+    EXPECT_TRUE(send(clear).ok());  // valid: refused by the monitor, not rejected
+    EXPECT_NE(safety_.clear_seq, clear.seq);
+    EXPECT_EQ(core_->clears_refused(), refused);
+  }
+  //! Sends a fresh clear and expects it accepted: named, the verdict OK.
+  void expect_clear_accepted() {
+    const safety_command_t clear = safety_command(safety_command_t::REQUEST_CLEAR);
+    EXPECT_TRUE(send(clear).ok());
+    EXPECT_EQ(safety_.clear_seq, clear.seq);
+    EXPECT_EQ(safety_.clear_utime, clear.utime);
+    EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+  }
   service::Verdict send(const incision_t& msg) { return take(core_->on_incision(msg, now_, wall())); }
   service::Verdict send(const heartbeat_t& msg) { return take(core_->on_heartbeat(msg, now_, wall())); }
 
@@ -100,6 +159,33 @@ class MonitorCoreTest : public testing::Test {
 
   //! `ring` as an incision_t stamped now with the next seq.
   incision_t incision(const Ring& ring) { return in_.incision_of(ring, wall()); }
+
+  //! A core whose ring has the tool 3 cm deep (inserted_pose()), after 50 ms there.
+  const InsertedPose& make_inserted() {
+    const InsertedPose& pose = inserted_pose();
+    DistanceMonitorConfig config;
+    config.incision = pose.ring;
+    make(config);
+    run(pose.goal, 5);
+    EXPECT_TRUE(core_->tool_inserted());
+    return pose;
+  }
+
+  //! The review's walk: 125 incisions 20 ms apart, each 0.8 mm further along `direction` from the
+  //! ring in use (4 cm/s, announced), the arm holding at `q`. Returns how many were accepted.
+  int walk_incision(const JointVector& q, const Eigen::Vector3d& direction) {
+    const Eigen::Vector3d start = core_->ring()->center;
+    Ring ring = *core_->ring();
+    int accepted = 0;
+    for (int k = 1; k <= 125; ++k) {
+      run(q, 2);
+      ring.center = start + 0.04 * 0.02 * k * direction;
+      incision_t msg = incision(ring);
+      for (int i = 0; i < 3; ++i) msg.linear_velocity[i] = 0.04 * direction[i];
+      if (send(msg).ok()) ++accepted;
+    }
+    return accepted;
+  }
 
   //! The report ring moved so that its core circle passes through the middle of link `link`'s
   //! first capsule at pose q: the link penetrates it.
@@ -138,6 +224,7 @@ class MonitorCoreTest : public testing::Test {
   clearance_t clearance_{};
   int clearances_ = 0;
   test::MonitorInputs in_;
+  std::vector<MonitorEvent> events_;
 };
 
 // --- verdicts ------------------------------------------------------------------------------------
@@ -368,6 +455,119 @@ TEST_F(MonitorCoreTest, AnOperatorStopLatchesUntilAFreshClearAndAStaleOrReplayed
   EXPECT_EQ(safety_.clear_seq, clear.seq);
 }
 
+TEST_F(MonitorCoreTest, AClearIsRefusedUntilAFreshJointStateWasEvaluatedAgainstARing) {
+  make();  // a monitor just started (or restarted): nothing evaluated, the verdict a WARN
+  ASSERT_EQ(safety_.state, safety_t::STATE_WARN);
+  expect_clear_refused(1);
+  EXPECT_EQ(safety_.clear_seq, -1);
+  EXPECT_TRUE(contains(last_event(MonitorEventKind::kClearRefused), "no joint state evaluated against a ring"))
+      << last_event(MonitorEventKind::kClearRefused);
+
+  // Joint states but no ring: nothing measured either.
+  make({}, /*with_ring=*/false);
+  run(start_pose(), 5);
+  expect_clear_refused(1);
+  // The first ring arrives: refused until a joint state was measured against it.
+  const IncisionSpec spec = load_scenario(kScenario).incision;
+  EXPECT_TRUE(send(incision(make_ring(spec.center, spec.rotation, spec.radius, spec.tube_radius))).ok());
+  expect_clear_refused(2);
+  EXPECT_TRUE(contains(last_event(MonitorEventKind::kClearRefused), "the first ring came after it"))
+      << last_event(MonitorEventKind::kClearRefused);
+  run(start_pose(), 1);
+  expect_clear_accepted();
+}
+
+// The restart leg with a real monitor (not a stand-in that names no clear): the new process refuses
+// the clear the old one refused, and any other, until it has measured the arm itself.
+TEST_F(MonitorCoreTest, ARestartedMonitorRefusesTheClearItsPredecessorRefusedAndEveryOtherUntilItHasMeasured) {
+  latch_on_link();
+  const safety_command_t refused = safety_command(safety_command_t::REQUEST_CLEAR);
+  send(refused);
+  ASSERT_EQ(core_->clears_refused(), 1);
+  make(core_->config());            // the monitor restarts; the arm is still on the ring
+  EXPECT_TRUE(send(refused).ok());  // the old clear again, still within its age limit
+  EXPECT_EQ(safety_.clear_seq, -1);
+  expect_clear_refused(2);  // and a new one before any joint state
+  EXPECT_EQ(safety_.clear_seq, -1);
+  run(start_pose(), 2);
+  EXPECT_EQ(safety_.cause, safety_t::CAUSE_CLEARANCE);
+  expect_clear_refused(3);
+  EXPECT_TRUE(safety_.latched);
+  run(turned_pose(), 2);  // off the ring: now a clear is accepted
+  expect_clear_accepted();
+}
+
+TEST_F(MonitorCoreTest, AnOperatorStopAfterAClearFromAClockAheadLatchesAndIsCheckedForAgeOnly) {
+  make();
+  run(start_pose(), 5);
+  // A clear from a host whose clock is 0.5 s ahead, then a stop 0.1 s later from a correct clock.
+  const safety_command_t ahead = test::safety_command(safety_command_t::REQUEST_CLEAR, wall() + 500 * kMs, 0, "ahead");
+  EXPECT_TRUE(send(ahead).ok());
+  EXPECT_EQ(safety_.clear_seq, ahead.seq);
+  run(start_pose(), 10);
+  EXPECT_TRUE(send(test::safety_command(safety_command_t::REQUEST_STOP, wall(), 0, "console")).ok());
+  EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
+  EXPECT_EQ(safety_.cause, safety_t::CAUSE_OPERATOR);
+  EXPECT_TRUE(safety_.latched);
+  // Shape and age only: a stop stamped in the future or repeated applies; one too old does not.
+  EXPECT_TRUE(send(test::safety_command(safety_command_t::REQUEST_STOP, wall() + 5'000 * kMs, 1, "console")).ok());
+  EXPECT_TRUE(send(test::safety_command(safety_command_t::REQUEST_STOP, wall(), 0, "console")).ok());
+  EXPECT_EQ(send(test::safety_command(safety_command_t::REQUEST_STOP, wall() - 2'000 * kMs, 2, "console")).reason,
+            Reject::kStale);
+  safety_command_t odd = test::safety_command(safety_command_t::REQUEST_STOP, wall(), 3, "console");
+  odd.request = 9;
+  EXPECT_EQ(send(odd).reason, Reject::kOutOfRange);
+  EXPECT_TRUE(safety_.latched);
+}
+
+TEST_F(MonitorCoreTest, AClearIsAppliedOnceAndClearsOfDifferentWritersAreNotOrderedAcrossThem) {
+  make();
+  run(start_pose(), 5);
+  send(test::safety_command(safety_command_t::REQUEST_STOP, wall(), 0, "console"));
+  ASSERT_TRUE(safety_.latched);
+  // Writer B's clock is 0.3 s ahead: its clear releases.
+  const safety_command_t b = test::safety_command(safety_command_t::REQUEST_CLEAR, wall() + 300 * kMs, 0, "b");
+  EXPECT_TRUE(send(b).ok());
+  EXPECT_FALSE(safety_.latched);
+  EXPECT_EQ(safety_.clear_seq, b.seq);
+  run(start_pose(), 5);
+  send(test::safety_command(safety_command_t::REQUEST_STOP, wall(), 1, "console"));
+  ASSERT_TRUE(safety_.latched);
+  // The same clear again (a repeat, or a replay within its age): ignored, the stop stays.
+  EXPECT_EQ(send(b).reason, Reject::kOutOfOrder);
+  EXPECT_TRUE(safety_.latched);
+  EXPECT_EQ(core_->clears_refused(), 0);
+  // Writer A's clear, stamped before B's by a correct clock: not out of order, it releases.
+  const safety_command_t a = test::safety_command(safety_command_t::REQUEST_CLEAR, wall(), 0, "a");
+  ASSERT_LT(a.utime, b.utime);
+  EXPECT_TRUE(send(a).ok());
+  EXPECT_FALSE(safety_.latched);
+  EXPECT_EQ(safety_.clear_seq, a.seq);
+  EXPECT_EQ(safety_.clear_utime, a.utime);
+}
+
+TEST_F(MonitorCoreTest, ClearsBeyondTheMemoryWithinTheirAgeLimitAreRefusedAndTheirSlotsFreeAsTheyAge) {
+  make();
+  run(start_pose(), 5);
+  const safety_command_t first = safety_command(safety_command_t::REQUEST_CLEAR);
+  EXPECT_TRUE(send(first).ok());
+  for (std::size_t k = 1; k < service::SafetyCommandGate::kMemory; ++k) {
+    EXPECT_TRUE(send(safety_command(safety_command_t::REQUEST_CLEAR)).ok());
+  }
+  const safety_command_t flood = safety_command(safety_command_t::REQUEST_CLEAR);
+  const service::Verdict v = send(flood);
+  EXPECT_EQ(v.reason, Reject::kOutOfRange);
+  EXPECT_TRUE(contains(v.what(), "clears within")) << v.what();
+  EXPECT_NE(safety_.clear_seq, flood.seq);
+  EXPECT_EQ(send(first).reason, Reject::kOutOfOrder);  // still remembered
+  run(start_pose(), 101);                              // 1.01 s: every remembered clear is past its age limit
+  EXPECT_EQ(send(first).reason, Reject::kStale);
+  const safety_command_t later = safety_command(safety_command_t::REQUEST_CLEAR);
+  EXPECT_TRUE(send(later).ok());
+  EXPECT_EQ(safety_.clear_seq, later.seq);
+  EXPECT_EQ(send(later).reason, Reject::kOutOfOrder);
+}
+
 TEST_F(MonitorCoreTest, TheFirstCauseStaysLatchedWhenAnotherStopComesOnTop) {
   make();
   run(start_pose(), 3);
@@ -577,6 +777,27 @@ TEST_F(MonitorCoreTest, TwentyIncisionsWithOneUtimeEachFourPointNineMillimetresF
   EXPECT_TRUE(core_->ring()->center.isApprox(ring.center));
 }
 
+TEST_F(MonitorCoreTest, AnIncisionThatResizesOrTurnsTheRingAtOnceIsRejectedAndTheRingKept) {
+  make();
+  run(start_pose(), 5);
+  ASSERT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+  const Ring before = *core_->ring();
+  Ring wider = before;
+  wider.radius = 0.30;  // the same centre, a ring far from every link
+  now_ += kMs;
+  const service::Verdict v = send(incision(wider));
+  EXPECT_EQ(v.reason, service::Reject::kOutOfRange) << v.what();
+  EXPECT_TRUE(contains(v.what(), "keeps its size")) << v.what();
+  EXPECT_DOUBLE_EQ(core_->ring()->radius, before.radius);
+  Ring turned = before;
+  turned.rotation = before.rotation * Eigen::AngleAxisd(0.5, Eigen::Vector3d::UnitX()).toRotationMatrix();
+  now_ += kMs;
+  const service::Verdict w = send(incision(turned));
+  EXPECT_EQ(w.reason, service::Reject::kOutOfRange) << w.what();
+  EXPECT_TRUE(contains(w.what(), "ring frame turned")) << w.what();
+  EXPECT_TRUE(core_->ring()->rotation.isApprox(before.rotation));
+}
+
 TEST_F(MonitorCoreTest, AClearConfirmsARejectedIncisionAndIsJudgedAgainstTheConfirmedRing) {
   make();
   run(start_pose(), 5);
@@ -597,13 +818,19 @@ TEST_F(MonitorCoreTest, AClearConfirmsARejectedIncisionAndIsJudgedAgainstTheConf
   ring.center.z() += 0.001;
   EXPECT_TRUE(send(incision(ring)).ok());
 
-  // A rejected incision onto the arm: the clear confirms it, then is refused for the clearance.
+  // A rejected incision onto the arm, 25 mm from a ring in use that clears it (within the cap of
+  // a confirmation, max_incision_drift 30 mm): the clear confirms it, then is refused for the
+  // clearance.
+  const IncisionSpec on_link = ring_on_link(start_pose(), 4);
   DistanceMonitorConfig config;
   config.incision_limits.max_jump = 0.0;
   config.incision_limits.max_speed = 0.0;
+  config.incision_limits.max_drift = 0.03;
+  config.incision = on_link;
+  config.incision->center -= 0.025 * on_link.rotation.col(0);
   make(config);
   run(start_pose(), 5);
-  const IncisionSpec on_link = ring_on_link(start_pose(), 4);
+  ASSERT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
   EXPECT_EQ(send(incision(make_ring(on_link.center, on_link.rotation, on_link.radius, on_link.tube_radius))).reason,
             Reject::kOutOfRange);
   send(safety_command(safety_command_t::REQUEST_CLEAR));
@@ -612,6 +839,87 @@ TEST_F(MonitorCoreTest, AClearConfirmsARejectedIncisionAndIsJudgedAgainstTheConf
   EXPECT_TRUE(safety_.latched);
   EXPECT_EQ(core_->clears_refused(), 1);
   EXPECT_TRUE(contains(safety_.reason, "incision rejected")) << safety_.reason;  // the first cause stays
+}
+
+TEST_F(MonitorCoreTest, TheToolIsInsertedOnlyWhileItsTipIsPastTheIncisionWithinTheToolsLength) {
+  const InsertedPose& pose = inserted_pose();
+  const auto inserted_with = [&](const Eigen::Vector3d& centre, const JointVector& q) {
+    DistanceMonitorConfig config;
+    config.incision = pose.ring;
+    config.incision->center = centre;
+    make(config);
+    run(q, 2);
+    return core_->tool_inserted();
+  };
+  const Eigen::Vector3d side = pose.axis.unitOrthogonal();
+  EXPECT_TRUE(inserted_with(pose.ring.center, pose.goal));                              // 3 cm deep
+  EXPECT_FALSE(inserted_with(pose.ring.center, pose.standoff));                         // 1 cm before it
+  EXPECT_FALSE(inserted_with(pose.ring.center + 0.06 * side, pose.goal));               // axis outside the ring
+  EXPECT_FALSE(inserted_with(pose.ring.center - 0.15 * pose.axis, pose.goal));          // behind the 12 cm tool
+  EXPECT_FALSE(inserted_with(load_scenario(kScenario).incision.center, start_pose()));  // the report's start
+}
+
+// The review's walk during HOLD: the tool 3 cm deep and held still, then 125 incisions at 4 cm/s
+// along the tool axis towards its tip (which would take the tool "out" if the depth were measured
+// against the ring in use). Bounded by max_incision_drift from where the tool went in.
+TEST_F(MonitorCoreTest, AWalkAlongTheToolAxisWhileTheToolIsInsertedStopsAtMaxIncisionDrift) {
+  const InsertedPose& pose = make_inserted();
+  ASSERT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+  const double max_drift = core_->config().incision_limits.max_drift;
+  const Eigen::Vector3d anchor = core_->ring()->center;
+  const int accepted = walk_incision(pose.goal, pose.axis);  // the arm holds at depth
+  EXPECT_LE((core_->ring()->center - anchor).norm(), max_drift + kTol);
+  EXPECT_LT(accepted, 30);  // 20 mm / 0.8 mm = 25
+  EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
+  EXPECT_EQ(safety_.cause, safety_t::CAUSE_INCISION);
+  EXPECT_TRUE(safety_.latched);
+  EXPECT_TRUE(contains(safety_.reason, "max_incision_drift")) << safety_.reason;
+  // The newest rejected incision is 0.8 mm from the ring in use but beyond the drift bound: a
+  // clear does not confirm it (the walk cannot go on one clear at a time).
+  const Eigen::Vector3d in_use = core_->ring()->center;
+  send(safety_command(safety_command_t::REQUEST_CLEAR));
+  EXPECT_TRUE(core_->ring()->center.isApprox(in_use));
+  EXPECT_TRUE(safety_.latched);
+  EXPECT_EQ(core_->clears_refused(), 1);
+  EXPECT_TRUE(contains(last_event(MonitorEventKind::kClearRefused), "max_incision_drift"))
+      << last_event(MonitorEventKind::kClearRefused);
+}
+
+TEST_F(MonitorCoreTest, WithTheToolWithdrawnTheIncisionIsBoundedBySpeedAndJumpOnly) {
+  const InsertedPose& pose = make_inserted();
+  run(pose.standoff, 5);  // the tool out: 1 cm before the incision
+  ASSERT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+  const Eigen::Vector3d start = core_->ring()->center;
+  EXPECT_EQ(walk_incision(pose.standoff, pose.axis), 125);  // away from the tool
+  EXPECT_FALSE(core_->tool_inserted());
+  EXPECT_NEAR((core_->ring()->center - start).norm(), 0.1, 1e-9);
+  EXPECT_NE(safety_.state, safety_t::STATE_STOP) << safety_.reason;
+}
+
+TEST_F(MonitorCoreTest, AClearConfirmsARejectedIncisionOnlyWithinMaxIncisionDriftOfTheRingInUse) {
+  make();
+  run(start_pose(), 5);
+  const Eigen::Vector3d before = core_->ring()->center;
+  const double max_drift = core_->config().incision_limits.max_drift;
+  Ring ring = *core_->ring();
+  ring.center.z() += 0.05;  // 5 cm at once: beyond the jump bound and beyond max_incision_drift
+  EXPECT_EQ(send(incision(ring)).reason, Reject::kOutOfRange);
+  run(start_pose(), 2);
+  send(safety_command(safety_command_t::REQUEST_CLEAR));
+  EXPECT_TRUE(core_->ring()->center.isApprox(before));
+  EXPECT_TRUE(safety_.latched);
+  EXPECT_EQ(safety_.clear_seq, -1);
+  EXPECT_EQ(core_->clears_refused(), 1);
+  EXPECT_TRUE(contains(last_event(MonitorEventKind::kClearRefused), "max_incision_drift"))
+      << last_event(MonitorEventKind::kClearRefused);
+  // Within the cap (15 mm < 20 mm): the next clear confirms it.
+  ring.center = before + Eigen::Vector3d(0.0, 0.0, 0.75 * max_drift);
+  EXPECT_EQ(send(incision(ring)).reason, Reject::kOutOfRange);
+  const safety_command_t clear = safety_command(safety_command_t::REQUEST_CLEAR);
+  send(clear);
+  EXPECT_TRUE(core_->ring()->center.isApprox(ring.center));
+  EXPECT_EQ(safety_.clear_seq, clear.seq);
+  EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
 }
 
 TEST_F(MonitorCoreTest, AnIncisionMovingWithinTheSpeedBoundIsFollowed) {
@@ -677,14 +985,22 @@ TEST_F(MonitorCoreTest, AMalformedIncisionIsRejectedWithoutTouchingTheRingOrTheL
 }
 
 #if TROCAR_COUNT_ALLOCATIONS
-TEST_F(MonitorCoreTest, JointStatesIncisionsAndTimeoutsDoNotAllocate) {
-  make();
-  run(start_pose(), 3);
-  joint_state_t msg = state(start_pose());
+TEST_F(MonitorCoreTest, JointStatesIncisionsSafetyCommandsAndTimeoutsDoNotAllocate) {
+  const InsertedPose& pose = make_inserted();
+  joint_state_t msg = state(pose.goal);
+  joint_state_t out = state(pose.standoff);
   JointVector q = start_pose();
   q[1] = lab_arm().joints[1].q_max + 0.01;
   joint_state_t beyond = state(q);
   incision_t ring = incision(*core_->ring());
+  incision_t far = incision(*core_->ring());
+  far.centre[2] += 0.05;  // rejected, and beyond what a clear confirms
+  constexpr int kSteps = 50;
+  std::vector<safety_command_t> commands;
+  for (int k = 0; k < kSteps; ++k) {
+    commands.push_back(test::safety_command(
+        k % 2 == 0 ? safety_command_t::REQUEST_STOP : safety_command_t::REQUEST_CLEAR, 0, k, "allocation_test"));
+  }
   // The counter itself works.
   g_allocations = 0;
   g_counting = true;
@@ -693,26 +1009,37 @@ TEST_F(MonitorCoreTest, JointStatesIncisionsAndTimeoutsDoNotAllocate) {
   EXPECT_GT(g_allocations.load(), 0);
   g_allocations = 0;
   g_counting = true;
-  for (int k = 0; k < 50; ++k) {
+  int64_t seq = beyond.seq + 1;
+  for (int k = 0; k < kSteps; ++k) {
     now_ += kStep;
-    msg.utime = wall();
-    msg.seq = beyond.seq + 1 + k;
-    core_->on_joint_state(msg, now_, wall());
+    joint_state_t& s = (k / 10) % 2 == 0 ? msg : out;  // in and out: the drift bound set and released
+    s.utime = wall();
+    s.seq = seq++;
+    core_->on_joint_state(s, now_, wall());
     ring.utime = wall();
     ring.seq += 1;
     core_->on_incision(ring, now_, wall());
+    if (k == kSteps - 9) {  // before a clear: refused
+      far.utime = wall();
+      far.seq = ring.seq + 1;
+      core_->on_incision(far, now_, wall());
+    }
+    commands[static_cast<std::size_t>(k)].utime = wall();
+    core_->on_safety_command(commands[static_cast<std::size_t>(k)], now_, wall());
+    core_->on_safety_command(commands[static_cast<std::size_t>(k)], now_, wall());  // a repeat
     core_->update(now_, wall());
     core_->clear_events();
   }
   now_ += 300 * kMs;  // stale: a STOP with its reason text
   core_->update(now_, wall());
   beyond.utime = wall();
-  beyond.seq = msg.seq + 1;
+  beyond.seq = seq;
   core_->on_joint_state(beyond, now_, wall());  // a joint limit on top
   core_->update(now_, wall());
   g_counting = false;
   EXPECT_EQ(g_allocations.load(), 0);
   EXPECT_TRUE(core_->latch().latched());
+  EXPECT_GT(core_->clears_refused(), 0);
 }
 #endif
 
@@ -726,7 +1053,7 @@ TEST(MonitorCoreConfig, RejectsBadValuesNamingTheFieldAndTheExpectation) {
     FAIL() << "expected a ConfigError";
   } catch (const ConfigError& e) {
     EXPECT_TRUE(contains(e.what(), "distance_monitor: clearance_warn = 0.001")) << e.what();
-    EXPECT_TRUE(contains(e.what(), "[0.002, 1] m")) << e.what();
+    EXPECT_TRUE(contains(e.what(), "[0.002, 0.5] m")) << e.what();
   }
   config = DistanceMonitorConfig{};
   config.stale_timeout = std::numeric_limits<double>::quiet_NaN();
@@ -742,6 +1069,42 @@ TEST(MonitorCoreConfig, RejectsBadValuesNamingTheFieldAndTheExpectation) {
   config = DistanceMonitorConfig{};
   config.safety_channel.clear();
   EXPECT_THROW(config.validate(), ConfigError);
+}
+
+TEST(MonitorCoreConfig, SupervisionCannotBeConfiguredAway) {
+  const auto rejected = [](const DistanceMonitorConfig& config, const std::string& field) {
+    try {
+      config.validate();
+    } catch (const ConfigError& e) {
+      EXPECT_TRUE(contains(e.what(), "distance_monitor: " + field)) << e.what();
+      return true;
+    }
+    return false;
+  };
+  DistanceMonitorConfig config;
+  config.clearance_stop = -0.01;  // a link 1 cm inside the ring would be no stop
+  EXPECT_TRUE(rejected(config, "clearance_stop"));
+  config = DistanceMonitorConfig{};
+  config.stale_timeout = 5.0;  // 5 s of motion unwatched
+  EXPECT_TRUE(rejected(config, "stale_timeout"));
+  config = DistanceMonitorConfig{};
+  config.command_stale_timeout = 5.0;
+  EXPECT_TRUE(rejected(config, "command_stale_timeout"));
+  config = DistanceMonitorConfig{};
+  config.joint_limit_tolerance = 0.3;  // 17 deg beyond a limit
+  EXPECT_TRUE(rejected(config, "joint_limit_tolerance"));
+  config = DistanceMonitorConfig{};
+  config.safety_rate = 1.0;  // slower than the followers' 0.5 s watch: they would see a lost monitor
+  EXPECT_TRUE(rejected(config, "safety_rate"));
+  config = DistanceMonitorConfig{};
+  config.loop_rate = 1.0;  // a stale joint state noticed a second late
+  EXPECT_TRUE(rejected(config, "loop_rate"));
+  // The edges that remain allowed.
+  config = DistanceMonitorConfig{};
+  config.clearance_stop = 0.0;
+  config.stale_timeout = 1.0;
+  config.command_stale_timeout = 1.0;
+  EXPECT_NO_THROW(config.validate());
 }
 
 TEST(MonitorCoreConfig, IncisionLimitDefaultsEqualTheControllers) {

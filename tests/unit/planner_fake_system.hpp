@@ -82,9 +82,7 @@ class FakeSystem {
   }
 
   joint_state_t joint_state(int64_t wall) {
-    joint_state_t js{};
-    js.utime = wall;
-    js.seq = state_seq_++;
+    joint_state_t js = stamped<joint_state_t>(wall, state_seq_);
     js.command_seq = -1;
     js.num_joints = static_cast<int32_t>(q_.size());
     for (int i = 0; i < q_.size(); ++i) {
@@ -95,9 +93,7 @@ class FakeSystem {
     return js;
   }
   rcm_status_t status(int64_t wall) {
-    rcm_status_t st{};
-    st.utime = wall;
-    st.seq = status_seq_++;
+    rcm_status_t st = stamped<rcm_status_t>(wall, status_seq_);
     st.mode = mode;
     st.joint_state_seq = state_seq_ - 1;
     st.x_c_norm = 1e-5;
@@ -108,9 +104,7 @@ class FakeSystem {
     return st;
   }
   heartbeat_t heartbeat(const std::string& service, const std::string& state, int32_t pid, int64_t wall) {
-    heartbeat_t hb{};
-    hb.utime = wall;
-    hb.seq = heartbeat_seq_++;
+    heartbeat_t hb = stamped<heartbeat_t>(wall, heartbeat_seq_);
     hb.service = service;
     hb.pid = pid;
     hb.state = state;
@@ -118,9 +112,7 @@ class FakeSystem {
     return hb;
   }
   safety_t safety(int64_t wall) {
-    safety_t sf{};
-    sf.utime = wall;
-    sf.seq = safety_seq_++;
+    safety_t sf = stamped<safety_t>(wall, safety_seq_);
     sf.state = safety_state;
     sf.cause = safety_state == safety_t::STATE_STOP ? safety_t::CAUSE_CLEARANCE : safety_t::CAUSE_NONE;
     sf.reason = safety_state == safety_t::STATE_STOP ? "link 3 clearance 0.001 m < 0.002 m" : "";
@@ -155,6 +147,15 @@ class FakeSystem {
   JointVector& q() { return q_; }
 
  private:
+  // A message stamped with wall time `wall` [us] and the next number of its own sequence `seq`.
+  template <typename T>
+  static T stamped(int64_t wall, int64_t& seq) {
+    T msg{};
+    msg.utime = wall;
+    msg.seq = seq++;
+    return msg;
+  }
+
   void follow_plan(int64_t now) {
     const plan_t& p = plans.back();
     const double t = static_cast<double>(now - track_start_) * 1e-6;

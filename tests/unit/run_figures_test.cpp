@@ -47,9 +47,20 @@ TEST(RunFigures, MinimaAreNoneBeforeTheFirstSampleAndANegativeMarginIsKept) {
   RunFigures f;
   EXPECT_EQ(f.min_clearance, RunFigures::kNone);
   EXPECT_EQ(f.min_joint_margin, RunFigures::kNone);
-  f.add(rcm(0.0, 0.0), -std::numeric_limits<double>::infinity(), -0.01);  // clearance not computable
-  EXPECT_EQ(f.min_clearance, -std::numeric_limits<double>::infinity());
+  f.add(rcm(0.0, 0.0), 0.03, -0.01);
+  EXPECT_NEAR(f.min_clearance, 0.03, kTol);
   EXPECT_NEAR(f.min_joint_margin, -0.01, kTol);
+}
+
+TEST(RunFigures, ClearanceThatCouldNotBeComputedIsCountedNotTakenForNeverMeasured) {
+  RunFigures f;
+  f.add(rcm(0.0, 0.0), -std::numeric_limits<double>::infinity(), 0.1);  // clearance not computable
+  EXPECT_EQ(f.clearance_failures, 1);
+  EXPECT_EQ(f.min_clearance, RunFigures::kNone) << "the minimum holds only measured clearances";
+  f.add(rcm(0.0, 0.0), std::nan(""), 0.1);
+  f.add(rcm(0.0, 0.0), 0.02, 0.1);
+  EXPECT_EQ(f.clearance_failures, 2);
+  EXPECT_NEAR(f.min_clearance, 0.02, kTol);
 }
 
 class EvaluateSample : public testing::Test {

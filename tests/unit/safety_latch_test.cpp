@@ -170,6 +170,14 @@ TEST(SafetyLatch, SilentMonitorIsALatchedStopOnlyOnceItWasSeen) {
   EXPECT_TRUE(latch.latched());
 }
 
+TEST(SafetyLatch, SilenceIsALatchedStopEvenWhenTheNextVerdictArrivesBeforeAnyUpdate) {
+  SafetyLatch latch(MonitorWatchConfig{200 * kMs, true});
+  latch.follower_verdict(verdict(safety_t::STATE_OK, 0), 0);
+  EXPECT_EQ(latch.follower_verdict(verdict(safety_t::STATE_OK, 1), 400 * kMs), LatchEvent::kLatched);
+  EXPECT_EQ(latch.cause(), safety_t::CAUSE_MONITOR_LOST);
+  EXPECT_FALSE(latch.allows_motion(400 * kMs));
+}
+
 TEST(SafetyLatch, OperatorStopLatchesTheFollowerDirectly) {
   SafetyLatch latch;
   latch.follower_verdict(verdict(safety_t::STATE_OK, 0), 0);
@@ -249,11 +257,26 @@ TEST(SafetyCommandGate, ClearIsAppliedOnceAndOldOrFarFutureCommandsAreStale) {
   EXPECT_NE(std::string(replay.what()).find("already applied"), std::string::npos) << replay.what();
   EXPECT_TRUE(gate.admit(clear(now - 5 * kMs, 0), now).ok()) << "another writer's earlier clear is no replay";
   EXPECT_EQ(gate.admit(clear(now - 1001 * kMs, 2), now).reason, Reject::kStale);
-  EXPECT_EQ(gate.admit(command(safety_command_t::REQUEST_STOP, now + 1001 * kMs, 2), now).reason, Reject::kStale);
-  EXPECT_EQ(gate.admit(command(safety_command_t::REQUEST_STOP, INT64_MIN, 2), now).reason, Reject::kStale);
+  EXPECT_EQ(gate.admit(clear(now + 1001 * kMs, 2), now).reason, Reject::kOutOfRange);
+  EXPECT_EQ(gate.admit(clear(now, -1), now).reason, Reject::kOutOfRange);
+  EXPECT_EQ(gate.admit(command(safety_command_t::REQUEST_STOP, now - 1001 * kMs, 2), now).reason, Reject::kStale);
+  EXPECT_TRUE(gate.admit(command(safety_command_t::REQUEST_STOP, now + 3'600'000 * kMs, 2), now).ok())
+      << "a stop from a clock far ahead still stops";
   safety_command_t bad = clear(now, 3);
   bad.request = 9;
   EXPECT_EQ(gate.admit(bad, now).reason, Reject::kOutOfRange);
+}
+
+TEST(SafetyCommandGate, FloodOfDistinctClearsIsRefusedAndSlotsFreeAsClearsAge) {
+  SafetyCommandGate gate;
+  const int64_t now = 1'700'000'000'000'000;
+  for (int64_t i = 0; i < static_cast<int64_t>(SafetyCommandGate::kMemory); ++i) {
+    ASSERT_TRUE(gate.admit(clear(now, i), now).ok()) << i;
+  }
+  const Verdict flood = gate.admit(clear(now, 1000), now);
+  EXPECT_EQ(flood.reason, Reject::kOutOfRange);
+  EXPECT_NE(std::string(flood.what()).find("flood"), std::string::npos) << flood.what();
+  EXPECT_TRUE(gate.admit(clear(now + 1100 * kMs, 1000), now + 1100 * kMs).ok()) << "the old ones aged out";
 }
 
 TEST(SafetyLatch, CauseNamesCoverEveryCause) {

@@ -67,6 +67,17 @@ joint_command_t valid_command(const ArmModel& arm) {
   return msg;
 }
 
+//! valid_command(arm) changed by `edit` is rejected (no limit tolerance) for `reason`, the
+//! message naming each of `texts`.
+template <typename Edit>
+void expect_rejected(const ArmModel& arm, Edit edit, Reject reason, const std::vector<std::string>& texts) {
+  joint_command_t msg = valid_command(arm);
+  edit(msg);
+  const Verdict v = check_joint_command(msg, arm, 0.0);
+  EXPECT_EQ(v.reason, reason) << v.what();
+  for (const std::string& text : texts) EXPECT_TRUE(contains(v.what(), text)) << v.what();
+}
+
 std::vector<uint8_t> encode(const auto& msg) {
   std::vector<uint8_t> bytes(static_cast<std::size_t>(msg.getEncodedSize()));
   EXPECT_EQ(msg.encode(bytes.data(), 0, static_cast<int>(bytes.size())),
@@ -96,50 +107,32 @@ TEST(Validation, AcceptsAValidJointCommand) {
 
 TEST(Validation, NonFiniteValueIsNamedByFieldIndexAndValue) {
   const ArmModel arm = lab_arm();
-  joint_command_t msg = valid_command(arm);
-  msg.positions[4] = kNaN;
-  Verdict v = check_joint_command(msg, arm, 0.0);
-  EXPECT_EQ(v.reason, Reject::kNonFinite);
-  EXPECT_TRUE(contains(v.what(), "positions[4] = nan rad: expected a finite value")) << v.what();
-  msg = valid_command(arm);
-  msg.velocities[0] = -kInf;
-  v = check_joint_command(msg, arm, 0.0);
-  EXPECT_EQ(v.reason, Reject::kNonFinite);
-  EXPECT_TRUE(contains(v.what(), "velocities[0] = -inf rad/s")) << v.what();
+  expect_rejected(arm, [](joint_command_t& m) { m.positions[4] = kNaN; }, Reject::kNonFinite,
+                  {"positions[4] = nan rad: expected a finite value"});
+  expect_rejected(arm, [](joint_command_t& m) { m.velocities[0] = -kInf; }, Reject::kNonFinite,
+                  {"velocities[0] = -inf rad/s"});
 }
 
 TEST(Validation, SizeMismatchNamesDeclaredAndExpectedCounts) {
   const ArmModel arm = lab_arm();
-  joint_command_t msg = valid_command(arm);
-  msg.num_joints = 7;
-  Verdict v = check_joint_command(msg, arm, 0.0);
-  EXPECT_EQ(v.reason, Reject::kSizeMismatch);
-  EXPECT_TRUE(contains(v.what(), "num_joints = 7: expected 6 (arm dof)")) << v.what();
-  msg = valid_command(arm);
-  msg.positions.push_back(0.0);
-  v = check_joint_command(msg, arm, 0.0);
-  EXPECT_EQ(v.reason, Reject::kSizeMismatch);
-  EXPECT_TRUE(contains(v.what(), "positions length = 7: expected 6 (num_joints)")) << v.what();
+  expect_rejected(arm, [](joint_command_t& m) { m.num_joints = 7; }, Reject::kSizeMismatch,
+                  {"num_joints = 7: expected 6 (arm dof)"});
+  expect_rejected(arm, [](joint_command_t& m) { m.positions.push_back(0.0); }, Reject::kSizeMismatch,
+                  {"positions length = 7: expected 6 (num_joints)"});
 }
 
 TEST(Validation, JointOutsideItsLimitsIsOutOfRangeUnlessWithinTolerance) {
   const ArmModel arm = lab_arm();
+  const auto below = [&arm](joint_command_t& m) { m.positions[0] = arm.joints[0].q_min - 1e-4; };
+  expect_rejected(arm, below, Reject::kOutOfRange,
+                  {"positions[0] = -1.5709", "outside joint 1 limits [-1.5708, 1.5708] rad"});
   joint_command_t msg = valid_command(arm);
-  msg.positions[0] = arm.joints[0].q_min - 1e-4;
-  Verdict v = check_joint_command(msg, arm, 0.0);
-  EXPECT_EQ(v.reason, Reject::kOutOfRange);
-  EXPECT_TRUE(contains(v.what(), "positions[0] = -1.5709")) << v.what();
-  EXPECT_TRUE(contains(v.what(), "outside joint 1 limits [-1.5708, 1.5708] rad")) << v.what();
+  below(msg);
   EXPECT_TRUE(check_joint_command(msg, arm, 2e-4).ok());
 }
 
 TEST(Validation, UnknownModeIsOutOfRange) {
-  const ArmModel arm = lab_arm();
-  joint_command_t msg = valid_command(arm);
-  msg.mode = -1;
-  const Verdict v = check_joint_command(msg, arm, 0.0);
-  EXPECT_EQ(v.reason, Reject::kOutOfRange);
-  EXPECT_TRUE(contains(v.what(), "mode = -1")) << v.what();
+  expect_rejected(lab_arm(), [](joint_command_t& m) { m.mode = -1; }, Reject::kOutOfRange, {"mode = -1"});
 }
 
 TEST(Validation, JointStateChecksSizesAndFinitenessButNotLimits) {
@@ -345,6 +338,13 @@ class MemqNode : public testing::Test {
     ASSERT_TRUE(node_.publish_raw(kChannel, bytes.data(), bytes.size()));
     node_.handle_pending();
   }
+  //! Counts in `count` the heartbeat_t that reach a handler on `channel` (each accepted).
+  void count_heartbeats(const std::string& channel, int& count) {
+    node_.subscribe<heartbeat_t>(channel, [&count](const heartbeat_t&, const MessageInfo&) {
+      ++count;
+      return Verdict::accept();
+    });
+  }
 
   ManualClock clock_;
   LcmNode node_;
@@ -392,10 +392,7 @@ TEST_F(MemqNode, NegativeLengthDatagramIsCountedAndDoesNotThrow) {
 
 TEST_F(MemqNode, ThrowingDecodeOfAStringLengthIsCountedAsDecodeException) {
   int heartbeats = 0;
-  node_.subscribe<heartbeat_t>("HB", [&](const heartbeat_t&, const MessageInfo&) {
-    ++heartbeats;
-    return Verdict::accept();
-  });
+  count_heartbeats("HB", heartbeats);
   heartbeat_t hb{};
   hb.service = "svc";
   std::vector<uint8_t> bytes = encode(hb);
@@ -434,10 +431,7 @@ TEST_F(MemqNode, HandlerVerdictsAreCountedByReason) {
 
 TEST_F(MemqNode, ChannelNamesAreMatchedExactlyNotAsRegex) {
   int dotted = 0;
-  node_.subscribe<heartbeat_t>("A.B", [&](const heartbeat_t&, const MessageInfo&) {
-    ++dotted;
-    return Verdict::accept();
-  });
+  count_heartbeats("A.B", dotted);
   heartbeat_t hb{};
   ASSERT_TRUE(node_.publish("AxB", hb));
   ASSERT_TRUE(node_.publish("A.B", hb));

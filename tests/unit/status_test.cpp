@@ -31,6 +31,13 @@ class StatusTest : public ::testing::Test {
     node_.publish("TROCAR_HEARTBEAT", msg);
     node_.handle_pending();
   }
+  //! The controller's status in `mode`, stamped now.
+  rcm_status_t controller_status(int8_t mode) const {
+    rcm_status_t msg{};
+    msg.utime = clock_.wall_utime();
+    msg.mode = mode;
+    return msg;
+  }
   void all_running() {
     heartbeat("arm_sim", 101, "running; motion=holding rejected=0");
     heartbeat("distance_monitor", 102, "running; safety=OK cause=none rejected=0");
@@ -162,9 +169,7 @@ TEST_F(StatusTest, RunDirPidsDecideForProcessesAndForServicesWithoutHeartbeat) {
 }
 
 TEST_F(StatusTest, LatestControllerSafetyClearanceAndScenarioAreSummarised) {
-  rcm_status_t rcm{};
-  rcm.utime = clock_.wall_utime();
-  rcm.mode = rcm_status_t::MODE_RCM;
+  rcm_status_t rcm = controller_status(rcm_status_t::MODE_RCM);
   rcm.x_c_norm = 0.00012;
   rcm.insertion_depth = 0.0234;
   node_.publish("TROCAR_RCM_STATUS", rcm);
@@ -202,10 +207,8 @@ TEST_F(StatusTest, LatestControllerSafetyClearanceAndScenarioAreSummarised) {
 }
 
 TEST_F(StatusTest, InvalidInputsAreCountedAndKeepTheLastGoodValue) {
-  rcm_status_t good{};
-  good.utime = clock_.wall_utime();
+  rcm_status_t good = controller_status(rcm_status_t::MODE_HOLD);
   good.seq = 0;
-  good.mode = rcm_status_t::MODE_HOLD;
   good.x_c_norm = 0.001;
   node_.publish("TROCAR_RCM_STATUS", good);
   rcm_status_t bad = good;
@@ -235,9 +238,7 @@ TEST_F(StatusTest, InvalidInputsAreCountedAndKeepTheLastGoodValue) {
 }
 
 TEST_F(StatusTest, NanControllerValuesMeanNotKnownYet) {
-  rcm_status_t unknown{};
-  unknown.utime = clock_.wall_utime();
-  unknown.mode = rcm_status_t::MODE_HOLD;
+  rcm_status_t unknown = controller_status(rcm_status_t::MODE_HOLD);
   unknown.x_c[0] = unknown.x_c[1] = unknown.x_c_norm = unknown.insertion_depth = std::nan("");
   node_.publish("TROCAR_RCM_STATUS", unknown);
   node_.handle_pending();
@@ -259,9 +260,7 @@ TEST_F(StatusTest, TwoLivePidsUnderOneServiceNameAreFlaggedAsTwoSystemsOnOneBus)
 }
 
 TEST_F(StatusTest, ControllerAndBridgeLatchesAndEveryCauseAreNamed) {
-  rcm_status_t rcm{};
-  rcm.utime = clock_.wall_utime();
-  rcm.mode = rcm_status_t::MODE_HOLD;
+  rcm_status_t rcm = controller_status(rcm_status_t::MODE_HOLD);
   rcm.stop_latched = true;
   rcm.stop_cause = safety_t::CAUSE_MONITOR_LOST;
   rcm.stop_reason = "no safety_t for 0.5 s";

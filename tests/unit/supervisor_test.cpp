@@ -121,16 +121,11 @@ TEST_F(SupervisorTest, ProcessDyingAtStartUpIsReportedWithTheTailOfItsLog) {
   supervisor.start({"good", "/bin/sleep", {"60"}});
   supervisor.start(script("broken", "echo 'trocar-x: joint 3 limit min 2.1 > max 1.9'; exit 2"));
   ASSERT_TRUE(wait_until([&] { return !supervisor.alive("broken"); }));
-  try {
-    supervisor.check_running();
-    FAIL() << "check_running did not throw";
-  } catch (const Error& e) {
-    const std::string what = e.what();
-    EXPECT_NE(what.find("service broken"), std::string::npos) << what;
-    EXPECT_NE(what.find("exited with code 2"), std::string::npos) << what;
-    EXPECT_NE(what.find("joint 3 limit min 2.1 > max 1.9"), std::string::npos) << what;
-    EXPECT_NE(what.find("broken.log"), std::string::npos) << what;
-  }
+  const std::string what = thrown_message<Error>([&] { supervisor.check_running(); }, "check_running did not throw");
+  EXPECT_NE(what.find("service broken"), std::string::npos) << what;
+  EXPECT_NE(what.find("exited with code 2"), std::string::npos) << what;
+  EXPECT_NE(what.find("joint 3 limit min 2.1 > max 1.9"), std::string::npos) << what;
+  EXPECT_NE(what.find("broken.log"), std::string::npos) << what;
   const auto status = supervisor.exit_status("broken");
   ASSERT_TRUE(status.has_value());
   EXPECT_TRUE(status->exited);
@@ -148,20 +143,11 @@ TEST_F(SupervisorTest, ProcessDyingAtStartUpIsReportedWithTheTailOfItsLog) {
 
 TEST_F(SupervisorTest, MissingExecutablesAndBadNamesAreRefusedByName) {
   Supervisor supervisor(run_dir_);
-  try {
-    supervisor.start({"ghost", "/nonexistent/trocar-ghost", {}});
-    FAIL() << "start did not throw";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("/nonexistent/trocar-ghost"), std::string::npos) << e.what();
-  }
-  try {
-    supervisor.start({"ghost", "trocar-no-such-executable", {}});
-    FAIL() << "start did not throw";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("trocar-no-such-executable' for service ghost not found on $PATH"),
-              std::string::npos)
-        << e.what();
-  }
+  const auto start_ghost = [&](const char* executable) { supervisor.start({"ghost", executable, {}}); };
+  std::string what = thrown_message<Error>([&] { start_ghost("/nonexistent/trocar-ghost"); }, "start did not throw");
+  EXPECT_NE(what.find("/nonexistent/trocar-ghost"), std::string::npos) << what;
+  what = thrown_message<Error>([&] { start_ghost("trocar-no-such-executable"); }, "start did not throw");
+  EXPECT_NE(what.find("trocar-no-such-executable' for service ghost not found on $PATH"), std::string::npos) << what;
   EXPECT_THROW(supervisor.start({"bad name", "/bin/sleep", {"1"}}), Error);
   EXPECT_THROW(supervisor.start({"", "/bin/sleep", {"1"}}), Error);
   supervisor.start({"once", "sleep", {"60"}});  // a bare name is looked up on $PATH
@@ -190,14 +176,9 @@ TEST_F(SupervisorTest, DetachedServicesSurviveAndBlockTheRunDirUntilStoppedFromO
     supervisor.detach();
   }
   ASSERT_EQ(kill(pid, 0), 0) << "a detached service outlives its supervisor";
-  try {
-    Supervisor again(run_dir_);
-    FAIL() << "a run dir with live services was accepted";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("has running services: sleeper (pid " + std::to_string(pid)),
-              std::string::npos)
-        << e.what();
-  }
+  const std::string what =
+      thrown_message<Error>([&] { Supervisor again(run_dir_); }, "a run dir with live services was accepted");
+  EXPECT_NE(what.find("has running services: sleeper (pid " + std::to_string(pid)), std::string::npos) << what;
   const std::vector<ServiceExit> exits = Supervisor::stop_run_dir(run_dir_, kWaitTimeout);
   ASSERT_EQ(exits.size(), 1U);
   EXPECT_TRUE(exits[0].gone);
@@ -235,12 +216,9 @@ TEST_F(SupervisorTest, RunDirRoundTripAndCorruptFiles) {
     EXPECT_FALSE(Supervisor::record_alive(reused));
   }
   std::ofstream(fs::path(run_dir_) / "services.json") << "{ not json";
-  try {
-    Supervisor::read_run_dir(run_dir_);
-    FAIL() << "a corrupt services.json was accepted";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("services.json is not a valid services file"), std::string::npos) << e.what();
-  }
+  const std::string what =
+      thrown_message<Error>([&] { Supervisor::read_run_dir(run_dir_); }, "a corrupt services.json was accepted");
+  EXPECT_NE(what.find("services.json is not a valid services file"), std::string::npos) << what;
 }
 
 TEST_F(SupervisorTest, RecordsTheBusItsServicesWereStartedOnForOtherTrocarProcesses) {
@@ -274,12 +252,9 @@ TEST_F(SupervisorTest, ServiceMarkedDieWithParentEndsWhenItsSupervisorIsKilled) 
 
 TEST_F(SupervisorTest, RunDirThatCannotBeCreatedIsNamed) {
   std::ofstream(base_ / "file") << "x";
-  try {
-    Supervisor supervisor((base_ / "file" / "run").string());
-    FAIL() << "constructor did not throw";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("cannot create run dir"), std::string::npos) << e.what();
-  }
+  const std::string what = thrown_message<Error>([&] { Supervisor supervisor((base_ / "file" / "run").string()); },
+                                                 "constructor did not throw");
+  EXPECT_NE(what.find("cannot create run dir"), std::string::npos) << what;
 }
 
 TEST(ExecutableDir, IsTheDirectoryOfTheRunningBinary) {

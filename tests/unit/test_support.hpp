@@ -14,6 +14,7 @@
 
 #include <gtest/gtest.h>
 
+#include "thrown_message.hpp"
 #include "trocar/arm_model.hpp"
 
 namespace trocar::test {
@@ -54,18 +55,6 @@ inline JointVector random_q(const ArmModel& model, std::mt19937& rng, double mar
     q[i] = std::uniform_real_distribution<double>(joint.q_min + margin, joint.q_max - margin)(rng);
   }
   return q;
-}
-
-//! The message of the `Exception` that `f()` throws; the test fails, and "" is returned, when it throws none.
-template <typename Exception, typename F>
-std::string thrown_message(F&& f) {
-  try {
-    f();
-  } catch (const Exception& e) {
-    return e.what();
-  }
-  ADD_FAILURE() << "expected an exception";
-  return "";
 }
 
 //! Angle of the rotation between `a` and `b` [rad].

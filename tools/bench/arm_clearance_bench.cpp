@@ -17,8 +17,6 @@ constexpr std::uint64_t kSeed = 0xC1EA4A;
 constexpr double kRingRadius = 0.045;  // [m]
 constexpr double kTubeRadius = 0.005;  // [m]
 constexpr double kGoalNs = 1000.0;
-constexpr std::size_t kBatch = 100;
-constexpr std::size_t kRounds = 10;
 // protocol.description in the JSON.
 constexpr const char* kDescription =
     "random q inside the limits; for each a ring (r 4.5 cm, tube 5 mm) 0-5 cm beyond the tool tip, "

@@ -35,6 +35,13 @@ inline void keep(const T& value) {
 
 using Clock = std::chrono::steady_clock;
 
+//! Calls per timed batch of time_per_call(): large enough that the clock's cost (~20 ns) is under
+//! 1 % of a batch.
+inline constexpr std::size_t kBatch = 100;
+//! Rounds that alternate the variants a section compares, so a noisy moment on the shared machine
+//! hits each of them.
+inline constexpr std::size_t kRounds = 10;
+
 //! Nanoseconds elapsed between two clock readings.
 inline double elapsed_ns(Clock::time_point start, Clock::time_point stop) {
   return std::chrono::duration<double, std::nano>(stop - start).count();

@@ -20,10 +20,6 @@ constexpr std::uint64_t kSeed = 0x7F3A11;
 //! Largest accepted disagreement between trocar and KDL (pose [m] and rotation entries, Jacobian).
 constexpr double kAgreementTol = 1e-9;
 constexpr double kGoalRatio = 5.0;
-//! Calls per timed batch: large enough that the clock's cost (~20 ns) is under 1 % of a batch.
-constexpr std::size_t kBatch = 100;
-//! Rounds alternating trocar and KDL, so a noisy moment on the shared machine hits both.
-constexpr std::size_t kRounds = 10;
 // protocol.description in the JSON.
 constexpr const char* kDescription =
     "same chain in both (KDL built from the ArmModel DH rows + tool segment); first both are "

@@ -26,7 +26,6 @@
 #include <cstdlib>
 #include <ctime>
 #include <filesystem>
-#include <fstream>
 #include <iomanip>
 #include <iostream>
 #include <optional>
@@ -36,6 +35,7 @@
 #include <thread>
 #include <vector>
 
+#include "bench_main.hpp"
 #include "trocar/arm_model.hpp"
 #include "trocar/controller_request_t.hpp"
 #include "trocar/error.hpp"
@@ -52,6 +52,7 @@
 namespace {
 
 using nlohmann::json;
+using trocar::bench::load_average;
 
 int64_t monotonic_ns() {
   timespec ts{};
@@ -69,15 +70,6 @@ void sleep_until_ns(int64_t deadline) {
   const timespec ts{static_cast<time_t>(deadline / 1'000'000'000), static_cast<long>(deadline % 1'000'000'000)};
   while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, nullptr) == EINTR) {
   }
-}
-
-json load_average() {
-  std::ifstream file("/proc/loadavg");
-  double one = 0.0;
-  double five = 0.0;
-  double fifteen = 0.0;
-  if (!(file >> one >> five >> fifteen)) return nullptr;
-  return {one, five, fifteen};
 }
 
 //! A child process (launch::Process) with its output in a log file; it gets SIGKILL when the
@@ -438,221 +430,218 @@ std::string us(double x) {
   return out.str();
 }
 
+//! Parses the flags, runs every case and prints the figures; the exit code (1: a case failed).
+int run(int argc, char** argv) {
+  CLI::App app{
+      "trocar-latency-bench: joint state -> joint command latency through trocar-rcm-controller against a bare "
+      "LCM echo, and the controller's overruns at 1 kHz (docs/benchmarks.md)"};
+  Settings settings;
+  bool quick = false;
+  bool json_out = false;
+  int port = 0;
+  const std::string self_dir = std::filesystem::canonical("/proc/self/exe").parent_path().string();
+  settings.controller_exe = self_dir + "/trocar-rcm-controller";
+  settings.echo_exe = self_dir + "/trocar-lcm-echo";
+  settings.arm_path = std::string(TROCAR_SOURCE_DIR) + "/config/arms/lab_arm.yaml";
+  settings.scenario_path = std::string(TROCAR_SOURCE_DIR) + "/config/scenarios/report.yaml";
+  CLI::Option* latency_opt =
+      app.add_option("--latency-duration", settings.latency_duration, "each latency window (default 10, quick 1) [s]")
+          ->check(CLI::PositiveNumber);
+  CLI::Option* duration_opt =
+      app.add_option("--duration", settings.overrun_duration, "overrun window (default 60, quick 2) [s]")
+          ->check(CLI::PositiveNumber);
+  app.add_option("--rate", settings.rate, "joint state rate = controller rate [Hz]")
+      ->check(CLI::Range(1.0, 1000.0))
+      ->capture_default_str();
+  app.add_option("--rounds", settings.rounds,
+                 "latency rounds, each running every case once in a rotated order, so that echo and controller "
+                 "are measured side by side (default 3, quick 1)")
+      ->check(CLI::Range(1, 20));
+  app.add_flag("--quick", quick, "1 s latency windows, 2 s overrun window (smoke run)");
+  app.add_flag("--json", json_out, "print one JSON object instead of the table");
+  app.add_option("--port", port, "udpm port (default: derived from the pid)")->check(CLI::Range(1024, 65535));
+  app.add_option("--controller", settings.controller_exe, "trocar-rcm-controller executable")
+      ->check(CLI::ExistingFile)
+      ->capture_default_str();
+  app.add_option("--echo", settings.echo_exe, "trocar-lcm-echo executable")
+      ->check(CLI::ExistingFile)
+      ->capture_default_str();
+  app.add_option("--log-dir", settings.log_dir, "process logs (default /tmp/trocar-latency-bench-<pid>)");
+  app.add_option("--fifo-priority", settings.fifo_priority,
+                 "run the echo and the controller under chrt -f <priority> (SCHED_FIFO; default 0 = not)")
+      ->check(CLI::Range(0, 99));
+  CLI11_PARSE(app, argc, argv);
+  if (quick && latency_opt->count() == 0) settings.latency_duration = 1.0;
+  if (quick && duration_opt->count() == 0) settings.overrun_duration = 2.0;
+  if (quick && app.count("--rounds") == 0) settings.rounds = 1;
+  if (port == 0) port = 20000 + static_cast<int>((getpid() * 4 + 3) % 40000);
+  settings.url = "udpm://239.255.76.67:" + std::to_string(port) + "?ttl=0";
+  if (settings.log_dir.empty()) settings.log_dir = "/tmp/trocar-latency-bench-" + std::to_string(getpid());
+  std::filesystem::create_directories(settings.log_dir);
+
+  // The approach pose (tool tip on the ring centre along the ring axis): RCM is feasible there.
+  const trocar::ArmModel arm = trocar::load_arm_model(settings.arm_path);
+  const trocar::Scenario scenario = trocar::load_scenario(settings.scenario_path);
+  trocar::PoseIkOptions ik_options;
+  ik_options.time_limit = 0.05;
+  ik_options.position_tolerance = 1e-10;
+  ik_options.rotation_tolerance = 1e-10;
+  const trocar::PoseIk ik(arm, ik_options);
+  trocar::PoseIkResult pose;
+  ik.solve_axis(trocar::AxisTarget{scenario.incision.center, scenario.incision.rotation.col(2)}, scenario.start,
+                pose);
+  const trocar::Kinematics kin(arm);
+  trocar::ArmFrames frames;
+  kin.forward(pose.q, frames);
+  const double x_c = trocar::compute_rcm_state(frames, scenario.incision.center).x_c_norm;
+  if (!pose.ok || !(x_c < 1e-6)) {
+    std::cerr << "trocar-latency-bench: no approach pose for " << settings.scenario_path << " (|x_c| " << x_c
+              << " m): expected < 1e-6 m\n";
+    return 2;
+  }
+
+  json out = {
+      {"tool", "trocar-latency-bench"},
+      {"settings",
+       {{"rate_hz", settings.rate},
+        {"latency_duration_s", settings.latency_duration},
+        {"overrun_duration_s", settings.overrun_duration},
+        {"quick", quick},
+        {"fifo_priority", settings.fifo_priority},
+        {"url", settings.url},
+        {"log_dir", settings.log_dir}}},
+      {"machine",
+       {{"hardware_concurrency", std::thread::hardware_concurrency()}, {"load_average_at_start", load_average()}}},
+      {"latency", json::object()},
+      {"ratios", json::object()},
+      {"overrun", json::object()},
+      {"goals", json::object()}};
+  if (!json_out) {
+    std::cout << "trocar-latency-bench: " << settings.rate << " Hz states, " << settings.latency_duration
+              << " s per latency case, " << settings.overrun_duration << " s overrun run, "
+              << std::thread::hardware_concurrency() << " hardware threads, load average " << load_average().dump()
+              << "\n  logs in " << settings.log_dir << "\n\n"
+              << "  case                                  sent   lost   p50 us   p90 us   p99 us   max us"
+                 "   send-late p99 us   overruns/cycles\n";
+  }
+  bool all_ok = true;
+  struct Spec {
+    Kind kind;
+    std::string name;
+    std::string title;
+  };
+  const std::vector<Spec> specs = {
+      {Kind::kEcho, "echo", "trocar-lcm-echo (bare LCM)"},
+      {Kind::kControllerHold, "controller_hold", "controller --trigger state, HOLD"},
+      {Kind::kControllerRcm, "controller_rcm", "controller --trigger state, RCM"},
+  };
+  auto row = [&](const std::string& title, const CaseResult& r) {
+    if (json_out) return;
+    std::cout << "  " << std::left << std::setw(36) << title << std::right << std::setw(6) << r.latency.sent
+              << std::setw(7) << r.latency.sent - r.latency.answered << std::setw(9) << us(r.latency.p50)
+              << std::setw(9) << us(r.latency.p90) << std::setw(9) << us(r.latency.p99) << std::setw(9)
+              << us(r.latency.max) << std::setw(19) << us(r.latency.send_late_p99);
+    if (r.cycles >= 0) std::cout << "   " << r.overruns << "/" << r.cycles;
+    if (!r.ok) std::cout << "   FAILED: " << r.error;
+    std::cout << "\n";
+  };
+  // Round r runs the cases starting at spec r % n, so no case always meets the same moment of a
+  // shared machine's load; ratios are taken within a round (echo and controller seconds apart)
+  // and the median over rounds is reported with every round's value.
+  std::vector<std::vector<CaseResult>> results(specs.size());
+  for (int round = 0; round < settings.rounds; ++round) {
+    for (std::size_t k = 0; k < specs.size(); ++k) {
+      const std::size_t i = (k + static_cast<std::size_t>(round)) % specs.size();
+      const Spec& spec = specs[i];
+      const std::string tag = spec.name + (settings.rounds > 1 ? "_r" + std::to_string(round + 1) : "");
+      CaseResult r = run_case(settings, spec.kind, pose.q, scenario, tag, settings.latency_duration);
+      all_ok = all_ok && r.ok;
+      row(spec.title + (settings.rounds > 1 ? " #" + std::to_string(round + 1) : ""), r);
+      results[i].push_back(std::move(r));
+    }
+  }
+  auto median = [](std::vector<double> v) {
+    v.erase(std::remove_if(v.begin(), v.end(), [](double x) { return !std::isfinite(x); }), v.end());
+    if (v.empty()) return static_cast<double>(NAN);
+    std::sort(v.begin(), v.end());
+    return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
+  };
+  for (std::size_t i = 0; i < specs.size(); ++i) {
+    const Spec& spec = specs[i];
+    // The round with the median p99 stands for the case; every round is listed too.
+    std::vector<std::size_t> order(results[i].size());
+    for (std::size_t k = 0; k < order.size(); ++k) order[k] = k;
+    std::sort(order.begin(), order.end(),
+              [&](std::size_t a, std::size_t b) { return results[i][a].latency.p99 < results[i][b].latency.p99; });
+    const CaseResult& r = results[i][order[order.size() / 2]];
+    json j = to_json(r.latency);
+    j["ok"] = r.ok;
+    if (!r.ok) j["error"] = r.error;
+    if (r.cycles >= 0) {
+      j["overruns"] = r.overruns;
+      j["cycles"] = r.cycles;
+      j["cycle_max_us"] = r.cycle_max_us;
+      j["slow_steps"] = r.slow_steps;
+    }
+    j["rounds"] = json::array();
+    for (const CaseResult& each : results[i]) j["rounds"].push_back(to_json(each.latency));
+    out["latency"][spec.name] = j;
+    if (spec.kind == Kind::kEcho) continue;
+    std::vector<double> ratio99, ratio50;
+    for (std::size_t round = 0; round < results[i].size(); ++round) {
+      ratio99.push_back(results[i][round].latency.p99 / results[0][round].latency.p99);
+      ratio50.push_back(results[i][round].latency.p50 / results[0][round].latency.p50);
+    }
+    const double r99 = median(ratio99);
+    const double r50 = median(ratio50);
+    out["ratios"]["p99_" + spec.name + "_over_echo"] = std::isfinite(r99) ? json(r99) : json(nullptr);
+    out["ratios"]["p50_" + spec.name + "_over_echo"] = std::isfinite(r50) ? json(r50) : json(nullptr);
+    out["ratios"]["p99_" + spec.name + "_over_echo_per_round"] = ratio99;
+    out["goals"]["p99_" + spec.name + "_le_1.5x_echo"] = std::isfinite(r99) && r99 <= 1.5;
+  }
+  const CaseResult over =
+      run_case(settings, Kind::kOverrun, pose.q, scenario, "controller_overrun", settings.overrun_duration);
+  all_ok = all_ok && over.ok;
+  const double percent =
+      over.cycles > 0 ? 100.0 * static_cast<double>(over.overruns) / static_cast<double>(over.cycles) : NAN;
+  out["overrun"] = {{"trigger", "rate"},
+                    {"mode", "rcm"},
+                    {"ok", over.ok},
+                    {"duration_s", settings.overrun_duration},
+                    {"cycles", over.cycles},
+                    {"overruns", over.overruns},
+                    {"percent", std::isfinite(percent) ? json(percent) : json(nullptr)},
+                    {"cycle_max_us", over.cycle_max_us},
+                    {"slow_steps", over.slow_steps},
+                    {"wake_late_max_us", over.wake_late_max_us},
+                    {"latency", to_json(over.latency)}};
+  if (!over.ok) out["overrun"]["error"] = over.error;
+  out["goals"]["overruns_below_0.1_percent"] = std::isfinite(percent) && percent < 0.1;
+  out["machine"]["load_average_at_end"] = load_average();
+  if (json_out) {
+    std::cout << out.dump(2) << "\n";
+  } else {
+    row("controller --trigger rate, RCM", over);
+    std::cout << "\n  p99 ratio controller/echo: HOLD "
+              << (out["ratios"]["p99_controller_hold_over_echo"].is_number()
+                      ? us(out["ratios"]["p99_controller_hold_over_echo"].get<double>() * 100) + " %"
+                      : "-")
+              << ", RCM "
+              << (out["ratios"]["p99_controller_rcm_over_echo"].is_number()
+                      ? us(out["ratios"]["p99_controller_rcm_over_echo"].get<double>() * 100) + " %"
+                      : "-")
+              << " (goal <= 150 %; median over " << settings.rounds << " round(s), each ratio within one round)\n  overruns (rate trigger, RCM, " << settings.overrun_duration
+              << " s): " << over.overruns << " of " << over.cycles
+              << " cycles = " << (std::isfinite(percent) ? std::to_string(percent) : std::string("-"))
+              << " % (goal < 0.1 %); steps longer than a period " << over.slow_steps << ", longest step "
+              << over.cycle_max_us << " us, latest wake-up " << over.wake_late_max_us << " us\n  load average at end "
+              << load_average().dump() << "\n";
+  }
+  return all_ok ? 0 : 1;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
-  try {
-    CLI::App app{
-        "trocar-latency-bench: joint state -> joint command latency through trocar-rcm-controller against a bare "
-        "LCM echo, and the controller's overruns at 1 kHz (docs/benchmarks.md)"};
-    Settings settings;
-    bool quick = false;
-    bool json_out = false;
-    int port = 0;
-    const std::string self_dir = std::filesystem::canonical("/proc/self/exe").parent_path().string();
-    settings.controller_exe = self_dir + "/trocar-rcm-controller";
-    settings.echo_exe = self_dir + "/trocar-lcm-echo";
-    settings.arm_path = std::string(TROCAR_SOURCE_DIR) + "/config/arms/lab_arm.yaml";
-    settings.scenario_path = std::string(TROCAR_SOURCE_DIR) + "/config/scenarios/report.yaml";
-    CLI::Option* latency_opt =
-        app.add_option("--latency-duration", settings.latency_duration, "each latency window (default 10, quick 1) [s]")
-            ->check(CLI::PositiveNumber);
-    CLI::Option* duration_opt =
-        app.add_option("--duration", settings.overrun_duration, "overrun window (default 60, quick 2) [s]")
-            ->check(CLI::PositiveNumber);
-    app.add_option("--rate", settings.rate, "joint state rate = controller rate [Hz]")
-        ->check(CLI::Range(1.0, 1000.0))
-        ->capture_default_str();
-    app.add_option("--rounds", settings.rounds,
-                   "latency rounds, each running every case once in a rotated order, so that echo and controller "
-                   "are measured side by side (default 3, quick 1)")
-        ->check(CLI::Range(1, 20));
-    app.add_flag("--quick", quick, "1 s latency windows, 2 s overrun window (smoke run)");
-    app.add_flag("--json", json_out, "print one JSON object instead of the table");
-    app.add_option("--port", port, "udpm port (default: derived from the pid)")->check(CLI::Range(1024, 65535));
-    app.add_option("--controller", settings.controller_exe, "trocar-rcm-controller executable")
-        ->check(CLI::ExistingFile)
-        ->capture_default_str();
-    app.add_option("--echo", settings.echo_exe, "trocar-lcm-echo executable")
-        ->check(CLI::ExistingFile)
-        ->capture_default_str();
-    app.add_option("--log-dir", settings.log_dir, "process logs (default /tmp/trocar-latency-bench-<pid>)");
-    app.add_option("--fifo-priority", settings.fifo_priority,
-                   "run the echo and the controller under chrt -f <priority> (SCHED_FIFO; default 0 = not)")
-        ->check(CLI::Range(0, 99));
-    CLI11_PARSE(app, argc, argv);
-    if (quick && latency_opt->count() == 0) settings.latency_duration = 1.0;
-    if (quick && duration_opt->count() == 0) settings.overrun_duration = 2.0;
-    if (quick && app.count("--rounds") == 0) settings.rounds = 1;
-    if (port == 0) port = 20000 + static_cast<int>((getpid() * 4 + 3) % 40000);
-    settings.url = "udpm://239.255.76.67:" + std::to_string(port) + "?ttl=0";
-    if (settings.log_dir.empty()) settings.log_dir = "/tmp/trocar-latency-bench-" + std::to_string(getpid());
-    std::filesystem::create_directories(settings.log_dir);
-
-    // The approach pose (tool tip on the ring centre along the ring axis): RCM is feasible there.
-    const trocar::ArmModel arm = trocar::load_arm_model(settings.arm_path);
-    const trocar::Scenario scenario = trocar::load_scenario(settings.scenario_path);
-    trocar::PoseIkOptions ik_options;
-    ik_options.time_limit = 0.05;
-    ik_options.position_tolerance = 1e-10;
-    ik_options.rotation_tolerance = 1e-10;
-    const trocar::PoseIk ik(arm, ik_options);
-    trocar::PoseIkResult pose;
-    ik.solve_axis(trocar::AxisTarget{scenario.incision.center, scenario.incision.rotation.col(2)}, scenario.start,
-                  pose);
-    const trocar::Kinematics kin(arm);
-    trocar::ArmFrames frames;
-    kin.forward(pose.q, frames);
-    const double x_c = trocar::compute_rcm_state(frames, scenario.incision.center).x_c_norm;
-    if (!pose.ok || !(x_c < 1e-6)) {
-      std::cerr << "trocar-latency-bench: no approach pose for " << settings.scenario_path << " (|x_c| " << x_c
-                << " m): expected < 1e-6 m\n";
-      return 2;
-    }
-
-    json out = {
-        {"tool", "trocar-latency-bench"},
-        {"settings",
-         {{"rate_hz", settings.rate},
-          {"latency_duration_s", settings.latency_duration},
-          {"overrun_duration_s", settings.overrun_duration},
-          {"quick", quick},
-          {"fifo_priority", settings.fifo_priority},
-          {"url", settings.url},
-          {"log_dir", settings.log_dir}}},
-        {"machine",
-         {{"hardware_concurrency", std::thread::hardware_concurrency()}, {"load_average_at_start", load_average()}}},
-        {"latency", json::object()},
-        {"ratios", json::object()},
-        {"overrun", json::object()},
-        {"goals", json::object()}};
-    if (!json_out) {
-      std::cout << "trocar-latency-bench: " << settings.rate << " Hz states, " << settings.latency_duration
-                << " s per latency case, " << settings.overrun_duration << " s overrun run, "
-                << std::thread::hardware_concurrency() << " hardware threads, load average " << load_average().dump()
-                << "\n  logs in " << settings.log_dir << "\n\n"
-                << "  case                                  sent   lost   p50 us   p90 us   p99 us   max us"
-                   "   send-late p99 us   overruns/cycles\n";
-    }
-    bool all_ok = true;
-    struct Spec {
-      Kind kind;
-      std::string name;
-      std::string title;
-    };
-    const std::vector<Spec> specs = {
-        {Kind::kEcho, "echo", "trocar-lcm-echo (bare LCM)"},
-        {Kind::kControllerHold, "controller_hold", "controller --trigger state, HOLD"},
-        {Kind::kControllerRcm, "controller_rcm", "controller --trigger state, RCM"},
-    };
-    auto row = [&](const std::string& title, const CaseResult& r) {
-      if (json_out) return;
-      std::cout << "  " << std::left << std::setw(36) << title << std::right << std::setw(6) << r.latency.sent
-                << std::setw(7) << r.latency.sent - r.latency.answered << std::setw(9) << us(r.latency.p50)
-                << std::setw(9) << us(r.latency.p90) << std::setw(9) << us(r.latency.p99) << std::setw(9)
-                << us(r.latency.max) << std::setw(19) << us(r.latency.send_late_p99);
-      if (r.cycles >= 0) std::cout << "   " << r.overruns << "/" << r.cycles;
-      if (!r.ok) std::cout << "   FAILED: " << r.error;
-      std::cout << "\n";
-    };
-    // Round r runs the cases starting at spec r % n, so no case always meets the same moment of a
-    // shared machine's load; ratios are taken within a round (echo and controller seconds apart)
-    // and the median over rounds is reported with every round's value.
-    std::vector<std::vector<CaseResult>> results(specs.size());
-    for (int round = 0; round < settings.rounds; ++round) {
-      for (std::size_t k = 0; k < specs.size(); ++k) {
-        const std::size_t i = (k + static_cast<std::size_t>(round)) % specs.size();
-        const Spec& spec = specs[i];
-        const std::string tag = spec.name + (settings.rounds > 1 ? "_r" + std::to_string(round + 1) : "");
-        CaseResult r = run_case(settings, spec.kind, pose.q, scenario, tag, settings.latency_duration);
-        all_ok = all_ok && r.ok;
-        row(spec.title + (settings.rounds > 1 ? " #" + std::to_string(round + 1) : ""), r);
-        results[i].push_back(std::move(r));
-      }
-    }
-    auto median = [](std::vector<double> v) {
-      v.erase(std::remove_if(v.begin(), v.end(), [](double x) { return !std::isfinite(x); }), v.end());
-      if (v.empty()) return static_cast<double>(NAN);
-      std::sort(v.begin(), v.end());
-      return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
-    };
-    for (std::size_t i = 0; i < specs.size(); ++i) {
-      const Spec& spec = specs[i];
-      // The round with the median p99 stands for the case; every round is listed too.
-      std::vector<std::size_t> order(results[i].size());
-      for (std::size_t k = 0; k < order.size(); ++k) order[k] = k;
-      std::sort(order.begin(), order.end(),
-                [&](std::size_t a, std::size_t b) { return results[i][a].latency.p99 < results[i][b].latency.p99; });
-      const CaseResult& r = results[i][order[order.size() / 2]];
-      json j = to_json(r.latency);
-      j["ok"] = r.ok;
-      if (!r.ok) j["error"] = r.error;
-      if (r.cycles >= 0) {
-        j["overruns"] = r.overruns;
-        j["cycles"] = r.cycles;
-        j["cycle_max_us"] = r.cycle_max_us;
-        j["slow_steps"] = r.slow_steps;
-      }
-      j["rounds"] = json::array();
-      for (const CaseResult& each : results[i]) j["rounds"].push_back(to_json(each.latency));
-      out["latency"][spec.name] = j;
-      if (spec.kind == Kind::kEcho) continue;
-      std::vector<double> ratio99, ratio50;
-      for (std::size_t round = 0; round < results[i].size(); ++round) {
-        ratio99.push_back(results[i][round].latency.p99 / results[0][round].latency.p99);
-        ratio50.push_back(results[i][round].latency.p50 / results[0][round].latency.p50);
-      }
-      const double r99 = median(ratio99);
-      const double r50 = median(ratio50);
-      out["ratios"]["p99_" + spec.name + "_over_echo"] = std::isfinite(r99) ? json(r99) : json(nullptr);
-      out["ratios"]["p50_" + spec.name + "_over_echo"] = std::isfinite(r50) ? json(r50) : json(nullptr);
-      out["ratios"]["p99_" + spec.name + "_over_echo_per_round"] = ratio99;
-      out["goals"]["p99_" + spec.name + "_le_1.5x_echo"] = std::isfinite(r99) && r99 <= 1.5;
-    }
-    const CaseResult over =
-        run_case(settings, Kind::kOverrun, pose.q, scenario, "controller_overrun", settings.overrun_duration);
-    all_ok = all_ok && over.ok;
-    const double percent =
-        over.cycles > 0 ? 100.0 * static_cast<double>(over.overruns) / static_cast<double>(over.cycles) : NAN;
-    out["overrun"] = {{"trigger", "rate"},
-                      {"mode", "rcm"},
-                      {"ok", over.ok},
-                      {"duration_s", settings.overrun_duration},
-                      {"cycles", over.cycles},
-                      {"overruns", over.overruns},
-                      {"percent", std::isfinite(percent) ? json(percent) : json(nullptr)},
-                      {"cycle_max_us", over.cycle_max_us},
-                      {"slow_steps", over.slow_steps},
-                      {"wake_late_max_us", over.wake_late_max_us},
-                      {"latency", to_json(over.latency)}};
-    if (!over.ok) out["overrun"]["error"] = over.error;
-    out["goals"]["overruns_below_0.1_percent"] = std::isfinite(percent) && percent < 0.1;
-    out["machine"]["load_average_at_end"] = load_average();
-    if (json_out) {
-      std::cout << out.dump(2) << "\n";
-    } else {
-      row("controller --trigger rate, RCM", over);
-      std::cout << "\n  p99 ratio controller/echo: HOLD "
-                << (out["ratios"]["p99_controller_hold_over_echo"].is_number()
-                        ? us(out["ratios"]["p99_controller_hold_over_echo"].get<double>() * 100) + " %"
-                        : "-")
-                << ", RCM "
-                << (out["ratios"]["p99_controller_rcm_over_echo"].is_number()
-                        ? us(out["ratios"]["p99_controller_rcm_over_echo"].get<double>() * 100) + " %"
-                        : "-")
-                << " (goal <= 150 %; median over " << settings.rounds << " round(s), each ratio within one round)\n  overruns (rate trigger, RCM, " << settings.overrun_duration
-                << " s): " << over.overruns << " of " << over.cycles
-                << " cycles = " << (std::isfinite(percent) ? std::to_string(percent) : std::string("-"))
-                << " % (goal < 0.1 %); steps longer than a period " << over.slow_steps << ", longest step "
-                << over.cycle_max_us << " us, latest wake-up " << over.wake_late_max_us << " us\n  load average at end "
-                << load_average().dump() << "\n";
-    }
-    return all_ok ? 0 : 1;
-  } catch (const trocar::Error& e) {
-    std::cerr << "trocar-latency-bench: " << e.what() << "\n";
-    return 2;
-  } catch (const std::exception& e) {
-    std::cerr << "trocar-latency-bench: unexpected error: " << e.what() << "\n";
-    return 3;
-  }
+  return trocar::bench::guarded_main("trocar-latency-bench", [&] { return run(argc, argv); });
 }

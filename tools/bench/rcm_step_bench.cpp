@@ -14,7 +14,6 @@ namespace {
 constexpr std::uint64_t kSeed = 0x2C3F00D;
 constexpr double kGoalNs = 5000.0;
 constexpr std::size_t kInputs = 1000;
-constexpr std::size_t kBatch = 100;
 // protocol.description in the JSON.
 constexpr const char* kDescription =
     "random q inside the limits; incision 2-8 cm behind the tip on the tool axis, up to 2 mm off it, "

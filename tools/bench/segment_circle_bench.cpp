@@ -22,7 +22,6 @@ constexpr double kExactSlack = 1e-9;
 constexpr double kGoalRatio = 100.0;
 constexpr std::size_t kExactBatch = 100;
 constexpr std::size_t kReportBatch = 10;
-constexpr std::size_t kRounds = 10;
 
 struct Case {
   Eigen::Vector3d p0, p1;

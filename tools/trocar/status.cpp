@@ -5,6 +5,7 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <iterator>
 #include <ostream>
 #include <set>
 
@@ -39,19 +40,18 @@ std::string latch_text(int cause, const std::string& reason) {
   return "cause " + safety_cause_name(cause) + (reason.empty() ? std::string() : ": " + reason);
 }
 
+//! names[value] for a message's enum field (names in the order of the message's constants, which
+//! count from 0), else "<what> <value>": a value this build does not know is shown, not hidden.
+template <std::size_t N>
+std::string name_or_value(const char* const (&names)[N], int value, const char* what) {
+  if (value >= 0 && value < static_cast<int>(N)) return names[value];
+  return std::string(what) + " " + std::to_string(value);
+}
+
 std::string link_state_name(int state) {
-  switch (state) {
-    case bridge_status_t::LINK_DISCONNECTED:
-      return "disconnected";
-    case bridge_status_t::LINK_CONNECTING:
-      return "connecting";
-    case bridge_status_t::LINK_CONNECTED:
-      return "connected";
-    case bridge_status_t::LINK_FAULT:
-      return "fault";
-    default:
-      return "state " + std::to_string(state);
-  }
+  static constexpr const char* kNames[] = {"disconnected", "connecting", "connected", "fault"};
+  static_assert(std::size(kNames) == bridge_status_t::LINK_FAULT + 1);
+  return name_or_value(kNames, state, "state");
 }
 
 std::string pad(const std::string& text, std::size_t width) {
@@ -146,29 +146,15 @@ bool SystemMonitor::heartbeat_alive(const std::string& service) const {
 }
 
 std::string mode_name(int mode) {
-  switch (mode) {
-    case rcm_status_t::MODE_HOLD:
-      return "HOLD";
-    case rcm_status_t::MODE_TRACK:
-      return "TRACK";
-    case rcm_status_t::MODE_RCM:
-      return "RCM";
-    default:
-      return "mode " + std::to_string(mode);
-  }
+  static constexpr const char* kNames[] = {"HOLD", "TRACK", "RCM"};
+  static_assert(std::size(kNames) == rcm_status_t::MODE_RCM + 1);
+  return name_or_value(kNames, mode, "mode");
 }
 
 std::string safety_state_name(int state) {
-  switch (state) {
-    case safety_t::STATE_OK:
-      return "OK";
-    case safety_t::STATE_WARN:
-      return "WARN";
-    case safety_t::STATE_STOP:
-      return "STOP";
-    default:
-      return "state " + std::to_string(state);
-  }
+  static constexpr const char* kNames[] = {"OK", "WARN", "STOP"};
+  static_assert(std::size(kNames) == safety_t::STATE_STOP + 1);
+  return name_or_value(kNames, state, "state");
 }
 
 std::string safety_cause_name(int cause) {
@@ -177,20 +163,9 @@ std::string safety_cause_name(int cause) {
 }
 
 std::string scenario_state_name(int state) {
-  switch (state) {
-    case scenario_status_t::STATE_WAITING:
-      return "waiting";
-    case scenario_status_t::STATE_RUNNING:
-      return "running";
-    case scenario_status_t::STATE_DONE:
-      return "done";
-    case scenario_status_t::STATE_FAILED:
-      return "failed";
-    case scenario_status_t::STATE_ABORTED:
-      return "aborted";
-    default:
-      return "state " + std::to_string(state);
-  }
+  static constexpr const char* kNames[] = {"waiting", "running", "done", "failed", "aborted"};
+  static_assert(std::size(kNames) == scenario_status_t::STATE_ABORTED + 1);
+  return name_or_value(kNames, state, "state");
 }
 
 StatusReport build_status_report(const SystemMonitor& monitor, const std::vector<RunDirEntry>& run_dir) {

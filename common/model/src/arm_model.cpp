@@ -6,7 +6,6 @@
 #include <fstream>
 #include <iterator>
 #include <numbers>
-#include <set>
 #include <vector>
 
 #include "trocar/config_value.hpp"
@@ -32,16 +31,9 @@ std::string node_text(const YAML::Node& node) {
   return node.IsSequence() ? "(a list)" : "(a map)";
 }
 
-void reject_unknown_keys(const YAML::Node& map, const std::set<std::string>& allowed,
-                         const std::string& source, const std::string& where) {
-  for (const auto& entry : map) {
-    const auto key = entry.first.as<std::string>();
-    if (!allowed.contains(key)) {
-      std::string expected;
-      for (const auto& name : allowed) expected += (expected.empty() ? "" : ", ") + name;
-      fail(source, where + key, "unknown key (expected one of: " + expected + ")");
-    }
-  }
+void reject_unknown_keys(const YAML::Node& map, const std::vector<std::string>& allowed, const std::string& source,
+                         const std::string& where) {
+  config::reject_unknown_keys(map, allowed, kComponent, source, where);
 }
 
 double read_number(const YAML::Node& node, const std::string& source, const std::string& field) {
@@ -156,14 +148,8 @@ void ArmModel::validate() const {
 }
 
 ArmModel parse_arm_model(const std::string& yaml_text, const std::string& source) {
-  YAML::Node root;
-  try {
-    root = YAML::Load(yaml_text);
-  } catch (const YAML::Exception& e) {
-    throw ConfigError("arm_model: " + source + ": not valid YAML at line " + std::to_string(e.mark.line + 1) +
-                      ", column " + std::to_string(e.mark.column + 1) + ": " + e.msg);
-  }
-  if (!root.IsMap()) fail(source, "(top level)", node_text(root) + " (expected a map with name, convention, joints, tool)");
+  const YAML::Node root =
+      config::parse_yaml_map(yaml_text, kComponent, source, "a map with name, convention, joints, tool");
   try {
     reject_unknown_keys(root, {"name", "description", "convention", "units", "base", "joints", "tool", "references"},
                         source, "");

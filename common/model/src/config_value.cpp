@@ -2,9 +2,12 @@
 
 #include <yaml-cpp/yaml.h>
 
+#include <algorithm>
 #include <cctype>
 #include <cmath>
 #include <cstdlib>
+#include <fstream>
+#include <iterator>
 #include <numbers>
 #include <sstream>
 
@@ -51,6 +54,37 @@ std::string format(double value) {
 void fail(const std::string& component, const std::string& source, const std::string& field,
           const std::string& what) {
   throw ConfigError(component + ": " + (source.empty() ? "" : source + ": ") + field + ": " + what);
+}
+
+YAML::Node parse_yaml_map(const std::string& text, const std::string& component, const std::string& source,
+                          const std::string& expected) {
+  YAML::Node root;
+  try {
+    root = YAML::Load(text);
+  } catch (const YAML::Exception& e) {
+    throw ConfigError(component + ": " + source + ": not valid YAML at line " + std::to_string(e.mark.line + 1) +
+                      ", column " + std::to_string(e.mark.column + 1) + ": " + e.msg);
+  }
+  if (!root.IsMap()) fail(component, source, "(top level)", "expected " + expected);
+  return root;
+}
+
+YAML::Node load_yaml_map(const std::string& path, const std::string& component, const std::string& expected) {
+  std::ifstream file(path);
+  if (!file) throw ConfigError(component + ": " + path + ": cannot open file (expected a readable YAML file)");
+  return parse_yaml_map(std::string(std::istreambuf_iterator<char>(file), std::istreambuf_iterator<char>()),
+                        component, path, expected);
+}
+
+void reject_unknown_keys(const YAML::Node& map, const std::vector<std::string>& allowed, const std::string& component,
+                         const std::string& source, const std::string& prefix) {
+  for (const auto& entry : map) {
+    const auto key = entry.first.as<std::string>();
+    if (std::find(allowed.begin(), allowed.end(), key) != allowed.end()) continue;
+    std::string expected;
+    for (const std::string& name : allowed) expected += (expected.empty() ? "" : ", ") + name;
+    fail(component, source, prefix + key, "unknown key (expected one of: " + expected + ")");
+  }
 }
 
 double yaml_number(const YAML::Node& node, const std::string& component, const std::string& source,

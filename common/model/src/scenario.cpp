@@ -4,7 +4,6 @@
 
 #include <cmath>
 #include <filesystem>
-#include <initializer_list>
 #include <iterator>
 #include <numbers>
 
@@ -38,23 +37,14 @@ std::string text_of(const YAML::Node& node) {
 }
 
 // `node` must be a map holding only `allowed` keys.
-void check_keys(const YAML::Node& node, std::initializer_list<const char*> allowed, const std::string& source,
+void check_keys(const YAML::Node& node, const std::vector<std::string>& allowed, const std::string& source,
                 const std::string& field) {
   if (!node.IsMap()) fail(source, field, text_of(node) + " is not a map (expected {" + [&] {
     std::string keys;
-    for (const char* key : allowed) keys += (keys.empty() ? "" : ", ") + std::string(key) + ": ..";
+    for (const std::string& key : allowed) keys += (keys.empty() ? "" : ", ") + key + ": ..";
     return keys;
   }() + "})");
-  for (const auto& item : node) {
-    const std::string key = item.first.as<std::string>();
-    bool known = false;
-    for (const char* a : allowed) known = known || key == a;
-    if (!known) {
-      std::string keys;
-      for (const char* a : allowed) keys += (keys.empty() ? "" : ", ") + std::string(a);
-      fail(source, field + "." + key, "unknown key (expected one of: " + keys + ")");
-    }
-  }
+  config::reject_unknown_keys(node, allowed, kComponent, source, field + ".");
 }
 
 IncisionMotion parse_motion(const YAML::Node& node, double length, const std::string& source) {
@@ -169,15 +159,7 @@ std::vector<ScenarioStep> default_steps(const std::vector<RunSpec>& runs) {
 }
 
 Scenario load_scenario(const std::string& path) {
-  YAML::Node root;
-  try {
-    root = YAML::LoadFile(path);
-  } catch (const YAML::BadFile&) {
-    throw ConfigError("scenario: " + path + ": cannot open file (expected a readable YAML scenario)");
-  } catch (const YAML::Exception& e) {
-    throw ConfigError("scenario: " + path + ": not valid YAML at line " + std::to_string(e.mark.line + 1) + ": " + e.msg);
-  }
-  if (!root.IsMap()) fail(path, "(top level)", "expected a map");
+  const YAML::Node root = config::load_yaml_map(path, kComponent, "a map with arm, incision and steps");
   Scenario scenario;
   scenario.source = path;
   scenario.name = root["name"] ? root["name"].as<std::string>() : path;

@@ -37,7 +37,11 @@ void RunFigures::add(const RcmState& rcm, double clearance, double joint_margin)
   max_rcm_error = std::max(max_rcm_error, rcm.x_c_norm);
   sum_sq_rcm_error_ += rcm.x_c_norm * rcm.x_c_norm;
   rms_rcm_error = std::sqrt(sum_sq_rcm_error_ / static_cast<double>(samples));
-  min_clearance = std::min(min_clearance, clearance);
+  if (std::isfinite(clearance)) {
+    min_clearance = std::min(min_clearance, clearance);
+  } else {
+    ++clearance_failures;
+  }
   min_joint_margin = std::min(min_joint_margin, joint_margin);
 }
 

@@ -3,6 +3,7 @@
 #include <nlohmann/json.hpp>
 
 #include <cmath>
+#include <cstdio>
 #include <fstream>
 #include <iomanip>
 #include <ostream>
@@ -30,6 +31,7 @@ json run_json(const RunFigures& s) {
               {"depth_end_m", s.depth_end},
               {"min_joint_margin_rad", figure(s.min_joint_margin)},
               {"safety_stops", s.safety_stops},
+              {"clearance_failures", s.clearance_failures},
               {"samples", s.samples},
               {"result", s.result}};
 }
@@ -84,10 +86,15 @@ std::string summary_json(const DemoSummary& summary) {
 }
 
 void write_summary(const DemoSummary& summary, const std::string& path) {
-  std::ofstream file(path);
+  // Written beside and renamed, so a reader never sees half a summary.
+  const std::string partial = path + ".partial";
+  std::ofstream file(partial);
   file << summary_json(summary);
   file.close();
-  if (!file) throw Error("demo: cannot write " + path);
+  if (!file || std::rename(partial.c_str(), path.c_str()) != 0) {
+    std::remove(partial.c_str());
+    throw Error("demo: cannot write " + path);
+  }
 }
 
 void print_run_table(const std::vector<StepFigures>& steps, std::ostream& out) {

@@ -21,17 +21,17 @@ constexpr uint16_t kFrameTicks = kServoFramePeriodUs * kTicksPerUs;
 // Longest interrupt latency tolerated before an edge becomes late: 20 µs.
 constexpr uint16_t kLeadTicks = 40;
 // Slots 0..5 start channel i (ending channel i-1); slot 6 ends channel 5.
-constexpr uint8_t kLastSlot = kServoCount;
+constexpr uint8_t kLastSlot = wire::kChannelCount;
 
 struct Pin {
   volatile uint8_t* port;
   uint8_t mask;
 };
 
-Pin g_pins[kServoCount];
-volatile uint16_t g_next_ticks[kServoCount];  // written by servo_write(), taken at a frame end
+Pin g_pins[wire::kChannelCount];
+volatile uint16_t g_next_ticks[wire::kChannelCount];  // written by servo_write(), taken at a frame end
 volatile bool g_next_enabled = false;
-uint16_t g_ticks[kServoCount];  // widths of the frame being output [ticks]
+uint16_t g_ticks[wire::kChannelCount];  // widths of the frame being output [ticks]
 bool g_enabled = false;
 volatile uint16_t g_frame_count = 0;
 volatile uint16_t g_late_edges = 0;
@@ -77,10 +77,20 @@ void prepare_edge(uint8_t slot) {
   }
 }
 
+// A 16-bit counter the ISR writes: the AVR loads it one byte at a time, so interrupts are held off
+// for the read (restoring the caller's interrupt state).
+uint16_t read_atomic(const volatile uint16_t& counter) {
+  const uint8_t sreg = SREG;
+  cli();
+  const uint16_t n = counter;
+  SREG = sreg;
+  return n;
+}
+
 }  // namespace
 
 void servo_begin(const uint8_t* pins) {
-  for (uint8_t i = 0; i < kServoCount; ++i) {
+  for (uint8_t i = 0; i < wire::kChannelCount; ++i) {
     pinMode(pins[i], OUTPUT);
     digitalWrite(pins[i], LOW);
     g_pins[i].port = portOutputRegister(digitalPinToPort(pins[i]));
@@ -105,31 +115,19 @@ void servo_begin(const uint8_t* pins) {
 }
 
 void servo_write(const uint16_t* pulse_us) {
-  uint16_t ticks[kServoCount];
-  for (uint8_t i = 0; i < kServoCount; ++i) ticks[i] = static_cast<uint16_t>(pulse_us[i] * kTicksPerUs);
+  uint16_t ticks[wire::kChannelCount];
+  for (uint8_t i = 0; i < wire::kChannelCount; ++i) ticks[i] = static_cast<uint16_t>(pulse_us[i] * kTicksPerUs);
   const uint8_t sreg = SREG;
   cli();
-  for (uint8_t i = 0; i < kServoCount; ++i) g_next_ticks[i] = ticks[i];
+  for (uint8_t i = 0; i < wire::kChannelCount; ++i) g_next_ticks[i] = ticks[i];
   SREG = sreg;
 }
 
 void servo_enable(bool enabled) { g_next_enabled = enabled; }
 
-uint16_t servo_frame_count() {
-  const uint8_t sreg = SREG;
-  cli();
-  const uint16_t n = g_frame_count;
-  SREG = sreg;
-  return n;
-}
+uint16_t servo_frame_count() { return read_atomic(g_frame_count); }
 
-uint16_t servo_late_edges() {
-  const uint8_t sreg = SREG;
-  cli();
-  const uint16_t n = g_late_edges;
-  SREG = sreg;
-  return n;
-}
+uint16_t servo_late_edges() { return read_atomic(g_late_edges); }
 
 }  // namespace firmware
 }  // namespace trocar
@@ -164,7 +162,7 @@ ISR(TIMER1_COMPA_vect) {
     ++slot;
   } else {
     // Frame over: take the new widths and enable state for the next frame.
-    for (uint8_t i = 0; i < kServoCount; ++i) g_ticks[i] = g_next_ticks[i];
+    for (uint8_t i = 0; i < trocar::wire::kChannelCount; ++i) g_ticks[i] = g_next_ticks[i];
     g_enabled = g_next_enabled;
     ++g_frame_count;
     next = static_cast<uint16_t>(g_frame_start + kFrameTicks);

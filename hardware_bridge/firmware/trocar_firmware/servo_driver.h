@@ -7,16 +7,16 @@
 
 #include <stdint.h>
 
+#include "src/trocar_protocol.h"  // wire::kChannelCount: one output per channel
+
 namespace trocar {
 namespace firmware {
 
-//! Number of servo outputs.
-constexpr uint8_t kServoCount = 6;
 //! Servo frame period: every output gets one pulse per frame [µs].
 constexpr uint16_t kServoFramePeriodUs = 20000;
 
-//! Configures `pins` (kServoCount Arduino pin numbers) as low outputs and starts Timer1. Outputs stay
-//! low until servo_enable(true).
+//! Configures `pins` (wire::kChannelCount Arduino pin numbers) as low outputs and starts Timer1.
+//! Outputs stay low until servo_enable(true).
 void servo_begin(const uint8_t* pins);
 
 //! Sets the pulse widths [µs] used from the next frame on (all six together, never a mix of frames).

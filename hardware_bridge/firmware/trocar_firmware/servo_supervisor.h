@@ -5,6 +5,7 @@
 
 #include <stdint.h>
 
+#include "servo_driver.h"  // kServoFramePeriodUs (declarations only: no Arduino dependency)
 #include "src/trocar_protocol.h"
 
 namespace trocar {
@@ -14,8 +15,8 @@ namespace firmware {
 constexpr uint8_t kFirmwareMajor = 0;
 //! Firmware version reported in the pong.
 constexpr uint8_t kFirmwareMinor = 1;
-//! Servo frames per second: one frame every 20 ms (see servo_driver.h).
-constexpr uint32_t kFramesPerSecond = 50;
+//! Servo frames per second, as the driver outputs them.
+constexpr uint32_t kFramesPerSecond = 1000000UL / kServoFramePeriodUs;
 
 //! Turns valid host packets and the passage of time into the pulses to output and the packets to
 //! answer with. Owns every safety rule of docs/hardware.md ("Safety behaviour").

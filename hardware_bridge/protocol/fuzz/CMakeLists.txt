@@ -11,9 +11,11 @@ if(TROCAR_CLANGXX)
     OUTPUT ${fuzzer}
     COMMAND ${CMAKE_COMMAND} -E make_directory ${PROJECT_BINARY_DIR}/tests
     COMMAND ${TROCAR_CLANGXX} -std=c++20 -g -O1 -Wall -Wextra -Werror -fsanitize=fuzzer,address,undefined
-            -fno-sanitize-recover=undefined -I${TROCAR_PROTOCOL_CORE_DIR} -I${protocol_dir}/include ${fuzz_sources}
+            -fno-sanitize-recover=undefined -I${TROCAR_PROTOCOL_CORE_DIR} -I${protocol_dir}/include
+            -I${PROJECT_SOURCE_DIR}/common/model/include ${fuzz_sources}
             -o ${fuzzer}
     DEPENDS ${fuzz_sources} ${TROCAR_PROTOCOL_CORE_DIR}/trocar_protocol.h ${protocol_dir}/include/trocar/bridge/protocol.hpp
+            ${PROJECT_SOURCE_DIR}/common/model/include/trocar/name_in.hpp
     COMMENT "Building bridge_protocol_fuzzer (clang++, libFuzzer, ASan, UBSan)"
     VERBATIM)
   add_custom_target(bridge_protocol_fuzzer ALL DEPENDS ${fuzzer})

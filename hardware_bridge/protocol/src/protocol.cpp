@@ -1,6 +1,9 @@
 #include "trocar/bridge/protocol.hpp"
 
 #include <algorithm>
+#include <iterator>
+
+#include "trocar/name_in.hpp"
 
 namespace trocar::wire {
 
@@ -69,92 +72,41 @@ wire::Packet make_get_status(std::uint16_t seq) { return make(wire::PacketType::
 
 wire::Packet make_get_config(std::uint16_t seq) { return make(wire::PacketType::kGetConfig, seq); }
 
+// Tables in enum order, checked against each enum's last value.
+
 std::string_view to_string(wire::Status status) {
-  switch (status) {
-    case wire::Status::kOk:
-      return "ok";
-    case wire::Status::kIncomplete:
-      return "incomplete";
-    case wire::Status::kBufferTooSmall:
-      return "buffer_too_small";
-    case wire::Status::kFramingError:
-      return "framing_error";
-    case wire::Status::kCrcMismatch:
-      return "crc_mismatch";
-    case wire::Status::kUnknownType:
-      return "unknown_type";
-    case wire::Status::kBadLength:
-      return "bad_length";
-    case wire::Status::kBadValue:
-      return "bad_value";
-  }
-  return "unknown";
+  static constexpr const char* kNames[] = {"ok",           "incomplete",   "buffer_too_small", "framing_error",
+                                           "crc_mismatch", "unknown_type", "bad_length",       "bad_value"};
+  static_assert(std::size(kNames) == static_cast<std::size_t>(wire::Status::kBadValue) + 1);
+  return name_in(kNames, status);
 }
 
 std::string_view to_string(wire::PacketType type) {
-  switch (type) {
-    case wire::PacketType::kCommand:
-      return "command";
-    case wire::PacketType::kStatus:
-      return "status";
-    case wire::PacketType::kPing:
-      return "ping";
-    case wire::PacketType::kPong:
-      return "pong";
-    case wire::PacketType::kArm:
-      return "arm";
-    case wire::PacketType::kDisarm:
-      return "disarm";
-    case wire::PacketType::kConfig:
-      return "config";
-    case wire::PacketType::kGetStatus:
-      return "get_status";
-    case wire::PacketType::kGetConfig:
-      return "get_config";
-  }
-  return "unknown";
+  // Packet types start at 1: 0 is no type.
+  static constexpr const char* kNames[] = {"unknown", "command", "status", "ping",       "pong",
+                                           "arm",     "disarm",  "config", "get_status", "get_config"};
+  static_assert(std::size(kNames) == static_cast<std::size_t>(wire::PacketType::kGetConfig) + 1);
+  return name_in(kNames, type);
 }
 
 std::string_view to_string(wire::ArmState state) {
-  switch (state) {
-    case wire::ArmState::kDisarmed:
-      return "disarmed";
-    case wire::ArmState::kArmed:
-      return "armed";
-    case wire::ArmState::kFault:
-      return "fault";
-  }
-  return "unknown";
+  static constexpr const char* kNames[] = {"disarmed", "armed", "fault"};
+  static_assert(std::size(kNames) == static_cast<std::size_t>(wire::ArmState::kFault) + 1);
+  return name_in(kNames, state);
 }
 
 std::string_view to_string(wire::FaultReason reason) {
-  switch (reason) {
-    case wire::FaultReason::kNone:
-      return "none";
-    case wire::FaultReason::kWatchdog:
-      return "watchdog";
-  }
-  return "unknown";
+  static constexpr const char* kNames[] = {"none", "watchdog"};
+  static_assert(std::size(kNames) == static_cast<std::size_t>(wire::FaultReason::kWatchdog) + 1);
+  return name_in(kNames, reason);
 }
 
 std::string_view to_string(wire::RequestResult result) {
-  switch (result) {
-    case wire::RequestResult::kOk:
-      return "ok";
-    case wire::RequestResult::kNotArmed:
-      return "not_armed";
-    case wire::RequestResult::kStaleSequence:
-      return "stale_sequence";
-    case wire::RequestResult::kBadArmKey:
-      return "bad_arm_key";
-    case wire::RequestResult::kRefusedArmed:
-      return "refused_armed";
-    case wire::RequestResult::kInvalidConfig:
-      return "invalid_config";
-    case wire::RequestResult::kNoRequest:
-      return "no_request";
-  }
-  return "unknown";
+  if (result == wire::RequestResult::kNoRequest) return "no_request";  // 0xFF, apart from the others
+  static constexpr const char* kNames[] = {"ok",          "not_armed",     "stale_sequence",
+                                           "bad_arm_key", "refused_armed", "invalid_config"};
+  static_assert(std::size(kNames) == static_cast<std::size_t>(wire::RequestResult::kInvalidConfig) + 1);
+  return name_in(kNames, result);
 }
 
 }  // namespace trocar::bridge

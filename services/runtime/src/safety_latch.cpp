@@ -24,24 +24,40 @@ Verdict SafetyCommandGate::admit(const safety_command_t& cmd, int64_t now_wall) 
   if (!v.ok()) return v;
   // Differences are formed in unsigned arithmetic: a crafted utime must not overflow.
   const auto age = static_cast<int64_t>(static_cast<uint64_t>(now_wall) - static_cast<uint64_t>(cmd.utime));
-  if (age > kSafetyCommandMaxAge || age < -kSafetyCommandMaxAge) {
+  if (age > kSafetyCommandMaxAge) {
     return Verdict::reject(Reject::kStale,
-                           "utime %lld is %.3f s from the receiver's clock: expected within %.1f s (one age limit "
-                           "for operator safety commands)",
+                           "utime %lld is %.3f s old: expected at most %.1f s (one age limit for operator safety "
+                           "commands)",
                            static_cast<long long>(cmd.utime), static_cast<double>(age) * 1e-6,
                            static_cast<double>(kSafetyCommandMaxAge) * 1e-6);
   }
-  if (cmd.request != safety_command_t::REQUEST_CLEAR) return Verdict::accept();
-  const ClearId id{cmd.utime, cmd.seq};
-  for (std::size_t i = 0; i < count_; ++i) {
-    if (seen_[i] == id) {
-      return Verdict::reject(Reject::kOutOfOrder, "clear utime %lld seq %lld was already applied (a replay)",
-                             static_cast<long long>(cmd.utime), static_cast<long long>(cmd.seq));
-    }
+  if (cmd.request == safety_command_t::REQUEST_STOP) return Verdict::accept();
+  if (age < -kSafetyCommandMaxAge) {
+    return Verdict::reject(Reject::kOutOfRange, "clear utime %lld is %.3f s ahead of the receiver's clock: expected at most %.1f s",
+                           static_cast<long long>(cmd.utime), static_cast<double>(-age) * 1e-6,
+                           static_cast<double>(kSafetyCommandMaxAge) * 1e-6);
   }
-  seen_[next_] = id;
-  next_ = (next_ + 1) % kMemory;
-  if (count_ < kMemory) ++count_;
+  if (cmd.seq < 0) {
+    return Verdict::reject(Reject::kOutOfRange, "clear seq = %lld: expected >= 0 (a verdict names the clear by its seq)",
+                           static_cast<long long>(cmd.seq));
+  }
+  const ClearId id{cmd.utime, cmd.seq};
+  std::size_t free_slot = kMemory;
+  for (std::size_t i = 0; i < kMemory; ++i) {
+    const ClearId& seen = seen_[i];
+    if (seen.valid() && seen == id) {
+      return Verdict::reject(Reject::kOutOfOrder, "clear seq %lld utime %lld us from '%.40s' already applied: a replay",
+                             static_cast<long long>(cmd.seq), static_cast<long long>(cmd.utime), cmd.who.c_str());
+    }
+    // A clear past the age limit can never be admitted again: its slot is free.
+    const auto seen_age = static_cast<int64_t>(static_cast<uint64_t>(now_wall) - static_cast<uint64_t>(seen.utime));
+    if (free_slot == kMemory && (!seen.valid() || seen_age > kSafetyCommandMaxAge)) free_slot = i;
+  }
+  if (free_slot == kMemory) {
+    return Verdict::reject(Reject::kOutOfRange, "more than %zu clears within %.1f s: refused (a flood, not an operator)",
+                           kMemory, static_cast<double>(kSafetyCommandMaxAge) * 1e-6);
+  }
+  seen_[free_slot] = id;
   return Verdict::accept();
 }
 
@@ -99,6 +115,8 @@ LatchEvent SafetyLatch::follower_command(const safety_command_t& cmd, int64_t no
 }
 
 LatchEvent SafetyLatch::follower_verdict(const safety_t& msg, int64_t now) {
+  // A silence is a stop even when the next verdict is handled before any follower_update().
+  const LatchEvent silence = follower_update(now);
   const bool restarted = has_monitor_ && msg.seq < monitor_seq_;
   has_monitor_ = true;
   monitor_time_ = now;
@@ -116,8 +134,10 @@ LatchEvent SafetyLatch::follower_verdict(const safety_t& msg, int64_t now) {
   if (msg.state == safety_t::STATE_STOP) {
     char text[kReasonSize];
     std::snprintf(text, sizeof text, "monitor stop (%s): %.120s", safety_cause_name(msg.cause), msg.reason.c_str());
-    return latch(msg.cause, text, now);
+    const LatchEvent event = latch(msg.cause, text, now);
+    return silence == LatchEvent::kLatched ? silence : event;
   }
+  if (silence == LatchEvent::kLatched) return silence;
   if (!latched_) return LatchEvent::kNone;
   const ClearId named{msg.clear_utime, msg.clear_seq};
   if (!named.valid() || msg.latched) return LatchEvent::kIgnored;

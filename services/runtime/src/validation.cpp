@@ -255,31 +255,6 @@ Verdict check_safety(const safety_t& msg) {
   return check_cause("cause", msg.cause);
 }
 
-Verdict check_clearance(const clearance_t& msg, const ArmModel& arm) {
-  Verdict v = check_size("num_joints", msg.num_joints, arm.dof(), "arm dof");
-  if (!v.ok()) return v;
-  v = check_size("link_clearances length", to_i64(msg.link_clearances.size()), msg.num_links,
-                 "num_links");
-  if (!v.ok()) return v;
-  v = check_size("joint_limit_terms length", to_i64(msg.joint_limit_terms.size()), msg.num_joints,
-                 "num_joints");
-  if (!v.ok()) return v;
-  v = check_finite("min_clearance", msg.min_clearance, "m");
-  if (!v.ok()) return v;
-  v = check_finite("arm_point", msg.arm_point, 3, "m");
-  if (!v.ok()) return v;
-  v = check_finite("ring_point", msg.ring_point, 3, "m");
-  if (!v.ok()) return v;
-  v = check_finite("link_clearances", msg.link_clearances.data(), msg.link_clearances.size(), "m");
-  if (!v.ok()) return v;
-  v = check_finite("joint_limit_metric", msg.joint_limit_metric, "");
-  if (!v.ok()) return v;
-  v = check_finite("joint_limit_terms", msg.joint_limit_terms.data(), msg.joint_limit_terms.size(),
-                   "");
-  if (!v.ok()) return v;
-  return check_finite("min_joint_margin", msg.min_joint_margin, "rad");
-}
-
 Verdict check_heartbeat(const heartbeat_t& msg) {
   if (msg.service.empty() || msg.service.size() > 64) {
     return Verdict::reject(Reject::kOutOfRange,

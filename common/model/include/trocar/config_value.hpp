@@ -1,8 +1,9 @@
 #pragma once
 
-// The one reader of numbers in trocar's configuration files and the one range check of config
-// values, so every file and every service words its errors the same way:
+// The one reader of trocar's configuration files (the YAML document, its keys, its numbers) and the
+// one range check of config values, so every file and every service words its errors the same way:
 //   "<component>: <source>: <field>: '<text>' is not a number (expected e.g. 1.5, pi/2, -pi/4)"
+//   "<component>: <source>: <field>: unknown key (expected one of: a, b, c)"
 //   "<component>: <field> = <value>: expected a finite value in [lo, hi] <unit>"
 
 #include <cstdint>
@@ -21,6 +22,21 @@ std::string format(double value);
 //! Throws the ConfigError "<component>: <source>: <field>: <what>" (source may be empty).
 [[noreturn]] void fail(const std::string& component, const std::string& source, const std::string& field,
                        const std::string& what);
+
+//! The YAML document `text` (from `source`, a path or a name for messages); its top level must be a
+//! map, described by `expected` ("a map with arm and joints").
+//! @throw trocar::ConfigError when it is not valid YAML (naming line and column) or not a map.
+YAML::Node parse_yaml_map(const std::string& text, const std::string& component, const std::string& source,
+                          const std::string& expected);
+
+//! As parse_yaml_map(), from the file `path`.
+//! @throw trocar::ConfigError also when the file cannot be read.
+YAML::Node load_yaml_map(const std::string& path, const std::string& component, const std::string& expected);
+
+//! @throw trocar::ConfigError "<component>: <source>: <prefix><key>: unknown key (expected one of:
+//! <allowed>)" for the first key of `map` that is not in `allowed`.
+void reject_unknown_keys(const YAML::Node& map, const std::vector<std::string>& allowed, const std::string& component,
+                         const std::string& source, const std::string& prefix = "");
 
 //! A finite number from a YAML scalar: a decimal number, or pi, ±pi/x, ±pi*x (tables as printed).
 //! @throw trocar::ConfigError naming component, source, field and the text when it is missing,

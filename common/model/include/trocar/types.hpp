@@ -5,6 +5,8 @@
 #include <Eigen/Core>
 #include <Eigen/Geometry>
 
+#include "trocar/name_in.hpp"  // name_in(), used with Status and the services' enums
+
 namespace trocar {
 
 //! Largest number of joints any arm model may have; fixes the size of every hot-path buffer.
@@ -30,13 +32,5 @@ enum class Status {
 
 //! Short lower-case name of a status, for logs and JSON.
 const char* to_string(Status status);
-
-//! names[value] for an enum or integer whose values 0..N-1 index a table of names (in enum
-//! order), "unknown" for any other value: the one way trocar turns a value into its name.
-template <std::size_t N, typename E>
-constexpr const char* name_in(const char* const (&names)[N], E value) {
-  const auto index = static_cast<long long>(value);
-  return index >= 0 && index < static_cast<long long>(N) ? names[index] : "unknown";
-}
 
 }  // namespace trocar

@@ -48,6 +48,9 @@ struct RunFigures {
   double position_error = 0.0;      //!< tool tip to ring centre at the last sample [m]
   double rotation_error = 0.0;      //!< tool axis to ring axis at the last sample [rad]
   int safety_stops = 0;             //!< stops during the run [count]
+  //! Samples whose clearance could not be computed; not in min_clearance, and a run with any is
+  //! not clean (the writer reports them) [count].
+  int64_t clearance_failures = 0;
   //! "running", then "done", "failed: <why>", "aborted: <why>" or "stopped: <why>".
   std::string result = "running";
 

@@ -18,21 +18,36 @@ struct Writer {
     u16(static_cast<uint16_t>(v & 0xFFFFu));
     u16(static_cast<uint16_t>(v >> 16));
   }
+  //! An enum sent as one byte.
+  template <typename E>
+  void e8(E v) {
+    u8(static_cast<uint8_t>(v));
+  }
 };
 
-// Little-endian reader over a buffer whose size the caller has checked.
+// Little-endian reader over a buffer whose size the caller has checked; each call fills its field.
 struct Reader {
   const uint8_t* at;
-  uint8_t u8() { return *at++; }
-  uint16_t u16() {
-    const uint16_t lo = u8();
-    const uint16_t hi = u8();
-    return static_cast<uint16_t>(lo | (hi << 8));
+  void u8(uint8_t& v) { v = *at++; }
+  void u16(uint16_t& v) {
+    const uint16_t lo = *at++;  // uint16_t, not uint8_t: hi << 8 must not overflow the AVR's 16-bit int
+    const uint16_t hi = *at++;
+    v = static_cast<uint16_t>(lo | (hi << 8));
   }
-  uint32_t u32() {
-    const uint32_t lo = u16();
-    const uint32_t hi = u16();
-    return lo | (hi << 16);
+  void u32(uint32_t& v) {
+    uint16_t lo = 0;
+    uint16_t hi = 0;
+    u16(lo);
+    u16(hi);
+    v = static_cast<uint32_t>(lo) | (static_cast<uint32_t>(hi) << 16);
+  }
+  //! An enum sent as one byte: any byte is stored (the enums are uint8_t based), check_values()
+  //! rejects one that names no enumerator.
+  template <typename E>
+  void e8(E& v) {
+    uint8_t raw = 0;
+    u8(raw);
+    v = static_cast<E>(raw);
   }
 };
 
@@ -48,47 +63,50 @@ bool is_request_result(uint8_t v) {
          v == static_cast<uint8_t>(RequestResult::kNoRequest);
 }
 
-void write_body(const Packet& p, Writer& w) {
+// Every body's fields in wire order, written once for both directions: `io` is a Writer (with a
+// const Packet) or a Reader.
+template <typename Io, typename P>
+void body_fields(Io& io, P& p) {
   switch (p.type) {
     case PacketType::kCommand:
-      for (uint8_t i = 0; i < kChannelCount; ++i) w.u16(p.command.pulse_us[i]);
-      w.u8(p.command.flags);
+      for (uint8_t i = 0; i < kChannelCount; ++i) io.u16(p.command.pulse_us[i]);
+      io.u8(p.command.flags);
       break;
     case PacketType::kStatus:
-      w.u16(p.status.ack_seq);
-      w.u8(p.status.ack_type);
-      w.u8(static_cast<uint8_t>(p.status.ack_result));
-      w.u8(static_cast<uint8_t>(p.status.state));
-      w.u8(static_cast<uint8_t>(p.status.fault));
-      w.u8(p.status.flags);
-      w.u32(p.status.uptime_ms);
-      for (uint8_t i = 0; i < kChannelCount; ++i) w.u16(p.status.applied_us[i]);
-      w.u32(p.status.crc_errors);
-      w.u32(p.status.framing_errors);
-      w.u32(p.status.rejected);
-      w.u32(p.status.dropped);
-      w.u32(p.status.late);
-      w.u32(p.status.watchdog_trips);
+      io.u16(p.status.ack_seq);
+      io.u8(p.status.ack_type);
+      io.e8(p.status.ack_result);
+      io.e8(p.status.state);
+      io.e8(p.status.fault);
+      io.u8(p.status.flags);
+      io.u32(p.status.uptime_ms);
+      for (uint8_t i = 0; i < kChannelCount; ++i) io.u16(p.status.applied_us[i]);
+      io.u32(p.status.crc_errors);
+      io.u32(p.status.framing_errors);
+      io.u32(p.status.rejected);
+      io.u32(p.status.dropped);
+      io.u32(p.status.late);
+      io.u32(p.status.watchdog_trips);
       break;
     case PacketType::kPing:
-      w.u32(p.ping.token);
+      io.u32(p.ping.token);
       break;
     case PacketType::kPong:
-      w.u32(p.pong.token);
-      w.u8(p.pong.protocol_version);
-      w.u8(p.pong.firmware_major);
-      w.u8(p.pong.firmware_minor);
-      w.u8(p.pong.board);
+      io.u32(p.pong.token);
+      io.u8(p.pong.protocol_version);
+      io.u8(p.pong.firmware_major);
+      io.u8(p.pong.firmware_minor);
+      io.u8(p.pong.board);
       break;
     case PacketType::kArm:
-      w.u16(p.arm.key);
+      io.u16(p.arm.key);
       break;
     case PacketType::kConfig:
-      for (uint8_t i = 0; i < kChannelCount; ++i) w.u16(p.config.pulse_min_us[i]);
-      for (uint8_t i = 0; i < kChannelCount; ++i) w.u16(p.config.pulse_max_us[i]);
-      w.u32(p.config.slew_us_per_s);
-      w.u16(p.config.watchdog_ms);
-      w.u16(p.config.late_ms);
+      for (uint8_t i = 0; i < kChannelCount; ++i) io.u16(p.config.pulse_min_us[i]);
+      for (uint8_t i = 0; i < kChannelCount; ++i) io.u16(p.config.pulse_max_us[i]);
+      io.u32(p.config.slew_us_per_s);
+      io.u16(p.config.watchdog_ms);
+      io.u16(p.config.late_ms);
       break;
     case PacketType::kDisarm:
     case PacketType::kGetStatus:
@@ -97,64 +115,17 @@ void write_body(const Packet& p, Writer& w) {
   }
 }
 
-// Reads the body of an already length-checked payload; returns kBadValue on an out-of-range field.
-Status read_body(PacketType type, Reader& r, Packet* p) {
-  switch (type) {
-    case PacketType::kCommand:
-      for (uint8_t i = 0; i < kChannelCount; ++i) p->command.pulse_us[i] = r.u16();
-      p->command.flags = r.u8();
-      if ((p->command.flags & ~kCommandFlagsMask) != 0) return Status::kBadValue;
-      break;
-    case PacketType::kStatus: {
-      p->status.ack_seq = r.u16();
-      p->status.ack_type = r.u8();
-      const uint8_t result = r.u8();
-      const uint8_t state = r.u8();
-      const uint8_t fault = r.u8();
-      p->status.flags = r.u8();
-      p->status.uptime_ms = r.u32();
-      for (uint8_t i = 0; i < kChannelCount; ++i) p->status.applied_us[i] = r.u16();
-      p->status.crc_errors = r.u32();
-      p->status.framing_errors = r.u32();
-      p->status.rejected = r.u32();
-      p->status.dropped = r.u32();
-      p->status.late = r.u32();
-      p->status.watchdog_trips = r.u32();
-      if (p->status.ack_type != 0 && body_size(p->status.ack_type) < 0) return Status::kBadValue;
-      if (!is_request_result(result)) return Status::kBadValue;
-      if (state > static_cast<uint8_t>(ArmState::kFault)) return Status::kBadValue;
-      if (fault > static_cast<uint8_t>(FaultReason::kWatchdog)) return Status::kBadValue;
-      if ((p->status.flags & ~kStatusFlagsMask) != 0) return Status::kBadValue;
-      p->status.ack_result = static_cast<RequestResult>(result);
-      p->status.state = static_cast<ArmState>(state);
-      p->status.fault = static_cast<FaultReason>(fault);
-      break;
-    }
-    case PacketType::kPing:
-      p->ping.token = r.u32();
-      break;
-    case PacketType::kPong:
-      p->pong.token = r.u32();
-      p->pong.protocol_version = r.u8();
-      p->pong.firmware_major = r.u8();
-      p->pong.firmware_minor = r.u8();
-      p->pong.board = r.u8();
-      break;
-    case PacketType::kArm:
-      p->arm.key = r.u16();
-      break;
-    case PacketType::kConfig:
-      for (uint8_t i = 0; i < kChannelCount; ++i) p->config.pulse_min_us[i] = r.u16();
-      for (uint8_t i = 0; i < kChannelCount; ++i) p->config.pulse_max_us[i] = r.u16();
-      p->config.slew_us_per_s = r.u32();
-      p->config.watchdog_ms = r.u16();
-      p->config.late_ms = r.u16();
-      break;
-    case PacketType::kDisarm:
-    case PacketType::kGetStatus:
-    case PacketType::kGetConfig:
-      break;
-  }
+// kBadValue for a field out of the range its type allows (reserved flags, an enum byte naming no
+// enumerator), else kOk.
+Status check_values(const Packet& p) {
+  if (p.type == PacketType::kCommand && (p.command.flags & ~kCommandFlagsMask) != 0) return Status::kBadValue;
+  if (p.type != PacketType::kStatus) return Status::kOk;
+  const StatusBody& s = p.status;
+  if (s.ack_type != 0 && body_size(s.ack_type) < 0) return Status::kBadValue;
+  if (!is_request_result(static_cast<uint8_t>(s.ack_result))) return Status::kBadValue;
+  if (static_cast<uint8_t>(s.state) > static_cast<uint8_t>(ArmState::kFault)) return Status::kBadValue;
+  if (static_cast<uint8_t>(s.fault) > static_cast<uint8_t>(FaultReason::kWatchdog)) return Status::kBadValue;
+  if ((s.flags & ~kStatusFlagsMask) != 0) return Status::kBadValue;
   return Status::kOk;
 }
 
@@ -240,9 +211,9 @@ Status serialize_payload(const Packet& packet, uint8_t* out, size_t capacity, si
   const size_t total = kHeaderSize + static_cast<size_t>(body) + kCrcSize;
   if (capacity < total) return Status::kBufferTooSmall;
   Writer w = {out};
-  w.u8(static_cast<uint8_t>(packet.type));
+  w.e8(packet.type);
   w.u16(packet.seq);
-  write_body(packet, w);
+  body_fields(w, packet);
   w.u16(crc16_ccitt_false(out, total - kCrcSize, 0xFFFF));
   *written = total;
   return Status::kOk;
@@ -257,9 +228,10 @@ Status parse_payload(const uint8_t* payload, size_t size, Packet* packet) {
   if (size != kHeaderSize + static_cast<size_t>(body) + kCrcSize) return Status::kBadLength;
   Packet parsed = Packet();
   Reader r = {payload};
-  parsed.type = static_cast<PacketType>(r.u8());
-  parsed.seq = r.u16();
-  const Status s = read_body(parsed.type, r, &parsed);
+  r.e8(parsed.type);  // a PacketType: body_size() knew it
+  r.u16(parsed.seq);
+  body_fields(r, parsed);
+  const Status s = check_values(parsed);
   if (s != Status::kOk) return s;
   *packet = parsed;
   return Status::kOk;

@@ -34,22 +34,23 @@ struct ClearId {
   bool operator==(const ClearId&) const = default;
 };
 
-//! Admission of operator safety commands, the same in every service: shape (check_safety_command),
-//! age by the receiver's wall clock (older than kSafetyCommandMaxAge or more than that ahead:
-//! stale). A REQUEST_STOP is never refused as out of order (a stop from any operator, any
-//! clock, must latch); a REQUEST_CLEAR is applied once: one whose (utime, seq) was seen is a
-//! replay (kOutOfOrder). There is no ordering across writers.
+//! Admission of operator safety commands, the same in every service. There is no ordering
+//! across writers (each has its own clock and counter: a clear from a clock ahead must not hide a
+//! later stop). A REQUEST_STOP is checked for shape and age only: older than kSafetyCommandMaxAge
+//! by the receiver's wall clock is stale, anything newer latches (again). A REQUEST_CLEAR must be
+//! within kSafetyCommandMaxAge of the receiver's clock either way (stale / out_of_range), carry a
+//! seq >= 0 (verdicts name it by its seq), and is applied once: the same (utime, seq) again is a
+//! replay (kOutOfOrder). More distinct clears within the age limit than kMemory are a flood
+//! (out_of_range), not an operator.
 class SafetyCommandGate {
  public:
-  //! Clears remembered for replay detection [-].
-  static constexpr std::size_t kMemory = 16;
+  //! Clears remembered for replay detection; a slot frees once its clear is past the age limit [-].
+  static constexpr std::size_t kMemory = 64;
   //! Checks `cmd` against the receiver's wall clock `now_wall` [us] and records an accepted clear.
   Verdict admit(const safety_command_t& cmd, int64_t now_wall);
 
  private:
   std::array<ClearId, kMemory> seen_{};
-  std::size_t count_ = 0;
-  std::size_t next_ = 0;
 };
 
 //! What a latch did with an input; for the caller's log line.

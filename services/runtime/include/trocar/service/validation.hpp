@@ -111,9 +111,6 @@ Verdict check_safety_command(const safety_command_t& msg);
 //! Safety verdict: state a STATE_* value, cause a CAUSE_* value.
 Verdict check_safety(const safety_t& msg);
 
-//! Clearance: num_links/num_joints = array lengths (num_joints = arm dof), finite values.
-Verdict check_clearance(const clearance_t& msg, const ArmModel& arm);
-
 // Messages the tools read without an arm model (`trocar status`, `trocar safety`, the launcher).
 
 //! Heartbeat: service 1..64 characters, state not empty, period finite and >= 0.
