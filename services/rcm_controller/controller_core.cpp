@@ -389,10 +389,15 @@ Verdict ControllerCore::accept_rcm(const controller_request_t& msg, int64_t now)
   if (mode_ != ControllerMode::kRcm && command_moving(now)) {
     // The requester's clock says the plan ended (it started it earlier than this controller did, by the
     // message latency and the start ramp): enter at the plan's end, from the still command.
-    if (mode_ == ControllerMode::kTrack && !ramping_ && track_end_ - now <= kRcmDeferral) {
+    // The same for a ramp (a TRACK start, or the not-following check bringing the command back to the
+    // arm) about to end: on a serial arm the joint states arrive in bursts, and the planner's view of
+    // "ended" can be a few periods early.
+    int64_t rest_at = ramping_ ? ramp_end_ : now;
+    if (mode_ == ControllerMode::kTrack) rest_at = std::max(rest_at, track_end_);
+    if (rest_at - now <= kRcmDeferral) {
       rcm_pending_ = true;
-      events_.add(EventLevel::kInfo, "rcm request from '%.40s': entered at the plan's end in %.3g s",
-                  rcm_requester_.data(), static_cast<double>(track_end_ - now) * 1e-6);
+      events_.add(EventLevel::kInfo, "rcm request from '%.40s': entered when the command comes to rest in %.3g s",
+                  rcm_requester_.data(), static_cast<double>(rest_at - now) * 1e-6);
       return Verdict::accept();
     }
     return refuse(msg, Verdict::reject(Reject::kWrongMode,

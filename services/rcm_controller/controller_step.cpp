@@ -304,11 +304,11 @@ StepOutput ControllerCore::step(int64_t now, joint_command_t& command, rcm_statu
                 std::max(measured_rcm_.depth, anchor_rcm_.depth), config_.depth_tolerance);
     freeze("TRACK reached into the incision");
   }
-  if (rcm_pending_ && mode_ == ControllerMode::kTrack && now >= track_end_) {
+  if (rcm_pending_ && mode_ != ControllerMode::kRcm && !command_moving(now)) {
     if (const service::Verdict v = enter_rcm(); !v.ok()) {
       rcm_pending_ = false;
       ++refused_;
-      events_.add(EventLevel::kWarn, "rcm request from '%.40s' refused at the plan's end: %s", rcm_requester_.data(),
+      events_.add(EventLevel::kWarn, "rcm request from '%.40s' refused once the command came to rest: %s", rcm_requester_.data(),
                   v.what());
     }
   }

@@ -704,22 +704,25 @@ TEST_F(BadInput, EveryKindOnEverySubscribedChannelIsRejectedCountedAndNotApplied
     send_changed(ch, safety(), "stale", [](auto& m) { m.utime -= kHour; });
   }
 
-  // TROCAR_SAFETY_COMMAND: distance_monitor and rcm_controller (which takes clears from it). Every
-  // injected command is a STOP request.
+  // TROCAR_SAFETY_COMMAND: distance_monitor and rcm_controller (SafetyCommandGate: a stop is judged
+  // by its age only, and any stop that passes latches, so the only other bad stop is an old one; a
+  // clear must be near the receiver's clock and is applied once).
   {
     const std::string ch = "TROCAR_SAFETY_COMMAND";
     const int8_t stop = safety_command_t::REQUEST_STOP;
+    const int8_t clear = safety_command_t::REQUEST_CLEAR;
     send_garbage(ch, safety_command(stop, bad_seq()));
     const int32_t who_length = static_cast<int32_t>(std::strlen("bad_input_test")) + 1;
     send(ch, with_i32(safety_command(stop, bad_seq()), kSafetyCommandWho, who_length, -1), "decode_exception");
     send(ch, with_i32(safety_command(stop, bad_seq()), kSafetyCommandWho, who_length, 0x7fffffff), "undecodable");
     send(ch, safety_command(7, bad_seq()), "out_of_range");
-    send_bad_times(ch, [this, stop] { return safety_command(stop, bad_seq()); });
-    // A clear while nothing is latched changes nothing; a stop stamped before it is not newer.
-    const safety_command_t reference = safety_command(safety_command_t::REQUEST_CLEAR, ref_seq_++);
-    safety_command_t m = older_than(ch, reference);
-    m.request = stop;
-    send(ch, m, "out_of_order", {{kMonitor, {"out_of_order", "stale"}}});
+    send_changed(ch, safety_command(stop, bad_seq()), "stale", [](auto& m) { m.utime -= kHour; });
+    send_changed(ch, safety_command(clear, bad_seq()), "out_of_range", [](auto& m) { m.utime += kHour; });
+    // A clear while nothing is latched changes nothing; the same clear again is a replay.
+    const safety_command_t reference = safety_command(clear, ref_seq_++);
+    lcm_->publish(ch, &reference);
+    pump_for(0.05);
+    send(ch, reference, "out_of_order");
   }
 
   // TROCAR_HEARTBEAT: distance_monitor (the controller's heartbeats are its liveness input).

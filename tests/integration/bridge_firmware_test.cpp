@@ -427,7 +427,9 @@ TEST(TrocarBridge, AutoArmOnAnythingButAPseudoTerminalExitsAtStartUpNamingThePor
       {"--port", "auto"}, {"--port", "/dev/ttyACM7"}, {"--port", "/dev/null", "--transport", "termios"}};
   for (const auto& port : ports) {
     std::vector<std::string> args = port;
-    for (const char* a : {"--lcm-url", "memq://", "--auto-arm", "--calibration", kCalibration.c_str()}) args.emplace_back(a);
+    for (const char* a : {"--lcm-url", "memq://", "--auto-arm", "--calibration", kCalibration.c_str()}) {
+      args.emplace_back(a);
+    }
     ChildProcess bridge(TROCAR_BRIDGE_EXE, args, log_path("auto_arm_refused"));
     const auto end = bridge.wait(5.0);
     EXPECT_TRUE(end.exited && end.code != 0) << port[1] << ": still running or exit 0\n" << bridge.log();

@@ -311,8 +311,9 @@ TEST_F(IncisionOntoTheArm, LatchesAStopTheControllerHoldsAndTheArmStandsStill) {
   ASSERT_TRUE(pump_until([this, &q0] { return std::abs(state_.positions[0] - q0[0]) > 5.0 * kDeg; }, 5.0))
       << "the arm does not follow the plan";
 
-  // The ring, radius 3 cm, is put around the forearm (link 3) at the arm's current pose: its
-  // circle passes through the middle of the link's axis, so the clearance is negative.
+  // The scenario's ring (a live incision keeps its size and turns slowly, so its frame stays) is
+  // put around the forearm (link 3) at the arm's current pose: its circle passes through the middle
+  // of the link's axis, so the clearance is negative.
   const Kinematics kin(load_arm_model(arm_path));
   JointVector q(dof);
   for (int i = 0; i < dof; ++i) q[i] = state_.positions[static_cast<std::size_t>(i)];
@@ -329,21 +330,18 @@ TEST_F(IncisionOntoTheArm, LatchesAStopTheControllerHoldsAndTheArmStandsStill) {
   }
   ASSERT_NE(forearm, nullptr);
   const Eigen::Vector3d mid = 0.5 * (forearm->p0 + forearm->p1);
-  const Eigen::Vector3d axis = (forearm->p1 - forearm->p0).normalized();
-  const Eigen::Vector3d side = axis.unitOrthogonal();
-  const double radius = 0.03;
-  const Eigen::Vector3d centre = mid + radius * side;
-  Eigen::Matrix3d rotation;
-  rotation.col(0) = side;
-  rotation.col(1) = axis.cross(side);
-  rotation.col(2) = axis;
+  const IncisionSpec configured = load_scenario(scenario).incision;
+  const double radius = configured.radius;
+  const Eigen::Matrix3d rotation = configured.rotation;
+  const Eigen::Vector3d centre = mid - radius * rotation.col(0);  // the circle passes through mid
   // The monitor bounds the incision's motion (max_incision_jump at once, max_incision_speed over
   // receive time): the ring is walked from the scenario's incision in steps inside those bounds.
-  const Eigen::Vector3d from = load_scenario(scenario).incision.center;
+  const Eigen::Vector3d from = configured.center;
   const int steps = std::max(1, static_cast<int>(std::ceil((centre - from).norm() / kIncisionStep)));
   incision_t incision{};
   for (int k = 1; k <= steps; ++k) {
-    const Eigen::Vector3d c = from + (centre - from) * (static_cast<double>(k) / steps);
+    const double f = static_cast<double>(k) / steps;
+    const Eigen::Vector3d c = from + (centre - from) * f;
     incision.utime = wall_utime();
     incision.seq = k;
     for (int i = 0; i < 3; ++i) {
@@ -351,7 +349,7 @@ TEST_F(IncisionOntoTheArm, LatchesAStopTheControllerHoldsAndTheArmStandsStill) {
       for (int j = 0; j < 3; ++j) incision.rotation[3 * i + j] = rotation(i, j);
     }
     incision.radius = radius;
-    incision.tube_radius = 0.002;
+    incision.tube_radius = configured.tube_radius;
     lcm_->publish("TROCAR_INCISION", &incision);
     if (k < steps) pump_for(kIncisionStepPeriod);
   }

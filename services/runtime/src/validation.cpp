@@ -4,6 +4,8 @@
 #include <cmath>
 #include <cstdarg>
 #include <cstdio>
+#include <initializer_list>
+#include <vector>
 
 #include "trocar/types.hpp"
 
@@ -17,6 +19,31 @@ int64_t to_i64(std::size_t n) { return static_cast<int64_t>(n); }
 bool in_mode_range(int8_t mode) {
   return mode == joint_command_t::MODE_HOLD || mode == joint_command_t::MODE_TRACK ||
          mode == joint_command_t::MODE_RCM;
+}
+
+// One array of a message and its length, for check_lengths().
+struct ArrayLength {
+  const char* field;
+  std::size_t length;
+};
+
+// Each of `arrays` holds `expected` elements, the count the message declares in `count_field`; the
+// first that does not is the verdict.
+Verdict check_lengths(int64_t expected, const char* count_field,
+                      std::initializer_list<ArrayLength> arrays) {
+  for (const ArrayLength& array : arrays) {
+    const Verdict v = check_size(array.field, to_i64(array.length), expected, count_field);
+    if (!v.ok()) return v;
+  }
+  return Verdict::accept();
+}
+
+// Joint positions [rad] and velocities [rad/s], every value finite.
+Verdict check_finite_motion(const std::vector<double>& positions,
+                            const std::vector<double>& velocities) {
+  const Verdict v = check_finite("positions", positions.data(), positions.size(), "rad");
+  if (!v.ok()) return v;
+  return check_finite("velocities", velocities.data(), velocities.size(), "rad/s");
 }
 
 // Every safety_t.CAUSE_* value, those the controller and the bridge latch on included.
@@ -93,9 +120,9 @@ Verdict check_joint_command(const joint_command_t& msg, const ArmModel& arm,
   const int64_t dof = arm.dof();
   Verdict v = check_size("num_joints", msg.num_joints, dof, "arm dof");
   if (!v.ok()) return v;
-  v = check_size("positions length", to_i64(msg.positions.size()), msg.num_joints, "num_joints");
-  if (!v.ok()) return v;
-  v = check_size("velocities length", to_i64(msg.velocities.size()), msg.num_joints, "num_joints");
+  v = check_lengths(msg.num_joints, "num_joints",
+                    {{"positions length", msg.positions.size()},
+                     {"velocities length", msg.velocities.size()}});
   if (!v.ok()) return v;
   if (!in_mode_range(msg.mode)) {
     return Verdict::reject(Reject::kOutOfRange,
@@ -103,9 +130,7 @@ Verdict check_joint_command(const joint_command_t& msg, const ArmModel& arm,
                            "or MODE_RCM (2)",
                            static_cast<int>(msg.mode));
   }
-  v = check_finite("positions", msg.positions.data(), msg.positions.size(), "rad");
-  if (!v.ok()) return v;
-  v = check_finite("velocities", msg.velocities.data(), msg.velocities.size(), "rad/s");
+  v = check_finite_motion(msg.positions, msg.velocities);
   if (!v.ok()) return v;
   return check_joint_limits("positions", msg.positions.data(), msg.positions.size(), arm,
                             limit_tolerance);
@@ -114,15 +139,12 @@ Verdict check_joint_command(const joint_command_t& msg, const ArmModel& arm,
 Verdict check_joint_state(const joint_state_t& msg, const ArmModel& arm) {
   Verdict v = check_size("num_joints", msg.num_joints, arm.dof(), "arm dof");
   if (!v.ok()) return v;
-  v = check_size("names length", to_i64(msg.names.size()), msg.num_joints, "num_joints");
+  v = check_lengths(msg.num_joints, "num_joints",
+                    {{"names length", msg.names.size()},
+                     {"positions length", msg.positions.size()},
+                     {"velocities length", msg.velocities.size()}});
   if (!v.ok()) return v;
-  v = check_size("positions length", to_i64(msg.positions.size()), msg.num_joints, "num_joints");
-  if (!v.ok()) return v;
-  v = check_size("velocities length", to_i64(msg.velocities.size()), msg.num_joints, "num_joints");
-  if (!v.ok()) return v;
-  v = check_finite("positions", msg.positions.data(), msg.positions.size(), "rad");
-  if (!v.ok()) return v;
-  return check_finite("velocities", msg.velocities.data(), msg.velocities.size(), "rad/s");
+  return check_finite_motion(msg.positions, msg.velocities);
 }
 
 Verdict check_incision(const incision_t& msg) {
@@ -193,15 +215,13 @@ Verdict check_plan(const plan_t& msg, const ArmModel& arm, double limit_toleranc
   v = check_size("time_from_start length", to_i64(msg.time_from_start.size()), msg.num_points,
                  "num_points");
   if (!v.ok()) return v;
-  v = check_size("positions length", to_i64(msg.positions.size()), msg.num_values, "num_values");
-  if (!v.ok()) return v;
-  v = check_size("velocities length", to_i64(msg.velocities.size()), msg.num_values, "num_values");
+  v = check_lengths(msg.num_values, "num_values",
+                    {{"positions length", msg.positions.size()},
+                     {"velocities length", msg.velocities.size()}});
   if (!v.ok()) return v;
   v = check_finite("time_from_start", msg.time_from_start.data(), msg.time_from_start.size(), "s");
   if (!v.ok()) return v;
-  v = check_finite("positions", msg.positions.data(), msg.positions.size(), "rad");
-  if (!v.ok()) return v;
-  v = check_finite("velocities", msg.velocities.data(), msg.velocities.size(), "rad/s");
+  v = check_finite_motion(msg.positions, msg.velocities);
   if (!v.ok()) return v;
   if (msg.time_from_start[0] != 0.0) {
     return Verdict::reject(Reject::kOutOfRange, "time_from_start[0] = %g s: expected 0",
