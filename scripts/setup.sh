@@ -7,6 +7,7 @@ packages=(
   build-essential cmake ninja-build pkg-config git
   libeigen3-dev libnlopt-cxx-dev libyaml-cpp-dev libcli11-dev libspdlog-dev libfmt-dev
   nlohmann-json3-dev liborocos-kdl-dev
+  libsodium-dev faketime
   liblcm-dev liblcm-bin liblcm-java libglib2.0-dev default-jdk-headless libjchart2d-java
   googletest libgtest-dev libgmock-dev libbenchmark-dev
   gcc-avr avr-libc arduino-mk arduino-core-avr simavr libsimavr-dev libelf-dev libserialport-dev

@@ -1,5 +1,19 @@
 include(GoogleTest)
 
+# The bus key every test process signs and checks with (TROCAR_KEY_FILE in each test's
+# environment), made once per build tree, readable by its owner only. string(RANDOM) is no
+# cryptographic generator: this key protects nothing but the tests' own buses.
+set(TROCAR_TEST_KEY ${PROJECT_BINARY_DIR}/tests/bus.key)
+if(NOT EXISTS ${TROCAR_TEST_KEY})
+  string(RANDOM LENGTH 64 ALPHABET 0123456789abcdef trocar_test_key)
+  file(MAKE_DIRECTORY ${PROJECT_BINARY_DIR}/tests/keytmp)
+  file(CHMOD ${PROJECT_BINARY_DIR}/tests/keytmp DIRECTORY_PERMISSIONS OWNER_READ OWNER_WRITE OWNER_EXECUTE)
+  file(WRITE ${PROJECT_BINARY_DIR}/tests/keytmp/bus.key "${trocar_test_key}\n")
+  file(CHMOD ${PROJECT_BINARY_DIR}/tests/keytmp/bus.key FILE_PERMISSIONS OWNER_READ OWNER_WRITE)
+  file(RENAME ${PROJECT_BINARY_DIR}/tests/keytmp/bus.key ${TROCAR_TEST_KEY})
+endif()
+set(TROCAR_TEST_ENV "TROCAR_KEY_FILE=${TROCAR_TEST_KEY}")
+
 # trocar_add_unit_test(<name> <source> [NO_LCM] LIBS <targets...>): one executable per unit,
 # registered with ctest. NO_LCM (the pure service cores) adds the test <name>.links_no_lcm, which
 # fails when the executable needs liblcm: a core is tested without the bus.
@@ -11,7 +25,8 @@ function(trocar_add_unit_test name source)
   target_compile_definitions(${name} PRIVATE TROCAR_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/tests)
   trocar_set_warnings(${name})
-  gtest_discover_tests(${name} TEST_PREFIX "${name}." WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} DISCOVERY_TIMEOUT 30)
+  gtest_discover_tests(${name} TEST_PREFIX "${name}." WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} DISCOVERY_TIMEOUT 30
+                       PROPERTIES ENVIRONMENT "${TROCAR_TEST_ENV}")
   if(ARG_NO_LCM)
     add_test(NAME ${name}.links_no_lcm
              COMMAND sh -c "readelf -d \"$1\" | grep NEEDED; ! readelf -d \"$1\" | grep -q 'liblcm'" sh

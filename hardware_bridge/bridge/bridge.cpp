@@ -27,7 +27,7 @@ Bridge::Bridge(ArmModel arm, Calibration calibration, BridgeConfig config, std::
     : clock_(clock),
       core_(std::move(arm), std::move(calibration), std::move(config), clock.now()),
       transport_(std::move(transport)),
-      node_(options.lcm_url, clock),
+      node_(options.lcm_url, clock, options.key_file),
       heartbeat_(node_, core_.config().heartbeat_channel, kBridgeService, options.heartbeat_rate, clock),
       state_msg_(core_.make_state_message()) {
   const BridgeConfig& c = core_.config();
@@ -39,6 +39,12 @@ Bridge::Bridge(ArmModel arm, Calibration calibration, BridgeConfig config, std::
       return v;
     };
   };
+  node_.on_writer_fault([this](const service::WriterFault& f) {
+    // A restarted monitor is the latch's own business (CAUSE_MONITOR_LOST); two live ones are not.
+    if (!f.second_live && f.channel == core_.config().safety_channel) return;
+    core_.on_writer_fault(f.describe().c_str(), clock_.now());
+    drain();
+  });
   node_.subscribe<joint_command_t>(c.command_channel, into_core(&BridgeCore::on_command));
   node_.subscribe<safety_t>(c.safety_channel, into_core(&BridgeCore::on_safety));
   node_.subscribe<safety_command_t>(c.safety_command_channel, into_core(&BridgeCore::on_safety_command));

@@ -34,9 +34,7 @@ BridgeCore::BridgeCore(ArmModel arm, Calibration calibration, BridgeConfig confi
     : arm_(std::move(arm)),
       calibration_(std::move(calibration)),
       config_(validated(config, arm_, calibration_)),
-      latch_(service::MonitorWatchConfig{to_us(config_.safety_timeout), config_.require_safety}),
-      command_gate_(to_us(config_.command_timeout)),
-      safety_gate_(to_us(std::max(1.0, config_.safety_timeout))) {
+      latch_(service::MonitorWatchConfig{to_us(config_.safety_timeout), config_.require_safety}) {
   slew_ = joint_slew_us_per_s(arm_, calibration_);
   firmware_slew_ = config_.slew_us_per_s != 0
                        ? config_.slew_us_per_s
@@ -95,6 +93,7 @@ joint_state_t BridgeCore::make_state_message() const {
   joint_state_t msg{};
   msg.num_joints = wire::kChannelCount;
   msg.command_seq = -1;
+  msg.command_writer = 0;
   for (int i = 0; i < wire::kChannelCount; ++i) msg.names.push_back("joint" + std::to_string(i + 1));
   msg.positions.assign(wire::kChannelCount, 0.0);
   msg.velocities.assign(wire::kChannelCount, 0.0);
@@ -109,6 +108,7 @@ void BridgeCore::fill_state(joint_state_t& msg, int64_t wall_utime) {
   msg.utime = wall_utime;
   msg.seq = state_seq_++;
   msg.command_seq = applied_command_seq_;
+  msg.command_writer = applied_command_writer_;
 }
 
 bridge_status_t BridgeCore::status() const {
@@ -145,10 +145,10 @@ void BridgeCore::fill_status(bridge_status_t& msg, int64_t wall_utime) {
 
 // --- LCM inputs ----------------------------------------------------------------------------------
 
-service::Verdict BridgeCore::on_command(const joint_command_t& msg, int64_t now, int64_t now_wall) {
+service::Verdict BridgeCore::on_command(const joint_command_t& msg, int64_t now, int64_t /*now_wall*/) {
   service::Verdict v = service::check_joint_command(msg, arm_, config_.limit_tolerance);
   if (!v.ok()) return v;
-  v = command_gate_.check(msg.utime, msg.seq, now_wall);
+  v = command_gate_.check(msg.auth.writer, msg.seq);
   if (!v.ok()) return v;
   Pulses pulses{};
   int bad = -1;
@@ -162,37 +162,38 @@ service::Verdict BridgeCore::on_command(const joint_command_t& msg, int64_t now,
                                     msg.positions[k], pulse, static_cast<unsigned>(j.min_us),
                                     static_cast<unsigned>(j.max_us), calibration_.source.c_str());
   }
-  command_gate_.accept(msg.utime, msg.seq);
+  command_gate_.accept(msg.auth.writer, msg.seq);
   target_pulses_ = pulses;
   have_command_ = true;
   command_rx_ = now;
   command_seq_ = msg.seq;
+  command_writer_ = msg.auth.writer;
   return v;
 }
 
-service::Verdict BridgeCore::on_safety(const safety_t& msg, int64_t now, int64_t now_wall) {
+service::Verdict BridgeCore::on_safety(const safety_t& msg, int64_t now, int64_t /*now_wall*/) {
   service::Verdict v = service::check_safety(msg);
   if (!v.ok()) return v;
   if (msg.source != config_.safety_source) {
     return service::Verdict::reject(service::Reject::kOutOfRange, "source '%s': expected '%s'", msg.source.c_str(),
                                     config_.safety_source.c_str());
   }
-  v = safety_gate_.admit(msg.utime, msg.seq, now_wall);
+  v = safety_gate_.admit(msg.auth.writer, msg.seq);
   if (!v.ok()) return v;
-  const LatchEvent e = latch_.follower_verdict(msg, now);
+  const LatchEvent e = latch_.follower_verdict(msg, msg.auth.writer, now);
   if (e == LatchEvent::kLatched) {
     on_latch_event(e, now);
   } else if (e == LatchEvent::kReleased) {
-    event(EventLevel::kInfo, "stop released: the monitor accepted the clear (utime %lld, seq %lld); arming",
-          static_cast<long long>(msg.clear_utime), static_cast<long long>(msg.clear_seq));
+    event(EventLevel::kInfo, "stop released: the monitor accepted the clear (writer %016llx, seq %lld); arming",
+          static_cast<unsigned long long>(msg.clear_writer), static_cast<long long>(msg.clear_seq));
     status_dirty_ = true;
     start_arming(now);
   }
   return v;
 }
 
-service::Verdict BridgeCore::on_safety_command(const safety_command_t& msg, int64_t now, int64_t now_wall) {
-  const service::Verdict v = safety_command_gate_.admit(msg, now_wall);
+service::Verdict BridgeCore::on_safety_command(const safety_command_t& msg, int64_t now, int64_t /*now_wall*/) {
+  const service::Verdict v = safety_command_gate_.admit(msg, msg.auth.writer, now);
   if (!v.ok()) return v;
   if (msg.request == safety_command_t::REQUEST_CLEAR && latch_.latched() && !config_.require_safety &&
       !latch_.has_monitor()) {
@@ -204,7 +205,7 @@ service::Verdict BridgeCore::on_safety_command(const safety_command_t& msg, int6
     start_arming(now);
     return v;
   }
-  const LatchEvent e = latch_.follower_command(msg, now);
+  const LatchEvent e = latch_.follower_command(msg, msg.auth.writer, now);
   if (e == LatchEvent::kLatched) {
     on_latch_event(e, now);
   } else if (e == LatchEvent::kIgnored) {
@@ -221,6 +222,11 @@ void BridgeCore::on_latch_event(LatchEvent e, int64_t now) {
   event(EventLevel::kWarn, "stop latched (%s): %s; %s", service::safety_cause_name(latch_.cause()), latch_.reason(),
         armed_ ? "disarming the firmware (pulses held)" : "the firmware is not armed");
   status_dirty_ = true;
+  enforce_latch(now);
+}
+
+void BridgeCore::on_writer_fault(const char* what, int64_t now) {
+  on_latch_event(latch_.latch(safety_t::CAUSE_WRITER, what, now), now);
   enforce_latch(now);
 }
 
@@ -350,6 +356,7 @@ void BridgeCore::send_motion(int64_t now, std::uint8_t status_flag) {
     forwarding_ = Forwarding::kForwarding;
     ramp_to(target_pulses_, now);
     applied_command_seq_ = command_seq_;
+    applied_command_writer_ = command_writer_;
     ++forwarded_;
     send(make_command(0, sent_pulses_, status_flag));
     return;

@@ -148,6 +148,9 @@ class BridgeCore {
   //! An operator's safety command, at most service::kSafetyCommandMaxAge old: REQUEST_STOP latches
   //! and disarms at once; REQUEST_CLEAR is remembered until the monitor names it.
   service::Verdict on_safety_command(const safety_command_t& msg, int64_t now, int64_t now_wall);
+  //! A second live writer, or a new one, on the command or safety channel (`what` names channel and
+  //! writers): a latched stop (CAUSE_WRITER), the firmware disarmed, until an accepted clear.
+  void on_writer_fault(const char* what, int64_t now);
 
   // --- serial link ----------------------------------------------------------------------------
 
@@ -293,6 +296,8 @@ class BridgeCore {
   int64_t command_rx_ = 0;
   int64_t command_seq_ = -1;
   int64_t applied_command_seq_ = -1;
+  int64_t command_writer_ = 0;          // auth.writer of the last accepted command
+  int64_t applied_command_writer_ = 0;  // ... of the command last sent to the firmware
   service::FreshnessGate command_gate_;
   service::FreshnessGate safety_gate_;
   service::SafetyCommandGate safety_command_gate_;

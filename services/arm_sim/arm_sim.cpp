@@ -214,8 +214,7 @@ ArmSim::ArmSim(ArmModel arm, ArmSimConfig config, int64_t start)
       config_(validated(config, arm_)),
       dof_(arm_.dof()),
       time_(start),
-      timeout_us_(static_cast<int64_t>(std::llround(config_.command_timeout * 1e6))),
-      gate_(timeout_us_) {
+      timeout_us_(static_cast<int64_t>(std::llround(config_.command_timeout * 1e6))) {
   if (config_.initial.empty()) {
     q_ = arm_.mid_range();
   } else {
@@ -245,9 +244,9 @@ int64_t ArmSim::commands_rejected() const {
   return total;
 }
 
-service::Verdict ArmSim::on_command(const joint_command_t& msg, int64_t now, int64_t now_wall) {
+service::Verdict ArmSim::on_command(const joint_command_t& msg, int64_t now, int64_t /*now_wall*/) {
   service::Verdict verdict = service::check_joint_command(msg, arm_, config_.limit_tolerance);
-  if (verdict.ok()) verdict = gate_.admit(msg.utime, msg.seq, now_wall);
+  if (verdict.ok()) verdict = gate_.admit(msg.auth.writer, msg.seq);
   if (!verdict.ok()) {
     ++rejected_[static_cast<std::size_t>(verdict.reason)];
     return verdict;
@@ -261,6 +260,7 @@ service::Verdict ArmSim::on_command(const joint_command_t& msg, int64_t now, int
   last_command_time_ = std::max(now, time_);
   motion_ = ArmMotion::kTracking;
   command_seq_ = msg.seq;
+  command_writer_ = msg.auth.writer;
   ++accepted_;
   return verdict;
 }
@@ -294,6 +294,7 @@ joint_state_t ArmSim::make_state_message() const {
   joint_state_t msg{};
   msg.num_joints = dof_;
   msg.command_seq = -1;
+  msg.command_writer = 0;
   msg.names.resize(static_cast<std::size_t>(dof_));
   for (int i = 0; i < dof_; ++i)
     msg.names[static_cast<std::size_t>(i)] = "joint" + std::to_string(i + 1);
@@ -306,6 +307,7 @@ void ArmSim::fill_state(joint_state_t& msg, int64_t wall_utime) {
   msg.utime = wall_utime;
   msg.seq = state_seq_++;
   msg.command_seq = command_seq_;
+  msg.command_writer = command_writer_;
   msg.num_joints = dof_;
   for (int i = 0; i < dof_ && static_cast<std::size_t>(i) < msg.positions.size(); ++i) {
     msg.positions[static_cast<std::size_t>(i)] = q_[i];
@@ -319,7 +321,7 @@ ArmSimNode::ArmSimNode(ArmModel arm, ArmSimConfig config, const service::Service
                        const service::Clock& clock)
     : clock_(clock),
       sim_(std::move(arm), std::move(config), clock.now()),
-      node_(options.lcm_url, clock),
+      node_(options.lcm_url, clock, options.key_file),
       heartbeat_(node_, sim_.config().heartbeat_channel, kArmSimService, options.heartbeat_rate,
                  clock) {
   state_msg_ = sim_.make_state_message();

@@ -151,6 +151,7 @@ class ArmSim {
   ArmMotion motion_ = ArmMotion::kIdle;
   service::FreshnessGate gate_;
   int64_t command_seq_ = -1;
+  int64_t command_writer_ = 0;  // auth.writer of the command applied last
   int64_t state_seq_ = 0;
   int64_t accepted_ = 0;
   int64_t stale_holds_ = 0;

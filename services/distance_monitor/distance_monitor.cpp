@@ -23,7 +23,7 @@ struct EventLog {
 };
 
 //! Indexed by MonitorEventKind.
-constexpr std::array<EventLog, 15> kEventLogs = {{
+constexpr std::array<EventLog, 16> kEventLogs = {{
     {spdlog::level::err, "STOP latched"},
     {spdlog::level::info, "released"},
     {spdlog::level::warn, "also a stop (the first cause stays latched)"},
@@ -39,8 +39,9 @@ constexpr std::array<EventLog, 15> kEventLogs = {{
     {spdlog::level::info, "tool out"},
     {spdlog::level::warn, "controller"},
     {spdlog::level::warn, "controller"},
+    {spdlog::level::err, "writer fault"},
 }};
-static_assert(static_cast<std::size_t>(MonitorEventKind::kControllerDuplicate) + 1 == kEventLogs.size(),
+static_assert(static_cast<std::size_t>(MonitorEventKind::kWriterFault) + 1 == kEventLogs.size(),
               "one kEventLogs entry per MonitorEventKind");
 
 }  // namespace
@@ -49,9 +50,13 @@ DistanceMonitorNode::DistanceMonitorNode(ArmModel arm, DistanceMonitorConfig con
                                          const service::ServiceOptions& options, const service::Clock& clock)
     : clock_(clock),
       core_(std::move(arm), std::move(config), clock.now()),
-      node_(options.lcm_url, clock),
+      node_(options.lcm_url, clock, options.key_file),
       heartbeat_(node_, core_.config().heartbeat_channel, kDistanceMonitorService, options.heartbeat_rate, clock) {
   const DistanceMonitorConfig& c = core_.config();
+  core_.set_writer(node_.writer());
+  node_.on_writer_fault([this](const service::WriterFault& f) {
+    emit(core_.on_writer_fault(f.describe().c_str(), f.second_live, clock_.now(), clock_.wall_utime()));
+  });
   wire(c.state_channel, &MonitorCore::on_joint_state);
   wire(c.incision_channel, &MonitorCore::on_incision);
   wire(c.safety_command_channel, &MonitorCore::on_safety_command);

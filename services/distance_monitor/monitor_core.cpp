@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdarg>
 #include <cstdio>
+#include <cstring>
 #include <limits>
 #include <utility>
 
@@ -14,11 +15,8 @@ namespace trocar {
 namespace {
 
 constexpr const char* kComponent = "distance_monitor";
-//! An incision older than this when it arrives is a replay or a stuck writer, not the ring now:
-//! rejected (stale) so the ring in use stays [us].
-constexpr int64_t kIncisionMaxAge = 1'000'000;
-//! A controller heartbeat older than this when it arrives is no evidence that it is alive now [us].
-constexpr int64_t kHeartbeatMaxAge = 1'000'000;
+//! Clears are refused for this long after two live writers were seen on one channel [us].
+constexpr int64_t kWriterConflictHold = 1'000'000;
 //! Longest heartbeat period accepted from the controller [s].
 constexpr double kMaxHeartbeatPeriod = 60.0;
 
@@ -83,13 +81,6 @@ MonitorCore::MonitorCore(ArmModel arm, DistanceMonitorConfig config, int64_t now
       // The monitor is the authority: it does not watch a monitor.
       latch_(service::MonitorWatchConfig{0, false}),
       incision_guard_(config_.incision_limits),
-      // max_age 0 = no age check: a replay's utimes are as old as the recording.
-      state_gate_(config_.replay ? 0 : config::to_us(config_.stale_timeout)),
-      command_gate_(config_.replay ? 0 : config::to_us(config_.command_stale_timeout)),
-      incision_gate_(config_.replay ? 0 : kIncisionMaxAge),
-      // An operator's command is live, replay or not. A stop is applied however far ahead its
-      // writer's clock is (max_future 0); a clear from the future is not (its age would be unknown).
-      controller_hb_gate_(config_.replay ? 0 : kHeartbeatMaxAge),
       start_time_(now),
       stale_us_(config::to_us(config_.stale_timeout)),
       command_stale_us_(config::to_us(config_.command_stale_timeout)),
@@ -109,8 +100,9 @@ MonitorCore::MonitorCore(ArmModel arm, DistanceMonitorConfig config, int64_t now
   clearance_msg_.joint_limit_terms.assign(static_cast<std::size_t>(dof), 0.0);
   safety_.source = kDistanceMonitorService;
   safety_.reason.reserve(service::SafetyLatch::kReasonSize);
-  safety_.clear_utime = 0;
+  safety_.clear_writer = 0;
   safety_.clear_seq = -1;
+  safety_.latch_id = 0;
 }
 
 void MonitorCore::event(MonitorEventKind kind, int8_t cause, const char* format, ...) {
@@ -135,7 +127,7 @@ void MonitorCore::note_latched(int64_t now_wall) {
 MonitorOutput MonitorCore::on_joint_state(const joint_state_t& msg, int64_t now, int64_t now_wall) {
   MonitorOutput out;
   out.verdict = service::check_joint_state(msg, arm_);
-  if (out.verdict.ok()) out.verdict = state_gate_.admit(msg.utime, msg.seq, now_wall);
+  if (out.verdict.ok()) out.verdict = state_gate_.admit(msg.auth.writer, msg.seq);
   if (!out.verdict.ok()) return out;
   last_state_time_ = now;
   const bool clearance = evaluate(msg);
@@ -144,11 +136,11 @@ MonitorOutput MonitorCore::on_joint_state(const joint_state_t& msg, int64_t now,
   return out;
 }
 
-MonitorOutput MonitorCore::on_joint_command(const joint_command_t& msg, int64_t now, int64_t now_wall) {
+MonitorOutput MonitorCore::on_joint_command(const joint_command_t& msg, int64_t now, int64_t /*now_wall*/) {
   MonitorOutput out;
   // Only liveness matters here; the limits are the arm's business (the tolerance is generous).
   out.verdict = service::check_joint_command(msg, arm_, 0.1);
-  if (out.verdict.ok()) out.verdict = command_gate_.admit(msg.utime, msg.seq, now_wall);
+  if (out.verdict.ok()) out.verdict = command_gate_.admit(msg.auth.writer, msg.seq);
   if (out.verdict.ok()) last_command_time_ = now;
   return out;
 }
@@ -156,12 +148,12 @@ MonitorOutput MonitorCore::on_joint_command(const joint_command_t& msg, int64_t 
 MonitorOutput MonitorCore::on_safety_command(const safety_command_t& msg, int64_t now, int64_t now_wall) {
   MonitorOutput out;
   out.verdict = service::check_safety_command(msg);
-  if (out.verdict.ok()) out.verdict = safety_command_gate_.admit(msg, now_wall);
+  if (out.verdict.ok()) out.verdict = safety_command_gate_.admit(msg, msg.auth.writer, now);
   if (!out.verdict.ok()) return out;
   if (msg.request == safety_command_t::REQUEST_STOP) {
     event(MonitorEventKind::kOperatorStop, safety_t::CAUSE_OPERATOR, "from '%.40s': %.120s", msg.who.c_str(),
           msg.reason.c_str());
-    if (latch_.authority_command(msg, true, now) == service::LatchEvent::kLatched) note_latched(now_wall);
+    if (latch_.authority_command(msg, msg.auth.writer, true, now) == service::LatchEvent::kLatched) note_latched(now_wall);
   } else {
     apply_clear(msg, now, out);
   }
@@ -170,9 +162,23 @@ MonitorOutput MonitorCore::on_safety_command(const safety_command_t& msg, int64_
   return out;
 }
 
+MonitorOutput MonitorCore::on_writer_fault(const char* what, bool second_live, int64_t now, int64_t now_wall) {
+  MonitorOutput out;
+  if (second_live) writer_conflict_time_ = now;
+  event(MonitorEventKind::kWriterFault, safety_t::CAUSE_WRITER, "%.150s", what);
+  if (latch_.latch(safety_t::CAUSE_WRITER, what, now) == service::LatchEvent::kLatched) note_latched(now_wall);
+  publish(out, now, now_wall, true);
+  return out;
+}
+
 bool MonitorCore::clear_refused(const safety_command_t& msg, int64_t now, Condition& why, bool& reevaluated) {
   why = current_condition(now, /*with_incision=*/false);
   if (why.state == safety_t::STATE_STOP) return true;
+  if (writer_conflict_time_ >= 0 && now - writer_conflict_time_ <= kWriterConflictHold) {
+    why.set(safety_t::STATE_STOP, safety_t::CAUSE_WRITER, "two live writers on one channel %.2f s ago",
+            static_cast<double>(now - writer_conflict_time_) * 1e-6);
+    return true;
+  }
   if (!pose_evaluated_) {
     // A monitor that has not measured the arm yet (just started or restarted, no ring, or a
     // first ring that arrived after the last joint state) has nothing to vouch for.
@@ -201,10 +207,12 @@ void MonitorCore::apply_clear(const safety_command_t& msg, int64_t now, MonitorO
   bool reevaluated = false;
   const bool refused = clear_refused(msg, now, why, reevaluated);
   out.clearance = reevaluated;
-  const service::LatchEvent result = latch_.authority_command(msg, refused, now);
+  const service::LatchEvent result = latch_.authority_command(msg, msg.auth.writer, refused, now);
   if (result == service::LatchEvent::kRefused) {
+    // Refused for naming another monitor or latch, or for a cause that persists.
+    const bool misdirected = std::strncmp(latch_.refusal(), "the clear names", 15) == 0;
     event(MonitorEventKind::kClearRefused, why.cause, "from '%.40s': %s (refused clears: %lld)", msg.who.c_str(),
-          why.reason.data(), static_cast<long long>(latch_.clears_refused()));
+          misdirected ? latch_.refusal() : why.reason.data(), static_cast<long long>(latch_.clears_refused()));
   } else if (result == service::LatchEvent::kReleased) {
     stop_wall_utime_ = 0;
     event(MonitorEventKind::kReleased, was_cause, "by the clear from '%.40s' (seq %lld); was: %s", msg.who.c_str(),
@@ -229,7 +237,7 @@ MonitorOutput MonitorCore::on_heartbeat(const heartbeat_t& msg, int64_t now, int
     return out;
   }
   // A replayed or delayed heartbeat must not keep a dead controller alive.
-  out.verdict = controller_hb_gate_.admit(msg.utime, msg.seq, now_wall);
+  out.verdict = controller_hb_gate_.admit(msg.auth.writer, msg.seq);
   if (!out.verdict.ok()) return out;
   const int32_t previous_pid = peers_.peers().empty() ? -1 : peers_.peers().back().pid;
   const service::PeerEvent seen = peers_.observe(msg, now);
@@ -332,7 +340,7 @@ void MonitorCore::publish(MonitorOutput& out, int64_t now, int64_t now_wall, boo
   const service::ClearId& clear = latch_.accepted_clear();
   const bool changed = !safety_published_ || state != safety_.state || cause != safety_.cause ||
                        latched != safety_.latched || clear.seq != safety_.clear_seq ||
-                       clear.utime != safety_.clear_utime;
+                       clear.writer != safety_.clear_writer || latch_.latch_id() != safety_.latch_id;
   if (changed && !latched && state != safety_.state) {
     if (state == safety_t::STATE_WARN) event(MonitorEventKind::kWarn, cause, "%s", c.reason.data());
     if (state == safety_t::STATE_OK && safety_published_)
@@ -343,7 +351,8 @@ void MonitorCore::publish(MonitorOutput& out, int64_t now, int64_t now_wall, boo
   safety_.latched = latched;
   safety_.latched_utime = latched ? stop_wall_utime_ : 0;
   safety_.reason = latched ? latch_.reason() : c.reason.data();
-  safety_.clear_utime = clear.valid() ? clear.utime : 0;
+  safety_.clear_writer = clear.valid() ? clear.writer : 0;
+  safety_.latch_id = latch_.latch_id();
   safety_.clear_seq = clear.seq;
   const bool due = now - last_safety_publish_ >= safety_period_us_;
   if (force || changed || due) {

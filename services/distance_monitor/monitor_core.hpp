@@ -104,6 +104,7 @@ enum class MonitorEventKind : int8_t {
   kToolWithdrawn,        //!< the tool is out: the drift bound is released
   kControllerRestarted,  //!< the controller's heartbeat came from a new pid
   kControllerDuplicate,  //!< two controllers alive under one name
+  kWriterFault,          //!< two live writers, or a new writer, on a one-writer input channel
 };
 
 //! One thing worth a log line, with its text.
@@ -157,6 +158,12 @@ class MonitorCore {
   MonitorOutput on_heartbeat(const heartbeat_t& msg, int64_t now, int64_t now_wall);
   //! Time passes: timeouts, and safety_t when its period is due.
   MonitorOutput update(int64_t now, int64_t now_wall);
+  //! A second live writer, or a new one, on an input channel (`what` names channel and writers): a
+  //! latched stop (CAUSE_WRITER); while two writers were live within the last second, clears are
+  //! refused.
+  MonitorOutput on_writer_fault(const char* what, bool second_live, int64_t now, int64_t now_wall);
+  //! This monitor's writer id on the bus (its LcmNode's): a clear must name it.
+  void set_writer(int64_t writer) { latch_.set_writer(writer); }
 
   //! The verdict as last published (or about to be).
   const safety_t& safety() const { return safety_; }
@@ -236,7 +243,8 @@ class MonitorCore {
   bool incision_refused_ = false;
   Condition incision_condition_;
   Ring pending_ring_;  // the newest rejected incision, which an operator's clear confirms
-  int64_t pending_utime_ = 0;
+  int64_t pending_writer_ = 0;
+  int64_t writer_conflict_time_ = -1;  // monotonic time two live writers were last seen [us]
   int64_t pending_seq_ = 0;
   int8_t last_cause_ = safety_t::CAUSE_NONE;  // cause of the last condition (for kAlsoStop)
   int64_t start_time_ = 0;

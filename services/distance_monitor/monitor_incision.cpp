@@ -27,7 +27,7 @@ MonitorOutput MonitorCore::on_incision(const incision_t& msg, int64_t now, int64
     out.verdict = service::Verdict::reject(service::Reject::kOutOfRange, "%s", e.what());
     return out;
   }
-  out.verdict = incision_gate_.check(msg.utime, msg.seq, now_wall);
+  out.verdict = incision_gate_.check(msg.auth.writer, msg.seq);
   if (!out.verdict.ok()) return out;
   const service::Verdict bounded = incision_guard_.check(msg, now);
   if (!bounded.ok()) {
@@ -36,7 +36,7 @@ MonitorOutput MonitorCore::on_incision(const incision_t& msg, int64_t now, int64
     ++incisions_bounded_;
     incision_refused_ = true;
     pending_ring_ = ring;
-    pending_utime_ = msg.utime;
+    pending_writer_ = msg.auth.writer;
     pending_seq_ = msg.seq;
     incision_condition_.set(safety_t::STATE_STOP, safety_t::CAUSE_INCISION, "incision rejected: %s", bounded.what());
     event(MonitorEventKind::kIncisionRejected, safety_t::CAUSE_INCISION, "%s (rejected: %lld)", bounded.what(),
@@ -45,7 +45,7 @@ MonitorOutput MonitorCore::on_incision(const incision_t& msg, int64_t now, int64
     publish(out, now, now_wall, true);
     return out;
   }
-  incision_gate_.accept(msg.utime, msg.seq);
+  incision_gate_.accept(msg.auth.writer, msg.seq);
   incision_guard_.accept(msg, now);
   if (!ring_) {
     event(MonitorEventKind::kIncisionFirst, safety_t::CAUSE_NONE, "from %s: centre (%.4f, %.4f, %.4f) m, radius %.6g m",
@@ -84,7 +84,7 @@ bool MonitorCore::confirm_pending(const safety_command_t& msg, int64_t now, Cond
   ring_ = pending_ring_;
   incision_guard_.reset(pending_ring_.center, pending_ring_.rotation, pending_ring_.radius, pending_ring_.tube_radius,
                         now);
-  incision_gate_.accept(pending_utime_, pending_seq_);
+  incision_gate_.accept(pending_writer_, pending_seq_);
   incision_refused_ = false;
   event(MonitorEventKind::kIncisionConfirmed, safety_t::CAUSE_INCISION,
         "by the clear from '%.40s': centre (%.4f, %.4f, %.4f) m, %.4g m from the ring it replaces", msg.who.c_str(),

@@ -48,7 +48,7 @@ PlannerNode::PlannerNode(ArmModel arm, Scenario scenario, PlannerConfig config, 
       config_(validated(config)),
       approach_(make_approach_planner(arm, scenario, config_.approach)),
       runner_(std::move(arm), std::move(scenario), config_.runner, clock.now()),
-      node_(options.lcm_url, clock),
+      node_(options.lcm_url, clock, options.key_file),
       heartbeat_(node_, config_.heartbeat_channel, kPlannerService, options.heartbeat_rate, clock),
       worker_(plan ? std::move(plan)
                    : PlanWorker::Function([this, runs = runner_.scenario().runs](const PlanRequest& request) {

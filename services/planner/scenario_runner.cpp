@@ -88,11 +88,6 @@ ScenarioRunner::ScenarioRunner(ArmModel arm, Scenario scenario, ScenarioRunnerCo
       scenario_(std::move(scenario)),
       config_(validated(config)),
       dof_(arm_.dof()),
-      state_gate_(to_us(config_.state_timeout)),
-      status_gate_(to_us(config_.lost_timeout)),
-      safety_gate_(0),
-      controller_gate_(0),
-      monitor_gate_(0),
       waiting_since_(now),
       next_incision_(now),
       next_status_(now) {
@@ -115,13 +110,13 @@ ScenarioRunner::ScenarioRunner(ArmModel arm, Scenario scenario, ScenarioRunnerCo
 
 // --- inputs --------------------------------------------------------------------------------------
 
-Verdict ScenarioRunner::on_joint_state(const joint_state_t& msg, int64_t now, int64_t now_wall) {
+Verdict ScenarioRunner::on_joint_state(const joint_state_t& msg, int64_t now, int64_t /*now_wall*/) {
   Verdict v = service::check_joint_state(msg, arm_);
   if (v.ok()) {
     v = service::check_joint_limits("positions", msg.positions.data(), msg.positions.size(), arm_,
                                     kStateLimitTolerance);
   }
-  if (v.ok()) v = state_gate_.admit(msg.utime, msg.seq, now_wall);
+  if (v.ok()) v = state_gate_.admit(msg.auth.writer, msg.seq);
   if (!v.ok()) return v;
   for (int i = 0; i < dof_; ++i) {
     q_meas_[i] = msg.positions[static_cast<std::size_t>(i)];
@@ -133,7 +128,7 @@ Verdict ScenarioRunner::on_joint_state(const joint_state_t& msg, int64_t now, in
   return v;
 }
 
-Verdict ScenarioRunner::on_rcm_status(const rcm_status_t& msg, int64_t now, int64_t now_wall) {
+Verdict ScenarioRunner::on_rcm_status(const rcm_status_t& msg, int64_t now, int64_t /*now_wall*/) {
   Verdict v;
   if (msg.mode < rcm_status_t::MODE_HOLD || msg.mode > rcm_status_t::MODE_RCM) {
     v = Verdict::reject(Reject::kOutOfRange, "mode %d: expected MODE_HOLD..MODE_RCM (0..2)", msg.mode);
@@ -143,7 +138,7 @@ Verdict ScenarioRunner::on_rcm_status(const rcm_status_t& msg, int64_t now, int6
     v = service::check_finite("x_c_norm", msg.x_c_norm, "m");
     if (v.ok()) v = service::check_finite("insertion_depth", msg.insertion_depth, "m");
   }
-  if (v.ok()) v = status_gate_.admit(msg.utime, msg.seq, now_wall);
+  if (v.ok()) v = status_gate_.admit(msg.auth.writer, msg.seq);
   if (!v.ok()) return v;
   rcm_status_ = msg;
   status_time_ = now;
@@ -151,16 +146,16 @@ Verdict ScenarioRunner::on_rcm_status(const rcm_status_t& msg, int64_t now, int6
   return v;
 }
 
-Verdict ScenarioRunner::on_safety(const safety_t& msg, int64_t /*now*/, int64_t now_wall) {
+Verdict ScenarioRunner::on_safety(const safety_t& msg, int64_t /*now*/, int64_t /*now_wall*/) {
   Verdict v = service::check_safety(msg);
-  if (v.ok()) v = safety_gate_.admit(msg.utime, msg.seq, now_wall);
+  if (v.ok()) v = safety_gate_.admit(msg.auth.writer, msg.seq);
   if (!v.ok()) return v;
   safety_ = msg;
   has_safety_ = true;
   return v;
 }
 
-Verdict ScenarioRunner::on_heartbeat(const heartbeat_t& msg, int64_t now, int64_t now_wall) {
+Verdict ScenarioRunner::on_heartbeat(const heartbeat_t& msg, int64_t now, int64_t /*now_wall*/) {
   service::FreshnessGate* gate = msg.service == config_.controller_service ? &controller_gate_
                                  : msg.service == config_.monitor_service  ? &monitor_gate_
                                                                            : nullptr;
@@ -169,7 +164,7 @@ Verdict ScenarioRunner::on_heartbeat(const heartbeat_t& msg, int64_t now, int64_
     return Verdict::reject(Reject::kOutOfRange, "heartbeat period %g s of %s: expected (0, 60] s", msg.period,
                            msg.service.c_str());
   }
-  Verdict v = gate->admit(msg.utime, msg.seq, now_wall);
+  Verdict v = gate->admit(msg.auth.writer, msg.seq);
   if (!v.ok()) return v;
   const service::PeerEvent event = peers_.observe(msg, now);
   if (event == service::PeerEvent::kRestarted || event == service::PeerEvent::kDuplicate) {

@@ -125,12 +125,6 @@ ControllerCore::ControllerCore(ArmModel arm, const IncisionSpec& incision, Contr
       config_(validated(config)),
       law_(arm_, law_options(config_.rcm_gain)),
       dof_(arm_.dof()),
-      state_gate_(to_us(config_.state_timeout)),
-      incision_gate_(1'000'000),  // a replayed or delayed pose older than 1 s is stale, as in the monitor
-      tool_gate_(to_us(config_.tool_motion_timeout)),
-      plan_gate_(1'000'000),
-      request_gate_(1'000'000),
-      safety_gate_(1'000'000),  // an old STATE_OK replayed at start-up must not enable motion
       latch_(service::MonitorWatchConfig{to_us(config_.safety_timeout), config_.require_safety}),
       incision_guard_(config_.incision_limits()),
       incision_point_(incision.center),
@@ -182,13 +176,13 @@ const char* ControllerCore::safety_word(int64_t now) const {
 
 // --- inputs --------------------------------------------------------------------------------------
 
-Verdict ControllerCore::on_state(const joint_state_t& msg, int64_t now, int64_t wall) {
+Verdict ControllerCore::on_state(const joint_state_t& msg, int64_t now, int64_t /*wall*/) {
   Verdict v = service::check_joint_state(msg, arm_);
   if (v.ok()) {
     v = service::check_joint_limits("positions", msg.positions.data(), msg.positions.size(), arm_,
                                     config_.state_limit_tolerance);
   }
-  if (v.ok()) v = state_gate_.admit(msg.utime, msg.seq, wall);
+  if (v.ok()) v = state_gate_.admit(msg.auth.writer, msg.seq);
   if (!v.ok()) return v;
   for (int i = 0; i < dof_; ++i) q_meas_[i] = msg.positions[static_cast<std::size_t>(i)];
   state_seq_ = msg.seq;
@@ -205,12 +199,12 @@ Verdict ControllerCore::on_state(const joint_state_t& msg, int64_t now, int64_t 
   return v;
 }
 
-Verdict ControllerCore::on_incision(const incision_t& msg, int64_t now, int64_t wall) {
+Verdict ControllerCore::on_incision(const incision_t& msg, int64_t now, int64_t /*wall*/) {
   // Shape and announced velocities, with no history: with the tool out that is all that is bounded
   // (a moved incision is a new one to approach, and nothing pivots about it).
   Verdict v = service::IncisionGuard(incision_guard_.limits()).check(msg, now);
   // Checked, not admitted yet: a rejected jump must not advance the gate past the incision in use.
-  if (v.ok()) v = incision_gate_.check(msg.utime, msg.seq, wall);
+  if (v.ok()) v = incision_gate_.check(msg.auth.writer, msg.seq);
   if (!v.ok()) return v;
   // From the first RCM entry until the tool is out, in every mode: a HOLD in between (the
   // planner's return) must not let the incision walk and the next RCM entry anchor there.
@@ -226,7 +220,7 @@ Verdict ControllerCore::on_incision(const incision_t& msg, int64_t now, int64_t 
       return v;
     }
   }
-  incision_gate_.accept(msg.utime, msg.seq);
+  incision_gate_.accept(msg.auth.writer, msg.seq);
   const Eigen::Vector3d centre(msg.centre[0], msg.centre[1], msg.centre[2]);
   if (guarded) {
     incision_guard_.accept(msg, now);
@@ -241,7 +235,7 @@ Verdict ControllerCore::on_incision(const incision_t& msg, int64_t now, int64_t 
   return v;
 }
 
-Verdict ControllerCore::on_tool_motion(const tool_motion_t& msg, int64_t now, int64_t wall) {
+Verdict ControllerCore::on_tool_motion(const tool_motion_t& msg, int64_t now, int64_t /*wall*/) {
   Verdict v = service::check_tool_motion(msg);
   if (v.ok() && std::abs(msg.insertion_speed) > config_.max_insertion_speed) {
     v = Verdict::reject(Reject::kOutOfRange, "insertion_speed %g m/s: expected |v| <= %g m/s", msg.insertion_speed,
@@ -253,7 +247,7 @@ Verdict ControllerCore::on_tool_motion(const tool_motion_t& msg, int64_t now, in
                           msg.angular_velocity[i], config_.max_angular_rate);
     }
   }
-  if (v.ok()) v = tool_gate_.admit(msg.utime, msg.seq, wall);
+  if (v.ok()) v = tool_gate_.admit(msg.auth.writer, msg.seq);
   if (!v.ok()) return v;
   tool_motion_ =
       Eigen::Vector4d(msg.insertion_speed, msg.angular_velocity[0], msg.angular_velocity[1], msg.angular_velocity[2]);
@@ -262,9 +256,9 @@ Verdict ControllerCore::on_tool_motion(const tool_motion_t& msg, int64_t now, in
   return v;
 }
 
-Verdict ControllerCore::on_plan(const plan_t& msg, int64_t /*now*/, int64_t wall) {
+Verdict ControllerCore::on_plan(const plan_t& msg, int64_t /*now*/, int64_t /*wall*/) {
   Verdict v = service::check_plan(msg, arm_, config_.plan_limit_tolerance);
-  if (v.ok()) v = plan_gate_.admit(msg.utime, msg.seq, wall);
+  if (v.ok()) v = plan_gate_.admit(msg.auth.writer, msg.seq);
   if (!v.ok()) return v;
   plan_ = msg;  // allocates only when a larger plan arrives; not applied until a TRACK request
   has_plan_ = true;
@@ -281,9 +275,9 @@ Verdict ControllerCore::refuse(const controller_request_t& msg, const Verdict& w
   return why;
 }
 
-Verdict ControllerCore::on_request(const controller_request_t& msg, int64_t now, int64_t wall) {
+Verdict ControllerCore::on_request(const controller_request_t& msg, int64_t now, int64_t /*wall*/) {
   Verdict v = service::check_controller_request(msg);
-  if (v.ok()) v = request_gate_.admit(msg.utime, msg.seq, wall);
+  if (v.ok()) v = request_gate_.admit(msg.auth.writer, msg.seq);
   if (!v.ok()) return v;
   const auto requested = static_cast<ControllerMode>(msg.mode);
   rcm_pending_ = false;  // the latest request counts

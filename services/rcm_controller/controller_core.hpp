@@ -188,6 +188,9 @@ class ControllerCore {
   //! An operator's REQUEST_STOP (latches) or REQUEST_CLEAR (remembered until the monitor names it):
   //! admitted by service::SafetyCommandGate (age only, a stop never out of order, a clear once).
   service::Verdict on_safety_command(const safety_command_t& msg, int64_t now, int64_t wall);
+  //! A second live writer, or a new one, on an input channel (the node's LcmNode saw it; `what`
+  //! names channel and writers): a latched stop (CAUSE_WRITER) until an operator's accepted clear.
+  void on_writer_fault(const char* what, int64_t now) { latch_stop(safety_t::CAUSE_WRITER, what, now); }
 
   //! One control step at `now` [us]: timeouts and supervision, then the mode's command. Fills
   //! `command` (not its utime) once a joint state was seen, and `status` (not its utime nor the

@@ -11,17 +11,17 @@ using service::LatchEvent;
 using service::Reject;
 using service::Verdict;
 
-Verdict ControllerCore::on_safety(const safety_t& msg, int64_t now, int64_t wall) {
+Verdict ControllerCore::on_safety(const safety_t& msg, int64_t now, int64_t /*wall*/) {
   Verdict v = service::check_safety(msg);
   // Before the gate: another writer's seq/utime must not block the monitor's messages.
   if (v.ok() && msg.source != config_.safety_source) {
     v = Verdict::reject(Reject::kOutOfRange, "source '%.40s': expected '%.40s' (safety_source)", msg.source.c_str(),
                         config_.safety_source.c_str());
   }
-  if (v.ok()) v = safety_gate_.admit(msg.utime, msg.seq, wall);
+  if (v.ok()) v = safety_gate_.admit(msg.auth.writer, msg.seq);
   if (!v.ok()) return v;
   const int8_t cause = latch_.cause();
-  const LatchEvent event = latch_.follower_verdict(msg, now);
+  const LatchEvent event = latch_.follower_verdict(msg, msg.auth.writer, now);
   char reason[service::SafetyLatch::kReasonSize];
   if (event == LatchEvent::kReleased && rcm_error_persists(cause, now, reason, sizeof reason)) {
     // The monitor cannot see |x_c|: a clear it accepted does not release the controller's own cause.
@@ -51,11 +51,11 @@ bool ControllerCore::rcm_error_persists(int8_t cause, int64_t now, char* reason,
   return true;
 }
 
-Verdict ControllerCore::on_safety_command(const safety_command_t& msg, int64_t now, int64_t wall) {
+Verdict ControllerCore::on_safety_command(const safety_command_t& msg, int64_t now, int64_t /*wall*/) {
   // Shape and age only: a stop is never out of order (any operator, any clock); a clear applies once.
-  const Verdict v = safety_command_gate_.admit(msg, wall);
+  const Verdict v = safety_command_gate_.admit(msg, msg.auth.writer, now);
   if (!v.ok()) return v;
-  const LatchEvent event = latch_.follower_command(msg, now);
+  const LatchEvent event = latch_.follower_command(msg, msg.auth.writer, now);
   if (event == LatchEvent::kIgnored) {
     events_.add(EventLevel::kInfo, "clear request from '%.40s' (seq %lld): released once the monitor names it",
                 msg.who.c_str(), static_cast<long long>(msg.seq));

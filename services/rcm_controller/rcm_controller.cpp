@@ -59,11 +59,18 @@ RcmControllerNode::RcmControllerNode(ArmModel arm, const IncisionSpec& incision,
     : clock_(clock),
       config_(validated(config)),
       core_(std::move(arm), incision, config_.core, clock.now()),
-      node_(options.lcm_url, clock),
+      node_(options.lcm_url, clock, options.key_file),
       heartbeat_(node_, config_.heartbeat_channel, kRcmControllerService, options.heartbeat_rate, clock),
       command_msg_(core_.make_command_message()),
       status_msg_(ControllerCore::make_status_message()),
       period_ns_(static_cast<int64_t>(std::llround(1e9 / config_.core.rate))) {
+  node_.on_writer_fault([this](const service::WriterFault& f) {
+    // A restarted monitor is the latch's own business (CAUSE_MONITOR_LOST); two live ones are not.
+    if (!f.second_live && f.channel == config_.safety_channel) return;
+    spdlog::error("{}", f.describe());
+    core_.on_writer_fault(f.describe().c_str(), clock_.now());
+    log_events();
+  });
   node_.subscribe<joint_state_t>(config_.state_channel, [this](const joint_state_t& m, const service::MessageInfo&) {
     const int64_t start_ns = config_.trigger == ControlTrigger::kState ? service::monotonic_ns() : 0;
     const Verdict v = core_.on_state(m, clock_.now(), clock_.wall_utime());

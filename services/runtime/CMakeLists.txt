@@ -2,6 +2,7 @@
 # validation, the stop latch, heartbeat liveness, the incision guard and the channel names. A
 # core's unit test links this and no liblcm (the generated types are header-only).
 add_library(trocar_service_core
+  src/bus_auth.cpp
   src/clock.cpp
   src/incision_guard.cpp
   src/peer_watch.cpp
@@ -10,7 +11,10 @@ add_library(trocar_service_core
 add_library(trocar::service_core ALIAS trocar_service_core)
 target_include_directories(trocar_service_core PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
 target_compile_features(trocar_service_core PUBLIC cxx_std_20)
-target_link_libraries(trocar_service_core PUBLIC trocar::lcmtypes_headers trocar::model Eigen3::Eigen)
+# libsodium signs and checks every message (bus_auth.hpp); its header stays in the .cpp.
+pkg_check_modules(SODIUM REQUIRED IMPORTED_TARGET libsodium)
+target_link_libraries(trocar_service_core PUBLIC trocar::lcmtypes_headers trocar::model Eigen3::Eigen
+                      PRIVATE PkgConfig::SODIUM)
 trocar_set_warnings(trocar_service_core)
 
 # trocar::service — the LCM side every service node needs: LCM node with safe typed

@@ -36,7 +36,8 @@ function(trocar_add_integration_test name source)
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/tests)
   trocar_set_warnings(${name})
   gtest_discover_tests(${name} TEST_PREFIX "${name}." WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
-                       DISCOVERY_TIMEOUT 30 PROPERTIES LABELS integration TIMEOUT ${ARG_TIMEOUT} RUN_SERIAL TRUE)
+                       DISCOVERY_TIMEOUT 30 PROPERTIES LABELS integration TIMEOUT ${ARG_TIMEOUT} RUN_SERIAL TRUE
+                       ENVIRONMENT "${TROCAR_TEST_ENV}")
 endfunction()
 
 trocar_add_integration_test(arm_sim_integration_test arm_sim_integration_test.cpp
@@ -62,7 +63,7 @@ endif()
 # trocar-bench runs end to end on small counts (figures are printed, never asserted).
 if(TARGET trocar_bench)
   add_test(NAME trocar_bench_quick COMMAND trocar_bench --quick --json)
-  set_tests_properties(trocar_bench_quick PROPERTIES RUN_SERIAL TRUE TIMEOUT 300 LABELS bench
+  set_tests_properties(trocar_bench_quick PROPERTIES RUN_SERIAL TRUE TIMEOUT 300 LABELS bench ENVIRONMENT "${TROCAR_TEST_ENV}"
                        PASS_REGULAR_EXPRESSION "\"ratios\"")
 endif()
 trocar_add_integration_test(distance_monitor_integration_test distance_monitor_integration_test.cpp SERVICES trocar_distance_monitor trocar_arm_sim LIBS trocar::distance trocar::kinematics trocar::model trocar::lcmtypes)
@@ -79,6 +80,7 @@ trocar_add_integration_test(bad_input_test bad_input_test.cpp
 if(TARGET trocar_latency_bench)
   add_test(NAME trocar_latency_bench_quick COMMAND trocar_latency_bench --quick --json)
   set_tests_properties(trocar_latency_bench_quick PROPERTIES RUN_SERIAL TRUE TIMEOUT 120 LABELS bench
+                       ENVIRONMENT "${TROCAR_TEST_ENV}"
                        PASS_REGULAR_EXPRESSION "\"p99_controller_rcm_over_echo\": [0-9]")
 endif()
 trocar_add_integration_test(planner_integration_test planner_integration_test.cpp SERVICES trocar_planner trocar_rcm_controller trocar_distance_monitor trocar_arm_sim LIBS trocar::lcmtypes)

@@ -23,7 +23,7 @@ target_link_libraries(trocar_demo PUBLIC trocar::kinematics trocar::distance tro
 trocar_set_warnings(trocar_demo)
 target_link_libraries(trocar_cli PRIVATE trocar::planning)  # the approach shared with trocar-planner
 # System subcommands (up, down, status, safety, teleop); what they start comes from tools/launch.
-target_sources(trocar_cli PRIVATE status.cpp system_commands.cpp safety_command.cpp teleop.cpp)
+target_sources(trocar_cli PRIVATE status.cpp system_commands.cpp safety_command.cpp teleop.cpp keys_command.cpp)
 target_link_libraries(trocar_cli PUBLIC trocar::service trocar::launch PRIVATE trocar::model)
 # `trocar demo` on the real system: services as processes through the Supervisor, measured by the observer.
 target_sources(trocar_demo PRIVATE system_demo.cpp)

@@ -3,11 +3,13 @@
 // run_safety_command, run_teleop); see docs/cli.md.
 #include <CLI/CLI.hpp>
 
+#include <cstdlib>
 #include <iostream>
 #include <string>
 
 #include "calibrate.hpp"
 #include "experiment.hpp"
+#include "keys_command.hpp"
 #include "log_command.hpp"
 #include "query.hpp"
 #include "record.hpp"
@@ -51,6 +53,18 @@ void add_system_flags(CLI::App* app, trocar::launch::SystemConfig& system, const
 int main(int argc, char** argv) {
   CLI::App app{"trocar: software Remote Center of Motion control for a robot arm holding a surgical tool"};
   app.require_subcommand(1);
+  // One key flag for every subcommand (and the services they start): it sets TROCAR_KEY_FILE.
+  app.fallthrough();
+  app.add_option_function<std::string>(
+      "--key-file", [](const std::string& path) { ::setenv("TROCAR_KEY_FILE", path.c_str(), 1); },
+      "system bus key (`trocar keys init`); default: $TROCAR_KEY_FILE if set, else ~/.config/trocar/bus.key");
+
+  trocar::KeysOptions keys_options;
+  auto* keys = app.add_subcommand("keys", "The system bus key every trocar process signs its messages with");
+  keys->require_subcommand(1);
+  auto* keys_init = keys->add_subcommand("init", "Write a new random key (mode 0600); refuses to replace one");
+  keys_init->add_flag("--force", keys_options.force, "replace an existing key (every host then needs the new one)");
+  auto* keys_show = keys->add_subcommand("show", "Check the key (mode, owner, content) and print its fingerprint");
 
   auto* query = app.add_subcommand("query",
                                    "Answer JSON-lines requests on stdin (fk, jacobian, segment_circle, "
@@ -169,6 +183,8 @@ int main(int argc, char** argv) {
 
   CLI11_PARSE(app, argc, argv);
   try {
+    if (keys_init->parsed()) return trocar::run_keys_init(keys_options, std::cout);
+    if (keys_show->parsed()) return trocar::run_keys_show(keys_options, std::cout);
     if (query->parsed()) {
       trocar::QueryProcessor processor;
       processor.run(std::cin, std::cout);

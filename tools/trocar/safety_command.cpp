@@ -91,7 +91,7 @@ class Participants {
         clock_(clock) {
     node.subscribe<safety_t>(channels.safety, [this](const safety_t& msg, const service::MessageInfo&) {
       service::Verdict v = service::check_safety(msg);
-      if (v.ok()) v = safety_gate_.admit(msg.utime, msg.seq, clock_.wall_utime());
+      if (v.ok()) v = safety_gate_.admit(msg.auth.writer, msg.seq);
       if (v.ok()) {
         monitor = msg;
         monitor_received = clock_.now();
@@ -100,14 +100,14 @@ class Participants {
     });
     node.subscribe<rcm_status_t>(channels.rcm_status, [this](const rcm_status_t& msg, const service::MessageInfo&) {
       service::Verdict v = service::check_rcm_status(msg);
-      if (v.ok()) v = rcm_gate_.admit(msg.utime, msg.seq, clock_.wall_utime());
+      if (v.ok()) v = rcm_gate_.admit(msg.auth.writer, msg.seq);
       if (v.ok()) controller.update(msg.stop_latched, msg.stop_cause, msg.stop_reason, clock_.now());
       return v;
     });
     node.subscribe<bridge_status_t>(channels.bridge_status,
                                     [this](const bridge_status_t& msg, const service::MessageInfo&) {
                                       service::Verdict v = service::check_bridge_status(msg);
-                                      if (v.ok()) v = bridge_gate_.admit(msg.utime, msg.seq, clock_.wall_utime());
+                                      if (v.ok()) v = bridge_gate_.admit(msg.auth.writer, msg.seq);
                                       if (v.ok())
                                         bridge.update(msg.stop_latched, msg.stop_cause, msg.stop_reason, clock_.now());
                                       return v;
@@ -148,9 +148,9 @@ class Participants {
  private:
   const service::Clock& clock_;
   service::PeerWatch peers_;
-  service::FreshnessGate safety_gate_{0};
-  service::FreshnessGate rcm_gate_{0};
-  service::FreshnessGate bridge_gate_{0};
+  service::FreshnessGate safety_gate_;
+  service::FreshnessGate rcm_gate_;
+  service::FreshnessGate bridge_gate_;
 };
 
 //! Sends commands and waits; one per invocation.
@@ -185,11 +185,17 @@ struct Session {
     command.request = request;
     command.who = who;
     command.reason = options.reason;
+    if (request == safety_command_t::REQUEST_CLEAR && seen.monitor) {
+      // The monitor accepts a clear only for the latch it names: a recorded clear replayed later
+      // names an old one.
+      command.target_writer = seen.monitor->auth.writer;
+      command.target_latch = seen.monitor->latch_id;
+    }
     if (!node.publish(channels.safety_command, command)) {
       throw Error("safety: cannot publish on " + channels.safety_command + " via " + node.url());
     }
     ++sent;
-    return {command.utime, command.seq};
+    return {node.writer(), command.seq};
   }
   std::string no_monitor() const {
     return "safety: no " + channels.safety + " verdict within " + seconds_text(options.timeout) +
@@ -261,7 +267,7 @@ int run_clear(Session& s) {
     s.pump(kWaitSliceMs);
     const std::optional<safety_t>& m = s.seen.monitor;
     const bool fresh = m && s.seen.monitor_received > start;
-    if (fresh && accepted_at < 0 && !m->latched && m->clear_utime == clear.utime && m->clear_seq == clear.seq) {
+    if (fresh && accepted_at < 0 && !m->latched && m->clear_writer == clear.writer && m->clear_seq == clear.seq) {
       accepted_at = s.seen.monitor_received;
     }
     latched.clear();
@@ -289,8 +295,9 @@ int run_clear(Session& s) {
   }
   if (accepted_at < 0) {
     s.out << "safety: " << s.seen.who(launch::kMonitorName) << " is not latched but its " << s.channels.safety
-          << " does not name this clear (names clear_utime " << m->clear_utime << " clear_seq " << m->clear_seq
-          << ", sent " << clear.utime << " " << clear.seq << "): " << describe(*m) << "\n";
+          << " does not name this clear (names writer " << service::writer_name(m->clear_writer) << " seq "
+          << m->clear_seq << ", sent " << service::writer_name(clear.writer) << " " << clear.seq
+          << "): " << describe(*m) << "\n";
     return 1;
   }
   s.out << "safety: cleared" << (before ? " (was " + describe(*before) + ")" : std::string()) << "; now "

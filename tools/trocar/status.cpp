@@ -106,7 +106,7 @@ void keep_latest(service::LcmNode& node, const std::string& channel, Verdict (*c
                  service::FreshnessGate& gate, std::optional<T>& latest, const service::Clock& clock) {
   node.subscribe<T>(channel, [check, &gate, &latest, &clock](const T& msg, const service::MessageInfo&) {
     Verdict v = check(msg);
-    if (v.ok()) v = gate.admit(msg.utime, msg.seq, clock.wall_utime());
+    if (v.ok()) v = gate.admit(msg.auth.writer, msg.seq);
     if (v.ok()) latest = msg;
     return v;
   });
@@ -158,7 +158,7 @@ std::string safety_state_name(int state) {
 }
 
 std::string safety_cause_name(int cause) {
-  if (cause < safety_t::CAUSE_NONE || cause > safety_t::CAUSE_INCISION) return "cause " + std::to_string(cause);
+  if (cause < safety_t::CAUSE_NONE || cause > safety_t::CAUSE_WRITER) return "cause " + std::to_string(cause);
   return service::safety_cause_name(static_cast<int8_t>(cause));
 }
 

@@ -104,11 +104,11 @@ class SystemMonitor {
   std::optional<clearance_t> clearance_;
   std::optional<scenario_status_t> scenario_status_;
   std::optional<bridge_status_t> bridge_status_;
-  service::FreshnessGate rcm_gate_{0};
-  service::FreshnessGate safety_gate_{0};
-  service::FreshnessGate clearance_gate_{0};
-  service::FreshnessGate scenario_gate_{0};
-  service::FreshnessGate bridge_gate_{0};
+  service::FreshnessGate rcm_gate_;
+  service::FreshnessGate safety_gate_;
+  service::FreshnessGate clearance_gate_;
+  service::FreshnessGate scenario_gate_;
+  service::FreshnessGate bridge_gate_;
 };
 
 //! A service as a run dir records it, and whether its process still runs.

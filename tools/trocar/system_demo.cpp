@@ -123,6 +123,8 @@ int run_system_demo(const SystemDemoOptions& options, std::ostream& out) {
   const std::string log_path =
       options.record ? (record_dir / ("trocar-demo-" + timestamp() + ".lcm")).string() : "";
 
+  std::string key_note;
+  launch::ensure_bus_key((run_dir / "bus.key").string(), &key_note);
   launch::SystemConfig config = options.system;
   if (own_bus) config.lcm_url = launch::free_lcm_url();
   config.run_dir = run_dir.string();
@@ -152,6 +154,7 @@ int run_system_demo(const SystemDemoOptions& options, std::ostream& out) {
   out << "trocar demo: scenario " << options.system.scenario << "\n  arm " << arm.name << " (" << arm_path
       << "), LCM " << url << (own_bus ? " (a bus of its own)" : "") << "\n  service logs in " << run_dir.string()
       << "\n";
+  if (!key_note.empty()) out << "  note: " << key_note << "\n";
   launch::Supervisor supervisor(run_dir.string());
   if (!own_bus) launch::refuse_other_systems(node, watch);
   supervisor.set_bus({url, ""});

@@ -160,7 +160,7 @@ int run_teleop(const TeleopOptions& options, std::ostream& out) {
   }
   const SystemChannels channels = SystemChannels::with_prefix(options.channel_prefix);
   service::SystemClock clock;
-  service::LcmNode node(options.lcm_url, clock);
+  service::LcmNode node(options.lcm_url, clock, options.key_file);
   SystemMonitor monitor(node, channels, clock);
 
   const bool tty = isatty(STDIN_FILENO) == 1;

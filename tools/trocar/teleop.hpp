@@ -50,6 +50,7 @@ class TeleopKeys {
 //! `trocar teleop` flags.
 struct TeleopOptions {
   std::string lcm_url;          //!< empty = $LCM_DEFAULT_URL or the default
+  std::string key_file;         //!< empty = service::resolve_key_path("")
   std::string channel_prefix;   //!< prefix of every channel name
   double speed = 0.005;         //!< insertion speed of w/s [m/s]
   double rate = 0.1;            //!< angular rate of the rotation keys [rad/s]

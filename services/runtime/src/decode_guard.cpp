@@ -83,8 +83,8 @@ Verdict DecodeGuard<joint_command_t>::check(const uint8_t* data, std::size_t siz
 Verdict DecodeGuard<joint_state_t>::check(const uint8_t* data, std::size_t size) {
   Walker w(data, size);
   int32_t n = 0;
-  // utime, seq, command_seq (3 x 8), then num_joints.
-  if (!w.fingerprint_is(joint_state_t::getHash()) || !w.skip(24) || !w.read_i32(n)) {
+  // utime, seq, command_seq, command_writer (4 x 8), then num_joints.
+  if (!w.fingerprint_is(joint_state_t::getHash()) || !w.skip(32) || !w.read_i32(n)) {
     return Verdict::accept();
   }
   // Each joint takes at least a 4-byte string length, 1 byte of name (the NUL) and two doubles.

@@ -34,6 +34,7 @@ bool HeartbeatPublisher::publish(std::string_view state) {
   sent_ = true;
   msg_.utime = clock_.wall_utime();
   msg_.state.assign(state.data(), state.size());
+  msg_.rejections = node_.rejection_summary();
   const bool ok = node_.publish(channel_, msg_);
   ++msg_.seq;
   return ok;

@@ -43,7 +43,11 @@ int64_t ChannelStats::rejected_total() const {
   return total;
 }
 
-LcmNode::LcmNode(const std::string& url_flag, const Clock& clock) : clock_(clock) {
+LcmNode::LcmNode(const std::string& url_flag, const Clock& clock, const std::string& key_flag)
+    : LcmNode(url_flag, clock, BusKey::load(resolve_key_path(key_flag))) {}
+
+LcmNode::LcmNode(const std::string& url_flag, const Clock& clock, const BusKey& key)
+    : clock_(clock), key_(key), signer_(key) {
   const LcmUrl resolved = resolve_lcm_url(url_flag);
   url_ = resolved.url;
   lcm_ = std::make_unique<lcm::LCM>(url_);
@@ -77,11 +81,32 @@ void LcmNode::on_message(const lcm_recv_buf_t* rbuf, const char* channel, void* 
   static_cast<Subscription*>(user)->dispatch(*rbuf, channel);
 }
 
+std::string WriterFault::describe() const {
+  if (second_live) {
+    return std::string(channel) + ": second live writer " + writer_name(writer) + " besides the authorised " +
+           writer_name(other);
+  }
+  return std::string(channel) + ": writer changed from " + writer_name(other) + " to " + writer_name(writer) +
+         " (a restart; accepted only after an operator's clear)";
+}
+
 void LcmNode::Subscription::dispatch(const lcm_recv_buf_t& rbuf, const char* channel) noexcept {
   Verdict verdict;
   try {
-    const MessageInfo info{channel, rbuf.recv_utime, rbuf.data_size};
-    verdict = process(static_cast<const uint8_t*>(rbuf.data), rbuf.data_size, info);
+    const auto* data = static_cast<const uint8_t*>(rbuf.data);
+    const int64_t now = node_.clock_.now();
+    const AuthOutcome auth = auth_.check(node_.key_, channel, data, rbuf.data_size, now);
+    const bool fault = auth.verdict.reason == Reject::kSecondWriter || auth.event == WriterEvent::kChanged;
+    if (fault && node_.fault_handler_) {
+      node_.fault_handler_(WriterFault{channel, auth.verdict.reason == Reject::kSecondWriter, auth.tail.writer,
+                                       auth.other_writer, now});
+    }
+    if (!auth.verdict.ok()) {
+      verdict = auth.verdict;
+    } else {
+      MessageInfo info{channel, rbuf.recv_utime, rbuf.data_size, now, auth.tail.writer, auth.tail.counter, auth.event};
+      verdict = process(data, rbuf.data_size, info);
+    }
   } catch (const std::bad_alloc&) {
     verdict = Verdict::reject(Reject::kDecodeException, "decode ran out of memory (%u bytes in)",
                               static_cast<unsigned>(rbuf.data_size));
@@ -122,6 +147,13 @@ void LcmNode::record(ChannelStats& stats, const Verdict& verdict) {
 void LcmNode::count_rejection(std::string_view channel, const Verdict& verdict) {
   if (verdict.ok()) return;
   record(stats_for(std::string(channel)), verdict);
+}
+
+bool LcmNode::publish_signed_raw(const std::string& channel, const void* data, std::size_t size) {
+  if (buffer_.size() < size) buffer_.resize(size);
+  std::memcpy(buffer_.data(), data, size);
+  if (!signer_.sign(channel, buffer_.data(), size)) return publish_failed(channel, "too short to sign");
+  return publish_raw(channel, buffer_.data(), size);
 }
 
 bool LcmNode::publish_raw(const std::string& channel, const void* data, std::size_t size) {

@@ -39,6 +39,9 @@ void ServiceOptions::validate() const {
 void add_service_options(CLI::App& app, ServiceOptions& options) {
   app.add_option("--lcm-url", options.lcm_url,
                  std::string("LCM URL; default: $LCM_DEFAULT_URL if set, else ") + kDefaultLcmUrl);
+  app.add_option("--key-file", options.key_file,
+                 "system bus key (`trocar keys init`); default: $TROCAR_KEY_FILE if set, else "
+                 "~/.config/trocar/bus.key");
   app.add_option("--channel-prefix", options.channel_prefix,
                  "prefix for every default channel name, e.g. ARM2_ (several arms on one network)");
   app.add_option("--log-level", options.log_level, std::string("stderr log level: ") + kLogLevels)

@@ -14,50 +14,35 @@ const char* to_string(LatchEvent event) {
 
 const char* safety_cause_name(int8_t cause) {
   static constexpr const char* kNames[] = {"none",     "clearance",    "joint_limit", "stale_input", "operator",
-                                           "internal", "monitor_lost", "rcm_error",   "incision"};  // CAUSE_* order
-  static_assert(std::size(kNames) == safety_t::CAUSE_INCISION + 1);
+                                           "internal", "monitor_lost", "rcm_error",   "incision",
+                                           "writer"};  // CAUSE_* order
+  static_assert(std::size(kNames) == safety_t::CAUSE_WRITER + 1);
   return name_in(kNames, cause);
 }
 
-Verdict SafetyCommandGate::admit(const safety_command_t& cmd, int64_t now_wall) {
+Verdict SafetyCommandGate::admit(const safety_command_t& cmd, int64_t writer, int64_t now) {
   Verdict v = check_safety_command(cmd);
   if (!v.ok()) return v;
-  // Differences are formed in unsigned arithmetic: a crafted utime must not overflow.
-  const auto age = static_cast<int64_t>(static_cast<uint64_t>(now_wall) - static_cast<uint64_t>(cmd.utime));
-  if (age > kSafetyCommandMaxAge) {
-    return Verdict::reject(Reject::kStale,
-                           "utime %lld is %.3f s old: expected at most %.1f s (one age limit for operator safety "
-                           "commands)",
-                           static_cast<long long>(cmd.utime), static_cast<double>(age) * 1e-6,
-                           static_cast<double>(kSafetyCommandMaxAge) * 1e-6);
-  }
   if (cmd.request == safety_command_t::REQUEST_STOP) return Verdict::accept();
-  if (age < -kSafetyCommandMaxAge) {
-    return Verdict::reject(Reject::kOutOfRange, "clear utime %lld is %.3f s ahead of the receiver's clock: expected at most %.1f s",
-                           static_cast<long long>(cmd.utime), static_cast<double>(-age) * 1e-6,
-                           static_cast<double>(kSafetyCommandMaxAge) * 1e-6);
-  }
   if (cmd.seq < 0) {
     return Verdict::reject(Reject::kOutOfRange, "clear seq = %lld: expected >= 0 (a verdict names the clear by its seq)",
                            static_cast<long long>(cmd.seq));
   }
-  const ClearId id{cmd.utime, cmd.seq};
+  const ClearId id{writer, cmd.seq};
   std::size_t free_slot = kMemory;
   for (std::size_t i = 0; i < kMemory; ++i) {
-    const ClearId& seen = seen_[i];
-    if (seen.valid() && seen == id) {
-      return Verdict::reject(Reject::kOutOfOrder, "clear seq %lld utime %lld us from '%.40s' already applied: a replay",
-                             static_cast<long long>(cmd.seq), static_cast<long long>(cmd.utime), cmd.who.c_str());
+    const Seen& seen = seen_[i];
+    if (seen.id.valid() && seen.id == id) {
+      return Verdict::reject(Reject::kOutOfOrder, "clear seq %lld of writer %016llx from '%.40s' already applied: a replay",
+                             static_cast<long long>(cmd.seq), static_cast<unsigned long long>(writer), cmd.who.c_str());
     }
-    // A clear past the age limit can never be admitted again: its slot is free.
-    const auto seen_age = static_cast<int64_t>(static_cast<uint64_t>(now_wall) - static_cast<uint64_t>(seen.utime));
-    if (free_slot == kMemory && (!seen.valid() || seen_age > kSafetyCommandMaxAge)) free_slot = i;
+    if (free_slot == kMemory && (!seen.id.valid() || now - seen.time > kSafetyCommandMaxAge)) free_slot = i;
   }
   if (free_slot == kMemory) {
     return Verdict::reject(Reject::kOutOfRange, "more than %zu clears within %.1f s: refused (a flood, not an operator)",
                            kMemory, static_cast<double>(kSafetyCommandMaxAge) * 1e-6);
   }
-  seen_[free_slot] = id;
+  seen_[free_slot] = Seen{id, now};
   return Verdict::accept();
 }
 
@@ -84,49 +69,60 @@ void SafetyLatch::release() {
   ++releases_;
 }
 
-LatchEvent SafetyLatch::authority_command(const safety_command_t& cmd, bool cause_persists, int64_t now) {
+LatchEvent SafetyLatch::authority_command(const safety_command_t& cmd, int64_t writer, bool cause_persists,
+                                          int64_t now) {
   if (cmd.request == safety_command_t::REQUEST_STOP) {
     char text[kReasonSize];
     std::snprintf(text, sizeof text, "operator stop from '%.40s': %.80s", cmd.who.c_str(), cmd.reason.c_str());
     return latch(safety_t::CAUSE_OPERATOR, text, now);
   }
   if (cmd.request != safety_command_t::REQUEST_CLEAR) return LatchEvent::kNone;
-  if (cause_persists) {
+  if (cmd.target_writer != writer_ || cmd.target_latch != latches_) {
     ++clears_refused_;
+    std::snprintf(refusal_.data(), refusal_.size(),
+                  "the clear names monitor %016llx latch %lld: this monitor is %016llx at latch %lld (a replayed "
+                  "clear, or one meant for another monitor)",
+                  static_cast<unsigned long long>(cmd.target_writer), static_cast<long long>(cmd.target_latch),
+                  static_cast<unsigned long long>(writer_), static_cast<long long>(latches_));
     return LatchEvent::kRefused;
   }
-  accepted_clear_ = ClearId{cmd.utime, cmd.seq};
+  if (cause_persists) {
+    ++clears_refused_;
+    std::snprintf(refusal_.data(), refusal_.size(), "the stop's cause persists");
+    return LatchEvent::kRefused;
+  }
+  accepted_clear_ = ClearId{writer, cmd.seq};
   if (!latched_) return LatchEvent::kNone;
   release();
   return LatchEvent::kReleased;
 }
 
-LatchEvent SafetyLatch::follower_command(const safety_command_t& cmd, int64_t now) {
+LatchEvent SafetyLatch::follower_command(const safety_command_t& cmd, int64_t writer, int64_t now) {
   if (cmd.request == safety_command_t::REQUEST_STOP) {
     char text[kReasonSize];
     std::snprintf(text, sizeof text, "operator stop from '%.40s': %.80s", cmd.who.c_str(), cmd.reason.c_str());
     return latch(safety_t::CAUSE_OPERATOR, text, now);
   }
   if (cmd.request != safety_command_t::REQUEST_CLEAR || !latched_) return LatchEvent::kNone;
-  clears_[clear_next_] = ClearId{cmd.utime, cmd.seq};
+  clears_[clear_next_] = ClearId{writer, cmd.seq};
   clear_next_ = (clear_next_ + 1) % kClearMemory;
   if (clear_count_ < kClearMemory) ++clear_count_;
   return LatchEvent::kIgnored;
 }
 
-LatchEvent SafetyLatch::follower_verdict(const safety_t& msg, int64_t now) {
+LatchEvent SafetyLatch::follower_verdict(const safety_t& msg, int64_t writer, int64_t now) {
   // A silence is a stop even when the next verdict is handled before any follower_update().
   const LatchEvent silence = follower_update(now);
-  const bool restarted = has_monitor_ && msg.seq < monitor_seq_;
+  const bool restarted = has_monitor_ && writer != monitor_writer_;
   has_monitor_ = true;
   monitor_time_ = now;
-  monitor_seq_ = msg.seq;
+  monitor_writer_ = writer;
   monitor_state_ = msg.state;
   monitor_cause_ = msg.cause;
   if (restarted) {
     // A new monitor knows nothing of what the old one latched or refused: its OK is no evidence
     // of safety, and a clear the old one refused must not be released by the new one's verdict.
-    const LatchEvent event = latch(safety_t::CAUSE_MONITOR_LOST, "the monitor restarted (its seq went back)", now);
+    const LatchEvent event = latch(safety_t::CAUSE_MONITOR_LOST, "the monitor restarted (a new writer on the safety channel)", now);
     clear_count_ = 0;
     clear_next_ = 0;
     return event;
@@ -139,7 +135,7 @@ LatchEvent SafetyLatch::follower_verdict(const safety_t& msg, int64_t now) {
   }
   if (silence == LatchEvent::kLatched) return silence;
   if (!latched_) return LatchEvent::kNone;
-  const ClearId named{msg.clear_utime, msg.clear_seq};
+  const ClearId named{msg.clear_writer, msg.clear_seq};
   if (!named.valid() || msg.latched) return LatchEvent::kIgnored;
   for (std::size_t i = 0; i < clear_count_; ++i) {
     if (clears_[i] == named) {

@@ -48,9 +48,9 @@ Verdict check_finite_motion(const std::vector<double>& positions,
 
 // Every safety_t.CAUSE_* value, those the controller and the bridge latch on included.
 Verdict check_cause(const char* field, int8_t cause) {
-  if (cause >= safety_t::CAUSE_NONE && cause <= safety_t::CAUSE_INCISION) return Verdict::accept();
+  if (cause >= safety_t::CAUSE_NONE && cause <= safety_t::CAUSE_WRITER) return Verdict::accept();
   return Verdict::reject(Reject::kOutOfRange,
-                         "%s = %d: expected CAUSE_NONE (0) .. CAUSE_INCISION (8)", field,
+                         "%s = %d: expected CAUSE_NONE (0) .. CAUSE_WRITER (9)", field,
                          static_cast<int>(cause));
 }
 
@@ -59,7 +59,8 @@ Verdict check_cause(const char* field, int8_t cause) {
 const char* to_string(Reject reason) {
   static constexpr const char* kNames[] = {"none",       "undecodable",  "bad_length",   "decode_exception",
                                            "handler_exception", "non_finite", "size_mismatch", "out_of_range",
-                                           "out_of_order", "stale",        "wrong_mode"};  // enum order
+                                           "out_of_order", "stale",        "wrong_mode",
+                                           "unsigned",     "bad_mac",      "replayed",     "second_writer"};  // enum order
   static_assert(sizeof kNames / sizeof kNames[0] == kRejectCount);
   return name_in(kNames, reason);
 }
@@ -363,39 +364,24 @@ Verdict check_bridge_status(const bridge_status_t& msg) {
   return v;
 }
 
-Verdict FreshnessGate::check(int64_t utime, int64_t seq, int64_t now) const {
-  if (max_future_ > 0 && utime > now + max_future_) {
-    return Verdict::reject(Reject::kOutOfRange,
-                           "utime = %" PRId64 " us: %" PRId64
-                           " us ahead of the receiver's clock "
-                           "(expected at most %" PRId64 " us)",
-                           utime, utime - now, max_future_);
-  }
-  // Compared as utime < now - max_age: now - utime could overflow for a corrupt utime.
-  if (max_age_ > 0 && utime < now - max_age_) {
-    return Verdict::reject(Reject::kStale,
-                           "utime = %" PRId64 " us: %.0f us old (expected at most %" PRId64 " us)",
-                           utime, static_cast<double>(now) - static_cast<double>(utime), max_age_);
-  }
-  if (has_last_ && !(utime > last_utime_ || (utime == last_utime_ && seq > last_seq_))) {
+Verdict FreshnessGate::check(int64_t writer, int64_t seq) const {
+  if (has_last_ && writer == last_writer_ && seq <= last_seq_) {
     return Verdict::reject(Reject::kOutOfOrder,
-                           "seq %" PRId64 " utime %" PRId64
-                           " us: not newer than the last accepted "
-                           "seq %" PRId64 " utime %" PRId64 " us",
-                           seq, utime, last_seq_, last_utime_);
+                           "seq %" PRId64 " of writer %016" PRIx64 ": not newer than the last accepted seq %" PRId64,
+                           seq, static_cast<uint64_t>(writer), last_seq_);
   }
   return Verdict::accept();
 }
 
-void FreshnessGate::accept(int64_t utime, int64_t seq) {
+void FreshnessGate::accept(int64_t writer, int64_t seq) {
   has_last_ = true;
-  last_utime_ = utime;
+  last_writer_ = writer;
   last_seq_ = seq;
 }
 
-Verdict FreshnessGate::admit(int64_t utime, int64_t seq, int64_t now) {
-  Verdict v = check(utime, seq, now);
-  if (v.ok()) accept(utime, seq);
+Verdict FreshnessGate::admit(int64_t writer, int64_t seq) {
+  Verdict v = check(writer, seq);
+  if (v.ok()) accept(writer, seq);
   return v;
 }
 

@@ -6,11 +6,13 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <cstdlib>
 #include <cstdio>
 #include <cstring>
 #include <filesystem>
 
 #include "trocar/joint_state_t.hpp"
+#include "trocar/service/bus_auth.hpp"
 #include "trocar/service/channels.hpp"
 #include "trocar/service/stop_signal.hpp"
 #include "trocar/service/validation.hpp"
@@ -157,6 +159,22 @@ void start_system(const SystemDescription& system, Supervisor& supervisor, servi
       settings.on_ready(service, record, seconds_since(started));
     }
   }
+}
+
+std::string ensure_bus_key(const std::string& fallback, std::string* note) {
+  const std::string path = service::resolve_key_path("");
+  std::error_code ec;
+  if (fallback.empty() || fs::exists(path, ec)) {
+    (void)service::BusKey::load(path);  // refuses a missing, unreadable or group-readable key
+    return path;
+  }
+  service::BusKey::generate().save(fallback, true);
+  ::setenv("TROCAR_KEY_FILE", fallback.c_str(), 1);
+  if (note != nullptr) {
+    *note = "no bus key at " + path + ": this run signs with a key of its own, " + fallback +
+            " (make the system key with `trocar keys init`)";
+  }
+  return fallback;
 }
 
 std::string free_lcm_url() {

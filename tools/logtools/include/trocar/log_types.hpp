@@ -90,7 +90,7 @@ template <typename V> void fields(const controller_request_t& m, V& v) {
 }
 template <typename V> void fields(const heartbeat_t& m, V& v) {
   v.value("utime", m.utime); v.value("seq", m.seq); v.text("service", m.service); v.value("pid", m.pid);
-  v.text("state", m.state); v.value("period", m.period);
+  v.text("state", m.state); v.text("rejections", m.rejections); v.value("period", m.period);
 }
 template <typename V> void fields(const incision_t& m, V& v) {
   v.value("utime", m.utime); v.value("seq", m.seq); v.fixed("centre", m.centre, 3); v.fixed("rotation", m.rotation, 9);
@@ -103,7 +103,7 @@ template <typename V> void fields(const joint_command_t& m, V& v) {
 }
 template <typename V> void fields(const joint_state_t& m, V& v) {
   v.value("utime", m.utime); v.value("seq", m.seq); v.value("command_seq", m.command_seq);
-  v.value("num_joints", m.num_joints); v.list("names", m.names); v.list("positions", m.positions);
+  v.value("command_writer", m.command_writer); v.value("num_joints", m.num_joints); v.list("names", m.names); v.list("positions", m.positions);
   v.list("velocities", m.velocities);
 }
 template <typename V> void fields(const plan_t& m, V& v) {
@@ -124,12 +124,13 @@ template <typename V> void fields(const rcm_status_t& m, V& v) {
 }
 template <typename V> void fields(const safety_command_t& m, V& v) {
   v.value("utime", m.utime); v.value("seq", m.seq); v.value("request", m.request); v.text("who", m.who);
-  v.text("reason", m.reason);
+  v.text("reason", m.reason); v.value("target_writer", m.target_writer); v.value("target_latch", m.target_latch);
 }
 template <typename V> void fields(const safety_t& m, V& v) {
   v.value("utime", m.utime); v.value("seq", m.seq); v.value("state", m.state); v.value("latched", m.latched);
   v.value("cause", m.cause); v.text("reason", m.reason); v.text("source", m.source);
-  v.value("latched_utime", m.latched_utime); v.value("clear_utime", m.clear_utime); v.value("clear_seq", m.clear_seq);
+  v.value("latched_utime", m.latched_utime); v.value("clear_writer", m.clear_writer); v.value("clear_seq", m.clear_seq);
+  v.value("latch_id", m.latch_id);
 }
 template <typename V> void fields(const scenario_status_t& m, V& v) {
   v.value("utime", m.utime); v.value("seq", m.seq); v.text("scenario", m.scenario); v.value("state", m.state);

@@ -9,9 +9,11 @@
 #include <memory>
 #include <string>
 #include <string_view>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
+#include "trocar/service/bus_auth.hpp"
 #include "trocar/service/clock.hpp"
 #include "trocar/service/decode_guard.hpp"
 #include "trocar/service/validation.hpp"
@@ -33,10 +35,37 @@ LcmUrl resolve_lcm_url(const std::string& flag);
 
 //! What a handler gets to know about a received message besides its content.
 struct MessageInfo {
-  std::string_view channel;  //!< channel it arrived on
-  int64_t recv_utime = 0;    //!< LCM's receive time (wall clock) [us]
-  std::size_t size = 0;      //!< encoded size [bytes]
+  std::string_view channel;                //!< channel it arrived on
+  int64_t recv_utime = 0;                  //!< LCM's receive time (wall clock, for logs) [us]
+  std::size_t size = 0;                    //!< encoded size [bytes]
+  int64_t recv_time = 0;                   //!< receive time on the node's monotonic clock [us]
+  int64_t writer = 0;                      //!< auth.writer, checked by its MAC [-]
+  int64_t counter = 0;                     //!< auth.counter, above the writer's last one [-]
+  WriterEvent event = WriterEvent::kSame;  //!< first or changed writer of a kSingle channel
 };
+
+//! A second live writer on a one-writer channel (the message was dropped), or a new writer that
+//! replaced a silent one (the message is passed on): services that hold a latch stop on both.
+struct WriterFault {
+  std::string_view channel;  //!< where
+  bool second_live = false;  //!< true: two live writers; false: the writer changed (a restart)
+  int64_t writer = 0;        //!< the new or second writer
+  int64_t other = 0;         //!< the authorised (or previous) writer
+  int64_t now = 0;           //!< monotonic receive time [us]
+  //! "TROCAR_JOINT_COMMAND: second live writer 3f2a.. besides 9b1c.." (names both writers).
+  std::string describe() const;
+};
+
+//! The writer rule of a message type: heartbeats (every service) and operator commands (every
+//! CLI invocation is a new writer) have many writers; every other channel has one.
+template <typename T>
+constexpr WriterPolicy default_writer_policy() {
+  if constexpr (std::is_same_v<T, heartbeat_t> || std::is_same_v<T, safety_command_t>) {
+    return WriterPolicy::kMany;
+  } else {
+    return WriterPolicy::kSingle;
+  }
+}
 
 //! Per-channel input counters kept by LcmNode.
 struct ChannelStats {
@@ -60,9 +89,16 @@ class LcmNode {
   template <typename T>
   using Handler = std::function<Verdict(const T& msg, const MessageInfo& info)>;
 
-  //! Opens LCM on resolve_lcm_url(url_flag); `clock` times the rejection-log throttle.
-  //! @throw trocar::Error naming the URL and its source when LCM cannot be opened.
-  LcmNode(const std::string& url_flag, const Clock& clock);
+  //! Called for every WriterFault, before the message's handler (if it is passed on).
+  using WriterFaultHandler = std::function<void(const WriterFault&)>;
+
+  //! Opens LCM on resolve_lcm_url(url_flag) with the system key at resolve_key_path(key_flag);
+  //! `clock` gives receive times and times the rejection-log throttle.
+  //! @throw trocar::Error naming the URL and its source when LCM cannot be opened, or
+  //! trocar::ConfigError when the key file is missing or readable by others.
+  LcmNode(const std::string& url_flag, const Clock& clock, const std::string& key_flag = "");
+  //! Opens LCM on resolve_lcm_url(url_flag) with `key`.
+  LcmNode(const std::string& url_flag, const Clock& clock, const BusKey& key);
   //! Unsubscribes everything and closes LCM.
   ~LcmNode();
   LcmNode(const LcmNode&) = delete;
@@ -73,17 +109,23 @@ class LcmNode {
   //! The underlying LCM instance (for tests and raw use).
   lcm::LCM& lcm() { return *lcm_; }
 
-  //! Subscribes to exactly `channel` (regex characters are escaped). Each datagram is checked by
-  //! DecodeGuard<T>, decoded into a message reused across calls, and passed to `handler`; a
-  //! failure at any stage is counted under that channel. Set-up time only (allocates).
+  //! Subscribes to exactly `channel` (regex characters are escaped). Each datagram's auth tail is
+  //! checked (MAC, writer order, `policy`), then DecodeGuard<T>, then it is decoded into a message
+  //! reused across calls and passed to `handler`; a failure at any stage is counted under that
+  //! channel. Set-up time only (allocates).
   template <typename T>
-  void subscribe(const std::string& channel, Handler<T> handler) {
-    auto sub =
-        std::make_unique<TypedSubscription<T>>(*this, stats_for(channel), std::move(handler));
+  void subscribe(const std::string& channel, Handler<T> handler,
+                 WriterPolicy policy = default_writer_policy<T>()) {
+    auto sub = std::make_unique<TypedSubscription<T>>(*this, stats_for(channel),
+                                                      std::move(handler), policy);
     attach(channel, std::move(sub));
   }
 
-  //! Encodes `msg` into a reused buffer and publishes it; false (counted, logged) on failure.
+  //! Who hears about writer faults (one handler per node; replaces the previous one).
+  void on_writer_fault(WriterFaultHandler handler) { fault_handler_ = std::move(handler); }
+
+  //! Encodes `msg` into a reused buffer, signs it (auth tail) and publishes it; false (counted,
+  //! logged) on failure. msg.auth is ignored: the tail is written over the encoding.
   template <typename T>
   bool publish(const std::string& channel, const T& msg) {
     const int size = msg.getEncodedSize();
@@ -92,11 +134,22 @@ class LcmNode {
       buffer_.resize(static_cast<std::size_t>(size));
     if (msg.encode(buffer_.data(), 0, size) != size)
       return publish_failed(channel, "encode failed");
+    if (!signer_.sign(channel, buffer_.data(), static_cast<std::size_t>(size)))
+      return publish_failed(channel, "too short to sign");
     return publish_raw(channel, buffer_.data(), static_cast<std::size_t>(size));
   }
 
-  //! Publishes raw bytes; false (counted, logged) on failure.
+  //! Copies `data[0..size)`, writes a valid auth tail over its last kAuthTailSize bytes and
+  //! publishes it (tests of what a key holder's malformed message does).
+  bool publish_signed_raw(const std::string& channel, const void* data, std::size_t size);
+
+  //! Publishes raw bytes as they are (unsigned: receivers drop them); false on failure.
   bool publish_raw(const std::string& channel, const void* data, std::size_t size);
+
+  //! This process's writer id on the bus.
+  int64_t writer() const { return signer_.writer(); }
+  //! The system key in use.
+  const BusKey& key() const { return key_; }
 
   //! Waits up to `timeout_ms` [ms] for one message and dispatches it: > 0 handled, 0 timed out
   //! or interrupted by a signal, < 0 LCM error.
@@ -127,7 +180,8 @@ class LcmNode {
  private:
   class Subscription {
    public:
-    Subscription(LcmNode& node, ChannelStats& stats) : node_(node), stats_(stats) {}
+    Subscription(LcmNode& node, ChannelStats& stats, WriterPolicy policy)
+        : node_(node), stats_(stats), auth_(policy) {}
     virtual ~Subscription() = default;
     Subscription(const Subscription&) = delete;
     Subscription& operator=(const Subscription&) = delete;
@@ -141,13 +195,15 @@ class LcmNode {
    private:
     LcmNode& node_;
     ChannelStats& stats_;
+    ChannelAuth auth_;
   };
 
   template <typename T>
   class TypedSubscription final : public Subscription {
    public:
-    TypedSubscription(LcmNode& node, ChannelStats& stats, Handler<T> handler)
-        : Subscription(node, stats), handler_(std::move(handler)) {}
+    TypedSubscription(LcmNode& node, ChannelStats& stats, Handler<T> handler,
+                      WriterPolicy policy)
+        : Subscription(node, stats, policy), handler_(std::move(handler)) {}
 
    protected:
     Verdict process(const uint8_t* data, std::size_t size, const MessageInfo& info) override {
@@ -179,6 +235,9 @@ class LcmNode {
   bool publish_failed(const std::string& channel, const char* what);
 
   const Clock& clock_;
+  BusKey key_;
+  BusSigner signer_;
+  WriterFaultHandler fault_handler_;
   std::string url_;
   std::unique_ptr<lcm::LCM> lcm_;
   std::vector<std::unique_ptr<ChannelStats>> stats_;
@@ -187,5 +246,17 @@ class LcmNode {
   int64_t publish_failures_ = 0;
   int64_t last_publish_log_ = 0;
 };
+
+//! Encodes `msg`, signs it with `signer` and publishes it on a plain lcm::LCM (tests and tools
+//! that do not own an LcmNode); false when encoding or publishing fails. Allocates.
+template <typename T>
+bool signed_publish(lcm::LCM& lcm, BusSigner& signer, const std::string& channel, const T& msg) {
+  const int size = msg.getEncodedSize();
+  if (size <= 0) return false;
+  std::vector<uint8_t> bytes(static_cast<std::size_t>(size));
+  if (msg.encode(bytes.data(), 0, size) != size) return false;
+  if (!signer.sign(channel, bytes.data(), bytes.size())) return false;
+  return lcm.publish(channel, bytes.data(), static_cast<unsigned>(size)) == 0;
+}
 
 }  // namespace trocar::service

@@ -15,6 +15,7 @@ namespace trocar::service {
 //! Flags every service takes (add_service_options), validated by validate().
 struct ServiceOptions {
   std::string lcm_url;             //!< --lcm-url; empty = $LCM_DEFAULT_URL or default
+  std::string key_file;            //!< --key-file; empty = resolve_key_path("")
   std::string channel_prefix;      //!< --channel-prefix, prepended to default channels
   std::string log_level = "info";  //!< --log-level, one of kLogLevels
   double heartbeat_rate = kDefaultHeartbeatRate;  //!< --heartbeat-rate [Hz]

@@ -22,35 +22,38 @@
 
 namespace trocar::service {
 
-//! An operator's safety command older than this when it arrives is refused, in every service [us].
+//! Window of the flood limit on operator clears, on the receiver's monotonic clock [us].
 inline constexpr int64_t kSafetyCommandMaxAge = 1'000'000;
 
-//! Identity of an operator's REQUEST_CLEAR: its safety_command_t utime and seq.
+//! Identity of an operator's REQUEST_CLEAR: its writer (auth.writer) and seq.
 struct ClearId {
-  int64_t utime = 0;  //!< safety_command_t.utime [us]
-  int64_t seq = -1;   //!< safety_command_t.seq, -1 = none [-]
+  int64_t writer = 0;  //!< auth.writer of the safety_command_t [-]
+  int64_t seq = -1;    //!< safety_command_t.seq, -1 = none [-]
   //! True when this names a clear.
   bool valid() const { return seq >= 0; }
   bool operator==(const ClearId&) const = default;
 };
 
-//! Admission of operator safety commands, the same in every service. There is no ordering
-//! across writers (each has its own clock and counter: a clear from a clock ahead must not hide a
-//! later stop). A REQUEST_STOP is checked for shape and age only: older than kSafetyCommandMaxAge
-//! by the receiver's wall clock is stale, anything newer latches (again). A REQUEST_CLEAR must be
-//! within kSafetyCommandMaxAge of the receiver's clock either way (stale / out_of_range), carry a
-//! seq >= 0 (verdicts name it by its seq), and is applied once: the same (utime, seq) again is a
-//! replay (kOutOfOrder). More distinct clears within the age limit than kMemory are a flood
-//! (out_of_range), not an operator.
+//! Admission of operator safety commands, the same in every service. No clock of the sender is
+//! used (the bus orders each writer's messages and refuses replays; the monitor refuses a clear
+//! that does not name its current latch). A REQUEST_STOP is checked for shape only: every stop
+//! latches (again). A REQUEST_CLEAR must carry a seq >= 0 (verdicts name it by writer and seq) and
+//! is applied once: the same (writer, seq) again is a replay (kOutOfOrder). More distinct clears
+//! within kSafetyCommandMaxAge of receive time than kMemory are a flood (out_of_range).
 class SafetyCommandGate {
  public:
-  //! Clears remembered for replay detection; a slot frees once its clear is past the age limit [-].
+  //! Clears remembered for replay detection; a slot frees kSafetyCommandMaxAge after it arrived [-].
   static constexpr std::size_t kMemory = 64;
-  //! Checks `cmd` against the receiver's wall clock `now_wall` [us] and records an accepted clear.
-  Verdict admit(const safety_command_t& cmd, int64_t now_wall);
+  //! Checks `cmd` from `writer` (its auth.writer) received at monotonic `now` [us] and records an
+  //! accepted clear.
+  Verdict admit(const safety_command_t& cmd, int64_t writer, int64_t now);
 
  private:
-  std::array<ClearId, kMemory> seen_{};
+  struct Seen {
+    ClearId id;
+    int64_t time = 0;
+  };
+  std::array<Seen, kMemory> seen_{};
 };
 
 //! What a latch did with an input; for the caller's log line.
@@ -108,11 +111,19 @@ class SafetyLatch {
 
   // --- authority (the monitor) ---------------------------------------------------------------
 
-  //! An operator's command received at `now` [us] (validated, fresh). REQUEST_STOP latches
-  //! (CAUSE_OPERATOR). REQUEST_CLEAR is accepted when `cause_persists` is false: the latch (if
-  //! any) is released and the clear becomes accepted_clear(); otherwise kRefused. A clear with
-  //! nothing latched and no cause is accepted too, so that a restarted monitor can name it.
-  LatchEvent authority_command(const safety_command_t& cmd, bool cause_persists, int64_t now);
+  //! The authority's own writer id (its LcmNode's), which a clear must name.
+  void set_writer(int64_t writer) { writer_ = writer; }
+  //! Latches set so far: the latch_id a clear must name (safety_t.latch_id).
+  int64_t latch_id() const { return latches_; }
+  //! An operator's command from `writer` received at `now` [us] (validated, admitted).
+  //! REQUEST_STOP latches (CAUSE_OPERATOR). REQUEST_CLEAR is refused (kRefused) when it does not
+  //! name this authority's writer and latch_id (a replay, or a clear meant for another monitor)
+  //! or when `cause_persists`; otherwise the latch (if any) is released and the clear becomes
+  //! accepted_clear(). A clear with nothing latched is accepted too, so that followers that
+  //! latched on their own can be released.
+  LatchEvent authority_command(const safety_command_t& cmd, int64_t writer, bool cause_persists, int64_t now);
+  //! Why the last refused clear was refused ("" before any).
+  const char* refusal() const { return refusal_.data(); }
   //! The clear accepted last (named in every safety_t the authority publishes).
   const ClearId& accepted_clear() const { return accepted_clear_; }
   //! Clears refused [count].
@@ -120,15 +131,15 @@ class SafetyLatch {
 
   // --- follower (controller, bridge) ---------------------------------------------------------
 
-  //! An operator's command received at `now` [us] (validated, fresh). REQUEST_STOP latches
-  //! (CAUSE_OPERATOR) at once; REQUEST_CLEAR is remembered when it arrives while latched, and
-  //! releases only once a monitor verdict names it (kIgnored until then).
-  LatchEvent follower_command(const safety_command_t& cmd, int64_t now);
-  //! A verdict of the monitor received at `now` [us] (validated, from the obeyed source, in
-  //! order). STATE_STOP latches with the monitor's cause; a seq that went backwards is a
-  //! restarted monitor (CAUSE_MONITOR_LOST); a verdict that is not a stop and names a clear
-  //! remembered since the latch releases it.
-  LatchEvent follower_verdict(const safety_t& msg, int64_t now);
+  //! An operator's command from `writer` received at `now` [us] (validated, admitted).
+  //! REQUEST_STOP latches (CAUSE_OPERATOR) at once; REQUEST_CLEAR is remembered when it arrives
+  //! while latched, and releases only once a monitor verdict names it (kIgnored until then).
+  LatchEvent follower_command(const safety_command_t& cmd, int64_t writer, int64_t now);
+  //! A verdict of the monitor, written by `writer`, received at `now` [us] (validated, from the
+  //! obeyed source, in order). STATE_STOP latches with the monitor's cause; another writer than
+  //! the last verdict's is a restarted monitor (CAUSE_MONITOR_LOST); a verdict that is not a stop
+  //! and names a clear remembered since the latch releases it.
+  LatchEvent follower_verdict(const safety_t& msg, int64_t writer, int64_t now);
   //! Time passes: a monitor seen before and silent for watch.timeout latches (CAUSE_MONITOR_LOST).
   LatchEvent follower_update(int64_t now);
   //! A monitor verdict arrived within watch.timeout of `now` [us].
@@ -159,15 +170,17 @@ class SafetyLatch {
   int64_t latches_ = 0;
   int64_t releases_ = 0;
   // authority
+  int64_t writer_ = 0;
   ClearId accepted_clear_{};
   int64_t clears_refused_ = 0;
+  std::array<char, kReasonSize> refusal_{};
   // follower
   std::array<ClearId, kClearMemory> clears_{};
   std::size_t clear_count_ = 0;  // valid entries in clears_ (ring, newest at clear_next_ - 1)
   std::size_t clear_next_ = 0;
   bool has_monitor_ = false;
   int64_t monitor_time_ = 0;
-  int64_t monitor_seq_ = -1;
+  int64_t monitor_writer_ = 0;
   int8_t monitor_state_ = safety_t::STATE_OK;
   int8_t monitor_cause_ = safety_t::CAUSE_NONE;
 };

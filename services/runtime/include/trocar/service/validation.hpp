@@ -38,10 +38,14 @@ enum class Reject : int {
   kOutOfOrder,        //!< utime/seq not newer than the last accepted message
   kStale,             //!< older than the configured timeout
   kWrongMode,         //!< not allowed in the receiver's current mode
+  kUnsigned,          //!< no auth tail: too short, or writer 0 (a sender without trocar's LcmNode)
+  kBadMac,            //!< the MAC does not match: no key, another key, or altered on the way
+  kReplayed,          //!< counter not above the writer's last one, or a writer that went away
+  kSecondWriter,      //!< a second live writer on a channel that has one authorised writer
 };
 
 //! Number of Reject values, kNone included.
-inline constexpr int kRejectCount = static_cast<int>(Reject::kWrongMode) + 1;
+inline constexpr int kRejectCount = static_cast<int>(Reject::kSecondWriter) + 1;
 
 //! Short snake_case name of a reason ("non_finite"), as used in status strings and logs.
 const char* to_string(Reject reason);
@@ -130,37 +134,30 @@ Verdict check_scenario_status(const scenario_status_t& msg);
 //! Bridge status: link_state a LINK_* value, stop_cause a CAUSE_* value, finite round trips.
 Verdict check_bridge_status(const bridge_status_t& msg);
 
-//! Drops messages that are stale, from the future, or not newer than the last accepted one.
-//! Order is by (utime, seq): a message is newer when its utime is larger, or equal with a larger
-//! seq, so a restarted writer (seq back at 0, newer utime) is accepted.
+//! Keeps a service's inputs in order per writer: a message is newer when it comes from another
+//! writer than the last accepted one (LcmNode decides which writers may write) or has a larger seq
+//! than that writer's last one. No clock is involved: the sender's utime is another host's wall
+//! clock, kept for logs and plots only; freshness is the receiver's monotonic receive time.
 class FreshnessGate {
  public:
-  //! Messages older than `max_age` [us] (<= 0: no age check) or more than `max_future` [us]
-  //! ahead of the receiver's clock are rejected.
-  explicit FreshnessGate(int64_t max_age, int64_t max_future = 1'000'000)
-      : max_age_(max_age), max_future_(max_future) {}
-
-  //! Checks a message's utime and seq against `now` (wall clock [us]) and the last accepted one;
-  //! does not record it.
-  Verdict check(int64_t utime, int64_t seq, int64_t now) const;
+  //! Checks a message of `writer` (its auth.writer) with `seq`; does not record it.
+  Verdict check(int64_t writer, int64_t seq) const;
   //! Records a message as the last accepted one.
-  void accept(int64_t utime, int64_t seq);
+  void accept(int64_t writer, int64_t seq);
   //! check(), then accept() when it passes.
-  Verdict admit(int64_t utime, int64_t seq, int64_t now);
+  Verdict admit(int64_t writer, int64_t seq);
   //! Forgets the last accepted message.
   void reset() { has_last_ = false; }
   //! True once a message was accepted.
   bool has_last() const { return has_last_; }
-  //! utime of the last accepted message [us].
-  int64_t last_utime() const { return last_utime_; }
+  //! Writer of the last accepted message.
+  int64_t last_writer() const { return last_writer_; }
   //! seq of the last accepted message [-].
   int64_t last_seq() const { return last_seq_; }
 
  private:
-  int64_t max_age_;
-  int64_t max_future_;
   bool has_last_ = false;
-  int64_t last_utime_ = 0;
+  int64_t last_writer_ = 0;
   int64_t last_seq_ = 0;
 };
 

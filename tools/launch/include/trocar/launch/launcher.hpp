@@ -87,4 +87,11 @@ void start_system(const SystemDescription& system, Supervisor& supervisor, servi
 //! @throw trocar::Error when no port can be had.
 std::string free_lcm_url();
 
+//! The bus key this process and the services it starts use. When the system key
+//! (service::resolve_key_path("")) exists it is checked (mode, content) and used; otherwise, with
+//! `fallback` not empty, a new key is written there (mode 0600), TROCAR_KEY_FILE is set to it for
+//! this process and its children, and `note` says so. Returns the path in use.
+//! @throw trocar::ConfigError when the key is unusable, or missing and no fallback is given.
+std::string ensure_bus_key(const std::string& fallback, std::string* note = nullptr);
+
 }  // namespace trocar::launch

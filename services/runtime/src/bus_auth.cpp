@@ -1,0 +1,303 @@
+#include "trocar/service/bus_auth.hpp"
+
+#include <fcntl.h>
+#include <sodium.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cinttypes>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+#include "trocar/error.hpp"
+
+namespace trocar::service {
+namespace {
+
+// libsodium must be initialised once before randombytes; sodium_init is thread-safe and idempotent.
+void sodium_ready() {
+  if (sodium_init() < 0) throw Error("bus key: libsodium failed to initialise (sodium_init < 0)");
+}
+
+void put_be64(uint8_t* p, int64_t value) {
+  auto v = static_cast<uint64_t>(value);
+  for (int i = 7; i >= 0; --i) {
+    p[i] = static_cast<uint8_t>(v & 0xffU);
+    v >>= 8;
+  }
+}
+
+int64_t get_be64(const uint8_t* p) {
+  uint64_t v = 0;
+  for (int i = 0; i < 8; ++i) v = (v << 8) | p[i];
+  return static_cast<int64_t>(v);
+}
+
+// LCM encodings start with an 8-byte type fingerprint; a datagram shorter than that and a tail
+// cannot be a signed trocar message.
+constexpr std::size_t kMinSigned = 8 + kAuthTailSize;
+
+std::string mode_text(mode_t mode) {
+  char text[8];
+  std::snprintf(text, sizeof text, "%04o", static_cast<unsigned>(mode & 07777));
+  return text;
+}
+
+}  // namespace
+
+BusKey BusKey::generate() {
+  sodium_ready();
+  BusKey key;
+  randombytes_buf(key.bytes_.data(), key.bytes_.size());
+  return key;
+}
+
+BusKey BusKey::from_bytes(const std::array<uint8_t, kKeySize>& bytes) {
+  BusKey key;
+  key.bytes_ = bytes;
+  return key;
+}
+
+BusKey BusKey::load(const std::string& path) {
+  sodium_ready();
+  struct stat st {};
+  if (::stat(path.c_str(), &st) != 0) {
+    throw ConfigError("bus key '" + path + "': " + std::strerror(errno) +
+                      ": expected the system key file (make one with `trocar keys init`, or name it with "
+                      "--key-file or TROCAR_KEY_FILE)");
+  }
+  if (!S_ISREG(st.st_mode)) throw ConfigError("bus key '" + path + "': not a regular file");
+  if ((st.st_mode & 077) != 0) {
+    throw ConfigError("bus key '" + path + "': mode " + mode_text(st.st_mode) +
+                      " lets group or others read it: expected 0600 or 0400 (chmod 600 '" + path + "')");
+  }
+  if (st.st_uid != ::geteuid()) {
+    throw ConfigError("bus key '" + path + "': owned by uid " + std::to_string(st.st_uid) +
+                      ", not by this process's uid " + std::to_string(::geteuid()));
+  }
+  std::ifstream in(path);
+  std::string line;
+  if (!in || !std::getline(in, line)) throw ConfigError("bus key '" + path + "': cannot be read");
+  while (!line.empty() && (line.back() == '\r' || line.back() == ' ')) line.pop_back();
+  BusKey key;
+  std::size_t written = 0;
+  if (line.size() != 2 * kKeySize ||
+      sodium_hex2bin(key.bytes_.data(), key.bytes_.size(), line.data(), line.size(), nullptr, &written,
+                     nullptr) != 0 ||
+      written != kKeySize) {
+    throw ConfigError("bus key '" + path + "': first line has " + std::to_string(line.size()) +
+                      " characters: expected " + std::to_string(2 * kKeySize) + " hex digits");
+  }
+  return key;
+}
+
+void BusKey::save(const std::string& path, bool overwrite) const {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  if (!overwrite && fs::exists(path, ec)) {
+    throw ConfigError("bus key '" + path + "': exists already (--force replaces it; every host and service "
+                      "then needs the new key)");
+  }
+  const fs::path parent = fs::path(path).parent_path();
+  if (!parent.empty() && !fs::exists(parent, ec)) {
+    fs::create_directories(parent, ec);
+    if (ec) throw ConfigError("bus key '" + path + "': cannot make its directory: " + ec.message());
+    ::chmod(parent.c_str(), 0700);
+  }
+  const std::string tmp = path + ".tmp." + std::to_string(::getpid());
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0600);
+  if (fd < 0) throw ConfigError("bus key '" + tmp + "': cannot create: " + std::strerror(errno));
+  std::array<char, 2 * kKeySize + 1> hex{};
+  sodium_bin2hex(hex.data(), hex.size(), bytes_.data(), bytes_.size());
+  std::string text(hex.data());
+  text += '\n';
+  const bool ok = ::fchmod(fd, 0600) == 0 && ::write(fd, text.data(), text.size()) == static_cast<ssize_t>(text.size()) &&
+                  ::fsync(fd) == 0;
+  ::close(fd);
+  if (!ok || std::rename(tmp.c_str(), path.c_str()) != 0) {
+    const std::string why = std::strerror(errno);
+    std::remove(tmp.c_str());
+    throw ConfigError("bus key '" + path + "': cannot write: " + why);
+  }
+}
+
+std::string BusKey::fingerprint() const {
+  sodium_ready();
+  std::array<uint8_t, 16> digest{};
+  crypto_generichash(digest.data(), digest.size(), bytes_.data(), bytes_.size(), nullptr, 0);
+  std::array<char, 2 * 4 + 1> hex{};
+  sodium_bin2hex(hex.data(), hex.size(), digest.data(), 4);
+  return hex.data();
+}
+
+std::string resolve_key_path(const std::string& flag) {
+  if (!flag.empty()) return flag;
+  if (const char* env = std::getenv("TROCAR_KEY_FILE"); env != nullptr && env[0] != '\0') return env;
+  if (const char* xdg = std::getenv("XDG_CONFIG_HOME"); xdg != nullptr && xdg[0] != '\0') {
+    return std::string(xdg) + "/trocar/bus.key";
+  }
+  const char* home = std::getenv("HOME");
+  return std::string(home != nullptr && home[0] != '\0' ? home : ".") + "/.config/trocar/bus.key";
+}
+
+std::optional<AuthTail> read_auth_tail(const uint8_t* data, std::size_t size) {
+  if (data == nullptr || size < kMinSigned) return std::nullopt;
+  const uint8_t* tail = data + size - kAuthTailSize;
+  return AuthTail{get_be64(tail), get_be64(tail + 8)};
+}
+
+void compute_mac(const BusKey& key, std::string_view channel, const uint8_t* data, std::size_t size, uint8_t* mac) {
+  crypto_generichash_state state;
+  crypto_generichash_init(&state, key.data(), kKeySize, kMacSize);
+  // The channel is part of what is signed: a message recorded on one channel is refused on another.
+  crypto_generichash_update(&state, reinterpret_cast<const unsigned char*>(channel.data()), channel.size());
+  const unsigned char nul = 0;
+  crypto_generichash_update(&state, &nul, 1);
+  crypto_generichash_update(&state, data, size - kMacSize);
+  crypto_generichash_final(&state, mac, kMacSize);
+}
+
+bool mac_valid(const BusKey& key, std::string_view channel, const uint8_t* data, std::size_t size) {
+  if (data == nullptr || size < kMinSigned) return false;
+  std::array<uint8_t, kMacSize> expected{};
+  compute_mac(key, channel, data, size, expected.data());
+  return crypto_verify_32(expected.data(), data + size - kMacSize) == 0;
+}
+
+std::string writer_name(int64_t writer) {
+  char text[17];
+  std::snprintf(text, sizeof text, "%016" PRIx64, static_cast<uint64_t>(writer));
+  return text;
+}
+
+BusSigner::BusSigner(const BusKey& key, int64_t writer) : key_(key), writer_(writer) {
+  sodium_ready();
+  while (writer_ == 0) randombytes_buf(&writer_, sizeof writer_);
+}
+
+bool BusSigner::sign(std::string_view channel, uint8_t* data, std::size_t size) {
+  if (data == nullptr || size < kMinSigned) return false;
+  ChannelCounter* entry = nullptr;
+  for (auto& c : counters_) {
+    if (c.channel == channel) {
+      entry = &c;
+      break;
+    }
+  }
+  if (entry == nullptr) entry = &counters_.emplace_back(ChannelCounter{std::string(channel), 0});
+  uint8_t* tail = data + size - kAuthTailSize;
+  put_be64(tail, writer_);
+  put_be64(tail + 8, ++entry->counter);
+  compute_mac(key_, channel, data, size, tail + 16);
+  return true;
+}
+
+int64_t BusSigner::counter(std::string_view channel) const {
+  for (const auto& c : counters_) {
+    if (c.channel == channel) return c.counter;
+  }
+  return 0;
+}
+
+ChannelAuth::ChannelAuth(WriterPolicy policy, int64_t live_window) : policy_(policy), live_window_(live_window) {}
+
+bool ChannelAuth::retired(int64_t writer) const {
+  for (int64_t r : retired_) {
+    if (r == writer) return true;
+  }
+  return false;
+}
+
+void ChannelAuth::retire(int64_t writer) {
+  retired_[retired_next_] = writer;
+  retired_next_ = (retired_next_ + 1) % kRetired;
+}
+
+AuthOutcome ChannelAuth::check(const BusKey& key, std::string_view channel, const uint8_t* data, std::size_t size,
+                               int64_t now) {
+  AuthOutcome out;
+  const std::optional<AuthTail> tail = read_auth_tail(data, size);
+  if (!tail || tail->writer == 0) {
+    out.verdict = Verdict::reject(Reject::kUnsigned,
+                                  "%zu bytes without a writer id: expected a message signed by a trocar "
+                                  "process holding the system key",
+                                  size);
+    return out;
+  }
+  // Nothing about the message is trusted, or remembered, before its MAC is checked.
+  if (!mac_valid(key, channel, data, size)) {
+    out.verdict = Verdict::reject(Reject::kBadMac,
+                                  "MAC of writer %016" PRIx64 " counter %" PRId64
+                                  " does not match: sent without the system key, with another key, or altered",
+                                  static_cast<uint64_t>(tail->writer), tail->counter);
+    return out;
+  }
+  out.tail = *tail;
+  if (retired(tail->writer)) {
+    out.verdict = Verdict::reject(Reject::kReplayed,
+                                  "writer %016" PRIx64 " was replaced on this channel: its messages are old",
+                                  static_cast<uint64_t>(tail->writer));
+    return out;
+  }
+  if (policy_ == WriterPolicy::kSingle) {
+    Slot& cur = slots_[0];
+    if (cur.writer == 0) {
+      cur = Slot{tail->writer, tail->counter, now};
+      out.event = WriterEvent::kFirst;
+      return out;
+    }
+    if (tail->writer != cur.writer) {
+      if (now - cur.last_seen <= live_window_) {
+        out.other_writer = cur.writer;
+        out.verdict = Verdict::reject(Reject::kSecondWriter,
+                                      "writer %016" PRIx64 " while the authorised writer %016" PRIx64
+                                      " was heard %.3f s ago: expected one writer on this channel",
+                                      static_cast<uint64_t>(tail->writer), static_cast<uint64_t>(cur.writer),
+                                      static_cast<double>(now - cur.last_seen) * 1e-6);
+        return out;
+      }
+      out.other_writer = cur.writer;
+      retire(cur.writer);
+      cur = Slot{tail->writer, tail->counter, now};
+      out.event = WriterEvent::kChanged;
+      return out;
+    }
+    if (tail->counter <= cur.counter) {
+      out.verdict = Verdict::reject(Reject::kReplayed,
+                                    "counter %" PRId64 " of writer %016" PRIx64
+                                    ": not above its last accepted %" PRId64 " (a replay or a reordered datagram)",
+                                    tail->counter, static_cast<uint64_t>(tail->writer), cur.counter);
+      return out;
+    }
+    cur.counter = tail->counter;
+    cur.last_seen = now;
+    return out;
+  }
+  // kMany: each writer in its own order; the least recently heard is forgotten when the table is full.
+  Slot* oldest = &slots_[0];
+  for (Slot& s : slots_) {
+    if (s.writer == tail->writer) {
+      if (tail->counter <= s.counter) {
+        out.verdict = Verdict::reject(Reject::kReplayed,
+                                      "counter %" PRId64 " of writer %016" PRIx64 ": not above its last accepted %" PRId64,
+                                      tail->counter, static_cast<uint64_t>(tail->writer), s.counter);
+        return out;
+      }
+      s.counter = tail->counter;
+      s.last_seen = now;
+      return out;
+    }
+    if (s.writer == 0 || (oldest->writer != 0 && s.last_seen < oldest->last_seen)) oldest = &s;
+  }
+  if (oldest->writer != 0) retire(oldest->writer);
+  *oldest = Slot{tail->writer, tail->counter, now};
+  out.event = WriterEvent::kFirst;
+  return out;
+}
+
+}  // namespace trocar::service
