@@ -96,7 +96,12 @@ void LcmNode::Subscription::dispatch(const lcm_recv_buf_t& rbuf, const char* cha
     const auto* data = static_cast<const uint8_t*>(rbuf.data);
     const int64_t now = node_.clock_.now();
     const AuthOutcome auth = auth_.check(node_.key_, channel, data, rbuf.data_size, now);
-    const bool fault = auth.verdict.reason == Reject::kSecondWriter || auth.event == WriterEvent::kChanged;
+    // A second writer at 500 Hz is one fault, reported at most every kFaultInterval (its messages
+    // are all counted); a change of writer is reported every time.
+    const bool second = auth.verdict.reason == Reject::kSecondWriter;
+    const bool fault = auth.event == WriterEvent::kChanged ||
+                       (second && (last_fault_ < 0 || now - last_fault_ >= kFaultInterval));
+    if (fault) last_fault_ = now;
     if (fault && node_.fault_handler_) {
       node_.fault_handler_(WriterFault{channel, auth.verdict.reason == Reject::kSecondWriter, auth.tail.writer,
                                        auth.other_writer, now});

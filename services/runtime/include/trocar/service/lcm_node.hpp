@@ -193,9 +193,12 @@ class LcmNode {
     virtual Verdict process(const uint8_t* data, std::size_t size, const MessageInfo& info) = 0;
 
    private:
+    //! A continuing second writer is reported to on_writer_fault at most this often [us].
+    static constexpr int64_t kFaultInterval = 100'000;
     LcmNode& node_;
     ChannelStats& stats_;
     ChannelAuth auth_;
+    int64_t last_fault_ = -1;
   };
 
   template <typename T>
