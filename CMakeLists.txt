@@ -3,8 +3,10 @@ project(trocar VERSION 0.1.0 LANGUAGES CXX)
 
 option(TROCAR_STRICT "Treat compiler warnings as errors" OFF)
 option(TROCAR_BUILD_TESTS "Build the unit and integration tests" ON)
-option(TROCAR_SANITIZE "Build every trocar target with ASan and UBSan (the sanitizer test variant)" OFF)
 option(TROCAR_BUILD_BENCHMARKS "Build trocar-bench (compares against Orocos KDL and NLopt)" ON)
+
+# TROCAR_SANITIZE=address|thread: the sanitizer variants (cmake/sanitizers.cmake).
+include(${PROJECT_SOURCE_DIR}/cmake/sanitizers.cmake)
 
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
@@ -18,14 +20,7 @@ function(trocar_set_warnings target)
   if(TROCAR_STRICT)
     target_compile_options(${target} PRIVATE -Werror)
   endif()
-  if(TROCAR_SANITIZE)
-    # vptr is off: LCM 1.3.1's own C++ subscribe trips gcc 12's vptr check (a false positive in its
-    # callback cast), see services/README.md.
-    set(flags -fsanitize=address,undefined -fno-sanitize=vptr -fno-omit-frame-pointer -fno-sanitize-recover=all)
-    target_compile_options(${target} PRIVATE ${flags})
-    target_link_options(${target} PRIVATE ${flags})
-    target_compile_definitions(${target} PRIVATE TROCAR_SANITIZED=1)
-  endif()
+  trocar_apply_sanitizer(${target})
 endfunction()
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)

@@ -1,16 +1,42 @@
 #!/usr/bin/env bash
-# Configures (once) and builds trocar into build/ at the repository root; incremental and quiet when
-# nothing changed. Extra arguments are passed to `cmake --build` (e.g. --target trocar_cli).
+# Configures (when needed) and builds trocar; incremental and quiet when nothing changed. Extra
+# arguments are passed to `cmake --build` (e.g. --target trocar_cli).
+#   TROCAR_SANITIZE=OFF      build/       the normal tree (default)
+#   TROCAR_SANITIZE=address  build-asan/  ASan + UBSan, -O1 -g1, no benchmarks, no Java
+#   TROCAR_SANITIZE=thread   build-tsan/  ThreadSanitizer, -O1 -g1, no Java (scripts/test.sh builds
+#                                         only the targets that start threads)
+#   TROCAR_BUILD_DIR         another tree; TROCAR_STRICT=OFF drops -Werror (default ON);
+#   TROCAR_CCACHE=OFF        no ccache even where it is installed (CI has none).
 set -euo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 bash "$root/scripts/setup.sh"
 strict="${TROCAR_STRICT:-ON}"
-if [ ! -f "$root/build/build.ninja" ]; then
-  cmake -S "$root" -B "$root/build" -G Ninja -DCMAKE_BUILD_TYPE=Release -DTROCAR_STRICT="$strict" >/dev/null
+sanitize="${TROCAR_SANITIZE:-OFF}"
+args=(-G Ninja -DCMAKE_BUILD_TYPE=Release -DTROCAR_STRICT="$strict")
+case "$sanitize" in
+  OFF) tree=build ;;
+  address) tree=build-asan
+    args+=(-DTROCAR_SANITIZE=address -DTROCAR_BUILD_BENCHMARKS=OFF -DCMAKE_DISABLE_FIND_PACKAGE_Java=ON) ;;
+  thread) tree=build-tsan
+    args+=(-DTROCAR_SANITIZE=thread -DCMAKE_DISABLE_FIND_PACKAGE_Java=ON) ;;
+  *) echo "build.sh: TROCAR_SANITIZE='$sanitize': expected OFF, address or thread" >&2; exit 2 ;;
+esac
+dir="${TROCAR_BUILD_DIR:-$root/$tree}"
+if [ "${TROCAR_CCACHE:-ON}" != OFF ] && command -v ccache >/dev/null; then
+  args+=(-DCMAKE_CXX_COMPILER_LAUNCHER=ccache -DCMAKE_C_COMPILER_LAUNCHER=ccache)
+else
+  args+=(-UCMAKE_CXX_COMPILER_LAUNCHER -UCMAKE_C_COMPILER_LAUNCHER)
+fi
+# Configured again only when these arguments change (a stamp in the tree): ninja re-runs cmake
+# itself when a CMakeLists.txt changes.
+stamp="$dir/.trocar-configure-args"
+if [ ! -f "$dir/build.ninja" ] || [ "$(cat "$stamp" 2>/dev/null)" != "${args[*]}" ]; then
+  cmake -S "$root" -B "$dir" "${args[@]}" >/dev/null
+  echo "${args[*]}" >"$stamp"
 fi
 # Progress lines are dropped so that an up-to-date tree prints nothing but ninja's one-liner.
 set +e
-cmake --build "$root/build" "$@" 2>&1 | grep -vE '^\[[0-9]+/[0-9]+\] '
+cmake --build "$dir" "$@" 2>&1 | grep -vE '^\[[0-9]+/[0-9]+\] '
 status=${PIPESTATUS[0]}
 set -e
 exit "$status"

@@ -1,7 +1,147 @@
 #!/usr/bin/env bash
-# The whole test suite: installs what is missing, builds with warnings as errors, runs every test.
-set -euo pipefail
+# The whole test suite: installs what is missing, builds, runs the tests, in three phases:
+#   normal  build/       warnings as errors, every test
+#   asan    build-asan/  AddressSanitizer + UndefinedBehaviorSanitizer + LeakSanitizer, every test
+#   tsan    build-tsan/  ThreadSanitizer on the code that starts threads, the tests that run it
+# TROCAR_CI_PHASES picks phases (default "normal asan tsan"; TROCAR_CI_PHASES=normal for a quick
+# run). Extra arguments go to ctest in the normal and asan phases (e.g. -R planner); the tsan
+# phase runs its own list. Incremental: nothing is rebuilt or reconfigured when nothing changed.
+# A sanitizer report fails its phase even when the test around it passed (a service that died of
+# one in a test that never looked at its exit code): reports go to <tree>/sanitizer-reports/.
+# Every phase runs even when an earlier one failed; the last lines are each phase's wall times.
+# TROCAR_NORMAL_DIR, TROCAR_ASAN_DIR, TROCAR_TSAN_DIR: other trees (absolute paths).
+set -uo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-TROCAR_STRICT=ON bash "$root/scripts/build.sh"
 cd "$root"
-ctest --test-dir build --output-on-failure -j2 --timeout 300 "$@"
+phases="${TROCAR_CI_PHASES:-normal asan tsan}"
+phases="${phases//,/ }"
+
+# ctest -j2 runs the unit tests two at a time; the integration tests are RUN_SERIAL (real-time
+# checks), so they run alone whatever -j says.
+ctest_args=(--output-on-failure -j2 --timeout 300)
+# bridge_protocol_fuzz is one clang++ libFuzzer binary with its own ASan and UBSan, the same in
+# every tree: the normal phase runs it.
+sanitizer_excluded='^bridge_protocol_fuzz$'
+
+# Sources that start threads (found by the grep in check_thread_sources), with the targets and
+# tests that run their threads under TSan. A new one fails the tsan phase until it is listed.
+tsan_sources=(
+  services/planner/plan_worker.hpp         # PlanWorker: planner_test, trocar-planner processes
+  tools/bench/latency_bench.cpp            # the joint-state publisher thread
+  tests/integration/firmware_sim_test.cpp  # pty reader threads beside the simavr harness
+)
+tsan_targets=(planner_test planner_integration_test trocar_latency_bench firmware_sim_test)
+tsan_tests='^(planner_test|planner_integration_test|firmware_sim_test)\.|^trocar_latency_bench_quick$'
+
+summary=()
+failed=0
+now() { date +%s; }
+fmt() { printf '%dm%02ds' $(($1 / 60)) $(($1 % 60)); }
+record() {  # phase build_s test_s result
+  summary+=("$(printf '  %-7s build %7s   tests %7s   %s' "$1" "$(fmt "$2")" "$(fmt "$3")" "$4")")
+  case "$4" in ok*) ;; *) failed=1 ;; esac
+}
+print_summary() {
+  local total=$(($(now) - start_all))
+  echo
+  echo "test.sh: phases (wall time on $(nproc) cores, load average $(cut -d' ' -f1-3 /proc/loadavg) at the end)"
+  printf '%s\n' "${summary[@]}"
+  echo "  total   $(fmt "$total")"
+}
+
+# The sanitizer runtimes' options, for every process the tests start (they inherit the
+# environment): stop at the first report, write it to the tree's report directory.
+sanitizer_env() {  # reports
+  local reports=$1
+  echo "ASAN_OPTIONS=halt_on_error=1:detect_leaks=1:check_initialization_order=1:strict_init_order=1:log_path=$reports/asan"
+  echo "UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1:log_path=$reports/ubsan"
+  local supp=""
+  [ -f "$root/cmake/tsan.supp" ] && supp=":suppressions=$root/cmake/tsan.supp"
+  echo "TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1:log_path=$reports/tsan$supp"
+}
+
+# Reports left by any process; prints them and fails when there is one.
+check_reports() {  # phase reports
+  local files
+  files=$(find "$2" -type f 2>/dev/null | sort)
+  [ -z "$files" ] && return 0
+  echo "test.sh: $1: $(echo "$files" | wc -l) sanitizer report(s):" >&2
+  local f
+  for f in $files; do
+    echo "----- $f" >&2
+    head -n 60 "$f" >&2
+  done
+  return 1
+}
+
+check_thread_sources() {
+  local found listed f missing=0
+  found=$(grep -rlE 'std::j?thread([^:a-zA-Z_]|$)|pthread_create|std::async' --include='*.cpp' --include='*.hpp' \
+            --include='*.c' --include='*.h' --exclude-dir='build*' --exclude-dir=.git . | sed 's|^\./||' | sort)
+  for f in $found; do
+    listed=0
+    for s in "${tsan_sources[@]}"; do [ "$f" = "$s" ] && listed=1; done
+    if [ $listed = 0 ]; then
+      echo "test.sh: tsan: $f starts a thread that no ThreadSanitizer test runs: add it, its targets and" \
+           "tests to tsan_sources in scripts/test.sh" >&2
+      missing=1
+    fi
+  done
+  return $missing
+}
+
+run_phase() {  # phase sanitize tree
+  local phase=$1 sanitize=$2 dir=$3 t0 t1 t2 failures=()
+  local reports="$dir/sanitizer-reports"
+  local build_args=() test_args=("${ctest_args[@]}")
+  echo "test.sh: $phase phase (${dir#"$root"/}/)"
+  case "$phase" in
+    normal) test_args+=("${user_args[@]}") ;;
+    asan)
+      test_args+=(-E "$sanitizer_excluded" "${user_args[@]}")
+      echo "test.sh: asan: not run here: bridge_protocol_fuzz (sanitized by itself, run by the normal phase)," \
+           "the benchmarks and spy_test (no benchmarks or Java in sanitizer trees)"
+      ;;
+    tsan)
+      local t
+      for t in "${tsan_targets[@]}"; do build_args+=(--target "$t"); done
+      test_args+=(-R "$tsan_tests")
+      ;;
+  esac
+  t0=$(now)
+  if ! TROCAR_STRICT=ON TROCAR_SANITIZE="$sanitize" TROCAR_BUILD_DIR="$dir" bash "$root/scripts/build.sh" \
+       "${build_args[@]}"; then
+    record "$phase" $(($(now) - t0)) 0 "FAILED (build)"
+    return
+  fi
+  t1=$(now)
+  if [ "$phase" = tsan ] && ! check_thread_sources; then failures+=("a thread source without TSan test"); fi
+  local san_env=()
+  if [ "$sanitize" != OFF ]; then
+    rm -rf "$reports" && mkdir -p "$reports"
+    mapfile -t san_env < <(sanitizer_env "$reports")
+  fi
+  if ! env "${san_env[@]}" ctest --test-dir "$dir" "${test_args[@]}"; then failures+=("tests"); fi
+  if [ "$sanitize" != OFF ] && ! check_reports "$phase" "$reports"; then
+    failures+=("sanitizer reports in ${reports#"$root"/}/")
+  fi
+  t2=$(now)
+  if [ ${#failures[@]} -eq 0 ]; then
+    record "$phase" $((t1 - t0)) $((t2 - t1)) ok
+  else
+    record "$phase" $((t1 - t0)) $((t2 - t1)) "FAILED ($(IFS=,; echo "${failures[*]}" | sed 's/,/, /g'))"
+  fi
+}
+
+user_args=("$@")
+start_all=$(now)
+trap print_summary EXIT
+for phase in $phases; do
+  case "$phase" in
+    normal) run_phase normal OFF "${TROCAR_NORMAL_DIR:-$root/build}" ;;
+    asan) run_phase asan address "${TROCAR_ASAN_DIR:-$root/build-asan}" ;;
+    tsan) run_phase tsan thread "${TROCAR_TSAN_DIR:-$root/build-tsan}" ;;
+    *) echo "test.sh: unknown phase '$phase' in TROCAR_CI_PHASES (normal, asan, tsan)" >&2; record "$phase" 0 0 "FAILED (unknown)" ;;
+  esac
+done
+exit $failed

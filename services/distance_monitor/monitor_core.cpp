@@ -205,7 +205,9 @@ void MonitorCore::apply_clear(const safety_command_t& msg, int64_t now, MonitorO
   const int8_t was_cause = latch_.cause();
   Condition why;
   bool reevaluated = false;
-  const bool refused = clear_refused(msg, now, why, reevaluated);
+  // A clear that names another monitor or an older latch decides nothing, not even the rejected
+  // incision it would confirm: the latch refuses it below, before anything else is judged.
+  const bool refused = !latch_.names_this_latch(msg) || clear_refused(msg, now, why, reevaluated);
   out.clearance = reevaluated;
   const service::LatchEvent result = latch_.authority_command(msg, msg.auth.writer, refused, now);
   if (result == service::LatchEvent::kRefused) {

@@ -8,6 +8,7 @@ add_library(trocar_integration_support STATIC process.cpp)
 target_include_directories(trocar_integration_support PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_features(trocar_integration_support PUBLIC cxx_std_20)
 target_link_libraries(trocar_integration_support PUBLIC trocar::launch_process  # the one spawning helper
+                                                        trocar::service  # tests sign what they publish
                                                         GTest::gtest)  # TempDir keeps a failed test's files
 trocar_set_warnings(trocar_integration_support)
 
@@ -171,3 +172,16 @@ if(TARGET trocar-firmware-sim AND TARGET trocar_firmware_uno)
                              TROCAR_FIRMWARE_UNO_ELF="${trocar_calibrate_test_elf}")
   add_dependencies(calibrate_test trocar-firmware-sim trocar_firmware_uno)
 endif()
+# Issue 10: trocar_test_rogue speaks LCM without the bus key (forged, future-dated, replayed, unicast
+# and flooded datagrams; a test tool, not installed), the trusted-bus tests on one host and the
+# multi-host test across network namespaces (root only; it skips elsewhere).
+add_executable(trocar_test_rogue rogue_sender.cpp)
+target_compile_features(trocar_test_rogue PRIVATE cxx_std_20)
+target_link_libraries(trocar_test_rogue PRIVATE trocar::service_core trocar::lcmtypes CLI11::CLI11
+                                                nlohmann_json::nlohmann_json)
+set_target_properties(trocar_test_rogue PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/tests)
+trocar_set_warnings(trocar_test_rogue)
+trocar_add_integration_test(trusted_bus_test trusted_bus_test.cpp TIMEOUT 300
+                            SERVICES trocar trocar_arm_sim trocar_rcm_controller trocar_distance_monitor trocar_planner
+                                     trocar_test_rogue
+                            LIBS trocar::lcmtypes trocar::service trocar::logtools nlohmann_json::nlohmann_json)

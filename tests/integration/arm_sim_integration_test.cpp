@@ -1,5 +1,6 @@
 // The real trocar-arm-sim process over UDP multicast (a unique port per test): joint state at its
-// rate, following commands, holding when they stop, counting garbage without crashing, clean exit.
+// rate, following (signed) commands, holding when they stop, counting garbage, unsigned, foreign
+// and replayed commands without crashing, clean exit.
 #include <gtest/gtest.h>
 #include <signal.h>
 
@@ -15,6 +16,7 @@
 #include <vector>
 
 #include "process.hpp"
+#include "system_support.hpp"
 #include "trocar/arm_model.hpp"
 #include "trocar/heartbeat_t.hpp"
 #include "trocar/joint_command_t.hpp"
@@ -30,6 +32,8 @@ constexpr double kStopTimeout = 1.0;      // SIGTERM to exit, as the issue requi
 constexpr const char* kCommand = "TROCAR_JOINT_COMMAND";
 //! Offset of joint_command_t.num_joints in an encoding: fingerprint, utime, seq, mode, source_seq.
 constexpr std::size_t kNumJointsOffset = 8 + 8 + 8 + 1 + 8;
+//! Offset of joint_command_t.positions[0] (after num_joints).
+constexpr std::size_t kPositionsOffset = kNumJointsOffset + 4;
 
 class ArmSimProcess : public testing::Test {
  protected:
@@ -38,6 +42,7 @@ class ArmSimProcess : public testing::Test {
     url_ = udpm_url(unique_port());
     lcm_ = std::make_unique<lcm::LCM>(url_);
     ASSERT_TRUE(lcm_->good()) << url_;
+    writer_ = std::make_unique<TestWriter>(*lcm_);
     lcm_->subscribe("TROCAR_JOINT_STATE", &ArmSimProcess::on_state, this);
     lcm_->subscribe("TROCAR_HEARTBEAT", &ArmSimProcess::on_heartbeat, this);
   }
@@ -92,14 +97,27 @@ class ArmSimProcess : public testing::Test {
     const double end = monotonic_s() + seconds;
     while (monotonic_s() < end) {
       const joint_command_t msg = command(goal);
-      lcm_->publish(kCommand, &msg);
+      EXPECT_TRUE(writer_->publish(kCommand, msg));
       pump_for(0.01);
     }
   }
 
+  //! Publishes `bytes` as they are (unsigned unless they carry a tail already).
   void publish_bytes(const std::vector<uint8_t>& bytes) {
     lcm_->publish(kCommand, bytes.data(), static_cast<unsigned>(bytes.size()));
     pump_for(0.002);  // pace: LCM queues at most 30 messages per subscription
+  }
+  //! Publishes `bytes` with a valid tail over their last 48 bytes: a key holder's malformed command.
+  void publish_signed_bytes(const std::vector<uint8_t>& bytes) {
+    EXPECT_TRUE(writer_->publish_bytes(kCommand, bytes));
+    pump_for(0.002);
+  }
+  //! The encoding of `msg`, signed by the test's writer.
+  std::vector<uint8_t> signed_encoding(const joint_command_t& msg) {
+    std::vector<uint8_t> bytes(static_cast<std::size_t>(msg.getEncodedSize()));
+    msg.encode(bytes.data(), 0, static_cast<int>(bytes.size()));
+    EXPECT_TRUE(signer_.sign(kCommand, bytes.data(), bytes.size()));
+    return bytes;
   }
 
   //! True once the process's heartbeat state contains every one of `parts`.
@@ -138,6 +156,8 @@ class ArmSimProcess : public testing::Test {
   ArmModel arm_;
   std::string url_;
   std::unique_ptr<lcm::LCM> lcm_;
+  std::unique_ptr<TestWriter> writer_;  // the test as the one writer of joint commands
+  service::BusSigner signer_{system_key()};  // a second key holder, for hand-made datagrams
   std::unique_ptr<ChildProcess> sim_;
   joint_state_t state_{};
   int states_ = 0;
@@ -212,12 +232,13 @@ TEST_F(ArmSimProcess, HoldsItsLastPositionWhenCommandsStop) {
 TEST_F(ArmSimProcess, GarbageAndInvalidCommandsAreCountedAndDoNotCrashIt) {
   start();
   ASSERT_TRUE(wait_for_state());
+  // From a key holder (a valid tail), so what is judged is the content.
   std::mt19937 rng(7);
   constexpr int kGarbage = 40;
   for (int k = 0; k < kGarbage; ++k) {
-    std::vector<uint8_t> bytes(1 + rng() % 120);
+    std::vector<uint8_t> bytes(8 + rng() % 120);  // at least a fingerprint's worth before the tail
     for (auto& b : bytes) b = static_cast<uint8_t>(rng());
-    publish_bytes(bytes);
+    publish_signed_bytes(with_tail(bytes));
   }
   const JointVector mid = arm_.mid_range();
   joint_command_t negative = command(mid);  // valid fingerprint, num_joints = -1
@@ -225,29 +246,35 @@ TEST_F(ArmSimProcess, GarbageAndInvalidCommandsAreCountedAndDoNotCrashIt) {
   negative.encode(bytes.data(), 0, static_cast<int>(bytes.size()));
   bytes[kNumJointsOffset] = bytes[kNumJointsOffset + 1] = bytes[kNumJointsOffset + 2] =
       bytes[kNumJointsOffset + 3] = 0xff;
-  publish_bytes(bytes);
+  publish_signed_bytes(bytes);
 
   joint_command_t nan = command(mid);
   nan.positions[3] = std::numeric_limits<double>::quiet_NaN();
-  lcm_->publish(kCommand, &nan);
+  EXPECT_TRUE(writer_->publish(kCommand, nan));
   JointVector beyond = mid;
   beyond[1] = arm_.joints[1].q_max + 0.1;
-  const joint_command_t out_of_range = command(beyond);
-  lcm_->publish(kCommand, &out_of_range);
-  joint_command_t wrong_size = command(mid.head(5));
-  lcm_->publish(kCommand, &wrong_size);
-  joint_command_t stale = command(mid);
-  stale.utime -= 1'000'000;
-  lcm_->publish(kCommand, &stale);
+  EXPECT_TRUE(writer_->publish(kCommand, command(beyond)));
+  EXPECT_TRUE(writer_->publish(kCommand, command(mid.head(5))));
+  // A valid command nobody signed, a few bytes, one signed with another key, one altered after it
+  // was signed: none gets as far as being decoded.
+  const joint_command_t goal_unsigned = command(mid);
+  lcm_->publish(kCommand, &goal_unsigned);
+  publish_bytes({0xde, 0xad, 0xbe});
+  service::BusSigner foreign(service::BusKey::generate());
+  EXPECT_TRUE(service::signed_publish(*lcm_, foreign, kCommand, command(mid)));
+  std::vector<uint8_t> altered = signed_encoding(command(mid));
+  altered[kPositionsOffset + 7] ^= 0x01;
+  publish_bytes(altered);
   pump_for(0.05);
 
   ASSERT_TRUE(sim_->running()) << "trocar-arm-sim died";
   EXPECT_TRUE(heartbeat_shows(
-      {"rejected=" + std::to_string(kGarbage + 5),
+      {"rejected=" + std::to_string(kGarbage + 8),
        "TROCAR_JOINT_COMMAND.undecodable=" + std::to_string(kGarbage),
        "TROCAR_JOINT_COMMAND.bad_length=1", "TROCAR_JOINT_COMMAND.non_finite=1",
        "TROCAR_JOINT_COMMAND.out_of_range=1", "TROCAR_JOINT_COMMAND.size_mismatch=1",
-       "TROCAR_JOINT_COMMAND.stale=1", "commands=0", "motion=idle"},
+       "TROCAR_JOINT_COMMAND.unsigned=2", "TROCAR_JOINT_COMMAND.bad_mac=2", "commands=0",
+       "motion=idle"},
       2.5))
       << heartbeat_;
   for (std::size_t i = 0; i < 6; ++i)
@@ -259,6 +286,37 @@ TEST_F(ArmSimProcess, GarbageAndInvalidCommandsAreCountedAndDoNotCrashIt) {
   drive(goal, 0.4);
   EXPECT_NEAR(state_.positions[5], std::nearbyint(goal[5] / kQuantum) * kQuantum, 1e-6);
   EXPECT_NE(sim_->log().find("rejected"), std::string::npos);
+  expect_clean_stop(SIGTERM);
+}
+
+// Order is (writer, counter) and (writer, seq), never the sender's clock: a datagram received
+// twice is a replay, a lower seq is out of order, and a command dated an hour away is applied.
+TEST_F(ArmSimProcess, ReplayedAndOlderCommandsAreRefusedWhateverTheirUtime) {
+  start();
+  ASSERT_TRUE(wait_for_state());
+  JointVector goal = arm_.mid_range();
+  goal[0] += 4 * kDeg;
+  joint_command_t first = command(goal);
+  first.utime -= 3'600'000'000;  // an hour ago: the arm's clock is not the judge
+  const std::vector<uint8_t> datagram = signed_encoding(first);
+  publish_bytes(datagram);
+  ASSERT_TRUE(heartbeat_shows({"commands=1"}, 2.5)) << heartbeat_;
+  publish_bytes(datagram);  // the same bytes again
+  JointVector back = arm_.mid_range();
+  joint_command_t older = command(back);
+  older.seq = first.seq;  // a new counter, but not a newer seq of this writer
+  std::vector<uint8_t> older_bytes = signed_encoding(older);
+  publish_bytes(older_bytes);
+  EXPECT_TRUE(heartbeat_shows({"TROCAR_JOINT_COMMAND.replayed=1", "TROCAR_JOINT_COMMAND.out_of_order=1",
+                               "commands=1"},
+                              2.5))
+      << heartbeat_;
+  pump_for(0.3);
+  // Applied (towards goal for the 0.1 s command timeout, then holding), and not sent back by the
+  // refused older command.
+  EXPECT_GT(state_.positions[0], back[0] + 2 * kDeg);
+  EXPECT_EQ(state_.command_seq, first.seq);
+  EXPECT_EQ(state_.command_writer, signer_.writer());
   expect_clean_stop(SIGTERM);
 }
 

@@ -28,6 +28,7 @@
 #include "calibration.hpp"
 #include "firmware_harness.hpp"
 #include "process.hpp"
+#include "system_support.hpp"
 #include "trocar/bridge/protocol.hpp"
 #include "trocar/bridge_status_t.hpp"
 #include "trocar/heartbeat_t.hpp"
@@ -84,6 +85,7 @@ bool no_pulses(const nlohmann::json& r) {
 
 //! The test's side of LCM: the controller (joint commands), the monitor (safety OK, naming the
 //! operator's clear it accepted) and the operator (REQUEST_CLEAR), plus what the bridge publishes.
+//! One key holder writes all three (signed with the system key).
 class Rig {
  public:
   Rig() : url_(trocar::integration::udpm_url(trocar::integration::unique_port())), lcm_(url_) {
@@ -115,8 +117,8 @@ class Rig {
     c.request = trocar::safety_command_t::REQUEST_CLEAR;
     c.who = "bridge_firmware_test";
     c.reason = "re-arm";
-    lcm_.publish("TROCAR_SAFETY_COMMAND", &c);
-    accepted_clear_utime_ = c.utime;  // the monitor accepts it: its verdicts name it from now on
+    writer_.publish("TROCAR_SAFETY_COMMAND", c);
+    accepted_clear_writer_ = writer_.id();  // the monitor accepts it: its verdicts name it from now on
     accepted_clear_seq_ = c.seq;
   }
   //! Publishes command + safety OK every 20 ms and handles LCM until `done()` or `timeout` [s].
@@ -172,9 +174,9 @@ class Rig {
     s.seq = safety_seq_++;
     s.state = trocar::safety_t::STATE_OK;
     s.source = "distance_monitor";
-    s.clear_utime = accepted_clear_utime_;
+    s.clear_writer = accepted_clear_writer_;
     s.clear_seq = accepted_clear_seq_;
-    lcm_.publish("TROCAR_SAFETY", &s);
+    writer_.publish("TROCAR_SAFETY", s);
     trocar::joint_command_t c{};
     c.utime = wall_utime();
     c.seq = command_seq_++;
@@ -182,7 +184,7 @@ class Rig {
     c.num_joints = 6;
     c.positions = pose_;
     c.velocities.assign(6, 0.0);
-    lcm_.publish("TROCAR_JOINT_COMMAND", &c);
+    writer_.publish("TROCAR_JOINT_COMMAND", c);
   }
   void on_status(const lcm::ReceiveBuffer*, const std::string&, const trocar::bridge_status_t* m) { status = *m; }
   void on_state(const lcm::ReceiveBuffer*, const std::string&, const trocar::joint_state_t* m) { state = *m; }
@@ -192,11 +194,12 @@ class Rig {
 
   std::string url_;
   lcm::LCM lcm_;
+  trocar::integration::TestWriter writer_{lcm_};
   trocar::bridge::Calibration calibration_;
   std::vector<double> pose_ = {0, 1.0, 1.0, 0, -0.5, 1.5};
   double last_publish_ = 0.0;
   int64_t safety_seq_ = 0, command_seq_ = 0, clear_seq_ = 0;
-  int64_t accepted_clear_utime_ = 0, accepted_clear_seq_ = -1;
+  int64_t accepted_clear_writer_ = 0, accepted_clear_seq_ = -1;
 };
 
 //! A raw connection to the harness pty beside (or instead of) the bridge.

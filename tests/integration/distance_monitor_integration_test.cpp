@@ -1,8 +1,10 @@
 // The real trocar-distance-monitor and trocar-arm-sim over UDP multicast (a unique port per test):
 // clearance on every joint state, an incision walked onto the arm latches a STOP, a clear after it
 // walked away releases it and is named in the next verdict, an incision that jumps is rejected
-// and stops; garbage is counted; a killed trocar-rcm-controller is reported lost (STOP) until one
-// is back and a clear arrives; clean exit on SIGTERM.
+// and stops; garbage (unsigned, and signed by a key holder) is counted; a killed
+// trocar-rcm-controller is reported lost (STOP) until one is back and a clear arrives; clean exit
+// on SIGTERM. What the test publishes is signed with the system key (TestWriter); a clear names
+// the monitor and the latch of the last verdict heard.
 #include <gtest/gtest.h>
 #include <signal.h>
 
@@ -16,6 +18,7 @@
 #include <vector>
 
 #include "process.hpp"
+#include "system_support.hpp"
 #include "trocar/arm_model.hpp"
 #include "trocar/clearance.hpp"
 #include "trocar/clearance_t.hpp"
@@ -47,6 +50,7 @@ class DistanceMonitorProcess : public testing::Test {
     url_ = udpm_url(unique_port());
     lcm_ = std::make_unique<lcm::LCM>(url_);
     ASSERT_TRUE(lcm_->good()) << url_;
+    writer_ = std::make_unique<TestWriter>(*lcm_);
     lcm_->subscribe("TROCAR_JOINT_STATE", &DistanceMonitorProcess::on_state, this);
     lcm_->subscribe("TROCAR_CLEARANCE", &DistanceMonitorProcess::on_clearance, this);
     lcm_->subscribe("TROCAR_SAFETY", &DistanceMonitorProcess::on_safety, this);
@@ -71,10 +75,22 @@ class DistanceMonitorProcess : public testing::Test {
     const double deadline = monotonic_s() + timeout_s;
     while (monotonic_s() < deadline) {
       lcm_->handleTimeout(5);
+      if (playing_arm_) play_arm();
       if (pred()) return true;
       if (monitor_ && !monitor_->running()) return false;
     }
     return pred();
+  }
+
+  //! The test as the arm (trocar-arm-sim stopped): the last state heard, again every 10 ms, signed.
+  void play_arm() {
+    const double now = monotonic_s();
+    if (now - last_played_ < 0.01) return;
+    last_played_ = now;
+    joint_state_t msg = arm_state_;
+    msg.utime = wall_utime();
+    msg.seq = ++arm_seq_;
+    EXPECT_TRUE(writer_->publish("TROCAR_JOINT_STATE", msg));
   }
 
   //! The ring (axis along z) whose core circle passes through `point`, moved by `offset`.
@@ -93,7 +109,7 @@ class DistanceMonitorProcess : public testing::Test {
     }
     msg.radius = ring.radius;
     msg.tube_radius = ring.tube_radius;
-    lcm_->publish("TROCAR_INCISION", &msg);
+    EXPECT_TRUE(writer_->publish("TROCAR_INCISION", msg));
   }
 
   //! Moves the ring from `from` to `to` in steps of kWalkStep every kWalkPeriod.
@@ -140,14 +156,11 @@ class DistanceMonitorProcess : public testing::Test {
     return best;
   }
 
+  //! A request; a clear names the monitor and latch of the last verdict (as `trocar safety clear`).
   void publish_safety_command(int8_t request) {
-    safety_command_t msg{};
-    msg.utime = wall_utime();
-    msg.seq = command_seq_++;
+    safety_command_t msg = clear_request(safety_, command_seq_++, "distance_monitor_integration_test");
     msg.request = request;
-    msg.who = "distance_monitor_integration_test";
-    msg.reason = "test";
-    lcm_->publish("TROCAR_SAFETY_COMMAND", &msg);
+    EXPECT_TRUE(writer_->publish("TROCAR_SAFETY_COMMAND", msg));
   }
 
   //! Middle of link 4's first capsule at the arm's current joint state.
@@ -188,8 +201,13 @@ class DistanceMonitorProcess : public testing::Test {
   ArmModel arm_;
   std::string url_;
   std::unique_ptr<lcm::LCM> lcm_;
+  std::unique_ptr<TestWriter> writer_;  // incisions, operator requests and (play_arm) joint states
   std::unique_ptr<ChildProcess> sim_;
   std::unique_ptr<ChildProcess> monitor_;
+  bool playing_arm_ = false;
+  joint_state_t arm_state_{};
+  int64_t arm_seq_ = 0;
+  double last_played_ = 0.0;
   joint_state_t state_{};
   int states_ = 0;
   clearance_t clearance_{};
@@ -242,11 +260,18 @@ TEST_F(DistanceMonitorProcess, IncisionWalkedOntoTheArmLatchesAStopThatAClearRel
   ASSERT_TRUE(pump_until([this] { return safety_.state == safety_t::STATE_OK; }, 2.0)) << safety_.reason;
   EXPECT_FALSE(safety_.latched);
   EXPECT_EQ(safety_.clear_seq, command_seq_ - 1);
+  EXPECT_EQ(safety_.clear_writer, writer_->id());
 
-  // Garbage on an input is counted, not fatal.
-  const std::vector<uint8_t> garbage = {0xde, 0xad, 0xbe, 0xef, 1, 2, 3};
+  // Garbage on an input is counted, not fatal: from a key holder, and from anyone else.
+  const std::vector<uint8_t> garbage = {0xde, 0xad, 0xbe, 0xef, 1, 2, 3, 4, 5};
+  EXPECT_TRUE(writer_->publish_bytes("TROCAR_INCISION", with_tail(garbage)));
   lcm_->publish("TROCAR_INCISION", garbage.data(), static_cast<unsigned>(garbage.size()));
-  EXPECT_TRUE(pump_until([this] { return heartbeat_.find("TROCAR_INCISION.undecodable=1") != std::string::npos; }, 3.0))
+  EXPECT_TRUE(pump_until(
+      [this] {
+        return heartbeat_.find("TROCAR_INCISION.undecodable=1") != std::string::npos &&
+               heartbeat_.find("TROCAR_INCISION.unsigned=1") != std::string::npos;
+      },
+      3.0))
       << heartbeat_;
   EXPECT_EQ(safety_.state, safety_t::STATE_OK);
 
@@ -270,34 +295,44 @@ TEST_F(DistanceMonitorProcess, IncisionWalkedOntoTheArmLatchesAStopThatAClearRel
 }
 
 TEST_F(DistanceMonitorProcess, BadInputOnEveryChannelIsCountedAndDoesNotCrashIt) {
+  // The test is the arm (a key holder's malformed joint states are judged by their content only
+  // from the channel's one writer): trocar-arm-sim is stopped and its last state is repeated.
+  arm_state_ = state_;
+  ASSERT_EQ(sim_->stop(SIGTERM, kStopTimeout).code, 0);
+  playing_arm_ = true;
   start_monitor();
   ASSERT_TRUE(pump_until([this] { return clearances_ > 10; }, kStartTimeout)) << "no clearance_t";
-  joint_state_t nan_state = state_;
+  joint_state_t nan_state = arm_state_;
   nan_state.utime = wall_utime();
+  nan_state.seq = ++arm_seq_;
   nan_state.positions[2] = std::numeric_limits<double>::quiet_NaN();
-  lcm_->publish("TROCAR_JOINT_STATE", &nan_state);
-  joint_state_t short_state = state_;
+  EXPECT_TRUE(writer_->publish("TROCAR_JOINT_STATE", nan_state));
+  joint_state_t short_state = arm_state_;
   short_state.utime = wall_utime();
+  short_state.seq = ++arm_seq_;
   short_state.num_joints = 5;
   short_state.names.pop_back();
   short_state.positions.pop_back();
   short_state.velocities.pop_back();
-  lcm_->publish("TROCAR_JOINT_STATE", &short_state);
-  const std::vector<uint8_t> garbage = {0xde, 0xad, 0xbe, 0xef, 1, 2, 3};
+  EXPECT_TRUE(writer_->publish("TROCAR_JOINT_STATE", short_state));
+  const std::vector<uint8_t> garbage = {0xde, 0xad, 0xbe, 0xef, 1, 2, 3, 4, 5};
   for (const char* channel :
        {"TROCAR_JOINT_STATE", "TROCAR_INCISION", "TROCAR_SAFETY_COMMAND", "TROCAR_JOINT_COMMAND", "TROCAR_HEARTBEAT"}) {
+    EXPECT_TRUE(writer_->publish_bytes(channel, with_tail(garbage)));
     lcm_->publish(channel, garbage.data(), static_cast<unsigned>(garbage.size()));
     pump_until([] { return false; }, 0.005);
   }
   EXPECT_TRUE(pump_until(
       [this] {
-        for (const char* part : {"TROCAR_JOINT_STATE.non_finite=1", "TROCAR_JOINT_STATE.size_mismatch=1",
-                                 "TROCAR_JOINT_STATE.undecodable=1", "TROCAR_INCISION.undecodable=1",
-                                 "TROCAR_SAFETY_COMMAND.undecodable=1", "TROCAR_JOINT_COMMAND.undecodable=1",
-                                 "TROCAR_HEARTBEAT.undecodable=1"}) {
-          if (heartbeat_.find(part) == std::string::npos) return false;
+        for (const std::string channel :
+             {"TROCAR_JOINT_STATE", "TROCAR_INCISION", "TROCAR_SAFETY_COMMAND", "TROCAR_JOINT_COMMAND", "TROCAR_HEARTBEAT"}) {
+          if (heartbeat_.find(channel + ".undecodable=1") == std::string::npos ||
+              heartbeat_.find(channel + ".unsigned=1") == std::string::npos) {
+            return false;
+          }
         }
-        return true;
+        return heartbeat_.find("TROCAR_JOINT_STATE.non_finite=1") != std::string::npos &&
+               heartbeat_.find("TROCAR_JOINT_STATE.size_mismatch=1") != std::string::npos;
       },
       3.0))
       << heartbeat_;

@@ -1,7 +1,8 @@
 // The real trocar-rcm-controller and trocar-arm-sim over UDP multicast (a unique port per test):
 // start-up in HOLD with commands flowing and the arm holding; a killed controller leaves the arm
-// holding; a restarted controller resumes in HOLD; garbage on every input channel is counted; an
-// operator's stop on the bus latches the controller by itself (no monitor running).
+// holding; a restarted controller resumes in HOLD; garbage (unsigned, and signed by a key holder)
+// on every input channel is counted; an operator's stop on the bus latches the controller by itself
+// (no monitor running).
 #include <gtest/gtest.h>
 #include <signal.h>
 
@@ -16,6 +17,7 @@
 #include <vector>
 
 #include "process.hpp"
+#include "system_support.hpp"
 #include "trocar/controller_request_t.hpp"
 #include "trocar/heartbeat_t.hpp"
 #include "trocar/joint_command_t.hpp"
@@ -38,6 +40,7 @@ class RcmControllerProcess : public testing::Test {
     url_ = udpm_url(unique_port());
     lcm_ = std::make_unique<lcm::LCM>(url_);
     ASSERT_TRUE(lcm_->good()) << url_;
+    writer_ = std::make_unique<TestWriter>(*lcm_);
     lcm_->subscribe("TROCAR_JOINT_STATE", &RcmControllerProcess::on_state, this);
     lcm_->subscribe("TROCAR_JOINT_COMMAND", &RcmControllerProcess::on_command, this);
     lcm_->subscribe("TROCAR_RCM_STATUS", &RcmControllerProcess::on_status, this);
@@ -103,6 +106,7 @@ class RcmControllerProcess : public testing::Test {
 
   std::string url_;
   std::unique_ptr<lcm::LCM> lcm_;
+  std::unique_ptr<TestWriter> writer_;  // the operator's (signed) requests and commands
   std::unique_ptr<ChildProcess> sim_;
   std::unique_ptr<ChildProcess> controller_;
   joint_state_t state_{};
@@ -181,19 +185,28 @@ TEST_F(RcmControllerProcess, GarbageOnEveryInputChannelIsCountedAndNothingCrashe
   ASSERT_TRUE(pump_until([this] { return commands_ > 0; }, kStartTimeout));
   const std::vector<double> held = command_.positions;
   const char garbage[] = "\x01\x02 definitely not an lcm message \xff\xfe";
-  for (const char* channel :
-       {"TROCAR_INCISION", "TROCAR_TOOL_MOTION", "TROCAR_PLAN", "TROCAR_CONTROLLER_REQUEST", "TROCAR_SAFETY"}) {
-    for (int i = 0; i < 3; ++i) lcm_->publish(channel, garbage, sizeof garbage);
+  const std::vector<uint8_t> bytes(garbage, garbage + sizeof garbage);
+  const std::vector<std::string> channels = {"TROCAR_INCISION", "TROCAR_TOOL_MOTION", "TROCAR_PLAN",
+                                             "TROCAR_CONTROLLER_REQUEST", "TROCAR_SAFETY"};
+  for (const std::string& channel : channels) {
+    for (int i = 0; i < 3; ++i) lcm_->publish(channel, garbage, sizeof garbage);  // no key: unsigned
+    EXPECT_TRUE(writer_->publish_bytes(channel, with_tail(bytes)));              // a key holder's garbage
   }
   controller_request_t request{};  // RCM far from the incision: refused
   request.utime = wall_utime();
   request.mode = controller_request_t::MODE_RCM;
   request.plan_seq = -1;
   request.who = "integration-test";
-  lcm_->publish("TROCAR_CONTROLLER_REQUEST", &request);
+  EXPECT_TRUE(writer_->publish("TROCAR_CONTROLLER_REQUEST", request));
   ASSERT_TRUE(pump_until(
-      [this] {
-        return controller_heartbeat_.find("rejected=16") != std::string::npos && status_.rejected_wrong_mode == 1;
+      [&] {
+        for (const std::string& channel : channels) {
+          if (controller_heartbeat_.find(channel + ".unsigned=3") == std::string::npos ||
+              controller_heartbeat_.find(channel + ".undecodable=1") == std::string::npos) {
+            return false;
+          }
+        }
+        return controller_heartbeat_.find("rejected=21") != std::string::npos && status_.rejected_wrong_mode == 1;
       },
       3.0))
       << controller_heartbeat_;
@@ -215,7 +228,7 @@ TEST_F(RcmControllerProcess, OperatorStopOnTheBusLatchesTheControllerWithoutAMon
   stop.request = safety_command_t::REQUEST_STOP;
   stop.who = "integration-test";
   stop.reason = "operator stop";
-  lcm_->publish("TROCAR_SAFETY_COMMAND", &stop);
+  EXPECT_TRUE(writer_->publish("TROCAR_SAFETY_COMMAND", stop));
   ASSERT_TRUE(pump_until([this] { return status_.stop_latched; }, 2.0)) << controller_heartbeat_;
   EXPECT_EQ(status_.stop_cause, safety_t::CAUSE_OPERATOR);
   EXPECT_NE(status_.stop_reason.find("integration-test"), std::string::npos) << status_.stop_reason;

@@ -3,7 +3,9 @@
 // TROCAR_JOINT_STATE and TROCAR_INCISION are then replayed with lcm-logplayer onto another port
 // into a fresh trocar-distance-monitor, whose clearance for each joint_state_seq must equal the
 // recorded TROCAR_CLEARANCE (the monitor is deterministic: same arm, same ring, same state).
-// The recording is read back with lcm::LogFile. Nothing asserts how long anything took.
+// The recorded messages keep their auth tails (same key, same channel names), so a fresh monitor
+// takes the recorded writers as new ones; played a second time into the same monitor, every one
+// is a replay. The recording is read back with lcm::LogFile. Nothing asserts how long anything took.
 #include <gtest/gtest.h>
 #include <signal.h>
 
@@ -110,6 +112,7 @@ struct Listener {
   }
   void on_heartbeat(const lcm::ReceiveBuffer*, const std::string&, const heartbeat_t* msg) {
     if (msg->state.rfind("running", 0) == 0) running.push_back(msg->service);
+    if (msg->service == "distance_monitor") monitor_heartbeat = msg->state;
   }
   void on_state(const lcm::ReceiveBuffer*, const std::string&, const joint_state_t* msg) {
     state = *msg;
@@ -124,7 +127,9 @@ struct Listener {
   }
 
   lcm::LCM lcm;
+  TestWriter writer{lcm};  // the operator's plan and request, signed with the system key
   std::vector<std::string> running;
+  std::string monitor_heartbeat;
   joint_state_t state{};
   int64_t states = 0;
   rcm_status_t status{};
@@ -163,10 +168,10 @@ TEST_F(Replay, AFreshMonitorFedTheRecordedJointStatesPublishesTheRecordedClearan
     // Joint 1 turns 20 deg: the links sweep past the ring, so the clearance changes.
     const std::vector<double> q0 = live.state.positions;
     const plan_t plan = joint1_turn_plan(q0, live.state.seq, "replay test turn", 20.0 * kDeg, kPlanDuration, 0.0);
-    live.lcm.publish("TROCAR_PLAN", &plan);
+    ASSERT_TRUE(live.writer.publish("TROCAR_PLAN", plan));
     pump_for(live.lcm, 0.2);
     const controller_request_t track = track_request(plan, "replay_test");
-    live.lcm.publish("TROCAR_CONTROLLER_REQUEST", &track);
+    ASSERT_TRUE(live.writer.publish("TROCAR_CONTROLLER_REQUEST", track));
     ASSERT_TRUE(pump_until(live.lcm, [&] { return live.status.mode == rcm_status_t::MODE_TRACK; }, 3.0))
         << "TRACK not entered";
     ASSERT_TRUE(pump_until(live.lcm, [&] { return std::abs(live.state.positions[0] - q0[0]) > 19.9 * kDeg; },
@@ -197,24 +202,40 @@ TEST_F(Replay, AFreshMonitorFedTheRecordedJointStatesPublishesTheRecordedClearan
   // --- replay into a fresh monitor on replay_url_ -----------------------------------------------
   Listener replayed(replay_url_);
   ASSERT_TRUE(replayed.lcm.good()) << replay_url_;
+  // No replay flag: nothing judges a message by its (recorded) utime any more.
   fresh_ = std::make_unique<ChildProcess>(
       TROCAR_DISTANCE_MONITOR_EXE,
-      // --replay: the replayed states carry their recording time, older than any freshness bound.
-      std::vector<std::string>{"--lcm-url", replay_url_, "--arm", arm_path, "--scenario", scenario, "--replay"},
+      std::vector<std::string>{"--lcm-url", replay_url_, "--arm", arm_path, "--scenario", scenario},
       log_path("fresh_monitor"));
   ASSERT_TRUE(pump_until(replayed.lcm, [&] { return replayed.is_running("distance_monitor"); }, 10.0));
-  player_ = std::make_unique<ChildProcess>(
-      TROCAR_LCM_LOGPLAYER,
-      std::vector<std::string>{"--lcm-url=" + replay_url_, "--regexp=^TROCAR_(JOINT_STATE|INCISION)$", recording},
-      log_path("lcm_logplayer"));
-  const double deadline = monotonic_s() + 120.0;
-  while (player_->running() && monotonic_s() < deadline) replayed.lcm.handleTimeout(5);
-  const ExitStatus played = player_->wait(1.0);
-  ASSERT_TRUE(played.exited && played.code == 0) << "lcm-logplayer did not finish";
-  pump_for(replayed.lcm, 0.5);  // the last clearances
+  auto play = [&](const std::string& tag) {
+    player_ = std::make_unique<ChildProcess>(
+        TROCAR_LCM_LOGPLAYER,
+        std::vector<std::string>{"--lcm-url=" + replay_url_, "--regexp=^TROCAR_(JOINT_STATE|INCISION)$", recording},
+        log_path("lcm_logplayer_" + tag));
+    const double deadline = monotonic_s() + 120.0;
+    while (player_->running() && monotonic_s() < deadline) replayed.lcm.handleTimeout(5);
+    const ExitStatus played = player_->wait(1.0);
+    EXPECT_TRUE(played.exited && played.code == 0) << "lcm-logplayer did not finish";
+    pump_for(replayed.lcm, 0.5);  // the last clearances
+  };
+  play("first");
   EXPECT_GT(replayed.states, 0) << "lcm-logplayer published no joint state on " << replay_url_;
+  const std::map<int64_t, clearance_t> first_pass = replayed.clearance;
+  const std::size_t first_count = first_pass.size();
+
+  // The same recording again into the same monitor: every message a replay of one it took.
+  replayed.clearance.clear();
+  play("second");
+  EXPECT_TRUE(pump_until(
+      replayed.lcm,
+      [&] { return replayed.monitor_heartbeat.find("TROCAR_JOINT_STATE.replayed=") != std::string::npos; }, 3.0))
+      << replayed.monitor_heartbeat;
+  EXPECT_TRUE(replayed.clearance.empty()) << replayed.clearance.size()
+                                          << " clearances from replayed joint states: replays were applied";
   const ExitStatus exit = fresh_->stop(SIGTERM, 5.0);
   EXPECT_TRUE(exit.exited && exit.code == 0) << fresh_->log_path();
+  replayed.clearance = first_pass;
 
   // --- compare ------------------------------------------------------------------------------------
   int64_t matched = 0;
@@ -234,7 +255,7 @@ TEST_F(Replay, AFreshMonitorFedTheRecordedJointStatesPublishesTheRecordedClearan
     ASSERT_NEAR(got.joint_limit_metric, want.joint_limit_metric, kClearanceTol) << "joint_state_seq " << seq;
   }
   std::cout << "recorded " << rec.clearance.size() << " clearances (min " << lowest << " m, max " << highest
-            << " m), replayed monitor published " << replayed.clearance.size() << ", matched " << matched << "\n";
+            << " m), replayed monitor published " << first_count << ", matched " << matched << "\n";
   // Local multicast loses next to nothing; half is a loose floor that still proves the replay ran.
   EXPECT_GT(matched, static_cast<int64_t>(rec.clearance.size()) / 2);
 }

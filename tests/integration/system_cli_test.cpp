@@ -15,6 +15,7 @@
 #include <lcm/lcm-cpp.hpp>
 
 #include "process.hpp"
+#include "system_support.hpp"
 #include "trocar/heartbeat_t.hpp"
 #include "trocar/launch/supervisor.hpp"
 #include "trocar/rcm_status_t.hpp"
@@ -36,7 +37,8 @@ constexpr int32_t kMonitorPid = 5000;     // pids the stand-ins announce in thei
 constexpr int32_t kControllerPid = 5001;
 
 //! Stand-in participants of the stop latch on one URL: a distance monitor (safety_t at 10 Hz)
-//! and, when `controller`, an rcm_controller (rcm_status_t at 20 Hz), both with heartbeats.
+//! and, when `controller`, an rcm_controller (rcm_status_t at 20 Hz), both with heartbeats, all
+//! signed with the system key by one writer.
 struct FakeLatch {
   // The monitor:
   int stops_to_drop = 0;  //!< REQUEST_STOPs it ignores before latching on the next
@@ -49,7 +51,9 @@ struct FakeLatch {
   bool controller_latched = false;
 
   int64_t stops = 0, clears = 0;  // requests received [count]
-  int64_t clear_utime = 0, clear_seq = -1, controller_clear_seq = -1;
+  int64_t misdirected_clears = 0;  // clears that did not name this monitor and its latch [count]
+  int64_t clear_writer = 0, clear_seq = -1, controller_clear_seq = -1;
+  int64_t latch_id = 0;  // latches the monitor set [count]
 
   explicit FakeLatch(const std::string& url) : lcm_(url) {
     lcm_.subscribe("TROCAR_SAFETY_COMMAND", &FakeLatch::on_command, this);
@@ -57,14 +61,18 @@ struct FakeLatch {
   void on_command(const lcm::ReceiveBuffer*, const std::string&, const safety_command_t* msg) {
     if (msg->request == safety_command_t::REQUEST_STOP) {
       ++stops;
-      if (stops > stops_to_drop) monitor_latched = true;
+      if (stops > stops_to_drop && !monitor_latched) {
+        monitor_latched = true;
+        ++latch_id;
+      }
       if (controller_latches) controller_latched = true;
     } else {
       ++clears;
+      if (msg->target_writer != writer_.id() || msg->target_latch != latch_id) ++misdirected_clears;
       controller_clear_seq = msg->seq;  // the controller remembers the clear it received
       if (accepts_clear) {
         monitor_latched = false;
-        clear_utime = msg->utime;
+        clear_writer = msg->auth.writer;
         clear_seq = msg->seq;
       }
     }
@@ -89,9 +97,10 @@ struct FakeLatch {
         s.cause = monitor_latched ? safety_t::CAUSE_OPERATOR : safety_t::CAUSE_NONE;
         s.reason = monitor_latched ? "operator stop" : "";
         s.source = "distance_monitor";
-        s.clear_utime = clear_utime;
+        s.clear_writer = clear_writer;
         s.clear_seq = clear_seq;
-        lcm_.publish("TROCAR_SAFETY", &s);
+        s.latch_id = latch_id;
+        writer_.publish("TROCAR_SAFETY", s);
         // A follower releases on a verdict naming the clear it saw itself.
         if (controller_releases && !monitor_latched && clear_seq >= 0 && clear_seq == controller_clear_seq) {
           controller_latched = false;
@@ -107,7 +116,7 @@ struct FakeLatch {
         r.stop_latched = controller_latched;
         r.stop_cause = controller_latched ? safety_t::CAUSE_OPERATOR : safety_t::CAUSE_NONE;
         r.stop_reason = controller_latched ? "operator stop" : "";
-        lcm_.publish("TROCAR_RCM_STATUS", &r);
+        writer_.publish("TROCAR_RCM_STATUS", r);
         next_status = now + 0.05;
       }
     }
@@ -122,10 +131,11 @@ struct FakeLatch {
     hb.pid = pid;
     hb.state = "running";
     hb.period = 0.5;
-    lcm_.publish("TROCAR_HEARTBEAT", &hb);
+    writer_.publish("TROCAR_HEARTBEAT", hb);
   }
 
   lcm::LCM lcm_;
+  TestWriter writer_{lcm_};
   int64_t seq_ = 0;
 };
 
@@ -380,6 +390,7 @@ TEST_F(SystemCliTest, SafetyClearReportsWhetherTheMonitorAcceptedItAndTheControl
     SCOPED_TRACE(c.label);
     FakeLatch fake(url_);
     fake.monitor_latched = fake.controller_latched = true;
+    fake.latch_id = 3;
     fake.accepts_clear = c.accepts_clear;
     fake.controller_releases = c.controller_releases;
     std::string out;
@@ -387,6 +398,7 @@ TEST_F(SystemCliTest, SafetyClearReportsWhetherTheMonitorAcceptedItAndTheControl
     EXPECT_TRUE(s.exited && s.code == c.code) << out;
     for (const std::string& text : c.output) EXPECT_NE(out.find(text), std::string::npos) << out;
     EXPECT_EQ(fake.clears, 1) << "a clear is one deliberate request, never repeated";
+    EXPECT_EQ(fake.misdirected_clears, 0) << "the clear names the monitor's writer and latch it saw";
   }
 }
 

@@ -2,8 +2,8 @@
 
 // What the integration tests that talk to running services over LCM share: handling the test's
 // own LCM instance until a condition holds, a fixture that owns one on a unique URL, and the plan
-// and TRACK request that set the arm moving. Header-only: each test links LCM through
-// trocar::lcmtypes already.
+// and TRACK request that set the arm moving, and signing what the test publishes with the system
+// key. Header-only: each test links LCM and the bus signer through trocar_integration_support.
 
 #include <gtest/gtest.h>
 
@@ -18,8 +18,63 @@
 #include "process.hpp"
 #include "trocar/controller_request_t.hpp"
 #include "trocar/plan_t.hpp"
+#include "trocar/safety_command_t.hpp"
+#include "trocar/safety_t.hpp"
+#include "trocar/service/bus_auth.hpp"
+#include "trocar/service/lcm_node.hpp"
 
 namespace trocar::integration {
+
+//! The system key of the services a test starts: ctest sets TROCAR_KEY_FILE for every test (by
+//! hand: export TROCAR_KEY_FILE=<build>/tests/bus.key). @throw trocar::ConfigError when missing.
+inline service::BusKey system_key() { return service::BusKey::load(service::resolve_key_path("")); }
+
+//! The test process as one key holder on its bus: what it publishes is signed as a service's
+//! LcmNode signs (a writer id of its own, a counter per channel), so the services accept it.
+//! Another TestWriter on the same channel is a second writer.
+class TestWriter {
+ public:
+  //! A writer on `lcm` with the system key and a random id, or `writer` when nonzero.
+  explicit TestWriter(lcm::LCM& lcm, int64_t writer = 0) : lcm_(lcm), signer_(system_key(), writer) {}
+
+  //! Encodes, signs and publishes `msg` (its auth field is overwritten); false on failure.
+  template <typename T>
+  bool publish(const std::string& channel, const T& msg) {
+    return service::signed_publish(lcm_, signer_, channel, msg);
+  }
+  //! Writes a valid auth tail over the last service::kAuthTailSize bytes of `bytes` and publishes
+  //! them: a key holder's malformed message (see with_tail for bytes that have no room for one).
+  bool publish_bytes(const std::string& channel, std::vector<uint8_t> bytes) {
+    if (!signer_.sign(channel, bytes.data(), bytes.size())) return false;
+    return lcm_.publish(channel, bytes.data(), static_cast<unsigned>(bytes.size())) == 0;
+  }
+  //! This writer's id (auth.writer of what it publishes).
+  int64_t id() const { return signer_.writer(); }
+
+ private:
+  lcm::LCM& lcm_;
+  service::BusSigner signer_;
+};
+
+//! `bytes` followed by room for an auth tail, for TestWriter::publish_bytes.
+inline std::vector<uint8_t> with_tail(std::vector<uint8_t> bytes) {
+  bytes.resize(bytes.size() + service::kAuthTailSize, 0);
+  return bytes;
+}
+
+//! An operator's REQUEST_CLEAR of the latch `verdict` reports: it names the monitor that wrote
+//! `verdict` (auth.writer) and its latch_id, as `trocar safety clear` does.
+inline safety_command_t clear_request(const safety_t& verdict, int64_t seq, const std::string& who) {
+  safety_command_t msg{};
+  msg.utime = wall_utime();
+  msg.seq = seq;
+  msg.request = safety_command_t::REQUEST_CLEAR;
+  msg.who = who;
+  msg.reason = "test";
+  msg.target_writer = verdict.auth.writer;
+  msg.target_latch = verdict.latch_id;
+  return msg;
+}
 
 //! Handles messages on `lcm` until `pred` holds (true) or `timeout_s` [s] passed (pred's last value).
 inline bool pump_until(lcm::LCM& lcm, const std::function<bool()>& pred, double timeout_s) {
@@ -45,6 +100,13 @@ class BusTest : public testing::Test {
     url_ = udpm_url(unique_port());
     lcm_ = std::make_unique<lcm::LCM>(url_);
     ASSERT_TRUE(lcm_->good()) << url_;
+    writer_ = std::make_unique<TestWriter>(*lcm_);
+  }
+
+  //! Publishes `msg` signed by the test's writer.
+  template <typename T>
+  void publish(const std::string& channel, const T& msg) {
+    EXPECT_TRUE(writer_->publish(channel, msg)) << "publish on " << channel;
   }
 
   bool pump_until(const std::function<bool()>& pred, double timeout_s) {
@@ -54,6 +116,7 @@ class BusTest : public testing::Test {
 
   std::string url_;
   std::unique_ptr<lcm::LCM> lcm_;
+  std::unique_ptr<TestWriter> writer_;  //!< the test's key-holding writer on lcm_
 };
 
 //! A two-point plan from `q0` (measured in joint state `joint_state_seq`) that turns joint 1 by

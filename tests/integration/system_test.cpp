@@ -130,6 +130,7 @@ TEST(SystemDemo, RunsOnABusOfItsOwnNotOnTheDefaultUrlWhereAnotherSystemRuns) {
     }
   } listener{&heard};
   other.subscribe("TROCAR_HEARTBEAT", &Listener::on, &listener);
+  TestWriter other_writer(other);  // a key holder: the demo's services would accept it, if they heard it
   const fs::path out = fs::path(TROCAR_TEST_LOG_DIR) / "system_demo_own_bus_out";
   fs::remove_all(out);
   ChildProcess demo(TROCAR_EXE,
@@ -148,7 +149,7 @@ TEST(SystemDemo, RunsOnABusOfItsOwnNotOnTheDefaultUrlWhereAnotherSystemRuns) {
     if (monotonic_s() >= next) {
       hb.utime = wall_utime();
       ++hb.seq;
-      other.publish("TROCAR_HEARTBEAT", &hb);
+      other_writer.publish("TROCAR_HEARTBEAT", hb);
       next = monotonic_s() + 0.2;
     }
     other.handleTimeout(20);
@@ -303,10 +304,10 @@ TEST_F(IncisionOntoTheArm, LatchesAStopTheControllerHoldsAndTheArmStandsStill) {
   const std::vector<double> q0 = state_.positions;
   const int dof = static_cast<int>(q0.size());
   const plan_t plan = joint1_turn_plan(q0, state_.seq, "slow turn", 30.0 * kDeg, 6.0, 5.0 * kDeg);
-  lcm_->publish("TROCAR_PLAN", &plan);
+  publish("TROCAR_PLAN", plan);
   pump_for(0.2);
   controller_request_t track = track_request(plan, "system_test");
-  lcm_->publish("TROCAR_CONTROLLER_REQUEST", &track);
+  publish("TROCAR_CONTROLLER_REQUEST", track);
   ASSERT_TRUE(pump_until([this] { return status_.mode == rcm_status_t::MODE_TRACK; }, 3.0)) << "TRACK not entered";
   ASSERT_TRUE(pump_until([this, &q0] { return std::abs(state_.positions[0] - q0[0]) > 5.0 * kDeg; }, 5.0))
       << "the arm does not follow the plan";
@@ -350,7 +351,7 @@ TEST_F(IncisionOntoTheArm, LatchesAStopTheControllerHoldsAndTheArmStandsStill) {
     }
     incision.radius = radius;
     incision.tube_radius = configured.tube_radius;
-    lcm_->publish("TROCAR_INCISION", &incision);
+    publish("TROCAR_INCISION", incision);
     if (k < steps) pump_for(kIncisionStepPeriod);
   }
 
@@ -372,21 +373,19 @@ TEST_F(IncisionOntoTheArm, LatchesAStopTheControllerHoldsAndTheArmStandsStill) {
   EXPECT_GT(std::abs(state_.positions[0] - q0[0]), 5.0 * kDeg);
   EXPECT_LT(std::abs(state_.positions[0] - q0[0]), 30.0 * kDeg - 1e-3) << "the plan went on to its end";
 
-  // A clear is refused while the arm is still inside the ring: the stop stays latched.
-  safety_command_t clear{};
-  clear.utime = wall_utime();
-  clear.seq = 1;
-  clear.request = safety_command_t::REQUEST_CLEAR;
-  clear.who = "system_test";
+  // A clear (naming this monitor and its latch) is refused while the arm is still inside the
+  // ring: the stop stays latched.
+  safety_command_t clear = clear_request(safety_, 1, "system_test");
   clear.reason = "try to clear while the ring is around the forearm";
-  lcm_->publish("TROCAR_SAFETY_COMMAND", &clear);
+  publish("TROCAR_SAFETY_COMMAND", clear);
   pump_for(0.5);
   EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
   EXPECT_TRUE(safety_.latched);
+  EXPECT_EQ(safety_.clear_seq, -1) << "no clear accepted";
   // And a TRACK request is refused: the mode stays HOLD.
   track.utime = wall_utime();
   track.seq = 2;
-  lcm_->publish("TROCAR_CONTROLLER_REQUEST", &track);
+  publish("TROCAR_CONTROLLER_REQUEST", track);
   pump_for(0.5);
   EXPECT_EQ(status_.mode, rcm_status_t::MODE_HOLD);
   EXPECT_TRUE(sim_->running() && monitor_->running() && controller_->running());

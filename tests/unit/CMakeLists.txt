@@ -9,6 +9,7 @@ trocar_add_unit_test(clearance_test clearance_test.cpp LIBS trocar::distance)
 trocar_add_unit_test(report_distance_test report_distance_test.cpp LIBS trocar::distance)
 trocar_add_unit_test(bridge_protocol_test bridge_protocol_test.cpp LIBS trocar::bridge_protocol)
 trocar_add_unit_test(service_runtime_test service_runtime_test.cpp LIBS trocar::service CLI11::CLI11)
+trocar_add_unit_test(bus_auth_test bus_auth_test.cpp NO_LCM LIBS trocar::service_core)
 trocar_add_unit_test(safety_latch_test safety_latch_test.cpp NO_LCM LIBS trocar::service_core)
 trocar_add_unit_test(incision_guard_test incision_guard_test.cpp NO_LCM LIBS trocar::service_core)
 trocar_add_unit_test(peer_watch_test peer_watch_test.cpp NO_LCM LIBS trocar::service_core)
@@ -31,8 +32,10 @@ trocar_add_unit_test(planner_test planner_test.cpp LIBS trocar::planner_service 
 trocar_add_unit_test(supervisor_test supervisor_test.cpp LIBS trocar::launch)
 trocar_add_unit_test(launch_test launch_test.cpp LIBS trocar::launch trocar::lcmtypes)
 trocar_add_unit_test(status_test status_test.cpp LIBS trocar::cli)
+trocar_add_unit_test(status_rejections_test status_rejections_test.cpp LIBS trocar::cli)
 trocar_add_unit_test(teleop_test teleop_test.cpp LIBS trocar::cli)
 trocar_add_unit_test(log_reader_test log_reader_test.cpp LIBS trocar::logtools)
+trocar_add_unit_test(log_info_writers_test log_info_writers_test.cpp LIBS trocar::logtools trocar::service)
 trocar_add_unit_test(log_plot_test log_plot_test.cpp LIBS trocar::log_cli trocar::logtools)
 # trocar-bridge (hardware_bridge/bridge): calibration mapping, transports (pty flags, exclusive open,
 # hang-up), the core against the firmware's own logic (no LCM), the node with a fake line.

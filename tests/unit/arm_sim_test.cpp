@@ -41,9 +41,13 @@ ArmSimConfig exact_config() {
   return config;
 }
 
-//! A valid command at monotonic time `now` [us] (utime on the matching wall clock).
-joint_command_t command(const JointVector& q, int64_t now, int64_t seq) {
+//! auth.writer of the controller whose commands the tests send [-].
+constexpr int64_t kController = 0x0c0c000000000001;
+
+//! A valid command at monotonic time `now` [us] (utime on the matching wall clock) from `writer`.
+joint_command_t command(const JointVector& q, int64_t now, int64_t seq, int64_t writer = kController) {
   joint_command_t msg{};
+  msg.auth.writer = writer;
   msg.utime = now + kWall;
   msg.seq = seq;
   msg.mode = joint_command_t::MODE_TRACK;
@@ -234,18 +238,20 @@ TEST(ArmSim, CommandsResumeMotionAfterAHold) {
   EXPECT_NEAR(sim.positions()[0], goal[0], 1e-6);
 }
 
-TEST(ArmSim, StaleCommandIsRejectedCountedAndNotApplied) {
+TEST(ArmSim, CommandIsJudgedByItsReceiveTimeNotBySendersClock) {
+  // A controller host whose clock is 150 ms behind (or 900 ms ahead): its utime is for logs only.
   ArmSim sim(lab_arm(), exact_config(), 0);
-  const JointVector before = sim.target();
-  JointVector goal = before;
+  JointVector goal = sim.target();
   goal[0] += 5 * kDeg;
-  joint_command_t msg = command(goal, 0, 0);
-  const service::Verdict v = send(sim, msg, 150 * kMs);  // 150 ms old on arrival
-  EXPECT_EQ(v.reason, Reject::kStale);
-  EXPECT_NE(std::string(v.what()).find("old"), std::string::npos) << v.what();
-  EXPECT_EQ(sim.commands_rejected(Reject::kStale), 1);
-  EXPECT_EQ(sim.commands_accepted(), 0);
-  EXPECT_NEAR(sim.target()[0], before[0], 0.0);
+  joint_command_t behind = command(goal, 0, 0);
+  EXPECT_TRUE(send(sim, behind, 150 * kMs).ok());
+  EXPECT_NEAR(sim.target()[0], goal[0], 1e-9);
+  joint_command_t ahead = command(goal, 1'050 * kMs, 1);
+  EXPECT_TRUE(send(sim, ahead, 160 * kMs).ok());
+  goal[0] += 1 * kDeg;
+  EXPECT_TRUE(send(sim, command(goal, 170 * kMs, 2), 170 * kMs).ok()) << "the future-dated one holds nothing back";
+  EXPECT_NEAR(sim.target()[0], goal[0], 1e-9);
+  EXPECT_EQ(sim.commands_rejected(), 0);
 }
 
 TEST(ArmSim, NaNCommandIsRejectedCountedAndNotApplied) {
@@ -305,11 +311,33 @@ TEST(ArmSim, OutOfOrderCommandIsRejectedButARestartedWriterIsAccepted) {
   ArmSim sim(lab_arm(), exact_config(), 0);
   const JointVector q = sim.positions();
   ASSERT_TRUE(send(sim, command(q, 10 * kMs, 5), 10 * kMs).ok());
-  EXPECT_EQ(send(sim, command(q, 5 * kMs, 6), 12 * kMs).reason, Reject::kOutOfOrder);
-  EXPECT_EQ(send(sim, command(q, 10 * kMs, 5), 12 * kMs).reason, Reject::kOutOfOrder);
-  // A restarted controller starts at seq 0 again, with a newer utime.
-  EXPECT_TRUE(send(sim, command(q, 20 * kMs, 0), 20 * kMs).ok());
+  EXPECT_EQ(send(sim, command(q, 12 * kMs, 4), 12 * kMs).reason, Reject::kOutOfOrder);
+  EXPECT_EQ(send(sim, command(q, 12 * kMs, 5), 12 * kMs).reason, Reject::kOutOfOrder);
+  EXPECT_TRUE(send(sim, command(q, 5 * kMs, 6), 12 * kMs).ok()) << "an older utime with a newer seq is newer";
+  // A restarted controller is a new writer, counting from seq 0 again.
+  EXPECT_TRUE(send(sim, command(q, 20 * kMs, 0, kController + 1), 20 * kMs).ok());
   EXPECT_EQ(sim.command_seq(), 0);
+}
+
+TEST(ArmSim, StateMessageNamesTheWriterOfTheCommandApplied) {
+  ArmSim sim(lab_arm(), exact_config(), 0);
+  joint_state_t msg = sim.make_state_message();
+  sim.fill_state(msg, 100);
+  EXPECT_EQ(msg.command_writer, 0) << "no command applied yet";
+  EXPECT_EQ(msg.command_seq, -1);
+  ASSERT_TRUE(send(sim, command(sim.positions(), 0, 7), 0).ok());
+  sim.fill_state(msg, 101);
+  EXPECT_EQ(msg.command_writer, kController);
+  EXPECT_EQ(msg.command_seq, 7);
+  JointVector bad = sim.positions();
+  bad[0] = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_FALSE(send(sim, command(bad, 0, 8, kController + 5), 0).ok());
+  sim.fill_state(msg, 102);
+  EXPECT_EQ(msg.command_writer, kController) << "a rejected command moved nothing: not its writer";
+  ASSERT_TRUE(send(sim, command(sim.positions(), 0, 0, kController + 9), 0).ok());
+  sim.fill_state(msg, 103);
+  EXPECT_EQ(msg.command_writer, kController + 9);
+  EXPECT_EQ(msg.command_seq, 0);
 }
 
 TEST(ArmSim, StateMessageCarriesTheStateAndSequence) {
@@ -464,10 +492,11 @@ TEST(ArmSimNode, FollowsCommandsAndCountsGarbageOverMemq) {
   EXPECT_EQ(states, 201);
   EXPECT_NEAR(last_state.positions[0], goal[0], 1e-6);
   EXPECT_EQ(last_state.command_seq, 400 * kMs);
-  EXPECT_EQ(node.node().rejected("TROCAR_JOINT_COMMAND", Reject::kUndecodable), 3);
+  EXPECT_EQ(last_state.command_writer, node.node().writer());  // the test signs through the node
+  EXPECT_EQ(node.node().rejected("TROCAR_JOINT_COMMAND", Reject::kUnsigned), 3);
   EXPECT_EQ(node.sim().commands_accepted(), 41);
   EXPECT_NE(heartbeat_state.find("running; motion=tracking"), std::string::npos) << heartbeat_state;
-  EXPECT_NE(heartbeat_state.find("TROCAR_JOINT_COMMAND.undecodable=3"), std::string::npos)
+  EXPECT_NE(heartbeat_state.find("TROCAR_JOINT_COMMAND.unsigned=3"), std::string::npos)
       << heartbeat_state;
 }
 

@@ -20,6 +20,11 @@ namespace {
 
 using service::kSafetyCommandMaxAge;
 
+// auth.writer of the bridge's inputs, as their LcmNode would sign them.
+constexpr int64_t kController = 0x0c0c000000000001;  //!< rcm_controller
+constexpr int64_t kMonitor = 0x3030000000000001;     //!< distance_monitor
+constexpr int64_t kOperator = 0x0b0b000000000001;    //!< one `trocar safety` invocation
+
 constexpr int64_t kMs = 1000;                     // [us]
 constexpr int64_t kTick = 20 * kMs;               // 50 Hz [us]
 constexpr int64_t kWall = 1'700'000'000'000'000;  // wall clock = monotonic + kWall [us]
@@ -76,6 +81,7 @@ class Rig {
     c.num_joints = 6;
     c.positions = q;
     c.velocities.assign(6, 0.0);
+    c.auth.writer = command_writer;
     const service::Verdict v = core_.on_command(c, now_, kWall + now_);
     pump();
     return v;
@@ -90,13 +96,14 @@ class Rig {
     s.latched = state == safety_t::STATE_STOP;
     s.reason = state == safety_t::STATE_STOP ? "link 4 clearance 0.001 m < 0.002 m" : "";
     s.source = "distance_monitor";
-    s.clear_utime = accepted_.utime;
+    s.clear_writer = accepted_.writer;
     s.clear_seq = accepted_.seq;
+    s.auth.writer = monitor_writer;
     const service::Verdict v = core_.on_safety(s, now_, kWall + now_);
     pump();
     return v;
   }
-  //! An operator's safety command sent `age` [us] ago; returns its id.
+  //! An operator's safety command stamped `age` [us] ago by its sender's clock; returns its id.
   service::ClearId operate(std::int8_t request, int64_t age = 0, service::Verdict* verdict = nullptr) {
     safety_command_t c{};
     c.utime = kWall + now_ - age;
@@ -104,10 +111,11 @@ class Rig {
     c.request = request;
     c.who = "test";
     c.reason = "unit test";
+    c.auth.writer = kOperator;
     const service::Verdict v = core_.on_safety_command(c, now_, kWall + now_);
     if (verdict != nullptr) *verdict = v;
     pump();
-    return {c.utime, c.seq};
+    return {kOperator, c.seq};
   }
   //! The monitor accepts `clear`: its verdicts name it from now on.
   void accept(const service::ClearId& clear) { accepted_ = clear; }
@@ -190,6 +198,9 @@ class Rig {
   bool delay_replies = false;
   //! Disarm packets still to be lost on the line (not reaching the firmware) [count].
   int lose_disarms = 0;
+  //! auth.writer of the monitor's verdicts (a restart is a new one) and of the commands.
+  int64_t monitor_writer = kMonitor;
+  int64_t command_writer = kController;
 
  private:
   void deliver(const wire::Packet& reply) { core_.on_frame(wire::Status::kOk, reply, now_); }
@@ -291,7 +302,7 @@ TEST(BridgeCore, AClearTheMonitorDidNotAcceptReleasesNothingWhateverComesNext) {
   rig.step();
   ASSERT_TRUE(rig.core().latch().latched());
   const service::ClearId refused = rig.operate(safety_command_t::REQUEST_CLEAR);  // the monitor refuses it
-  rig.accept({refused.utime, refused.seq + 7});  // it names another clear (one it accepted elsewhere)
+  rig.accept({refused.writer, refused.seq + 7});  // it names another clear (one it accepted elsewhere)
   rig.run(kPoseB, 10);
   rig.monitor(safety_t::STATE_STOP, safety_t::CAUSE_CLEARANCE);  // and a later stop
   rig.accept(refused);
@@ -367,33 +378,75 @@ TEST(BridgeCore, ASilentMonitorIsALatchedStopOnceItWasSeen) {
   EXPECT_FALSE(rig.core().armed()) << "the monitor's return is no clear";
 }
 
-TEST(BridgeCore, ARestartedMonitorIsALatchedStop) {
+TEST(BridgeCore, ARestartedMonitorIsALatchedStopEvenWhenItsSeqContinuesUpward) {
   Rig rig(auto_arm());
   rig.run(kPoseA, 20);
   ASSERT_TRUE(rig.core().armed());
-  rig.monitor(safety_t::STATE_OK, safety_t::CAUSE_NONE, 0);  // seq back to 0, newer utime
+  rig.monitor_writer = kMonitor + 1;  // a new monitor process; its seq goes on upward
+  rig.monitor(safety_t::STATE_OK, safety_t::CAUSE_NONE, 1'000);
   EXPECT_TRUE(rig.core().latch().latched());
   EXPECT_EQ(rig.core().latch().cause(), safety_t::CAUSE_MONITOR_LOST);
   EXPECT_FALSE(rig.core().armed());
+  EXPECT_EQ(rig.fw().state(), wire::ArmState::kDisarmed);
 }
 
-TEST(BridgeCore, SafetyCommandsOlderThanTheOneAgeLimitAreRefused) {
+TEST(BridgeCore, TheSameMonitorWhoseSeqStartsLowerIsOutOfOrderNotARestart) {
+  Rig rig(auto_arm());
+  rig.run(kPoseA, 20);
+  ASSERT_TRUE(rig.core().armed());
+  const service::Verdict v = rig.monitor(safety_t::STATE_STOP, safety_t::CAUSE_CLEARANCE, 0);  // an old seq
+  EXPECT_EQ(v.reason, service::Reject::kOutOfOrder) << v.what();
+  EXPECT_FALSE(rig.core().latch().latched()) << "a replayed STOP is dropped; the live monitor decides";
+}
+
+TEST(BridgeCore, SafetyCommandsAreAppliedWhateverTheirSendersClockSays) {
+  // The old gate refused commands more than 1 s old by their utime: an operator host whose clock
+  // is behind could not stop the arm. A clear is applied once per (writer, seq).
   Rig rig(auto_arm());
   rig.run(kPoseA, 20);
   service::Verdict v;
   rig.operate(safety_command_t::REQUEST_STOP, kSafetyCommandMaxAge + kMs, &v);
-  EXPECT_EQ(v.reason, service::Reject::kStale) << v.what();
-  EXPECT_TRUE(rig.core().armed());
-  rig.operate(safety_command_t::REQUEST_STOP, kSafetyCommandMaxAge - 10 * kMs, &v);
   EXPECT_TRUE(v.ok()) << v.what();
   EXPECT_FALSE(rig.core().armed());
-  // A clear 1.5 s old (accepted by the bridge's old 2 s limit) is refused; the monitor naming it
-  // releases nothing.
-  const service::ClearId old_clear = rig.operate(safety_command_t::REQUEST_CLEAR, 1'500 * kMs, &v);
-  EXPECT_EQ(v.reason, service::Reject::kStale) << v.what();
-  rig.accept(old_clear);
-  rig.run(kPoseA, 10);
+  EXPECT_EQ(rig.core().latch().cause(), safety_t::CAUSE_OPERATOR);
+  const service::ClearId clear = rig.operate(safety_command_t::REQUEST_CLEAR, 3'600'000 * kMs, &v);
+  EXPECT_TRUE(v.ok()) << v.what();
+  rig.accept(clear);
+  rig.run(kPoseA, 60);
+  EXPECT_FALSE(rig.core().latch().latched());
+  EXPECT_TRUE(rig.core().armed());
+}
+
+TEST(BridgeCore, AWriterFaultLatchesDisarmsAndHoldsUntilAVerdictNamesAnAcceptedClear) {
+  Rig rig(auto_arm());
+  rig.run(kPoseA, 60);
+  ASSERT_TRUE(rig.core().armed());
+  rig.core().on_writer_fault("TROCAR_JOINT_COMMAND: second live writer 00000000000000b2 besides the authorised "
+                             "0c0c000000000001",
+                             rig.now());
+  rig.step();
   EXPECT_TRUE(rig.core().latch().latched());
+  EXPECT_EQ(rig.core().latch().cause(), safety_t::CAUSE_WRITER);
+  EXPECT_FALSE(rig.core().armed());
+  EXPECT_EQ(rig.fw().state(), wire::ArmState::kDisarmed);
+  rig.run(kPoseB, 30);  // commands and OKs (naming no clear) go on
+  EXPECT_FALSE(rig.core().armed());
+  EXPECT_EQ(rig.applied(), rig.expected(kPoseA)) << "pulses held";
+  EXPECT_TRUE(rig.status().stop_latched);
+  EXPECT_EQ(rig.status().stop_cause, safety_t::CAUSE_WRITER);
+  rig.clear();
+  rig.run(kPoseB, 60);
+  EXPECT_FALSE(rig.core().latch().latched());
+  EXPECT_TRUE(rig.core().armed());
+}
+
+TEST(BridgeCore, JointStateNamesTheWriterOfTheCommandApplied) {
+  Rig rig(auto_arm());
+  EXPECT_EQ(rig.state().command_writer, 0);
+  rig.run(kPoseA, 60);
+  ASSERT_TRUE(rig.core().armed());
+  EXPECT_EQ(rig.state().command_writer, kController);
+  EXPECT_GE(rig.state().command_seq, 0);
 }
 
 TEST(BridgeCore, AnOperatorStopAfterAClearFromAClockAheadStillLatches) {

@@ -233,7 +233,7 @@ class BridgeTest : public ::testing::Test {
     s.latched = state == safety_t::STATE_STOP;
     s.reason = state == safety_t::STATE_STOP ? "link 4 clearance 0.001 m < 0.002 m" : "";
     s.source = "distance_monitor";
-    s.clear_utime = accepted_clear_utime_;
+    s.clear_writer = accepted_clear_writer_;
     s.clear_seq = accepted_clear_seq_;
     bridge_->node().publish("TROCAR_SAFETY", s);
   }
@@ -247,7 +247,7 @@ class BridgeTest : public ::testing::Test {
     c.velocities.assign(6, 0.0);
     bridge_->node().publish("TROCAR_JOINT_COMMAND", c);
   }
-  //! An operator's safety command sent `age` [us] ago.
+  //! An operator's safety command stamped `age` [us] ago by its sender's clock.
   safety_command_t operate(std::int8_t request, int64_t age = 0) {
     safety_command_t c{};
     c.utime = clock_.wall_utime() - age;
@@ -261,7 +261,7 @@ class BridgeTest : public ::testing::Test {
   void request_clear(bool accepted = true, int64_t age = 0) {
     const safety_command_t c = operate(safety_command_t::REQUEST_CLEAR, age);
     if (accepted) {
-      accepted_clear_utime_ = c.utime;
+      accepted_clear_writer_ = bridge_->node().writer();  // the test sends it through the bridge's node
       accepted_clear_seq_ = c.seq;
     }
   }
@@ -297,7 +297,7 @@ class BridgeTest : public ::testing::Test {
   std::vector<joint_state_t> states_;
   std::vector<bridge_status_t> statuses_;
   int64_t safety_seq_ = 0, command_seq_ = 0, clear_seq_ = 0;
-  int64_t accepted_clear_utime_ = 0, accepted_clear_seq_ = -1;
+  int64_t accepted_clear_writer_ = 0, accepted_clear_seq_ = -1;
 };
 
 TEST_F(BridgeTest, ConnectsSendsTheCalibrationLimitsAndMovesNothingUntilArmed) {
@@ -336,6 +336,7 @@ TEST_F(BridgeTest, AutoArmForwardsCalibratedPulsesAndPublishesTheAppliedAngles) 
     EXPECT_NEAR(s.velocities[i], 0.0, 1e-9) << i;
   }
   EXPECT_GE(s.command_seq, 0);
+  EXPECT_EQ(s.command_writer, bridge_->node().writer()) << "who moved the arm: the commands' signer";
   EXPECT_GE(bridge_->status().round_trip_time, 0.0);
   EXPECT_TRUE(statuses_.back().armed);
   // Moving: velocity by finite difference of the applied pulses over the firmware clock.
@@ -447,27 +448,37 @@ TEST_F(BridgeTest, ASilentMonitorIsALatchedStopThatDisarms) {
   EXPECT_EQ(fw_.applied, held);
 }
 
-// Finding: a restarted monitor (seq back to 0) was just a newer writer.
-TEST_F(BridgeTest, ARestartedMonitorIsALatchedStop) {
+// A second monitor on the safety channel while the first is live (a restart faster than the
+// 1 s live window, or a key holder posing as the monitor): a writer stop naming both, disarmed.
+TEST_F(BridgeTest, ASecondLiveMonitorIsAWriterStopThatDisarms) {
   make_armed_at_a();
-  safety_seq_ = 0;
+  service::BusSigner second(bridge_->node().key(), 0x000000000000a002);
+  safety_t ok{};
+  ok.utime = clock_.wall_utime();
+  ok.seq = 1'000'000;
+  ok.state = safety_t::STATE_OK;
+  ok.source = "distance_monitor";
+  ok.clear_seq = -1;
+  ASSERT_TRUE(service::signed_publish(bridge_->node().lcm(), second, "TROCAR_SAFETY", ok));
+  step();
+  EXPECT_EQ(bridge_->node().rejected("TROCAR_SAFETY", service::Reject::kSecondWriter), 1);
+  EXPECT_FALSE(bridge_->armed());
+  EXPECT_EQ(statuses_.back().stop_cause, safety_t::CAUSE_WRITER);
+  EXPECT_NE(statuses_.back().stop_reason.find("000000000000a002"), std::string::npos) << statuses_.back().stop_reason;
   run_commanded(kPoseB, 10);
   EXPECT_FALSE(bridge_->armed());
-  EXPECT_EQ(statuses_.back().stop_cause, safety_t::CAUSE_MONITOR_LOST);
   EXPECT_EQ(fw_.applied, expected(kPoseA));
 }
 
-// Finding: the bridge accepted a safety command up to 2 s old, every other service 1 s.
-TEST_F(BridgeTest, AClearOlderThanOneSecondIsRefused) {
+// Issue 10: the sender's clock is not looked at; the bridge's old 2 s (then 1 s) age limit refused
+// the clear of an operator host whose clock is behind.
+TEST_F(BridgeTest, AClearDatedInThePastBySendersClockIsApplied) {
   make();
   run_commanded(kPoseA, 10);
   request_clear(true, 1'500 * kMs);
-  run_commanded(kPoseA, 20);
-  EXPECT_FALSE(bridge_->armed());
-  EXPECT_EQ(bridge_->node().rejected("TROCAR_SAFETY_COMMAND", service::Reject::kStale), 1);
-  request_clear(true, 900 * kMs);
-  run_commanded(kPoseA, 5);
+  run_commanded(kPoseA, 60);
   EXPECT_TRUE(bridge_->armed());
+  EXPECT_EQ(bridge_->node().rejected_total(), 0) << bridge_->node().rejection_summary();
 }
 
 // Finding: the bridge had no step check; a far command went out whole.

@@ -70,7 +70,8 @@ class ControllerCoreTest : public testing::Test {
 
   //! One verdict of the stand-in monitor: `state`, naming the clear it accepted last.
   Verdict verdict(int8_t state, int64_t seq) {
-    return core_->on_safety(test::monitor_verdict(state, wall(), seq, accepted_), now_, wall());
+    return core_->on_safety(test::monitor_verdict(state, wall(), seq, accepted_, "distance_monitor", monitor_writer_),
+                            now_, wall());
   }
   //! The monitor's state changes to `state`: sent now, then repeated at 10 Hz by step().
   Verdict safety(int8_t state) {
@@ -84,7 +85,7 @@ class ControllerCoreTest : public testing::Test {
   void clear_accepted() {
     const safety_command_t clear = operator_command(safety_command_t::REQUEST_CLEAR);
     EXPECT_TRUE(core_->on_safety_command(clear, now_, wall()).ok());
-    accepted_ = ClearId{clear.utime, clear.seq};
+    accepted_ = ClearId{clear.auth.writer, clear.seq};
   }
 
   Verdict request(int8_t mode, double rcm_gain = 0.0, double time_scale = 1.0) {
@@ -270,6 +271,7 @@ class ControllerCoreTest : public testing::Test {
   int64_t plan_seq_ = 0;
   int64_t steps_ = 0;
   ClearId accepted_{};                         // the clear the stand-in monitor names
+  int64_t monitor_writer_ = test::kMonitorWriter;  // auth.writer of the stand-in monitor
   bool monitor_on_ = true;                     // the stand-in monitor publishes at 10 Hz
   bool frozen_ = false;                        // the stand-in arm ignores its commands
   double lag_ = 0.0;                           // first-order lag of the stand-in arm, 0 = none [s]
@@ -373,8 +375,8 @@ TEST_F(ControllerCoreTest, BadJointStatesAreRejectedAndNeverCommanded) {
   EXPECT_EQ(core_->on_state(wide, now_, wall()).reason, Reject::kSizeMismatch);
   msg.positions.assign(q_arm_.data(), q_arm_.data() + q_arm_.size());
   msg.positions[0] += 0.01;
-  msg.utime = wall() - 1'000'000;
-  EXPECT_EQ(core_->on_state(msg, now_, wall()).reason, Reject::kStale);
+  msg.seq = state_seq_ - 1;  // a replay of the last state's seq with other positions
+  EXPECT_EQ(core_->on_state(msg, now_, wall()).reason, Reject::kOutOfOrder);
   step(false);
   for (int i = 0; i < arm_.dof(); ++i) EXPECT_NEAR(command_.positions[static_cast<std::size_t>(i)], held[i], kTol);
   EXPECT_EQ(core_->state_seq(), state_seq_ - 1);
@@ -814,16 +816,15 @@ TEST_F(ControllerCoreTest, OperatorStopLatchesAndHoldsWithoutAMonitorStop) {
   EXPECT_TRUE(request(controller_request_t::MODE_RCM).ok());
 }
 
-TEST_F(ControllerCoreTest, OperatorSafetyCommandOlderThanTheOneAgeLimitIsRejected) {
+TEST_F(ControllerCoreTest, OperatorStopIsAppliedWhateverItsSendersClockSays) {
+  // The old gate refused a stop more than 1 s old by its utime: an operator host whose clock is
+  // behind could not stop the arm. The sender's clock is not looked at any more.
   for (int i = 0; i < 5; ++i) step();
   safety_command_t stop = operator_command(safety_command_t::REQUEST_STOP);
-  stop.utime = wall() - service::kSafetyCommandMaxAge - 1000;
-  EXPECT_EQ(core_->on_safety_command(stop, now_, wall()).reason, Reject::kStale);
-  EXPECT_FALSE(core_->latch().latched());
-  stop = operator_command(safety_command_t::REQUEST_STOP);
-  stop.utime = wall() - service::kSafetyCommandMaxAge + 1000;
+  stop.utime = wall() - 3'600'000'000;  // an hour behind
   EXPECT_TRUE(core_->on_safety_command(stop, now_, wall()).ok());
   EXPECT_TRUE(core_->latch().latched());
+  EXPECT_EQ(core_->latch().cause(), safety_t::CAUSE_OPERATOR);
 }
 
 // Finding: a silent monitor only held the arm (no latch); when it came back, motion was allowed again.
@@ -855,13 +856,15 @@ TEST_F(ControllerCoreTest, SilentMonitorLatchesAStopThatOnlyAnAcceptedClearRelea
   EXPECT_TRUE(request(controller_request_t::MODE_RCM).ok());
 }
 
-// Finding: a restarted monitor (seq back) was not noticed; its OK is no evidence of safety.
+// Finding: a restarted monitor was not noticed; its OK is no evidence of safety. A restart is a new
+// writer on the safety channel, whatever its seq does.
 TEST_F(ControllerCoreTest, RestartedMonitorLatchesAStopAndItsOkAloneReleasesNothing) {
   monitor_seq_ = 500;
   enter_rcm();
   for (int i = 0; i < 100; ++i) step();
   EXPECT_EQ(core_->mode(), ControllerMode::kRcm);
   monitor_seq_ = 0;  // a new monitor process, counting from 0, naming no clear
+  ++monitor_writer_;
   accepted_ = ClearId{};
   safety(safety_t::STATE_OK);
   EXPECT_EQ(core_->mode(), ControllerMode::kHold);
@@ -871,6 +874,58 @@ TEST_F(ControllerCoreTest, RestartedMonitorLatchesAStopAndItsOkAloneReleasesNoth
   clear_accepted();  // the new monitor accepts a clear sent after the restart
   for (int i = 0; i < 50; ++i) step();
   EXPECT_FALSE(core_->latch().latched());
+}
+
+// A restart is told by the writer id: a new monitor (or a key holder posing as one) whose seq goes
+// on upward from the old one's is still a new writer on the safety channel, and a stop.
+TEST_F(ControllerCoreTest, RestartedMonitorIsANewWriterEvenWhenItsSeqContinuesUpward) {
+  enter_rcm();
+  for (int i = 0; i < 100; ++i) step();
+  ASSERT_EQ(core_->mode(), ControllerMode::kRcm);
+  ++monitor_writer_;  // monitor_seq_ goes on counting up
+  safety(safety_t::STATE_OK);
+  EXPECT_EQ(core_->mode(), ControllerMode::kHold);
+  EXPECT_TRUE(core_->latch().latched());
+  EXPECT_EQ(core_->latch().cause(), safety_t::CAUSE_MONITOR_LOST);
+  EXPECT_EQ(request(controller_request_t::MODE_RCM).reason, Reject::kWrongMode);
+}
+
+// The LcmNode saw a second live writer (or a new one) on an input channel: a latched stop that
+// holds the arm until a monitor verdict names a clear this controller received after it.
+TEST_F(ControllerCoreTest, WriterFaultLatchesCauseWriterAndHoldsUntilAVerdictNamesAnAcceptedClear) {
+  enter_rcm();
+  run(20, 0.01);
+  publish_state();
+  const JointVector measured = q_arm_;
+  core_->on_writer_fault("TROCAR_TOOL_MOTION: second live writer 00000000000000b2 besides the authorised "
+                         "00000000000000a1",
+                         now_);
+  EXPECT_EQ(core_->mode(), ControllerMode::kHold);
+  EXPECT_TRUE(core_->latch().latched());
+  EXPECT_EQ(core_->latch().cause(), safety_t::CAUSE_WRITER);
+  EXPECT_NE(std::string(core_->latch().reason()).find("00000000000000b2"), std::string::npos) << core_->latch().reason();
+  run(100, 0.02);  // v_u keeps coming, the monitor keeps saying OK (naming no clear)
+  EXPECT_LT((q_arm_ - measured).norm(), kTol) << "no motion while the writer stop is latched";
+  EXPECT_TRUE(status_.stop_latched);
+  EXPECT_EQ(status_.stop_cause, safety_t::CAUSE_WRITER);
+  EXPECT_EQ(request(controller_request_t::MODE_RCM).reason, Reject::kWrongMode);
+  clear_accepted();
+  EXPECT_TRUE(core_->latch().latched()) << "the clear alone releases nothing";
+  safety(safety_t::STATE_OK);
+  EXPECT_FALSE(core_->latch().latched());
+  EXPECT_TRUE(request(controller_request_t::MODE_RCM).ok());
+}
+
+// Issue 10: a joint state dated 0.9 s ahead (a host whose clock runs ahead, or a forger with the key)
+// made every real state after it "out of order" and held the controller. Order is (writer, seq).
+TEST_F(ControllerCoreTest, JointStateDatedInTheFutureDoesNotHoldBackTheOnesAfterIt) {
+  q_arm_ = approach_pose();
+  for (int i = 0; i < 5; ++i) step();
+  joint_state_t ahead = test::controller_state(q_arm_, wall() + 900'000, state_seq_++);
+  EXPECT_TRUE(core_->on_state(ahead, now_, wall()).ok());
+  for (int i = 0; i < 50; ++i) step();  // 100 ms of states stamped by a correct clock
+  EXPECT_EQ(core_->state_seq(), state_seq_ - 1);
+  EXPECT_TRUE(request(controller_request_t::MODE_RCM).ok()) << "the states are fresh: motion is allowed";
 }
 
 // A clear the monitor refused releases nothing, whatever comes after it.
@@ -887,13 +942,15 @@ TEST_F(ControllerCoreTest, RefusedClearReleasesNothingInAnyOrderOfLaterMessages)
   EXPECT_TRUE(core_->latch().latched());
   accepted_ = ClearId{};  // ... or the monitor restarts and names none
   monitor_seq_ = 0;
+  ++monitor_writer_;
   safety(safety_t::STATE_OK);
   for (int i = 0; i < 100; ++i) step();
   EXPECT_TRUE(core_->latch().latched());
   // ... or (review 1.10) a restarted monitor names the clear the old one refused: the controller
   // received it before the restart, and a new monitor's acceptance of it is no evidence of safety.
-  accepted_ = ClearId{c1.utime, c1.seq};
+  accepted_ = ClearId{c1.auth.writer, c1.seq};
   monitor_seq_ = 0;
+  ++monitor_writer_;
   safety(safety_t::STATE_OK);
   for (int i = 0; i < 100; ++i) step();
   EXPECT_TRUE(core_->latch().latched());
@@ -916,7 +973,7 @@ TEST_F(ControllerCoreTest, MonitorOkNamingAClearBeforeTheClearArrivesReleasesOnl
   for (int i = 0; i < 5; ++i) step();
   safety(safety_t::STATE_STOP);
   const safety_command_t clear = operator_command(safety_command_t::REQUEST_CLEAR);
-  accepted_ = ClearId{clear.utime, clear.seq};  // the monitor got the clear first
+  accepted_ = ClearId{clear.auth.writer, clear.seq};  // the monitor got the clear first
   safety(safety_t::STATE_OK);
   EXPECT_TRUE(core_->latch().latched());  // this controller has not seen that clear yet
   EXPECT_TRUE(core_->on_safety_command(clear, now_, wall()).ok());
@@ -937,8 +994,9 @@ TEST_F(ControllerCoreTest, AStopOrALatchedVerdictNamingTheClearDoesNotRelease) {
   latched.state = safety_t::STATE_WARN;
   latched.latched = true;
   latched.source = "distance_monitor";
-  latched.clear_utime = accepted_.utime;
+  latched.clear_writer = accepted_.writer;
   latched.clear_seq = accepted_.seq;
+  latched.auth.writer = monitor_writer_;
   EXPECT_TRUE(core_->on_safety(latched, now_, wall()).ok());
   EXPECT_TRUE(core_->latch().latched());
   safety(safety_t::STATE_OK);
@@ -980,13 +1038,14 @@ TEST_F(ControllerCoreTest, SafetyFromAnotherSourceIsRejectedAndCannotClearOrCaus
   intruder.seq = 1'000'000;  // far ahead of the monitor's seq: must not block it
   intruder.state = safety_t::STATE_STOP;
   intruder.source = "teleop";
+  intruder.auth.writer = 0x7e1e000000000001;
   EXPECT_EQ(core_->on_safety(intruder, now_, wall()).reason, Reject::kOutOfRange);
   EXPECT_EQ(core_->mode(), ControllerMode::kRcm);
   safety(safety_t::STATE_STOP);  // the monitor's own stop is obeyed
   EXPECT_EQ(core_->mode(), ControllerMode::kHold);
   clear_accepted();
   intruder.state = safety_t::STATE_OK;
-  intruder.clear_utime = accepted_.utime;
+  intruder.clear_writer = accepted_.writer;
   intruder.clear_seq = accepted_.seq;
   for (const char* source : {"teleop", ""}) {
     intruder.source = source;
@@ -1008,6 +1067,7 @@ TEST_F(ControllerCoreTest, MotionIsRefusedWhileTheMonitorIsNotEvaluatingTheClear
   warn.cause = safety_t::CAUSE_STALE_INPUT;
   warn.source = "distance_monitor";
   warn.clear_seq = -1;
+  warn.auth.writer = monitor_writer_;
   ASSERT_TRUE(core_->on_safety(warn, now_, wall()).ok());
   EXPECT_EQ(request(controller_request_t::MODE_RCM).reason, Reject::kWrongMode);
   safety(safety_t::STATE_OK);
@@ -1205,7 +1265,7 @@ TEST_F(ControllerCoreTest, OperatorStopLatchesAfterAClearFromAHostWhoseClockIsAh
   EXPECT_EQ(core_->latch().cause(), safety_t::CAUSE_OPERATOR);
   // A clear is applied once: the same one again is a replay, and cannot release the new stop.
   EXPECT_EQ(core_->on_safety_command(clear, now_, wall()).reason, Reject::kOutOfOrder);
-  accepted_ = ClearId{clear.utime, clear.seq};
+  accepted_ = ClearId{clear.auth.writer, clear.seq};
   safety(safety_t::STATE_OK);
   EXPECT_TRUE(core_->latch().latched());
 }

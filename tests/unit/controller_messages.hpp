@@ -23,6 +23,10 @@
 
 namespace trocar::test {
 
+// auth.writer of the controller's inputs, as their LcmNode would sign them.
+inline constexpr int64_t kMonitorWriter = 0x3030000000000001;   //!< distance_monitor
+inline constexpr int64_t kOperatorWriter = 0x0b0b000000000001;  //!< one `trocar safety` invocation
+
 //! Tool tip on the ring centre, tool axis along the ring axis (as tools/trocar/experiment.cpp).
 inline JointVector approach_pose(const ArmModel& arm, const Scenario& scenario) {
   PoseIkOptions options;
@@ -84,9 +88,10 @@ inline controller_request_t controller_request(int8_t mode, int64_t utime, int64
   return msg;
 }
 
-//! A monitor verdict from `source`; a STOP is latched with CAUSE_CLEARANCE; names `clear`.
+//! A monitor verdict from `source` written by `writer`; a STOP is latched with CAUSE_CLEARANCE;
+//! names `clear`.
 inline safety_t monitor_verdict(int8_t state, int64_t utime, int64_t seq, const service::ClearId& clear,
-                                const std::string& source = "distance_monitor") {
+                                const std::string& source = "distance_monitor", int64_t writer = kMonitorWriter) {
   safety_t msg{};
   msg.utime = utime;
   msg.seq = seq;
@@ -95,19 +100,22 @@ inline safety_t monitor_verdict(int8_t state, int64_t utime, int64_t seq, const 
   msg.cause = state == safety_t::STATE_STOP ? safety_t::CAUSE_CLEARANCE : safety_t::CAUSE_NONE;
   msg.reason = state == safety_t::STATE_STOP ? "link 4 clearance 0.001 m" : "";
   msg.source = source;
-  msg.clear_utime = clear.utime;
+  msg.clear_writer = clear.writer;
   msg.clear_seq = clear.seq;
+  msg.auth.writer = writer;
   return msg;
 }
 
-//! An operator's command from "test".
-inline safety_command_t operator_command(int8_t request, int64_t utime, int64_t seq) {
+//! An operator's command from "test", written by `writer`.
+inline safety_command_t operator_command(int8_t request, int64_t utime, int64_t seq,
+                                         int64_t writer = kOperatorWriter) {
   safety_command_t msg{};
   msg.utime = utime;
   msg.seq = seq;
   msg.request = request;
   msg.who = "test";
   msg.reason = request == safety_command_t::REQUEST_STOP ? "stop now" : "cause gone";
+  msg.auth.writer = writer;
   return msg;
 }
 

@@ -9,6 +9,7 @@
 #include <limits>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "monitor_messages.hpp"
 #include "test_support.hpp"
@@ -82,9 +83,12 @@ class DistanceMonitorTest : public testing::Test {
     node().handle_pending();  // the safety_t published in response
   }
 
-  //! Sends a safety command stamped now + `age_offset` [us] with the next seq; returns it.
+  //! Sends a safety command stamped now + `age_offset` [us] with the next seq; a clear names this
+  //! monitor (its node's writer) and the latch_id of the last verdict heard, as the CLI does.
   safety_command_t send_safety_command(int8_t request, int64_t age_offset = 0) {
-    const safety_command_t msg = in_.operator_command(request, clock_.wall_utime() + age_offset);
+    return send(in_.operator_command(request, clock_.wall_utime() + age_offset, node().writer(), safety_.latch_id));
+  }
+  safety_command_t send(const safety_command_t& msg) {
     node().publish("TROCAR_SAFETY_COMMAND", msg);
     node().handle_pending();
     node().handle_pending();  // the safety_t published in response
@@ -120,7 +124,7 @@ TEST_F(DistanceMonitorTest, JointStatesArePublishedAsClearanceAndAnOkVerdictAtIt
   EXPECT_NEAR(safeties_ - before, 20, 1);
 }
 
-TEST_F(DistanceMonitorTest, ReplayModeEvaluatesRecordedStatesHoweverOldAndStillChecksTheirOrder) {
+TEST_F(DistanceMonitorTest, ReplayModeEvaluatesRecordedStatesHoweverOldAndStillChecksTheirSeqOrder) {
   DistanceMonitorConfig config;
   config.replay = true;
   make(config);
@@ -137,27 +141,29 @@ TEST_F(DistanceMonitorTest, ReplayModeEvaluatesRecordedStatesHoweverOldAndStillC
   EXPECT_EQ(clearances_, 3);
   EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
   joint_state_t replayed = state(start_pose());
-  replayed.utime -= 2 * kDay;  // older than the last one: out of order, replay or not
+  replayed.seq = in_.last_state_seq() - 1;  // not above the last one: out of order, replay or not
   node().publish("TROCAR_JOINT_STATE", replayed);
   node().handle_pending();
   EXPECT_EQ(node().rejected("TROCAR_JOINT_STATE", Reject::kOutOfOrder), 1);
   EXPECT_EQ(clearances_, 3);
 }
 
-TEST_F(DistanceMonitorTest, WithoutReplayModeARecordedStateIsStale) {
+TEST_F(DistanceMonitorTest, WithoutReplayModeAStateDatedYesterdayIsEvaluatedToo) {
+  // The sender's utime is another host's clock, for logs only: freshness is the receive time.
   make();
   joint_state_t msg = state(start_pose());
   msg.utime -= 86'400'000'000;
   node().publish("TROCAR_JOINT_STATE", msg);
   node().handle_pending();
-  EXPECT_EQ(node().rejected("TROCAR_JOINT_STATE", Reject::kStale), 1);
-  EXPECT_EQ(clearances_, 0);
+  EXPECT_EQ(node().rejected_total(), 0) << node().rejection_summary();
+  EXPECT_EQ(clearances_, 1);
 }
 
 TEST_F(DistanceMonitorTest, NaNGarbageAndOutOfOrderInputIsRejectedCountedAndNamedInTheHeartbeat) {
   make();
   run(start_pose(), 3);
   const int64_t evaluated = core().states_evaluated();
+  const int64_t last_seq = in_.last_state_seq();
   JointVector bad = start_pose();
   bad[2] = std::numeric_limits<double>::quiet_NaN();
   node().publish("TROCAR_JOINT_STATE", state(bad));
@@ -168,12 +174,14 @@ TEST_F(DistanceMonitorTest, NaNGarbageAndOutOfOrderInputIsRejectedCountedAndName
   five.names.pop_back();
   node().publish("TROCAR_JOINT_STATE", five);
   joint_state_t old = state(start_pose());
-  old.utime -= 50 * kMs;
+  old.seq = last_seq;  // the last accepted seq again
   node().publish("TROCAR_JOINT_STATE", old);
   const unsigned char garbage[] = {0xde, 0xad, 0xbe, 0xef, 0x01, 0x02, 0x03};
   node().publish_raw("TROCAR_JOINT_STATE", garbage, sizeof garbage);
   node().publish_raw("TROCAR_INCISION", garbage, sizeof garbage);
   node().publish_raw("TROCAR_JOINT_COMMAND", garbage, sizeof garbage);
+  const std::vector<unsigned char> signed_garbage(80, 0xde);  // a key holder's garbage reaches decode
+  node().publish_signed_raw("TROCAR_JOINT_STATE", signed_garbage.data(), signed_garbage.size());
   incision_t nan_incision{};
   nan_incision.utime = clock_.wall_utime();
   nan_incision.radius = std::numeric_limits<double>::quiet_NaN();
@@ -183,15 +191,16 @@ TEST_F(DistanceMonitorTest, NaNGarbageAndOutOfOrderInputIsRejectedCountedAndName
   EXPECT_EQ(node().rejected("TROCAR_JOINT_STATE", Reject::kNonFinite), 1);
   EXPECT_EQ(node().rejected("TROCAR_JOINT_STATE", Reject::kSizeMismatch), 1);
   EXPECT_EQ(node().rejected("TROCAR_JOINT_STATE", Reject::kOutOfOrder), 1);
+  EXPECT_EQ(node().rejected("TROCAR_JOINT_STATE", Reject::kUnsigned), 1);
   EXPECT_EQ(node().rejected("TROCAR_JOINT_STATE", Reject::kUndecodable), 1);
-  EXPECT_EQ(node().rejected("TROCAR_INCISION", Reject::kUndecodable), 1);
+  EXPECT_EQ(node().rejected("TROCAR_INCISION", Reject::kUnsigned), 1);
   EXPECT_EQ(node().rejected("TROCAR_INCISION", Reject::kNonFinite), 1);
-  EXPECT_EQ(node().rejected("TROCAR_JOINT_COMMAND", Reject::kUndecodable), 1);
+  EXPECT_EQ(node().rejected("TROCAR_JOINT_COMMAND", Reject::kUnsigned), 1);
   clock_.advance(1000 * kMs);  // heartbeat due
   run(start_pose(), 1);
   EXPECT_TRUE(contains(heartbeat_, "TROCAR_JOINT_STATE.non_finite=1")) << heartbeat_;
-  EXPECT_TRUE(contains(heartbeat_, "TROCAR_INCISION.undecodable=1")) << heartbeat_;
-  EXPECT_TRUE(contains(heartbeat_, "rejected=7")) << heartbeat_;
+  EXPECT_TRUE(contains(heartbeat_, "TROCAR_INCISION.unsigned=1")) << heartbeat_;
+  EXPECT_TRUE(contains(heartbeat_, "rejected=8")) << heartbeat_;
   EXPECT_TRUE(contains(heartbeat_, "states=")) << heartbeat_;
 }
 
@@ -202,17 +211,21 @@ TEST_F(DistanceMonitorTest, OperatorCommandsReachTheLatchAndTheAcceptedClearIsPu
   EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
   EXPECT_EQ(safety_.cause, safety_t::CAUSE_OPERATOR);
   EXPECT_TRUE(safety_.latched);
-  // A stale clear, one from the future, an unknown request and garbage: counted, nothing released.
-  send_safety_command(safety_command_t::REQUEST_CLEAR, -2'000 * kMs);
-  send_safety_command(safety_command_t::REQUEST_CLEAR, +2'000 * kMs);
+  EXPECT_EQ(safety_.latch_id, 1);
+  EXPECT_EQ(safety_.auth.writer, node().writer());
+  // A clear naming the latch before this one (a replay, dated 2 s ago), one naming another
+  // monitor, an unknown request and unsigned garbage: nothing released.
+  send(in_.operator_command(safety_command_t::REQUEST_CLEAR, clock_.wall_utime() - 2'000 * kMs, node().writer(), 0));
+  send(in_.operator_command(safety_command_t::REQUEST_CLEAR, clock_.wall_utime(), node().writer() + 1, 1));
   send_safety_command(7);
   const unsigned char garbage[] = {0x01, 0x02, 0x03};
   node().publish_raw("TROCAR_SAFETY_COMMAND", garbage, sizeof garbage);
   run(start_pose(), 5);
   EXPECT_TRUE(safety_.latched);
-  EXPECT_EQ(node().rejected("TROCAR_SAFETY_COMMAND", Reject::kStale), 1);
-  EXPECT_EQ(node().rejected("TROCAR_SAFETY_COMMAND", Reject::kOutOfRange), 2);
-  EXPECT_EQ(node().rejected("TROCAR_SAFETY_COMMAND", Reject::kUndecodable), 1);
+  EXPECT_EQ(safety_.clear_seq, -1);
+  EXPECT_TRUE(contains(monitor_->status(), "clears_refused=2")) << monitor_->status();
+  EXPECT_EQ(node().rejected("TROCAR_SAFETY_COMMAND", Reject::kOutOfRange), 1);
+  EXPECT_EQ(node().rejected("TROCAR_SAFETY_COMMAND", Reject::kUnsigned), 1);
   // A joint beyond its limit: the clear is refused and counted in the heartbeat.
   JointVector q = start_pose();
   q[1] = lab_arm().joints[1].q_max + 0.01;
@@ -220,13 +233,13 @@ TEST_F(DistanceMonitorTest, OperatorCommandsReachTheLatchAndTheAcceptedClearIsPu
   send_safety_command(safety_command_t::REQUEST_CLEAR);
   EXPECT_TRUE(safety_.latched);
   EXPECT_EQ(safety_.clear_seq, -1);
-  EXPECT_TRUE(contains(monitor_->status(), "clears_refused=1")) << monitor_->status();
+  EXPECT_TRUE(contains(monitor_->status(), "clears_refused=3")) << monitor_->status();
   run(start_pose(), 2);
   const safety_command_t clear = send_safety_command(safety_command_t::REQUEST_CLEAR);
   EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
   EXPECT_FALSE(safety_.latched);
   EXPECT_EQ(safety_.clear_seq, clear.seq);
-  EXPECT_EQ(safety_.clear_utime, clear.utime);
+  EXPECT_EQ(safety_.clear_writer, node().writer());  // the clear's signer (this node, in the test)
 }
 
 TEST_F(DistanceMonitorTest, ControllerHeartbeatsAndCommandsReachTheCoreAndBadOnesAreCounted) {
@@ -238,14 +251,30 @@ TEST_F(DistanceMonitorTest, ControllerHeartbeatsAndCommandsReachTheCoreAndBadOne
   bad.period = std::numeric_limits<double>::quiet_NaN();
   node().publish("TROCAR_HEARTBEAT", bad);
   bad = controller_heartbeat();
-  bad.utime -= 2'000 * kMs;
+  bad.seq = 0;  // the first heartbeat's seq again: a replay must not keep the controller alive
   node().publish("TROCAR_HEARTBEAT", bad);
   run(start_pose(), 15, true, true);  // commands go on, the heartbeat does not: 150 ms > 3 x 50 ms
   EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
   EXPECT_TRUE(contains(safety_.reason, "controller lost: no rcm_controller heartbeat")) << safety_.reason;
   EXPECT_EQ(node().rejected("TROCAR_HEARTBEAT", Reject::kNonFinite), 1);
-  EXPECT_EQ(node().rejected("TROCAR_HEARTBEAT", Reject::kStale), 1);
+  EXPECT_EQ(node().rejected("TROCAR_HEARTBEAT", Reject::kOutOfOrder), 1);
   EXPECT_GT(node().accepted("TROCAR_JOINT_COMMAND"), 0);
+}
+
+TEST_F(DistanceMonitorTest, ASecondLiveWriterOfJointStatesLatchesAWriterStopAndIsCounted) {
+  make();
+  run(start_pose(), 5);
+  ASSERT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+  service::BusSigner second(node().key(), 0x00000000005ec0d2);
+  ASSERT_TRUE(service::signed_publish(node().lcm(), second, "TROCAR_JOINT_STATE", state(start_pose())));
+  node().handle_pending();
+  node().handle_pending();  // the safety_t published in response
+  EXPECT_EQ(node().rejected("TROCAR_JOINT_STATE", Reject::kSecondWriter), 1);
+  EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
+  EXPECT_EQ(safety_.cause, safety_t::CAUSE_WRITER);
+  EXPECT_TRUE(safety_.latched);
+  EXPECT_TRUE(contains(safety_.reason, "00000000005ec0d2")) << safety_.reason;
+  EXPECT_TRUE(contains(safety_.reason, service::writer_name(node().writer()))) << safety_.reason;
 }
 
 TEST_F(DistanceMonitorTest, AnIncisionThatJumpsIsRejectedCountedAndStopsWithTheRingKept) {

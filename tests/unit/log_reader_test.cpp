@@ -316,7 +316,7 @@ TEST(LogTypes, FindsEveryTypeByFingerprintAndRejectsHugeLengthsBeforeDecode) {
     EXPECT_EQ(log::find_type(fp, 8), id);
   }
   std::vector<uint8_t> bad = bytes;
-  bad[8 + 24] = 0x7F;  // num_joints = 0x7F000003
+  bad[8 + 32] = 0x7F;  // num_joints = 0x7F000003 (after utime, seq, command_seq, command_writer)
   joint_state_t msg{};
   std::string why;
   EXPECT_EQ(log::decode_checked(bad.data(), bad.size(), msg, &why), log::DecodeError::kBadLength);
@@ -331,7 +331,7 @@ TEST(LogInfo, CountsRatesGapsSeqGapsDecodeErrorsAndDamage) {
     events.push_back({"TROCAR_JOINT_STATE", kT0 + i * 10'000, encode(state(i))});
   }
   std::vector<uint8_t> broken = encode(state(500));
-  broken[8 + 24] = 0x40;  // huge num_joints
+  broken[8 + 32] = 0x40;  // huge num_joints
   events.push_back({"TROCAR_JOINT_STATE", kT0 + 200 * 10'000, broken});
   events.push_back({"OTHER_TYPE", kT0 + 1, std::vector<uint8_t>(20, 0x11)});
   std::vector<std::size_t> offsets;
@@ -374,9 +374,11 @@ TEST(LogExport, WritesOneCsvPerChannelWithExactValuesAndExportsPastDamage) {
   ASSERT_EQ(result.channels.size(), 2u);
   const auto rows = read_csv(dir / "csv" / "TROCAR_JOINT_STATE.csv");
   ASSERT_EQ(rows.size(), 1u + 99u);  // header + 100 states - 1 damaged
-  const std::vector<std::string> header = {"time_s", "log_utime", "utime", "seq", "command_seq", "num_joints",
-                                           "names_0", "names_1", "names_2", "positions_0", "positions_1",
-                                           "positions_2", "velocities_0", "velocities_1", "velocities_2"};
+  const std::vector<std::string> header = {"time_s",      "log_utime",    "utime",        "seq",
+                                           "command_seq", "command_writer", "num_joints", "names_0",
+                                           "names_1",     "names_2",      "positions_0",  "positions_1",
+                                           "positions_2", "velocities_0", "velocities_1", "velocities_2",
+                                           "auth_writer", "auth_counter"};
   EXPECT_EQ(rows[0], header);
   // Row of seq 77: every value reads back to the same double.
   const joint_state_t expected = state(77);
@@ -384,10 +386,10 @@ TEST(LogExport, WritesOneCsvPerChannelWithExactValuesAndExportsPastDamage) {
   ASSERT_EQ(row.size(), header.size());
   EXPECT_EQ(std::stod(row[0]), static_cast<double>(expected.utime - kT0) / 1e6);
   EXPECT_EQ(std::stoll(row[1]), expected.utime);
-  EXPECT_EQ(row[6], "j1");
+  EXPECT_EQ(row[7], "j1");
   for (int j = 0; j < 3; ++j) {
-    EXPECT_EQ(std::stod(row[9 + static_cast<std::size_t>(j)]), expected.positions[static_cast<std::size_t>(j)]);
-    EXPECT_EQ(std::stod(row[12 + static_cast<std::size_t>(j)]), expected.velocities[static_cast<std::size_t>(j)]);
+    EXPECT_EQ(std::stod(row[10 + static_cast<std::size_t>(j)]), expected.positions[static_cast<std::size_t>(j)]);
+    EXPECT_EQ(std::stod(row[13 + static_cast<std::size_t>(j)]), expected.velocities[static_cast<std::size_t>(j)]);
   }
   const auto beats = read_csv(dir / "csv" / "TROCAR_HEARTBEAT.csv");
   ASSERT_EQ(beats.size(), 4u);
@@ -404,12 +406,12 @@ TEST(LogExport, ArraysThatGrowLaterGetColumnsForTheLongestInASecondPass) {
   EXPECT_EQ(result.passes, 2);
   const auto rows = read_csv(dir / "csv" / "TROCAR_JOINT_STATE.csv");
   ASSERT_EQ(rows.size(), 11u);
-  EXPECT_EQ(rows[0].size(), 6u + 3u * 4u);
+  EXPECT_EQ(rows[0].size(), 9u + 3u * 4u);  // 7 before the arrays, auth_writer and auth_counter after
   EXPECT_EQ(rows[1].size(), rows[0].size());
-  EXPECT_EQ(rows[1][7], "j2");
-  EXPECT_EQ(rows[1][8], "");  // 2 joints: the 3rd and 4th name cells are empty
-  EXPECT_EQ(rows[10][9], "j4");
-  EXPECT_EQ(result.channels[0].columns, 18);
+  EXPECT_EQ(rows[1][8], "j2");
+  EXPECT_EQ(rows[1][9], "");  // 2 joints: the 3rd and 4th name cells are empty
+  EXPECT_EQ(rows[10][10], "j4");
+  EXPECT_EQ(result.channels[0].columns, 21);
 }
 
 TEST(LogExport, ChannelsWithTheSameFileNameKeepTheirOwnFilesInTheSecondPass) {
@@ -426,8 +428,8 @@ TEST(LogExport, ChannelsWithTheSameFileNameKeepTheirOwnFilesInTheSecondPass) {
   const auto wide = read_csv(dir / "csv" / "A_B_.csv");
   ASSERT_EQ(narrow.size(), 7u);
   ASSERT_EQ(wide.size(), 7u);
-  EXPECT_EQ(narrow[0].size(), 6u + 3u * 2u);  // A_B never grew
-  EXPECT_EQ(wide[0].size(), 6u + 3u * 3u);    // A B did: rewritten in its own file
+  EXPECT_EQ(narrow[0].size(), 9u + 3u * 2u);  // A_B never grew
+  EXPECT_EQ(wide[0].size(), 9u + 3u * 3u);    // A B did: rewritten in its own file
   for (const log::ExportedChannel& c : result.channels) {
     EXPECT_EQ(fs::path(c.file).filename().string(), c.channel == "A_B" ? "A_B.csv" : "A_B_.csv") << c.channel;
   }

@@ -18,6 +18,7 @@
 #include "trocar/approach_planner.hpp"
 #include "trocar/error.hpp"
 #include "trocar/scenario.hpp"
+#include "trocar/service/bus_auth.hpp"
 
 namespace trocar {
 namespace {
@@ -80,9 +81,12 @@ const InsertedPose& inserted_pose() {
 class MonitorCoreTest : public testing::Test {
  protected:
   //! A core with `config`; the report ring unless config has one or `with_ring` is false.
+  //! Every core made is a new process: a new writer id on the bus.
   void make(DistanceMonitorConfig config = {}, bool with_ring = true) {
     if (!config.incision && with_ring) config.incision = load_scenario(kScenario).incision;
     core_ = std::make_unique<MonitorCore>(lab_arm(), config, now_);
+    monitor_writer_ = kMonitorWriter + monitors_++;
+    core_->set_writer(monitor_writer_);
     events_.clear();
     take(core_->update(now_, wall()));
   }
@@ -129,9 +133,10 @@ class MonitorCoreTest : public testing::Test {
     }
   }
 
-  //! A safety command stamped now + `age_offset` [us] with the next seq.
+  //! A safety command stamped now + `age_offset` [us] with the next seq; a clear names this
+  //! monitor and the latch_id of the last verdict published, as `trocar safety clear` does.
   safety_command_t safety_command(int8_t request, int64_t age_offset = 0) {
-    return in_.operator_command(request, wall() + age_offset);
+    return in_.operator_command(request, wall() + age_offset, monitor_writer_, safety_.latch_id);
   }
   service::Verdict send(const safety_command_t& msg) { return take(core_->on_safety_command(msg, now_, wall())); }
 
@@ -147,7 +152,7 @@ class MonitorCoreTest : public testing::Test {
     const safety_command_t clear = safety_command(safety_command_t::REQUEST_CLEAR);
     EXPECT_TRUE(send(clear).ok());
     EXPECT_EQ(safety_.clear_seq, clear.seq);
-    EXPECT_EQ(safety_.clear_utime, clear.utime);
+    EXPECT_EQ(safety_.clear_writer, clear.auth.writer);
     EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
   }
   service::Verdict send(const incision_t& msg) { return take(core_->on_incision(msg, now_, wall())); }
@@ -217,7 +222,12 @@ class MonitorCoreTest : public testing::Test {
     ASSERT_EQ(safety_.cause, safety_t::CAUSE_CLEARANCE) << safety_.reason;
   }
 
+  //! auth.writer of the first core made; each later one is the next id [-].
+  static constexpr int64_t kMonitorWriter = 0x3030000000000001;
+
   int64_t now_ = 5'000'000;
+  int64_t monitors_ = 0;
+  int64_t monitor_writer_ = 0;
   std::unique_ptr<MonitorCore> core_;
   safety_t safety_{};
   int safeties_ = 0;
@@ -238,7 +248,8 @@ TEST_F(MonitorCoreTest, StartPoseWithTheReportRingIsOkWithClearanceAndNamesNoCle
   EXPECT_FALSE(safety_.latched);
   EXPECT_EQ(safety_.source, "distance_monitor");
   EXPECT_EQ(safety_.clear_seq, -1);
-  EXPECT_EQ(safety_.clear_utime, 0);
+  EXPECT_EQ(safety_.clear_writer, 0);
+  EXPECT_EQ(safety_.latch_id, 0);
   EXPECT_EQ(clearances_, 10);
   ASSERT_EQ(clearance_.link_clearances.size(), 7u);
   EXPECT_GT(clearance_.min_clearance, 0.005);
@@ -361,7 +372,8 @@ TEST_F(MonitorCoreTest, AStopLatchesAndARefusedClearReleasesNothingAndNamesNothi
   EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
   EXPECT_TRUE(safety_.latched);
   EXPECT_EQ(safety_.clear_seq, -1);  // the refused clear is not named
-  EXPECT_EQ(safety_.clear_utime, 0);
+  EXPECT_EQ(safety_.clear_writer, 0);
+  EXPECT_EQ(safety_.latch_id, 1);
   EXPECT_EQ(core_->clears_refused(), 1);
   run(turned_pose(), 20);  // the cause goes away: still latched, still nothing named
   ASSERT_GT(clearance_.min_clearance, 0.005) << "the turned pose must be clear of the ring";
@@ -383,10 +395,10 @@ TEST_F(MonitorCoreTest, AnAcceptedClearIsNamedInTheNextSafetyVerdictAndInEveryOn
   EXPECT_FALSE(safety_.latched);
   EXPECT_EQ(safety_.latched_utime, 0);
   EXPECT_EQ(safety_.clear_seq, clear.seq);
-  EXPECT_EQ(safety_.clear_utime, clear.utime);
+  EXPECT_EQ(safety_.clear_writer, test::kOperatorWriter);
   run(turned_pose(), 50);
   EXPECT_EQ(safety_.clear_seq, clear.seq);  // every later verdict names it
-  EXPECT_EQ(safety_.clear_utime, clear.utime);
+  EXPECT_EQ(safety_.clear_writer, test::kOperatorWriter);
   // A later refused clear does not replace it.
   run(start_pose(), 1);
   ASSERT_EQ(safety_.state, safety_t::STATE_STOP);
@@ -405,7 +417,7 @@ TEST_F(MonitorCoreTest, AClearWithNothingLatchedAndNoCauseIsAcceptedAndNamed) {
   EXPECT_TRUE(send(clear).ok());
   EXPECT_EQ(safeties_, before + 1);
   EXPECT_EQ(safety_.clear_seq, clear.seq);
-  EXPECT_EQ(safety_.clear_utime, clear.utime);
+  EXPECT_EQ(safety_.clear_writer, clear.auth.writer);
   EXPECT_EQ(safety_.state, safety_t::STATE_OK);
   EXPECT_EQ(core_->clears_refused(), 0);
 }
@@ -421,38 +433,128 @@ TEST_F(MonitorCoreTest, AClearWhileAStopConditionHoldsButBeforeItLatchedIsRefuse
   EXPECT_EQ(safety_.cause, safety_t::CAUSE_STALE_INPUT);
 }
 
-TEST_F(MonitorCoreTest, AnOperatorStopLatchesUntilAFreshClearAndAStaleOrReplayedClearIsRejected) {
+TEST_F(MonitorCoreTest, AnOperatorStopLatchesUntilAClearNamingItsLatchAndAReplayedClearIsRefused) {
   make();
   run(start_pose(), 3);
   const safety_command_t early_clear = safety_command(safety_command_t::REQUEST_CLEAR);
   send(early_clear);
+  ASSERT_EQ(safety_.clear_seq, early_clear.seq);
   run(start_pose(), 1);
   EXPECT_TRUE(send(safety_command(safety_command_t::REQUEST_STOP)).ok());
   EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
   EXPECT_EQ(safety_.cause, safety_t::CAUSE_OPERATOR);
   EXPECT_TRUE(safety_.latched);
+  EXPECT_EQ(safety_.latch_id, 1);
   EXPECT_TRUE(contains(safety_.reason, "monitor_test")) << safety_.reason;
   run(start_pose(), 10);
   EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
 
-  // The clear from before the stop again, one older than the one age limit, one from the future.
+  // The clear from before the stop again: the same (writer, seq) is applied once.
   EXPECT_EQ(send(early_clear).reason, Reject::kOutOfOrder);
-  EXPECT_EQ(send(safety_command(safety_command_t::REQUEST_CLEAR, -service::kSafetyCommandMaxAge - kMs)).reason,
-            Reject::kStale);
-  EXPECT_EQ(send(safety_command(safety_command_t::REQUEST_CLEAR, 2'000 * kMs)).reason, Reject::kOutOfRange);
+  // Its content re-sent by another writer (a recording replayed by a key holder): it names latch
+  // 0, not the stop latched since. Refused, and said why.
+  safety_command_t replayed = early_clear;
+  replayed.auth.writer = test::kOperatorWriter + 99;
+  EXPECT_TRUE(send(replayed).ok());
+  EXPECT_TRUE(safety_.latched);
+  EXPECT_EQ(core_->clears_refused(), 1);
+  EXPECT_TRUE(contains(last_event(MonitorEventKind::kClearRefused), "latch 0")) << last_event(MonitorEventKind::kClearRefused);
   safety_command_t unknown = safety_command(safety_command_t::REQUEST_CLEAR);
   unknown.request = 7;
   EXPECT_EQ(send(unknown).reason, Reject::kOutOfRange);
   EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
   EXPECT_EQ(safety_.clear_seq, early_clear.seq);  // still the one accepted before the stop
-  EXPECT_EQ(core_->clears_refused(), 0);
 
-  // Just inside the age limit (and newer than the stop): accepted.
+  // A clear naming this latch releases, whatever its sender's clock says (1 h behind here).
   run(start_pose(), 200);
-  const safety_command_t clear = safety_command(safety_command_t::REQUEST_CLEAR, -service::kSafetyCommandMaxAge + kMs);
+  const safety_command_t clear = safety_command(safety_command_t::REQUEST_CLEAR, -3'600'000 * kMs);
   EXPECT_TRUE(send(clear).ok());
   EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
   EXPECT_EQ(safety_.clear_seq, clear.seq);
+}
+
+TEST_F(MonitorCoreTest, AClearNamingAnotherMonitorIsRefusedAndOneNamingThisMonitorsLatchIsAccepted) {
+  latch_on_link();
+  run(turned_pose(), 5);  // the cause is gone: only the naming decides
+  ASSERT_TRUE(safety_.latched);
+  safety_command_t elsewhere = safety_command(safety_command_t::REQUEST_CLEAR);
+  elsewhere.target_writer = monitor_writer_ + 1000;  // meant for another monitor on this bus
+  EXPECT_TRUE(send(elsewhere).ok());
+  EXPECT_TRUE(safety_.latched);
+  EXPECT_EQ(safety_.clear_seq, -1);
+  EXPECT_EQ(core_->clears_refused(), 1);
+  const std::string why = last_event(MonitorEventKind::kClearRefused);
+  EXPECT_TRUE(contains(why, service::writer_name(monitor_writer_ + 1000))) << why;
+  EXPECT_TRUE(contains(why, service::writer_name(monitor_writer_))) << why;
+  safety_command_t old_latch = safety_command(safety_command_t::REQUEST_CLEAR);
+  old_latch.target_latch = 0;  // the latch before this one
+  EXPECT_TRUE(send(old_latch).ok());
+  EXPECT_TRUE(safety_.latched);
+  EXPECT_EQ(core_->clears_refused(), 2);
+  // Named right: accepted, and named in the verdict by (writer, seq).
+  const safety_command_t clear = safety_command(safety_command_t::REQUEST_CLEAR);
+  ASSERT_EQ(clear.target_writer, monitor_writer_);
+  ASSERT_EQ(clear.target_latch, 1);
+  EXPECT_TRUE(send(clear).ok());
+  EXPECT_FALSE(safety_.latched);
+  EXPECT_EQ(safety_.clear_writer, clear.auth.writer);
+  EXPECT_EQ(safety_.clear_seq, clear.seq);
+  EXPECT_EQ(safety_.latch_id, 1);
+}
+
+TEST_F(MonitorCoreTest, AMisdirectedClearDoesNotConfirmARejectedIncision) {
+  make();
+  run(start_pose(), 5);
+  const Eigen::Vector3d before = core_->ring()->center;
+  Ring ring = *core_->ring();
+  ring.center.z() += 0.01;  // 10 mm at once: rejected, a STOP that a clear naming it would confirm
+  EXPECT_EQ(send(incision(ring)).reason, Reject::kOutOfRange);
+  ASSERT_EQ(safety_.latch_id, 1);
+  run(start_pose(), 2);
+  safety_command_t replayed = safety_command(safety_command_t::REQUEST_CLEAR);
+  replayed.target_latch = 0;  // an old clear: it must decide nothing, the ring included
+  send(replayed);
+  EXPECT_TRUE(core_->ring()->center.isApprox(before));
+  EXPECT_TRUE(last_event(MonitorEventKind::kIncisionConfirmed).empty()) << last_event(MonitorEventKind::kIncisionConfirmed);
+  EXPECT_TRUE(safety_.latched);
+  EXPECT_EQ(core_->clears_refused(), 1);
+  // The clear of this latch confirms it.
+  send(safety_command(safety_command_t::REQUEST_CLEAR));
+  EXPECT_TRUE(core_->ring()->center.isApprox(ring.center));
+  EXPECT_FALSE(safety_.latched) << safety_.reason;
+}
+
+TEST_F(MonitorCoreTest, ASecondLiveWriterLatchesCauseWriterAndRefusesClearsForOneSecond) {
+  make();
+  run(start_pose(), 5);
+  ASSERT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+  const int before = safeties_;
+  take(core_->on_writer_fault("TROCAR_JOINT_STATE: second live writer b besides the authorised a", true, now_, wall()));
+  EXPECT_EQ(safeties_, before + 1) << "published at once";
+  EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
+  EXPECT_EQ(safety_.cause, safety_t::CAUSE_WRITER);
+  EXPECT_TRUE(safety_.latched);
+  EXPECT_TRUE(contains(safety_.reason, "second live writer")) << safety_.reason;
+  EXPECT_TRUE(contains(last_event(MonitorEventKind::kWriterFault), "TROCAR_JOINT_STATE"));
+  run(start_pose(), 50);  // 0.5 s later: still within the hold
+  send(safety_command(safety_command_t::REQUEST_CLEAR));
+  EXPECT_TRUE(safety_.latched);
+  EXPECT_EQ(core_->clears_refused(), 1);
+  EXPECT_TRUE(contains(last_event(MonitorEventKind::kClearRefused), "two live writers"))
+      << last_event(MonitorEventKind::kClearRefused);
+  run(start_pose(), 51);  // 1.01 s after the second writer
+  expect_clear_accepted();
+}
+
+TEST_F(MonitorCoreTest, AChangedWriterLatchesCauseWriterUntilAClearWithoutAHold) {
+  make();
+  run(start_pose(), 5);
+  take(core_->on_writer_fault("TROCAR_JOINT_STATE: writer changed from a to b", false, now_, wall()));
+  EXPECT_TRUE(safety_.latched);
+  EXPECT_EQ(safety_.cause, safety_t::CAUSE_WRITER);
+  run(start_pose(), 5);
+  EXPECT_TRUE(safety_.latched) << "the new writer is accepted only under the latch's rules";
+  expect_clear_accepted();
 }
 
 TEST_F(MonitorCoreTest, AClearIsRefusedUntilAFreshJointStateWasEvaluatedAgainstARing) {
@@ -497,24 +599,26 @@ TEST_F(MonitorCoreTest, ARestartedMonitorRefusesTheClearItsPredecessorRefusedAnd
   expect_clear_accepted();
 }
 
-TEST_F(MonitorCoreTest, AnOperatorStopAfterAClearFromAClockAheadLatchesAndIsCheckedForAgeOnly) {
+TEST_F(MonitorCoreTest, AnOperatorStopAfterAClearFromAClockAheadLatchesAndIsCheckedForShapeOnly) {
   make();
   run(start_pose(), 5);
+  constexpr int64_t kAhead = 0x0b0b0000000000a1;    // an operator host whose clock is ahead
+  constexpr int64_t kConsole = 0x0b0b0000000000c1;  // the console, with a correct clock
   // A clear from a host whose clock is 0.5 s ahead, then a stop 0.1 s later from a correct clock.
-  const safety_command_t ahead = test::safety_command(safety_command_t::REQUEST_CLEAR, wall() + 500 * kMs, 0, "ahead");
+  const safety_command_t ahead = test::safety_command(safety_command_t::REQUEST_CLEAR, wall() + 500 * kMs, 0, "ahead",
+                                                      kAhead, monitor_writer_, safety_.latch_id);
   EXPECT_TRUE(send(ahead).ok());
   EXPECT_EQ(safety_.clear_seq, ahead.seq);
   run(start_pose(), 10);
-  EXPECT_TRUE(send(test::safety_command(safety_command_t::REQUEST_STOP, wall(), 0, "console")).ok());
+  EXPECT_TRUE(send(test::safety_command(safety_command_t::REQUEST_STOP, wall(), 0, "console", kConsole)).ok());
   EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
   EXPECT_EQ(safety_.cause, safety_t::CAUSE_OPERATOR);
   EXPECT_TRUE(safety_.latched);
-  // Shape and age only: a stop stamped in the future or repeated applies; one too old does not.
-  EXPECT_TRUE(send(test::safety_command(safety_command_t::REQUEST_STOP, wall() + 5'000 * kMs, 1, "console")).ok());
-  EXPECT_TRUE(send(test::safety_command(safety_command_t::REQUEST_STOP, wall(), 0, "console")).ok());
-  EXPECT_EQ(send(test::safety_command(safety_command_t::REQUEST_STOP, wall() - 2'000 * kMs, 2, "console")).reason,
-            Reject::kStale);
-  safety_command_t odd = test::safety_command(safety_command_t::REQUEST_STOP, wall(), 3, "console");
+  // Shape only: a stop stamped in the future, in the past or repeated applies.
+  EXPECT_TRUE(send(test::safety_command(safety_command_t::REQUEST_STOP, wall() + 5'000 * kMs, 1, "console", kConsole)).ok());
+  EXPECT_TRUE(send(test::safety_command(safety_command_t::REQUEST_STOP, wall(), 0, "console", kConsole)).ok());
+  EXPECT_TRUE(send(test::safety_command(safety_command_t::REQUEST_STOP, wall() - 2'000 * kMs, 2, "console", kConsole)).ok());
+  safety_command_t odd = test::safety_command(safety_command_t::REQUEST_STOP, wall(), 3, "console", kConsole);
   odd.request = 9;
   EXPECT_EQ(send(odd).reason, Reject::kOutOfRange);
   EXPECT_TRUE(safety_.latched);
@@ -523,30 +627,36 @@ TEST_F(MonitorCoreTest, AnOperatorStopAfterAClearFromAClockAheadLatchesAndIsChec
 TEST_F(MonitorCoreTest, AClearIsAppliedOnceAndClearsOfDifferentWritersAreNotOrderedAcrossThem) {
   make();
   run(start_pose(), 5);
-  send(test::safety_command(safety_command_t::REQUEST_STOP, wall(), 0, "console"));
+  constexpr int64_t kA = 0x0b0b0000000000a1;
+  constexpr int64_t kB = 0x0b0b0000000000b1;
+  constexpr int64_t kConsole = 0x0b0b0000000000c1;
+  send(test::safety_command(safety_command_t::REQUEST_STOP, wall(), 0, "console", kConsole));
   ASSERT_TRUE(safety_.latched);
   // Writer B's clock is 0.3 s ahead: its clear releases.
-  const safety_command_t b = test::safety_command(safety_command_t::REQUEST_CLEAR, wall() + 300 * kMs, 0, "b");
+  const safety_command_t b = test::safety_command(safety_command_t::REQUEST_CLEAR, wall() + 300 * kMs, 0, "b", kB,
+                                                  monitor_writer_, safety_.latch_id);
   EXPECT_TRUE(send(b).ok());
   EXPECT_FALSE(safety_.latched);
   EXPECT_EQ(safety_.clear_seq, b.seq);
+  EXPECT_EQ(safety_.clear_writer, kB);
   run(start_pose(), 5);
-  send(test::safety_command(safety_command_t::REQUEST_STOP, wall(), 1, "console"));
+  send(test::safety_command(safety_command_t::REQUEST_STOP, wall(), 1, "console", kConsole));
   ASSERT_TRUE(safety_.latched);
-  // The same clear again (a repeat, or a replay within its age): ignored, the stop stays.
+  // The same clear again (a repeat, or a replay): ignored, the stop stays.
   EXPECT_EQ(send(b).reason, Reject::kOutOfOrder);
   EXPECT_TRUE(safety_.latched);
   EXPECT_EQ(core_->clears_refused(), 0);
-  // Writer A's clear, stamped before B's by a correct clock: not out of order, it releases.
-  const safety_command_t a = test::safety_command(safety_command_t::REQUEST_CLEAR, wall(), 0, "a");
+  // Writer A's clear, seq 0 too and stamped before B's by a correct clock: no replay, it releases.
+  const safety_command_t a = test::safety_command(safety_command_t::REQUEST_CLEAR, wall(), 0, "a", kA,
+                                                  monitor_writer_, safety_.latch_id);
   ASSERT_LT(a.utime, b.utime);
   EXPECT_TRUE(send(a).ok());
   EXPECT_FALSE(safety_.latched);
   EXPECT_EQ(safety_.clear_seq, a.seq);
-  EXPECT_EQ(safety_.clear_utime, a.utime);
+  EXPECT_EQ(safety_.clear_writer, kA);
 }
 
-TEST_F(MonitorCoreTest, ClearsBeyondTheMemoryWithinTheirAgeLimitAreRefusedAndTheirSlotsFreeAsTheyAge) {
+TEST_F(MonitorCoreTest, ClearsBeyondTheMemoryWithinOneSecondAreRefusedAndTheirSlotsFreeAsReceiveTimePasses) {
   make();
   run(start_pose(), 5);
   const safety_command_t first = safety_command(safety_command_t::REQUEST_CLEAR);
@@ -560,8 +670,7 @@ TEST_F(MonitorCoreTest, ClearsBeyondTheMemoryWithinTheirAgeLimitAreRefusedAndThe
   EXPECT_TRUE(contains(v.what(), "clears within")) << v.what();
   EXPECT_NE(safety_.clear_seq, flood.seq);
   EXPECT_EQ(send(first).reason, Reject::kOutOfOrder);  // still remembered
-  run(start_pose(), 101);                              // 1.01 s: every remembered clear is past its age limit
-  EXPECT_EQ(send(first).reason, Reject::kStale);
+  run(start_pose(), 101);                              // 1.01 s of receive time: every slot is free again
   const safety_command_t later = safety_command(safety_command_t::REQUEST_CLEAR);
   EXPECT_TRUE(send(later).ok());
   EXPECT_EQ(safety_.clear_seq, later.seq);
@@ -610,24 +719,46 @@ TEST_F(MonitorCoreTest, NoJointStateAtAllIsAWarnThenAStopAfterTheTimeout) {
   EXPECT_TRUE(contains(safety_.reason, "no joint state received")) << safety_.reason;
 }
 
-TEST_F(MonitorCoreTest, ReplayModeTakesRecordedStatesHoweverOldButStillChecksTheirOrder) {
-  DistanceMonitorConfig config;
-  config.replay = true;
-  make(config);
-  constexpr int64_t kDay = 86'400'000'000;  // [us]
-  joint_state_t msg = state(start_pose());
-  msg.utime -= kDay;
-  now_ += kStep;
-  EXPECT_TRUE(take(core_->on_joint_state(msg, now_, wall())).ok());
-  msg.utime -= 1;
-  EXPECT_EQ(take(core_->on_joint_state(msg, now_, wall())).reason, Reject::kOutOfOrder);
+TEST_F(MonitorCoreTest, JointStatesAreOrderedByWriterAndSeqWhateverTheirUtimeSays) {
+  for (const bool replay : {false, true}) {
+    DistanceMonitorConfig config;
+    config.replay = replay;
+    make(config);
+    constexpr int64_t kDay = 86'400'000'000;  // [us]
+    // A day old (a recording, or a host whose clock is behind): taken, in both modes.
+    joint_state_t msg = state(start_pose());
+    msg.utime -= kDay;
+    now_ += kStep;
+    EXPECT_TRUE(take(core_->on_joint_state(msg, now_, wall())).ok()) << "replay " << replay;
+    // The same seq again is not newer, whatever its utime.
+    msg.utime += 2 * kDay;
+    EXPECT_EQ(take(core_->on_joint_state(msg, now_, wall())).reason, Reject::kOutOfOrder) << "replay " << replay;
+  }
+}
 
+TEST_F(MonitorCoreTest, AJointStateDatedInTheFutureDoesNotHoldBackTheOnesAfterIt) {
+  // The forged-OK pattern on the monitor's input: a state dated 0.9 s ahead used to make
+  // every real state after it "out of order". Now order is (writer, seq) and time is receive time.
   make();
-  const int before = clearances_;
-  msg = state(start_pose());
-  msg.utime -= kDay;
-  EXPECT_EQ(take(core_->on_joint_state(msg, now_, wall())).reason, Reject::kStale);
-  EXPECT_EQ(clearances_, before);
+  run(start_pose(), 5);
+  joint_state_t ahead = state(start_pose());
+  ahead.utime += 900 * kMs;
+  now_ += kStep;
+  EXPECT_TRUE(take(core_->on_joint_state(ahead, now_, wall())).ok());
+  const int64_t evaluated = core_->states_evaluated();
+  run(start_pose(), 30);  // 300 ms of real states stamped by a correct clock, all behind `ahead`
+  EXPECT_EQ(core_->states_evaluated(), evaluated + 30);
+  EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
+}
+
+TEST_F(MonitorCoreTest, AJointStateFromANewWriterResetsTheOrder) {
+  make();
+  run(start_pose(), 20);  // seq 0..19 of the arm
+  joint_state_t restarted = test::joint_state(start_pose(), wall(), 0);
+  restarted.auth.writer = test::kArmWriter + 1;  // arm_sim restarted: seq from 0
+  now_ += kStep;
+  EXPECT_TRUE(take(core_->on_joint_state(restarted, now_, wall())).ok());
+  EXPECT_EQ(take(core_->on_joint_state(restarted, now_, wall())).reason, Reject::kOutOfOrder);
 }
 
 TEST_F(MonitorCoreTest, JointCommandsThatStopMeanTheControllerIsLost) {
@@ -719,15 +850,12 @@ TEST_F(MonitorCoreTest, TwoLiveControllersAreAStopThatHoldsWhileBothAreAlive) {
   EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
 }
 
-TEST_F(MonitorCoreTest, StaleReplayedOrNonFiniteControllerHeartbeatsDoNotKeepItAlive) {
+TEST_F(MonitorCoreTest, ReplayedOrNonFiniteControllerHeartbeatsDoNotKeepItAlive) {
   make();
   const heartbeat_t hb = controller_heartbeat(101);
   send(hb);
   run(start_pose(), 5);
   EXPECT_EQ(send(hb).reason, Reject::kOutOfOrder);
-  heartbeat_t old = controller_heartbeat(101);
-  old.utime -= 2'000 * kMs;
-  EXPECT_EQ(send(old).reason, Reject::kStale);
   heartbeat_t bad = controller_heartbeat(101);
   bad.period = std::numeric_limits<double>::quiet_NaN();
   EXPECT_EQ(send(bad).reason, Reject::kNonFinite);
@@ -771,7 +899,9 @@ TEST_F(MonitorCoreTest, TwentyIncisionsWithOneUtimeEachFourPointNineMillimetresF
   // accepted and the ring has not moved.
   run(start_pose(), 2);
   ring.center = core_->ring()->center;
-  EXPECT_TRUE(send(incision(ring)).ok());
+  incision_t back = incision(ring);
+  back.seq = msg.seq + 1;  // the burst's writer goes on counting
+  EXPECT_TRUE(send(back).ok());
   send(safety_command(safety_command_t::REQUEST_CLEAR));
   EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
   EXPECT_TRUE(core_->ring()->center.isApprox(ring.center));
@@ -971,16 +1101,14 @@ TEST_F(MonitorCoreTest, AMalformedIncisionIsRejectedWithoutTouchingTheRingOrTheL
   incision_t nan = incision(before);
   nan.centre[0] = std::numeric_limits<double>::quiet_NaN();
   EXPECT_EQ(send(nan).reason, Reject::kNonFinite);
-  incision_t old = incision(before);
-  old.utime -= 2'000 * kMs;
-  EXPECT_EQ(send(old).reason, Reject::kStale);
   run(start_pose(), 2);
-  EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;  // shape and age: not a motion
+  EXPECT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;  // shape: not a motion
   EXPECT_EQ(core_->incisions_bounded(), 0);
   EXPECT_TRUE(core_->ring()->center.isApprox(before.center));
-  // Not an order point either: a valid one stamped before the bad ones still applies.
+  // Not an order point either: a valid one stamped before the bad ones (and a day before, by its
+  // sender's clock) still applies.
   incision_t earlier = incision(before);
-  earlier.utime = thick.utime - 1;
+  earlier.utime = thick.utime - 86'400'000'000;
   EXPECT_TRUE(send(earlier).ok());
 }
 

@@ -16,6 +16,13 @@
 
 namespace trocar::test {
 
+// auth.writer of each of the monitor's inputs, as their LcmNode would sign them (the cores order
+// by (writer, seq); LcmNode has already checked the MAC and which writers may write).
+inline constexpr int64_t kArmWriter = 0x0a0a000000000001;         //!< arm_sim or the bridge
+inline constexpr int64_t kControllerWriter = 0x0c0c000000000001;  //!< rcm_controller
+inline constexpr int64_t kIncisionWriter = 0x1c1c000000000001;    //!< tracker or the planner
+inline constexpr int64_t kOperatorWriter = 0x0b0b000000000001;    //!< one `trocar safety` invocation
+
 //! Sets num_joints, positions = `q` [rad] and velocities = 0 of a joint state or command.
 template <typename JointMessage>
 void set_joints(JointMessage& msg, const JointVector& q) {
@@ -30,6 +37,7 @@ inline joint_state_t joint_state(const JointVector& q, int64_t utime, int64_t se
   msg.utime = utime;
   msg.seq = seq;
   msg.command_seq = -1;
+  msg.auth.writer = kArmWriter;
   for (int i = 0; i < q.size(); ++i) msg.names.push_back("joint" + std::to_string(i + 1));
   set_joints(msg, q);
   return msg;
@@ -42,6 +50,7 @@ inline joint_command_t joint_command(const JointVector& q, int64_t utime, int64_
   msg.seq = seq;
   msg.mode = joint_command_t::MODE_HOLD;
   msg.source_seq = -1;
+  msg.auth.writer = kControllerWriter;
   set_joints(msg, q);
   return msg;
 }
@@ -57,17 +66,26 @@ inline incision_t incision(const Ring& ring, int64_t utime, int64_t seq) {
   }
   msg.radius = ring.radius;
   msg.tube_radius = ring.tube_radius;
+  msg.auth.writer = kIncisionWriter;
   return msg;
 }
 
-//! An operator's command stamped `utime` [us] with `seq`.
-inline safety_command_t safety_command(int8_t request, int64_t utime, int64_t seq, const std::string& who) {
+//! An operator's command stamped `utime` [us] with `seq`, from `writer`; a clear names the monitor
+//! `target_writer` at latch `target_latch` (what the CLI read from the last safety_t it heard).
+inline safety_command_t safety_command(int8_t request, int64_t utime, int64_t seq, const std::string& who,
+                                       int64_t writer = kOperatorWriter, int64_t target_writer = 0,
+                                       int64_t target_latch = 0) {
   safety_command_t msg{};
   msg.utime = utime;
   msg.seq = seq;
   msg.request = request;
   msg.who = who;
   msg.reason = "test";
+  if (request == safety_command_t::REQUEST_CLEAR) {
+    msg.target_writer = target_writer;
+    msg.target_latch = target_latch;
+  }
+  msg.auth.writer = writer;
   return msg;
 }
 
@@ -81,6 +99,7 @@ inline heartbeat_t controller_heartbeat(int32_t pid, double period, const std::s
   hb.pid = pid;
   hb.state = state;
   hb.period = period;
+  hb.auth.writer = kControllerWriter + pid;  // a new process is a new writer
   return hb;
 }
 
@@ -93,9 +112,12 @@ class MonitorInputs {
   joint_command_t command(const JointVector& q, int64_t utime) { return joint_command(q, utime, command_seq_++); }
   //! incision() with the next seq.
   incision_t incision_of(const Ring& ring, int64_t utime) { return incision(ring, utime, incision_seq_++); }
-  //! safety_command() from "monitor_test" with the next seq.
-  safety_command_t operator_command(int8_t request, int64_t utime) {
-    return safety_command(request, utime, safety_command_seq_++, "monitor_test");
+  //! safety_command() from "monitor_test" with the next seq, a clear naming `target_writer` at
+  //! `target_latch`.
+  safety_command_t operator_command(int8_t request, int64_t utime, int64_t target_writer = 0,
+                                    int64_t target_latch = 0) {
+    return safety_command(request, utime, safety_command_seq_++, "monitor_test", kOperatorWriter, target_writer,
+                          target_latch);
   }
   //! controller_heartbeat() with the next seq.
   heartbeat_t heartbeat(int32_t pid, double period, const std::string& state, int64_t utime) {

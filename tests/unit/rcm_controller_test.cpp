@@ -94,7 +94,8 @@ class RcmControllerTest : public testing::Test {
     const safety_command_t msg = test::operator_command(request, clock_.wall_utime(), operator_seq_++);
     controller_->node().publish(config_.safety_command_channel, msg);
     controller_->node().handle_pending();
-    if (request == safety_command_t::REQUEST_CLEAR) accepted_ = service::ClearId{msg.utime, msg.seq};
+    // The controller sees the writer that signed it: this node's.
+    if (request == safety_command_t::REQUEST_CLEAR) accepted_ = service::ClearId{controller_->node().writer(), msg.seq};
   }
 
   //! One 2 ms control period: the arm reports its state, the controller ticks, the arm follows.
@@ -203,19 +204,22 @@ TEST_F(RcmControllerTest, BadJointStatesAreRejectedCountedAndNeverCommanded) {
   msg.positions.assign(static_cast<std::size_t>(arm_.dof()), 100.0);
   controller_->node().publish(config_.state_channel, msg);  // out of range
   msg = state_message();
-  msg.utime -= 1'000'000;
-  controller_->node().publish(config_.state_channel, msg);  // stale
+  msg.seq = state_seq_ - 3;
+  controller_->node().publish(config_.state_channel, msg);  // an old seq: out of order
   const char garbage[] = "not an lcm message";
-  controller_->node().publish_raw(config_.state_channel, garbage, sizeof garbage);
+  controller_->node().publish_raw(config_.state_channel, garbage, sizeof garbage);  // no auth tail
+  std::vector<uint8_t> signed_garbage(100, 0x5a);
+  controller_->node().publish_signed_raw(config_.state_channel, signed_garbage.data(), signed_garbage.size());
   controller_->node().handle_pending();
   controller_->tick();
   controller_->node().handle_pending();
   for (int i = 0; i < arm_.dof(); ++i) EXPECT_NEAR(last_command_.positions[static_cast<std::size_t>(i)], held[i], kTol);
   EXPECT_EQ(controller_->rejected(Reject::kNonFinite), 1);
   EXPECT_EQ(controller_->rejected(Reject::kOutOfRange), 1);
-  EXPECT_EQ(controller_->rejected(Reject::kStale), 1);
+  EXPECT_EQ(controller_->rejected(Reject::kOutOfOrder), 1);
+  EXPECT_EQ(controller_->node().rejected(config_.state_channel, Reject::kUnsigned), 1);
   EXPECT_EQ(controller_->node().rejected(config_.state_channel, Reject::kUndecodable), 1);
-  EXPECT_GE(controller_->node().rejected_total(), 4);
+  EXPECT_GE(controller_->node().rejected_total(), 5);
 }
 
 TEST_F(RcmControllerTest, RejectedInputsOfEveryChannelAreCountedInTheStatus) {
@@ -233,6 +237,43 @@ TEST_F(RcmControllerTest, RejectedInputsOfEveryChannelAreCountedInTheStatus) {
   EXPECT_EQ(last_status_.rejected_out_of_range, 51);
   EXPECT_EQ(controller_->node().rejected(config_.safety_channel, Reject::kOutOfRange), 1);
   EXPECT_NE(controller_->status().find("TROCAR_TOOL_MOTION.non_finite=50"), std::string::npos) << controller_->status();
+}
+
+TEST_F(RcmControllerTest, SecondLiveWriterOfAnInputLatchesAWriterStopNamingBothWriters) {
+  enter_rcm();
+  for (int i = 0; i < 10; ++i) {
+    publish_tool_motion(0.01);
+    step();
+  }
+  // A second key holder sends v_u while the authorised writer (this node) was heard 2 ms ago.
+  service::BusSigner rogue(controller_->node().key(), 0x0000000000bad001);
+  ASSERT_TRUE(service::signed_publish(controller_->node().lcm(), rogue, config_.tool_motion_channel,
+                                      test::tool_motion(0.05, 0.0, 0.0, 0.0, clock_.wall_utime(), 1'000'000)));
+  controller_->node().handle_pending();
+  EXPECT_EQ(controller_->node().rejected(config_.tool_motion_channel, Reject::kSecondWriter), 1);
+  EXPECT_EQ(controller_->core().mode(), ControllerMode::kHold);
+  ASSERT_TRUE(controller_->core().latch().latched());
+  EXPECT_EQ(controller_->core().latch().cause(), safety_t::CAUSE_WRITER);
+  const std::string reason = controller_->core().latch().reason();
+  EXPECT_NE(reason.find("0000000000bad001"), std::string::npos) << reason;
+  EXPECT_NE(reason.find(service::writer_name(controller_->node().writer())), std::string::npos) << reason;
+  for (int i = 0; i < 30; ++i) step();
+  EXPECT_TRUE(last_status_.stop_latched);
+  EXPECT_EQ(last_status_.stop_cause, safety_t::CAUSE_WRITER);
+}
+
+TEST_F(RcmControllerTest, MonitorRestartedAfterASilenceIsAMonitorLostStopNotAWriterStop) {
+  enter_rcm();
+  monitor_on_ = false;
+  for (int i = 0; i < 600; ++i) step();  // 1.2 s: the monitor is lost, and may be replaced
+  ASSERT_EQ(controller_->core().latch().cause(), safety_t::CAUSE_MONITOR_LOST);
+  service::BusSigner new_monitor(controller_->node().key());
+  ASSERT_TRUE(service::signed_publish(controller_->node().lcm(), new_monitor, config_.safety_channel,
+                                      test::monitor_verdict(safety_t::STATE_OK, clock_.wall_utime(), 0, {})));
+  controller_->node().handle_pending();
+  EXPECT_EQ(controller_->node().rejected_total(), 0) << controller_->node().rejection_summary();
+  EXPECT_EQ(controller_->core().latch().cause(), safety_t::CAUSE_MONITOR_LOST);
+  EXPECT_TRUE(controller_->core().latch().latched());
 }
 
 TEST_F(RcmControllerTest, ChannelFlagsNameEveryChannelWithThePrefixUnlessGivenOne) {

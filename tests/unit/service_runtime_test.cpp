@@ -1,10 +1,12 @@
-// trocar::service: validation helpers, freshness gate, decode guards, LcmNode over memq:// with
-// garbage, truncated, negative-length and fuzzed datagrams, heartbeat, clocks, loop, options.
+// trocar::service: validation helpers, freshness gate (writer, seq), decode guards, LcmNode over
+// memq:// with unsigned, forged, replayed, second-writer, garbage, truncated, negative-length and
+// fuzzed datagrams, heartbeat, clocks, loop, options.
 #include <CLI/CLI.hpp>
 #include <gtest/gtest.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <csignal>
 #include <cstdint>
@@ -22,6 +24,8 @@
 #include "trocar/joint_command_t.hpp"
 #include "trocar/joint_state_t.hpp"
 #include "trocar/plan_t.hpp"
+#include "trocar/safety_command_t.hpp"
+#include "trocar/service/bus_auth.hpp"
 #include "trocar/service/clock.hpp"
 #include "trocar/service/decode_guard.hpp"
 #include "trocar/service/heartbeat.hpp"
@@ -253,29 +257,41 @@ TEST(Validation, EveryReasonHasADistinctName) {
   EXPECT_STREQ(to_string(Reject::kNonFinite), "non_finite");
 }
 
-TEST(FreshnessGate, RejectsStaleFutureAndOutOfOrderMessages) {
-  FreshnessGate gate(100'000);
-  const int64_t now = 10'000'000;
-  Verdict v = gate.admit(now - 150'000, 1, now);
-  EXPECT_EQ(v.reason, Reject::kStale);
-  EXPECT_TRUE(contains(v.what(), "150000 us old (expected at most 100000 us)")) << v.what();
-  v = gate.admit(now + 5'000'000, 1, now);
-  EXPECT_EQ(v.reason, Reject::kOutOfRange);
-  EXPECT_TRUE(contains(v.what(), "ahead of the receiver's clock")) << v.what();
-  EXPECT_TRUE(gate.admit(now - 1000, 5, now).ok());
-  EXPECT_EQ(gate.admit(now - 2000, 6, now).reason, Reject::kOutOfOrder);
-  EXPECT_EQ(gate.admit(now - 1000, 5, now).reason, Reject::kOutOfOrder);
-  EXPECT_TRUE(gate.admit(now - 1000, 6, now).ok());  // same utime, newer seq
-  EXPECT_TRUE(gate.admit(now, 0, now).ok());         // restarted writer
-  EXPECT_EQ(gate.last_seq(), 0);
+TEST(FreshnessGate, OrdersEachWriterBySeqAndLooksAtNoClock) {
+  FreshnessGate gate;
+  constexpr int64_t kWriter = 0x1111;
+  EXPECT_TRUE(gate.admit(kWriter, 5).ok());
+  const Verdict older = gate.admit(kWriter, 4);
+  EXPECT_EQ(older.reason, Reject::kOutOfOrder);
+  EXPECT_TRUE(contains(older.what(), "seq 4 of writer 0000000000001111")) << older.what();
+  EXPECT_TRUE(contains(older.what(), "last accepted seq 5")) << older.what();
+  EXPECT_EQ(gate.admit(kWriter, 5).reason, Reject::kOutOfOrder) << "a duplicate is not newer";
+  EXPECT_TRUE(gate.admit(kWriter, 6).ok());
+  EXPECT_EQ(gate.last_writer(), kWriter);
+  EXPECT_EQ(gate.last_seq(), 6);
 }
 
-TEST(FreshnessGate, CorruptExtremeUtimesDoNotOverflow) {
-  FreshnessGate gate(100'000);
-  EXPECT_EQ(gate.admit(std::numeric_limits<int64_t>::min(), 0, 1'000'000).reason, Reject::kStale);
-  EXPECT_EQ(gate.admit(std::numeric_limits<int64_t>::max(), 0, 1'000'000).reason,
-            Reject::kOutOfRange);
+TEST(FreshnessGate, NewWriterIdResetsTheOrder) {
+  // A restarted sender is a new writer (LcmNode decides whether it may write): its seq 0 is
+  // newer than anything of the old writer, however high the old one's seq was.
+  FreshnessGate gate;
+  EXPECT_TRUE(gate.admit(0x1111, std::numeric_limits<int64_t>::max()).ok());
+  EXPECT_EQ(gate.admit(0x1111, std::numeric_limits<int64_t>::max()).reason, Reject::kOutOfOrder);
+  EXPECT_TRUE(gate.admit(0x2222, 0).ok());
+  EXPECT_EQ(gate.last_writer(), 0x2222);
+  EXPECT_EQ(gate.last_seq(), 0);
+  EXPECT_EQ(gate.admit(0x2222, 0).reason, Reject::kOutOfOrder);
+}
+
+TEST(FreshnessGate, CheckDoesNotRecordAndResetForgets) {
+  FreshnessGate gate;
   EXPECT_FALSE(gate.has_last());
+  EXPECT_TRUE(gate.check(0x1111, 3).ok());
+  EXPECT_FALSE(gate.has_last());
+  gate.accept(0x1111, 3);
+  EXPECT_EQ(gate.check(0x1111, 3).reason, Reject::kOutOfOrder);
+  gate.reset();
+  EXPECT_TRUE(gate.check(0x1111, 3).ok());
 }
 
 // --- decode guards -------------------------------------------------------------------------------
@@ -290,7 +306,7 @@ TEST(DecodeGuard, NegativeOrHugeLengthFieldIsRejectedBeforeDecode) {
   put_i32(bytes, kCommandNumJointsOffset, 0x7fffffff);
   EXPECT_EQ(DecodeGuard<joint_command_t>::check(bytes.data(), bytes.size()).reason,
             Reject::kBadLength);
-  put_i32(bytes, kCommandNumJointsOffset, 7);  // 7 x 16 bytes > the 96 that follow
+  put_i32(bytes, kCommandNumJointsOffset, 10);  // 10 x 16 bytes > the 96 + 48 (auth_t) that follow
   EXPECT_EQ(DecodeGuard<joint_command_t>::check(bytes.data(), bytes.size()).reason,
             Reject::kBadLength);
 }
@@ -303,7 +319,7 @@ TEST(DecodeGuard, JointStateNameLengthsAreChecked) {
   msg.velocities = {0, 0};
   std::vector<uint8_t> bytes = encode(msg);
   EXPECT_TRUE(DecodeGuard<joint_state_t>::check(bytes.data(), bytes.size()).ok());
-  put_i32(bytes, 8 + 24 + 4, 0);  // first name length: 0 (must count the NUL)
+  put_i32(bytes, 8 + 32 + 4, 0);  // first name length: 0 (must count the NUL)
   EXPECT_EQ(DecodeGuard<joint_state_t>::check(bytes.data(), bytes.size()).reason,
             Reject::kBadLength);
 }
@@ -318,25 +334,53 @@ TEST(DecodeGuard, OtherFingerprintsAreLeftToDecode) {
 
 // --- LcmNode over memq:// -------------------------------------------------------------------
 
+//! A fixed bus key (the nodes here do not read TROCAR_KEY_FILE unless a test says so).
+BusKey test_key(uint8_t fill = 0x5a) {
+  std::array<uint8_t, kKeySize> bytes{};
+  bytes.fill(fill);
+  return BusKey::from_bytes(bytes);
+}
+
 struct CommandSink {
   int received = 0;
   joint_command_t last{};
+  MessageInfo info{};
 };
 
 class MemqNode : public testing::Test {
  protected:
-  MemqNode() : node_("memq://", clock_) {
+  MemqNode() : node_("memq://", clock_, test_key()) {
     node_.subscribe<joint_command_t>(kChannel,
                                      [this](const joint_command_t& msg, const MessageInfo& info) {
                                        ++sink_.received;
                                        sink_.last = msg;
+                                       sink_.info = info;
                                        EXPECT_EQ(info.channel, kChannel);
                                        return Verdict::accept();
                                      });
+    node_.on_writer_fault([this](const WriterFault& fault) {
+      faults_.push_back(fault);
+      fault_texts_.push_back(fault.describe());
+    });
   }
-  void send(const std::vector<uint8_t>& bytes) {
+  //! Sends `bytes` as they are (no auth tail written) and dispatches.
+  void send_unsigned(const std::vector<uint8_t>& bytes) {
     ASSERT_TRUE(node_.publish_raw(kChannel, bytes.data(), bytes.size()));
     node_.handle_pending();
+  }
+  //! Sends `bytes` with a valid auth tail of this node written over their last 48 bytes (a key
+  //! holder's malformed message) and dispatches.
+  void send_signed(const std::vector<uint8_t>& bytes, const std::string& channel = kChannel) {
+    ASSERT_TRUE(node_.publish_signed_raw(channel, bytes.data(), bytes.size()));
+    node_.handle_pending();
+  }
+  //! Encodes `msg`, signs it with `signer` on `channel`, sends it and dispatches; returns the bytes.
+  std::vector<uint8_t> send_as(BusSigner& signer, const auto& msg, const std::string& channel = kChannel) {
+    std::vector<uint8_t> bytes = encode(msg);
+    EXPECT_TRUE(signer.sign(channel, bytes.data(), bytes.size()));
+    EXPECT_TRUE(node_.publish_raw(channel, bytes.data(), bytes.size()));
+    node_.handle_pending();
+    return bytes;
   }
   //! Counts in `count` the heartbeat_t that reach a handler on `channel` (each accepted).
   void count_heartbeats(const std::string& channel, int& count) {
@@ -349,33 +393,148 @@ class MemqNode : public testing::Test {
   ManualClock clock_;
   LcmNode node_;
   CommandSink sink_;
+  std::vector<WriterFault> faults_;
+  std::vector<std::string> fault_texts_;
 };
 
-TEST_F(MemqNode, ValidMessageReachesTheHandlerAndIsCountedAccepted) {
+TEST_F(MemqNode, ValidMessageReachesTheHandlerWithItsWriterAndCounter) {
+  clock_.set(1'234'567);
   ASSERT_TRUE(node_.publish(kChannel, valid_command(lab_arm())));
   EXPECT_EQ(node_.handle_pending(), 1);
   EXPECT_EQ(sink_.received, 1);
   EXPECT_EQ(sink_.last.source_seq, 7);
+  EXPECT_EQ(sink_.last.auth.writer, node_.writer());
+  EXPECT_EQ(sink_.info.writer, node_.writer());
+  EXPECT_EQ(sink_.info.counter, 1);
+  EXPECT_EQ(sink_.info.recv_time, 1'234'567);
+  EXPECT_EQ(sink_.info.event, WriterEvent::kFirst);
   EXPECT_EQ(node_.accepted(kChannel), 1);
   EXPECT_EQ(node_.rejected_total(), 0);
   EXPECT_EQ(node_.rejection_summary(), "rejected=0");
+  EXPECT_TRUE(faults_.empty());
 }
 
-TEST_F(MemqNode, GarbageTruncatedAndEmptyDatagramsAreCountedUndecodable) {
-  send({0x01, 0x02, 0x03, 0x04, 0x05, 0x06, 0x07, 0x08, 0x09, 0x0a});
+TEST_F(MemqNode, UnsignedDatagramsAreCountedUnsignedBeforeAnyDecode) {
+  // A plain lcm publisher (no LcmNode): a well-formed message with an empty auth tail, garbage,
+  // a short datagram and an empty one. None reaches the decoder.
+  send_unsigned(encode(valid_command(lab_arm())));
+  send_unsigned({0x01, 0x02, 0x03, 0x04, 0x05, 0x06, 0x07, 0x08, 0x09, 0x0a});
   const std::vector<uint8_t> valid = encode(valid_command(lab_arm()));
-  send(std::vector<uint8_t>(valid.begin(), valid.begin() + 20));  // cut before num_joints
-  send({});
+  send_unsigned(std::vector<uint8_t>(valid.begin(), valid.begin() + 20));
+  send_unsigned({});
   EXPECT_EQ(sink_.received, 0);
-  EXPECT_EQ(node_.rejected(kChannel, Reject::kUndecodable), 3);
-  EXPECT_EQ(node_.rejection_summary(), "rejected=3 TROCAR_JOINT_COMMAND.undecodable=3");
+  EXPECT_EQ(node_.rejected(kChannel, Reject::kUnsigned), 4);
+  EXPECT_EQ(node_.rejected(kChannel, Reject::kUndecodable), 0);
+  EXPECT_EQ(node_.rejection_summary(), "rejected=4 TROCAR_JOINT_COMMAND.unsigned=4");
+}
+
+TEST_F(MemqNode, MessageSignedWithAnotherKeyIsCountedBadMac) {
+  BusSigner forger(test_key(0x77));
+  send_as(forger, valid_command(lab_arm()));
+  // Random bytes in the tail (a writer id, but no key at all) fail the same way.
+  std::vector<uint8_t> bytes = encode(valid_command(lab_arm()));
+  for (std::size_t i = bytes.size() - kAuthTailSize; i < bytes.size(); ++i) bytes[i] = static_cast<uint8_t>(i * 37);
+  send_unsigned(bytes);
+  EXPECT_EQ(sink_.received, 0);
+  EXPECT_EQ(node_.rejected(kChannel, Reject::kBadMac), 2);
+  EXPECT_EQ(node_.rejection_summary(), "rejected=2 TROCAR_JOINT_COMMAND.bad_mac=2");
+  EXPECT_TRUE(faults_.empty()) << "a forger is no writer: it cannot displace the authorised one";
+}
+
+TEST_F(MemqNode, ReSentIdenticalSignedDatagramIsCountedReplayed) {
+  BusSigner controller(node_.key());
+  const std::vector<uint8_t> bytes = send_as(controller, valid_command(lab_arm()));
+  ASSERT_EQ(sink_.received, 1);
+  send_unsigned(bytes);  // the very same datagram again, as a recorder or an attacker would send it
+  EXPECT_EQ(sink_.received, 1);
+  EXPECT_EQ(node_.rejected(kChannel, Reject::kReplayed), 1);
+  EXPECT_EQ(node_.rejection_summary(), "rejected=1 TROCAR_JOINT_COMMAND.replayed=1");
+}
+
+TEST_F(MemqNode, SecondLiveWriterIsRefusedCountedAndReportedWithBothIds) {
+  BusSigner controller(node_.key(), 0x00c0ffee00000001);
+  BusSigner other(node_.key(), 0x00bad00000000002);
+  send_as(controller, valid_command(lab_arm()));
+  clock_.advance(500'000);  // the authorised writer was heard 0.5 s ago: it is live
+  send_as(other, valid_command(lab_arm()));
+  EXPECT_EQ(sink_.received, 1) << "the second writer's command must not reach the handler";
+  EXPECT_EQ(node_.rejected(kChannel, Reject::kSecondWriter), 1);
+  ASSERT_EQ(faults_.size(), 1U);
+  EXPECT_TRUE(faults_[0].second_live);
+  EXPECT_EQ(faults_[0].writer, other.writer());
+  EXPECT_EQ(faults_[0].other, controller.writer());
+  EXPECT_EQ(faults_[0].now, 500'000);
+  EXPECT_TRUE(contains(fault_texts_[0], kChannel)) << fault_texts_[0];
+  EXPECT_TRUE(contains(fault_texts_[0], "00c0ffee00000001")) << fault_texts_[0];
+  EXPECT_TRUE(contains(fault_texts_[0], "00bad00000000002")) << fault_texts_[0];
+  EXPECT_EQ(node_.rejection_summary(), "rejected=1 TROCAR_JOINT_COMMAND.second_writer=1");
+  // The authorised writer goes on being accepted.
+  send_as(controller, valid_command(lab_arm()));
+  EXPECT_EQ(sink_.received, 2);
+}
+
+TEST_F(MemqNode, WriterChangedAfterASilenceIsPassedOnAsAChangeAndTheOldOneRetired) {
+  BusSigner old_controller(node_.key(), 0x0000000000000a01);
+  BusSigner new_controller(node_.key(), 0x0000000000000b02);
+  send_as(old_controller, valid_command(lab_arm()));
+  clock_.advance(1'500'000);  // silent for 1.5 s: a restart
+  send_as(new_controller, valid_command(lab_arm()));
+  EXPECT_EQ(sink_.received, 2);
+  EXPECT_EQ(sink_.info.event, WriterEvent::kChanged);
+  EXPECT_EQ(sink_.info.writer, new_controller.writer());
+  ASSERT_EQ(faults_.size(), 1U);
+  EXPECT_FALSE(faults_[0].second_live);
+  EXPECT_EQ(faults_[0].writer, new_controller.writer());
+  EXPECT_EQ(faults_[0].other, old_controller.writer());
+  EXPECT_TRUE(contains(fault_texts_[0], "changed from 0000000000000a01 to 0000000000000b02")) << fault_texts_[0];
+  // The old writer's later messages (a recording of them, or a zombie) are old.
+  send_as(old_controller, valid_command(lab_arm()));
+  EXPECT_EQ(sink_.received, 2);
+  EXPECT_EQ(node_.rejected(kChannel, Reject::kReplayed), 1);
+}
+
+TEST_F(MemqNode, HeartbeatAndSafetyCommandChannelsAcceptManyWriters) {
+  int heartbeats = 0;
+  count_heartbeats(channel::kHeartbeat, heartbeats);
+  int commands = 0;
+  node_.subscribe<safety_command_t>(channel::kSafetyCommand,
+                                    [&commands](const safety_command_t&, const MessageInfo&) {
+                                      ++commands;
+                                      return Verdict::accept();
+                                    });
+  BusSigner a(node_.key());
+  BusSigner b(node_.key());
+  BusSigner c(node_.key());
+  heartbeat_t hb{};
+  safety_command_t cmd{};
+  cmd.request = safety_command_t::REQUEST_STOP;
+  for (int round = 0; round < 3; ++round) {
+    for (BusSigner* s : {&a, &b, &c}) {
+      send_as(*s, hb, channel::kHeartbeat);
+      send_as(*s, cmd, channel::kSafetyCommand);
+    }
+  }
+  EXPECT_EQ(heartbeats, 9);
+  EXPECT_EQ(commands, 9);
+  EXPECT_EQ(node_.rejected_total(), 0) << node_.rejection_summary();
+  EXPECT_TRUE(faults_.empty());
+}
+
+TEST_F(MemqNode, SignedGarbageIsCountedUndecodable) {
+  std::vector<uint8_t> garbage(100);
+  for (std::size_t i = 0; i < garbage.size(); ++i) garbage[i] = static_cast<uint8_t>(i * 13 + 1);
+  send_signed(garbage);
+  EXPECT_EQ(sink_.received, 0);
+  EXPECT_EQ(node_.rejected(kChannel, Reject::kUndecodable), 1);
+  EXPECT_EQ(node_.rejection_summary(), "rejected=1 TROCAR_JOINT_COMMAND.undecodable=1");
 }
 
 TEST_F(MemqNode, DatagramCutInsideAnArrayIsCountedAsBadLength) {
-  // Indistinguishable from a num_joints that claims more than was sent.
+  // Indistinguishable from a num_joints that claims more than was sent. The cut is deeper than
+  // the auth tail, which the sender's signature then writes over the velocities' last bytes.
   std::vector<uint8_t> bytes = encode(valid_command(lab_arm()));
-  bytes.resize(bytes.size() - 5);
-  send(bytes);
+  bytes.resize(bytes.size() - kAuthTailSize - 5);
+  send_signed(bytes);
   EXPECT_EQ(sink_.received, 0);
   EXPECT_EQ(node_.rejected(kChannel, Reject::kBadLength), 1);
 }
@@ -383,9 +542,9 @@ TEST_F(MemqNode, DatagramCutInsideAnArrayIsCountedAsBadLength) {
 TEST_F(MemqNode, NegativeLengthDatagramIsCountedAndDoesNotThrow) {
   std::vector<uint8_t> bytes = encode(valid_command(lab_arm()));
   put_i32(bytes, kCommandNumJointsOffset, -5);
-  EXPECT_NO_THROW(send(bytes));
+  EXPECT_NO_THROW(send_signed(bytes));
   put_i32(bytes, kCommandNumJointsOffset, 200'000'000);  // would allocate 3.2 GB unguarded
-  EXPECT_NO_THROW(send(bytes));
+  EXPECT_NO_THROW(send_signed(bytes));
   EXPECT_EQ(sink_.received, 0);
   EXPECT_EQ(node_.rejected(kChannel, Reject::kBadLength), 2);
 }
@@ -397,7 +556,7 @@ TEST_F(MemqNode, ThrowingDecodeOfAStringLengthIsCountedAsDecodeException) {
   hb.service = "svc";
   std::vector<uint8_t> bytes = encode(hb);
   put_i32(bytes, 8 + 16, -3);  // service string length
-  ASSERT_TRUE(node_.publish_raw("HB", bytes.data(), bytes.size()));
+  ASSERT_TRUE(node_.publish_signed_raw("HB", bytes.data(), bytes.size()));
   EXPECT_NO_THROW(node_.handle_pending());
   EXPECT_EQ(heartbeats, 0);
   EXPECT_EQ(node_.rejected("HB", Reject::kDecodeException), 1);
@@ -439,10 +598,22 @@ TEST_F(MemqNode, ChannelNamesAreMatchedExactlyNotAsRegex) {
   EXPECT_EQ(dotted, 1);
 }
 
+TEST_F(MemqNode, RejectionSummaryNamesEveryChannelAndReason) {
+  int heartbeats = 0;
+  count_heartbeats("HB", heartbeats);
+  send_unsigned(encode(valid_command(lab_arm())));
+  BusSigner forger(test_key(0x01));
+  send_as(forger, heartbeat_t{}, "HB");
+  send_as(forger, heartbeat_t{}, "HB");
+  EXPECT_EQ(node_.rejected_total(), 3);
+  EXPECT_EQ(node_.rejection_summary(), "rejected=3 TROCAR_JOINT_COMMAND.unsigned=1 HB.bad_mac=2");
+}
+
 TEST_F(MemqNode, SeededFuzzOfMutatedDatagramsNeverCrashesAndIsFullyCounted) {
   const std::vector<uint8_t> valid = encode(valid_command(lab_arm()));
   std::mt19937 rng(20240611);
   const int cases = fuzz_cases();
+  int sent = 0;
   for (int k = 0; k < cases; ++k) {
     std::vector<uint8_t> bytes = valid;
     switch (k % 4) {
@@ -461,17 +632,44 @@ TEST_F(MemqNode, SeededFuzzOfMutatedDatagramsNeverCrashesAndIsFullyCounted) {
         bytes.resize(rng() % bytes.size());
         break;
     }
-    ASSERT_TRUE(node_.publish_raw(kChannel, bytes.data(), bytes.size()));
+    // Half as a key holder would send them (they reach DecodeGuard and decode), half unsigned.
+    if ((k / 4) % 2 == 0 && bytes.size() >= 8 + kAuthTailSize) {
+      ASSERT_TRUE(node_.publish_signed_raw(kChannel, bytes.data(), bytes.size()));
+    } else {
+      ASSERT_TRUE(node_.publish_raw(kChannel, bytes.data(), bytes.size()));
+    }
+    ++sent;
     node_.handle_pending();
   }
-  EXPECT_EQ(node_.accepted(kChannel) + node_.rejected_total(), cases);
+  EXPECT_EQ(node_.accepted(kChannel) + node_.rejected_total(), sent);
   EXPECT_EQ(sink_.received, node_.accepted(kChannel));
+  EXPECT_GT(node_.rejected(kChannel, Reject::kBadLength) + node_.rejected(kChannel, Reject::kUndecodable), 0)
+      << "signed cases must reach the decoder: " << node_.rejection_summary();
+}
+
+TEST(LcmNode, MissingKeyFileThrowsAConfigErrorNamingThePath) {
+  ManualClock clock;
+  try {
+    LcmNode node("memq://", clock, "/nonexistent/trocar/bus.key");
+    FAIL() << "expected trocar::ConfigError";
+  } catch (const ConfigError& e) {
+    EXPECT_TRUE(contains(e.what(), "/nonexistent/trocar/bus.key")) << e.what();
+  }
+}
+
+TEST(LcmNode, KeyFileComesFromTroCarKeyFileWhenNoFlagIsGiven) {
+  // ctest sets TROCAR_KEY_FILE for every test; by hand, export it (see tests/CMakeLists.txt).
+  const char* path = std::getenv("TROCAR_KEY_FILE");
+  if (path == nullptr || path[0] == '\0') GTEST_SKIP() << "TROCAR_KEY_FILE not set";
+  ManualClock clock;
+  LcmNode node("memq://", clock);
+  EXPECT_EQ(node.key().fingerprint(), BusKey::load(path).fingerprint());
 }
 
 TEST(LcmNode, BadUrlThrowsAnErrorNamingTheUrl) {
   ManualClock clock;
   try {
-    LcmNode node("nosuchprovider://x", clock);
+    LcmNode node("nosuchprovider://x", clock, test_key());
     FAIL() << "expected trocar::Error";
   } catch (const Error& e) {
     EXPECT_TRUE(contains(e.what(), "'nosuchprovider://x' (from --lcm-url)")) << e.what();
@@ -493,7 +691,7 @@ TEST(LcmNode, UrlComesFromTheFlagThenTheEnvironmentThenTheDefault) {
 
 TEST(LcmNode, HandleUntilReturnsAtTheDeadline) {
   ManualClock clock;
-  LcmNode node("memq://", clock);
+  LcmNode node("memq://", clock, test_key());
   const int64_t start = monotonic_ns();
   EXPECT_EQ(node.handle_until(start + 20'000'000), 0);
   const int64_t elapsed = monotonic_ns() - start;
@@ -506,7 +704,7 @@ TEST(LcmNode, HandleUntilReturnsAtTheDeadline) {
 
 TEST(Heartbeat, PublishesAtItsRateWithServicePidAndSequence) {
   ManualClock clock;
-  LcmNode node("memq://", clock);
+  LcmNode node("memq://", clock, test_key());
   std::vector<heartbeat_t> received;
   node.subscribe<heartbeat_t>("TROCAR_HEARTBEAT", [&](const heartbeat_t& msg, const MessageInfo&) {
     received.push_back(msg);
@@ -535,9 +733,30 @@ TEST(Heartbeat, PublishesAtItsRateWithServicePidAndSequence) {
   }
 }
 
+TEST(Heartbeat, RejectionsFieldCarriesTheNodesRejectionSummary) {
+  ManualClock clock;
+  LcmNode node("memq://", clock, test_key());
+  node.subscribe<joint_command_t>(kChannel, [](const joint_command_t&, const MessageInfo&) { return Verdict::accept(); });
+  std::vector<heartbeat_t> received;
+  node.subscribe<heartbeat_t>(channel::kHeartbeat, [&](const heartbeat_t& msg, const MessageInfo&) {
+    received.push_back(msg);
+    return Verdict::accept();
+  });
+  const std::vector<uint8_t> bytes = encode(valid_command(lab_arm()));
+  ASSERT_TRUE(node.publish_raw(kChannel, bytes.data(), bytes.size()));
+  ASSERT_TRUE(node.publish_raw(kChannel, bytes.data(), bytes.size()));
+  node.handle_pending();
+  HeartbeatPublisher heartbeat(node, channel::kHeartbeat, "unit_test", kDefaultHeartbeatRate, clock);
+  ASSERT_TRUE(heartbeat.publish("running"));
+  node.handle_pending();
+  ASSERT_EQ(received.size(), 1U);
+  EXPECT_EQ(received[0].rejections, "rejected=2 TROCAR_JOINT_COMMAND.unsigned=2");
+  EXPECT_EQ(received[0].rejections, node.rejection_summary());
+}
+
 TEST(Heartbeat, InvalidRateIsRejectedAtConstruction) {
   ManualClock clock;
-  LcmNode node("memq://", clock);
+  LcmNode node("memq://", clock, test_key());
   EXPECT_THROW(HeartbeatPublisher(node, "HB", "x", 0.0, clock), InvalidArgument);
   EXPECT_THROW(HeartbeatPublisher(node, "HB", "x", kNaN, clock), InvalidArgument);
 }

@@ -107,8 +107,11 @@ TEST_F(StatusTest, EveryCoreServiceRunningMeansAllAliveAndShowsRejectedCounters)
   EXPECT_EQ(controller.pid, 103);
   EXPECT_EQ(controller.state, "running");
   EXPECT_EQ(controller.rejected, "3");
-  EXPECT_NE(controller.details.find("TROCAR_TOOL_MOTION.non_finite=2"), std::string::npos) << controller.details;
-  EXPECT_EQ(controller.details.find("rejected=3"), std::string::npos) << "the total has its own column";
+  ASSERT_EQ(controller.rejections.size(), 2U) << "the counters have their own section";
+  EXPECT_EQ(controller.rejections[0].channel, "TROCAR_TOOL_MOTION");
+  EXPECT_EQ(controller.rejections[0].reason, "non_finite");
+  EXPECT_EQ(controller.rejections[0].count, 2);
+  EXPECT_EQ(controller.details, "mode=HOLD") << "the total and the counters are not repeated in DETAILS";
   const std::string text = format_status(report);
   EXPECT_NE(text.find("REJECTED"), std::string::npos);
   EXPECT_NE(text.find("rcm_controller"), std::string::npos);

@@ -38,21 +38,22 @@ target_compile_definitions(trocar_bench PRIVATE ${trocar_bench_defs})
 target_link_libraries(trocar_bench PRIVATE ${trocar_bench_libs})
 trocar_set_warnings(trocar_bench)
 
-# trocar-lcm-echo (the bare LCM round trip) and trocar-latency-bench (joint state -> command latency
-# through trocar-rcm-controller against it, and the controller's overruns; docs/benchmarks.md).
+# trocar-lcm-echo (the reference round trip: check, sign, publish; --no-auth: bare LCM) and
+# trocar-latency-bench (joint state -> command latency through trocar-rcm-controller against it, the
+# cost of signing and checking one message, and the controller's overruns; docs/benchmarks.md).
 find_package(Threads REQUIRED)
 add_executable(trocar_lcm_echo lcm_echo.cpp)
 set_target_properties(trocar_lcm_echo PROPERTIES OUTPUT_NAME trocar-lcm-echo)
 target_compile_features(trocar_lcm_echo PRIVATE cxx_std_20)
-target_link_libraries(trocar_lcm_echo PRIVATE trocar::lcmtypes CLI11::CLI11)
+target_link_libraries(trocar_lcm_echo PRIVATE trocar::lcmtypes trocar::service_core CLI11::CLI11)
 trocar_set_warnings(trocar_lcm_echo)
 if(TARGET trocar_rcm_controller AND TARGET trocar_ik AND TARGET trocar_rcm)
-  add_executable(trocar_latency_bench latency_bench.cpp)
+  add_executable(trocar_latency_bench latency_bench.cpp auth_cost.cpp bench_util.cpp)
   set_target_properties(trocar_latency_bench PROPERTIES OUTPUT_NAME trocar-latency-bench)
   target_compile_features(trocar_latency_bench PRIVATE cxx_std_20)
   target_compile_definitions(trocar_latency_bench PRIVATE TROCAR_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   target_link_libraries(trocar_latency_bench PRIVATE trocar_ik trocar_rcm trocar::kinematics trocar::lcmtypes
-                        nlohmann_json::nlohmann_json CLI11::CLI11 Threads::Threads)
+                        trocar::service nlohmann_json::nlohmann_json CLI11::CLI11 Threads::Threads)
   add_dependencies(trocar_latency_bench trocar_lcm_echo trocar_rcm_controller)
   trocar_set_warnings(trocar_latency_bench)
 endif()

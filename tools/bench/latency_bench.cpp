@@ -1,14 +1,20 @@
 // trocar-latency-bench: joint state -> joint command latency through the real trocar-rcm-controller
-// process, against the bare LCM round trip of trocar-lcm-echo measured in the same run, and the
-// controller's cycle overruns at 1 kHz (docs/benchmarks.md, issue 3). Figures are printed, never
-// asserted: the exit status only says whether every case ran.
+// process, against the round trip of trocar-lcm-echo measured in the same run, the cost of signing
+// and checking one message, and the controller's cycle overruns at 1 kHz (docs/benchmarks.md,
+// issues 3 and 10). Figures are printed, never asserted: the exit status only says whether every
+// case ran (and every signed message was accepted).
 //
+// Every message the bench publishes is signed with the system key and every one it receives is
+// checked (service::BusSigner, service::ChannelAuth), as the services require; only the bare echo
+// case runs the protocol before authentication, as the floor that shows what authentication adds.
 // Each case: start the process on a unique udpm port, publish joint_state_t at --rate (the send
 // time of every seq kept), record the receive time of the first joint_command_t carrying each
-// source_seq, then stop the process. Cases: echo; controller (--trigger state) in HOLD; the same
-// in RCM (incision sent, the states at the approach pose, an RCM request); then the overrun run:
-// the controller with the default rate trigger in RCM for --duration, overruns and cycles read
-// from its heartbeat (overruns=, cycles=) at the start and the end of the window.
+// source_seq, then stop the process. Cases: bare echo (--no-auth); echo (check + sign); controller
+// (--trigger state) in HOLD; the same in RCM (incision sent, the states at the approach pose, an
+// RCM request); then the overrun run: the controller with the default rate trigger in RCM for
+// --duration, overruns and cycles read from its heartbeat (overruns=, cycles=) at the start and
+// the end of the window. Before them, the per-message cost of sign and check (auth_cost.hpp).
+// --render and --update-doc turn a run's JSON into the figures of docs/benchmarks.md.
 
 #include <signal.h>
 #include <unistd.h>
@@ -26,6 +32,7 @@
 #include <cstdlib>
 #include <ctime>
 #include <filesystem>
+#include <fstream>
 #include <iomanip>
 #include <iostream>
 #include <optional>
@@ -35,7 +42,9 @@
 #include <thread>
 #include <vector>
 
+#include "auth_cost.hpp"
 #include "bench_main.hpp"
+#include "bench_util.hpp"
 #include "trocar/arm_model.hpp"
 #include "trocar/controller_request_t.hpp"
 #include "trocar/error.hpp"
@@ -48,6 +57,9 @@
 #include "trocar/pose_ik.hpp"
 #include "trocar/rcm_law.hpp"
 #include "trocar/scenario.hpp"
+#include "trocar/service/bus_auth.hpp"
+#include "trocar/service/channels.hpp"
+#include "trocar/service/lcm_node.hpp"
 
 namespace {
 
@@ -137,15 +149,26 @@ struct Settings {
   int rounds = 3;         // latency rounds; each runs every case once, in a rotated order
   std::string arm_path;
   std::string scenario_path;
+  std::string key_file;                         // the system key the children and the bench use
+  std::optional<trocar::service::BusKey> key;  // loaded from key_file
 };
 
-//! One measurement session on the shared URL: states out, commands and heartbeats in.
+int64_t monotonic_us() { return monotonic_ns() / 1000; }
+
+//! One measurement session on the shared URL: states out, commands and heartbeats in. With `auth`
+//! every message out is signed and every message in is checked (a refused one is counted and
+//! ignored); without, the bare protocol (the echo --no-auth case).
 class Session {
  public:
-  Session(const Settings& settings, const trocar::JointVector& q, const trocar::Scenario& scenario)
-      : settings_(settings), scenario_(scenario), pub_(settings.url), ctl_(settings.url), rx_(settings.url) {
+  Session(const Settings& settings, const trocar::JointVector& q, const trocar::Scenario& scenario, bool auth)
+      : settings_(settings), scenario_(scenario), auth_(auth), pub_(settings.url), ctl_(settings.url),
+        rx_(settings.url) {
     if (!pub_.good() || !ctl_.good() || !rx_.good()) {
       throw trocar::Error("latency-bench: cannot open LCM URL " + settings.url);
+    }
+    if (auth_) {
+      state_signer_.emplace(*settings.key);
+      ctl_signer_.emplace(*settings.key);
     }
     state_.num_joints = static_cast<int32_t>(q.size());
     for (int i = 0; i < q.size(); ++i) {
@@ -236,7 +259,7 @@ class Session {
     }
     msg.radius = scenario_.incision.radius;
     msg.tube_radius = scenario_.incision.tube_radius;
-    ctl_.publish("TROCAR_INCISION", &msg);
+    publish_ctl(trocar::channel::kIncision, msg);
   }
   //! Sends a mode request.
   void request(int8_t mode) {
@@ -246,14 +269,34 @@ class Session {
     msg.mode = mode;
     msg.plan_seq = -1;
     msg.who = "trocar-latency-bench";
-    ctl_.publish("TROCAR_CONTROLLER_REQUEST", &msg);
+    publish_ctl(trocar::channel::kControllerRequest, msg);
   }
 
   int64_t commands() const { return commands_; }
+  //! Messages in that the check refused [count]; nonzero means something else signs on this bus.
+  int64_t refused() const { return refused_; }
   int8_t last_mode() const { return last_mode_; }
   const Heartbeat& heartbeat() const { return heartbeat_; }
 
  private:
+  template <typename T>
+  void publish_ctl(const char* channel, const T& msg) {
+    if (auth_) {
+      trocar::service::signed_publish(ctl_, *ctl_signer_, channel, msg);
+    } else {
+      ctl_.publish(channel, &msg);
+    }
+  }
+
+  //! True when `rbuf` passes the check of `auth` (always without authentication).
+  bool accepted(trocar::service::ChannelAuth& auth, const lcm::ReceiveBuffer* rbuf, const std::string& channel) {
+    if (!auth_) return true;
+    const auto* data = static_cast<const uint8_t*>(rbuf->data);
+    if (auth.check(*settings_.key, channel, data, rbuf->data_size, monotonic_us()).verdict.ok()) return true;
+    ++refused_;
+    return false;
+  }
+
   void publish_loop() {
     const int64_t period = static_cast<int64_t>(std::llround(1e9 / settings_.rate));
     std::vector<uint8_t> buffer;
@@ -272,12 +315,13 @@ class Session {
       const int size = state_.getEncodedSize();
       if (buffer.size() < static_cast<std::size_t>(size)) buffer.resize(static_cast<std::size_t>(size));
       state_.encode(buffer.data(), 0, size);
-      const int64_t sent = monotonic_ns();
+      const int64_t sent = monotonic_ns();  // signing is part of what is measured, as in arm_sim
+      if (auth_) state_signer_->sign(trocar::channel::kJointState, buffer.data(), static_cast<std::size_t>(size));
       if (index >= 0) {
         send_ns_[static_cast<std::size_t>(index)] = sent;
         late_ns_[static_cast<std::size_t>(index)] = now - deadline;
       }
-      pub_.publish("TROCAR_JOINT_STATE", buffer.data(), static_cast<unsigned>(size));
+      pub_.publish(trocar::channel::kJointState, buffer.data(), static_cast<unsigned>(size));
       if (index >= 0 && ++index == count_.load()) {
         index = -1;
         measured_.store(true);
@@ -287,8 +331,9 @@ class Session {
     }
   }
 
-  void on_command(const lcm::ReceiveBuffer* rbuf, const std::string&) {
-    const int64_t now = monotonic_ns();
+  void on_command(const lcm::ReceiveBuffer* rbuf, const std::string& channel) {
+    if (!accepted(command_auth_, rbuf, channel)) return;
+    const int64_t now = monotonic_ns();  // after the check: it is part of what is measured
     if (command_.decode(rbuf->data, 0, static_cast<int>(rbuf->data_size)) < 0) return;
     ++commands_;
     last_mode_ = command_.mode;
@@ -300,7 +345,8 @@ class Session {
     if (slot == 0) slot = now;  // the first answer counts
   }
 
-  void on_heartbeat(const lcm::ReceiveBuffer* rbuf, const std::string&) {
+  void on_heartbeat(const lcm::ReceiveBuffer* rbuf, const std::string& channel) {
+    if (!accepted(heartbeat_auth_, rbuf, channel)) return;
     trocar::heartbeat_t msg;
     if (msg.decode(rbuf->data, 0, static_cast<int>(rbuf->data_size)) < 0) return;
     if (msg.service != "rcm_controller" || msg.state.rfind("running", 0) != 0) return;
@@ -317,6 +363,12 @@ class Session {
 
   const Settings& settings_;
   const trocar::Scenario& scenario_;
+  bool auth_;
+  std::optional<trocar::service::BusSigner> state_signer_;  // the publisher thread's only
+  std::optional<trocar::service::BusSigner> ctl_signer_;
+  trocar::service::ChannelAuth command_auth_{trocar::service::WriterPolicy::kSingle};
+  trocar::service::ChannelAuth heartbeat_auth_{trocar::service::WriterPolicy::kMany};
+  int64_t refused_ = 0;
   lcm::LCM pub_;  // the publisher thread's only
   lcm::LCM ctl_;  // incision and requests, main thread
   lcm::LCM rx_;   // commands and heartbeats, main thread
@@ -347,17 +399,25 @@ struct CaseResult {
   LatencyStats latency;
   int64_t overruns = -1, cycles = -1, cycle_max_us = -1, slow_steps = -1, wake_late_max_us = -1;
   int exit_code = 0;
+  int64_t refused = 0;  //!< messages in that the bench's check refused [count]
 };
 
-enum class Kind { kEcho, kControllerHold, kControllerRcm, kOverrun };
+enum class Kind { kEchoBare, kEcho, kControllerHold, kControllerRcm, kOverrun };
 
 CaseResult run_case(const Settings& settings, Kind kind, const trocar::JointVector& q, const trocar::Scenario& scenario,
                     const std::string& name, double duration) {
   CaseResult result;
-  Session session(settings, q, scenario);
+  const bool auth = kind != Kind::kEchoBare;
+  Session session(settings, q, scenario, auth);
   std::vector<std::string> args = {"--lcm-url", settings.url};
+  if (auth) {
+    args.insert(args.end(), {"--key-file", settings.key_file});
+  } else {
+    args.push_back("--no-auth");
+  }
   std::string exe = settings.echo_exe;
-  if (kind != Kind::kEcho) {
+  const bool echo = kind == Kind::kEcho || kind == Kind::kEchoBare;
+  if (!echo) {
     exe = settings.controller_exe;
     const std::string rate = std::to_string(static_cast<int>(settings.rate));
     args.insert(args.end(), {"--arm", settings.arm_path, "--scenario", settings.scenario_path, "--rate", rate,
@@ -392,7 +452,7 @@ CaseResult run_case(const Settings& settings, Kind kind, const trocar::JointVect
   }
   session.pump(0.5);  // settle: page faults, caches, the first heartbeat
   Heartbeat start{};
-  if (kind != Kind::kEcho) {
+  if (!echo) {
     const int64_t after = monotonic_ns();
     if (!session.pump_until([&] { return session.heartbeat().received_ns > after; }, 2.0)) {
       return fail("no controller heartbeat");
@@ -400,7 +460,7 @@ CaseResult run_case(const Settings& settings, Kind kind, const trocar::JointVect
     start = session.heartbeat();
   }
   result.latency = session.measure(static_cast<int64_t>(std::llround(duration * settings.rate)));
-  if (kind != Kind::kEcho) {
+  if (!echo) {
     const int64_t after = monotonic_ns();
     if (!session.pump_until([&] { return session.heartbeat().received_ns > after; }, 2.0)) {
       return fail("no controller heartbeat after the window");
@@ -418,8 +478,13 @@ CaseResult run_case(const Settings& settings, Kind kind, const trocar::JointVect
   }
   session.stop_states();
   result.exit_code = child.stop(2.0);
-  result.ok = result.exit_code == 0;
-  if (!result.ok) result.error = "exit code " + std::to_string(result.exit_code);
+  result.refused = session.refused();
+  result.ok = result.exit_code == 0 && result.refused == 0;
+  if (result.exit_code != 0) {
+    result.error = "exit code " + std::to_string(result.exit_code);
+  } else if (result.refused != 0) {
+    result.error = std::to_string(result.refused) + " messages refused by the bench's MAC/order check";
+  }
   return result;
 }
 
@@ -430,15 +495,199 @@ std::string us(double x) {
   return out.str();
 }
 
+//! `x` with `digits` decimals, "-" when it is not a number (null in the JSON).
+std::string fixed(const json& x, int digits) {
+  if (!x.is_number()) return "-";
+  std::ostringstream out;
+  out << std::fixed << std::setprecision(digits) << x.get<double>();
+  return out.str();
+}
+
+//! A JSON path's value, null when any step is missing.
+json at(const json& j, std::initializer_list<const char*> path) {
+  const json* p = &j;
+  for (const char* key : path) {
+    if (!p->is_object() || !p->contains(key)) return nullptr;
+    p = &(*p)[key];
+  }
+  return *p;
+}
+
+//! The markers around the generated figures in docs/benchmarks.md.
+constexpr const char* kDocBegin = "<!-- BEGIN trocar-latency-bench figures";
+constexpr const char* kDocEnd = "<!-- END trocar-latency-bench figures -->";
+
+//! The figures part of docs/benchmarks.md for one run's JSON: every number in it is read from
+//! `out`, so the page says what the run measured and nothing typed by hand.
+std::string render_markdown(const json& out, const std::string& json_path) {
+  std::ostringstream md;
+  const json& settings = out["settings"];
+  md << kDocBegin << ": generated by `trocar-latency-bench --render " << json_path
+     << " --update-doc docs/benchmarks.md` from that run's JSON; do not edit by hand -->\n\n";
+  md << "## Figures (" << (settings.value("quick", false) ? "quick" : "full") << " run, "
+     << out.value("started_utc", std::string("?")) << ", `" << out.value("command", std::string("?")) << "`)\n\n";
+  const json& machine = out["machine"];
+  md << machine.value("hardware_concurrency", 0) << " hardware threads; load average (1, 5, 15 min) "
+     << machine["load_average_at_start"].dump() << " at the start, " << machine["load_average_at_end"].dump()
+     << " at the end. " << fixed(settings["rate_hz"], 0) << " Hz states, " << fixed(settings["latency_duration_s"], 0)
+     << " s per latency case, " << settings.value("rounds", 1) << " round(s), "
+     << fixed(settings["overrun_duration_s"], 0) << " s overrun run, "
+     << (settings.value("fifo_priority", 0) > 0 ? "SCHED_FIFO " + std::to_string(settings.value("fifo_priority", 0))
+                                                : std::string("no real-time priority"))
+     << "; key fingerprint " << out.value("key_fingerprint", std::string("?")) << ".\n\n";
+
+  md << "### Authentication cost per message\n\n";
+  const json& cost = out["auth_cost"];
+  md << "| type | bytes | encode ns | **sign ns** | sign / encode | decode ns | **check ns** | check / decode |\n"
+        "|---|---|---|---|---|---|---|---|\n";
+  for (const char* name : trocar::bench::kAuthCostTypes) {
+    const json t = at(cost, {"types", name});
+    if (!t.is_object() || !t.value("ok", false)) {
+      md << "| " << name << " | failed: " << (t.is_object() ? t.value("error", std::string("?")) : "not run")
+         << " | | | | | | |\n";
+      continue;
+    }
+    md << "| " << name << " | " << t["bytes"].get<int>() << " | " << fixed(at(t, {"encode_ns", "median"}), 0)
+       << " | **" << fixed(at(t, {"sign_ns", "median"}), 0) << "** | " << fixed(t["sign_over_encode"], 2) << " | "
+       << fixed(at(t, {"decode_ns", "median"}), 0) << " | **" << fixed(at(t, {"check_ns", "median"}), 0) << "** | "
+       << fixed(t["check_over_decode"], 2) << " |\n";
+  }
+  md << "\nMedians (ns per message) over " << fixed(at(cost, {"types", "joint_state_t", "samples"}), 0)
+     << " batches of " << fixed(at(cost, {"types", "joint_state_t", "batch"}), 0) << " calls (plan_t: "
+     << fixed(at(cost, {"types", "plan_t", "samples"}), 0) << " of " << fixed(at(cost, {"types", "plan_t", "batch"}), 0)
+     << "); a clock reading pair costs " << fixed(cost["clock_overhead_ns"], 0) << " ns. "
+     << fixed(cost["joints"], 0) << " joints; safety_t is a latched clearance stop; plan_t has MAX_POINTS points.\n\n";
+
+  md << "### Latency, joint state → joint command\n\n";
+  md << "p99 (p50) in µs per round; each ratio within one round, the median over rounds below.\n\n";
+  md << "| round | bare echo | echo (check + sign) | HOLD | RCM | echo / bare, p99 (p50) | HOLD / echo, p99 | RCM / echo, "
+        "p99 |\n|---|---|---|---|---|---|---|---|\n";
+  const json& latency = out["latency"];
+  const std::size_t rounds = at(latency, {"echo", "rounds"}).is_array() ? latency["echo"]["rounds"].size() : 0;
+  auto round_value = [&](const char* name, std::size_t r, const char* key) {
+    const json rs = at(latency, {name, "rounds"});
+    return rs.is_array() && r < rs.size() ? rs[r].value(key, json(nullptr)) : json(nullptr);
+  };
+  auto ratio = [](const json& a, const json& b) {
+    return a.is_number() && b.is_number() && b.get<double>() > 0 ? json(a.get<double>() / b.get<double>())
+                                                                  : json(nullptr);
+  };
+  for (std::size_t r = 0; r < rounds; ++r) {
+    md << "| " << r + 1;
+    for (const char* name : {"echo_bare", "echo", "controller_hold", "controller_rcm"}) {
+      md << " | " << fixed(round_value(name, r, "p99_us"), 0) << " (" << fixed(round_value(name, r, "p50_us"), 0)
+         << ")";
+    }
+    md << " | " << fixed(ratio(round_value("echo", r, "p99_us"), round_value("echo_bare", r, "p99_us")), 2) << " ("
+       << fixed(ratio(round_value("echo", r, "p50_us"), round_value("echo_bare", r, "p50_us")), 2) << ") | "
+       << fixed(ratio(round_value("controller_hold", r, "p99_us"), round_value("echo", r, "p99_us")), 2) << " | "
+       << fixed(ratio(round_value("controller_rcm", r, "p99_us"), round_value("echo", r, "p99_us")), 2) << " |\n";
+  }
+  const json& ratios = out["ratios"];
+  md << "| **median** | | | | | **" << fixed(ratios["p99_echo_over_echo_bare"], 2) << " ("
+     << fixed(ratios["p50_echo_over_echo_bare"], 2) << ")** | **" << fixed(ratios["p99_controller_hold_over_echo"], 2)
+     << "** | **" << fixed(ratios["p99_controller_rcm_over_echo"], 2) << "** |\n\n";
+
+  md << "The round with the median p99 of each case:\n\n"
+        "| case | sent | lost | p50 µs | p90 µs | p99 µs | max µs | sender late p99 µs | overruns / cycles |\n"
+        "|---|---|---|---|---|---|---|---|---|\n";
+  auto case_row = [&](const std::string& title, const json& c) {
+    md << "| " << title << " | " << fixed(c.value("sent", json(nullptr)), 0) << " | "
+       << fixed(c.value("lost", json(nullptr)), 0) << " | " << fixed(c.value("p50_us", json(nullptr)), 1) << " | "
+       << fixed(c.value("p90_us", json(nullptr)), 1) << " | " << fixed(c.value("p99_us", json(nullptr)), 1) << " | "
+       << fixed(c.value("max_us", json(nullptr)), 0) << " | " << fixed(c.value("sender_late_p99_us", json(nullptr)), 1)
+       << " | ";
+    if (c.contains("cycles")) {
+      md << fixed(c["overruns"], 0) << " / " << fixed(c["cycles"], 0);
+    } else {
+      md << "—";
+    }
+    md << (c.value("ok", true) ? "" : " (FAILED: " + c.value("error", std::string("?")) + ")") << " |\n";
+  };
+  case_row("bare echo (`trocar-lcm-echo --no-auth`)", latency.value("echo_bare", json::object()));
+  case_row("echo (`trocar-lcm-echo`: check + sign)", latency.value("echo", json::object()));
+  case_row("controller `--trigger state`, HOLD", latency.value("controller_hold", json::object()));
+  case_row("controller `--trigger state`, RCM", latency.value("controller_rcm", json::object()));
+  json overrun_case = at(out, {"overrun", "latency"});
+  if (overrun_case.is_object()) {
+    overrun_case["overruns"] = at(out, {"overrun", "overruns"});
+    overrun_case["cycles"] = at(out, {"overrun", "cycles"});
+    overrun_case["ok"] = at(out, {"overrun", "ok"}).is_boolean() ? out["overrun"]["ok"].get<bool>() : false;
+    case_row("controller `--trigger rate`, RCM (" + fixed(settings["overrun_duration_s"], 0) + " s)", overrun_case);
+  }
+  const json& goals = out["goals"];
+  auto met = [&](const char* key) { return goals.value(key, false) ? "yes" : "**no**"; };
+  md << "\n| figure | value | goal | met |\n|---|---|---|---|\n";
+  md << "| p99 controller / p99 echo, HOLD | " << fixed(ratios["p99_controller_hold_over_echo"], 2) << " | ≤ 1.5 | "
+     << met("p99_controller_hold_le_1.5x_echo") << " |\n";
+  md << "| p99 controller / p99 echo, RCM | " << fixed(ratios["p99_controller_rcm_over_echo"], 2) << " | ≤ 1.5 | "
+     << met("p99_controller_rcm_le_1.5x_echo") << " |\n";
+  md << "| p50 controller / p50 echo, HOLD / RCM | " << fixed(ratios["p50_controller_hold_over_echo"], 2) << " / "
+     << fixed(ratios["p50_controller_rcm_over_echo"], 2) << " | — | — |\n";
+  md << "| echo / bare echo (what authentication adds end to end), p50 / p99 | "
+     << fixed(ratios["p50_echo_over_echo_bare"], 2) << " / " << fixed(ratios["p99_echo_over_echo_bare"], 2)
+     << " | — | — |\n";
+  md << "| overruns, rate trigger, RCM | " << fixed(at(out, {"overrun", "overruns"}), 0) << " of "
+     << fixed(at(out, {"overrun", "cycles"}), 0) << " cycles = " << fixed(at(out, {"overrun", "percent"}), 3)
+     << " % | < 0.1 % | " << met("overruns_below_0.1_percent") << " |\n\n";
+  md << kDocEnd << "\n";
+  return md.str();
+}
+
+//! Replaces the marked block of `doc_path` (from the kDocBegin line to the kDocEnd line) by `block`.
+//! @throw trocar::Error when the file cannot be read or written or has no markers.
+void update_doc(const std::string& doc_path, const std::string& block) {
+  std::ifstream in(doc_path);
+  if (!in) throw trocar::Error("--update-doc " + doc_path + ": cannot read it");
+  std::stringstream text;
+  text << in.rdbuf();
+  const std::string doc = text.str();
+  const std::size_t begin = doc.find(kDocBegin);
+  const std::size_t end = begin == std::string::npos ? std::string::npos : doc.find(kDocEnd, begin);
+  if (end == std::string::npos) {
+    throw trocar::Error("--update-doc " + doc_path + ": no '" + kDocBegin + "' ... '" + kDocEnd +
+                        "' block: expected the markers around the latency figures");
+  }
+  std::size_t after = end + std::string(kDocEnd).size();
+  if (after < doc.size() && doc[after] == '\n') ++after;
+  std::ofstream out(doc_path, std::ios::trunc);
+  out << doc.substr(0, begin) << block << doc.substr(after);
+  if (!out) throw trocar::Error("--update-doc " + doc_path + ": cannot write it");
+}
+
+json read_json(const std::string& path) {
+  std::ifstream in(path);
+  if (!in) throw trocar::Error("--render " + path + ": cannot read it");
+  try {
+    return json::parse(in);
+  } catch (const json::exception& e) {
+    throw trocar::Error("--render " + path + ": not JSON: " + e.what());
+  }
+}
+
+std::string utc_now() {
+  const std::time_t t = std::time(nullptr);
+  std::tm tm{};
+  gmtime_r(&t, &tm);
+  char text[32];
+  std::strftime(text, sizeof text, "%Y-%m-%d %H:%M UTC", &tm);
+  return text;
+}
+
 //! Parses the flags, runs every case and prints the figures; the exit code (1: a case failed).
 int run(int argc, char** argv) {
   CLI::App app{
-      "trocar-latency-bench: joint state -> joint command latency through trocar-rcm-controller against a bare "
-      "LCM echo, and the controller's overruns at 1 kHz (docs/benchmarks.md)"};
+      "trocar-latency-bench: joint state -> joint command latency through trocar-rcm-controller against an LCM "
+      "echo (with and without authentication), the cost of signing and checking one message, and the "
+      "controller's overruns at 1 kHz (docs/benchmarks.md)"};
   Settings settings;
   bool quick = false;
   bool json_out = false;
   int port = 0;
+  std::string key_flag;
+  std::string save_json;
+  std::string render;
+  std::string doc;
   const std::string self_dir = std::filesystem::canonical("/proc/self/exe").parent_path().string();
   settings.controller_exe = self_dir + "/trocar-rcm-controller";
   settings.echo_exe = self_dir + "/trocar-lcm-echo";
@@ -457,7 +706,7 @@ int run(int argc, char** argv) {
                  "latency rounds, each running every case once in a rotated order, so that echo and controller "
                  "are measured side by side (default 3, quick 1)")
       ->check(CLI::Range(1, 20));
-  app.add_flag("--quick", quick, "1 s latency windows, 2 s overrun window (smoke run)");
+  app.add_flag("--quick", quick, "1 s latency windows, 2 s overrun window, small auth-cost counts (smoke run)");
   app.add_flag("--json", json_out, "print one JSON object instead of the table");
   app.add_option("--port", port, "udpm port (default: derived from the pid)")->check(CLI::Range(1024, 65535));
   app.add_option("--controller", settings.controller_exe, "trocar-rcm-controller executable")
@@ -470,7 +719,27 @@ int run(int argc, char** argv) {
   app.add_option("--fifo-priority", settings.fifo_priority,
                  "run the echo and the controller under chrt -f <priority> (SCHED_FIFO; default 0 = not)")
       ->check(CLI::Range(0, 99));
+  app.add_option("--key-file", key_flag,
+                 "system bus key the bench, the echo and the controller sign with (default: $TROCAR_KEY_FILE, else "
+                 "~/.config/trocar/bus.key)");
+  app.add_option("--save-json", save_json, "also write the run's JSON to this file");
+  app.add_option("--render", render, "run nothing: read a run's JSON (from --save-json) and print its markdown")
+      ->check(CLI::ExistingFile);
+  app.add_option("--update-doc", doc,
+                 "write the run's (or --render's) markdown between the trocar-latency-bench markers of this file "
+                 "(docs/benchmarks.md)")
+      ->check(CLI::ExistingFile);
   CLI11_PARSE(app, argc, argv);
+  if (!render.empty()) {
+    const std::string md = render_markdown(read_json(render), render);
+    if (doc.empty()) {
+      std::cout << md;
+    } else {
+      update_doc(doc, md);
+      std::cout << "trocar-latency-bench: figures of " << render << " written into " << doc << "\n";
+    }
+    return 0;
+  }
   if (quick && latency_opt->count() == 0) settings.latency_duration = 1.0;
   if (quick && duration_opt->count() == 0) settings.overrun_duration = 2.0;
   if (quick && app.count("--rounds") == 0) settings.rounds = 1;
@@ -478,6 +747,11 @@ int run(int argc, char** argv) {
   settings.url = "udpm://239.255.76.67:" + std::to_string(port) + "?ttl=0";
   if (settings.log_dir.empty()) settings.log_dir = "/tmp/trocar-latency-bench-" + std::to_string(getpid());
   std::filesystem::create_directories(settings.log_dir);
+  // The services refuse unsigned input: the bench and its children sign with the system key.
+  settings.key_file = trocar::service::resolve_key_path(key_flag);
+  settings.key = trocar::service::BusKey::load(settings.key_file);
+  std::string command = std::filesystem::path(argv[0]).filename().string();
+  for (int i = 1; i < argc; ++i) command += std::string(" ") + argv[i];
 
   // The approach pose (tool tip on the ring centre along the ring axis): RCM is feasible there.
   const trocar::ArmModel arm = trocar::load_arm_model(settings.arm_path);
@@ -502,16 +776,21 @@ int run(int argc, char** argv) {
 
   json out = {
       {"tool", "trocar-latency-bench"},
+      {"started_utc", utc_now()},
+      {"command", command},
+      {"key_fingerprint", settings.key->fingerprint()},
       {"settings",
        {{"rate_hz", settings.rate},
         {"latency_duration_s", settings.latency_duration},
         {"overrun_duration_s", settings.overrun_duration},
+        {"rounds", settings.rounds},
         {"quick", quick},
         {"fifo_priority", settings.fifo_priority},
         {"url", settings.url},
         {"log_dir", settings.log_dir}}},
       {"machine",
        {{"hardware_concurrency", std::thread::hardware_concurrency()}, {"load_average_at_start", load_average()}}},
+      {"auth_cost", json::object()},
       {"latency", json::object()},
       {"ratios", json::object()},
       {"overrun", json::object()},
@@ -520,21 +799,32 @@ int run(int argc, char** argv) {
     std::cout << "trocar-latency-bench: " << settings.rate << " Hz states, " << settings.latency_duration
               << " s per latency case, " << settings.overrun_duration << " s overrun run, "
               << std::thread::hardware_concurrency() << " hardware threads, load average " << load_average().dump()
-              << "\n  logs in " << settings.log_dir << "\n\n"
+              << "\n  key " << settings.key_file << " (fingerprint " << settings.key->fingerprint() << ")"
+              << "\n  logs in " << settings.log_dir << "\n\n";
+  }
+  bool all_ok = true;
+  // The cost of one sign and one check per message type, in this run (before the processes start).
+  out["auth_cost"] = trocar::bench::measure_auth_cost(*settings.key, static_cast<int>(pose.q.size()), quick);
+  all_ok = all_ok && out["auth_cost"].value("ok", false);
+  if (!json_out) {
+    std::cout << "  authentication cost per message (median ns; sign = BusSigner::sign, check = ChannelAuth::check)\n"
+              << trocar::bench::auth_cost_table(out["auth_cost"]) << "\n"
               << "  case                                  sent   lost   p50 us   p90 us   p99 us   max us"
                  "   send-late p99 us   overruns/cycles\n";
   }
-  bool all_ok = true;
   struct Spec {
     Kind kind;
     std::string name;
     std::string title;
   };
   const std::vector<Spec> specs = {
-      {Kind::kEcho, "echo", "trocar-lcm-echo (bare LCM)"},
+      {Kind::kEchoBare, "echo_bare", "trocar-lcm-echo --no-auth (bare LCM)"},
+      {Kind::kEcho, "echo", "trocar-lcm-echo (check + sign)"},
       {Kind::kControllerHold, "controller_hold", "controller --trigger state, HOLD"},
       {Kind::kControllerRcm, "controller_rcm", "controller --trigger state, RCM"},
   };
+  constexpr std::size_t kBare = 0;  // specs[kBare] is the floor of the unauthenticated protocol
+  constexpr std::size_t kEcho = 1;  // specs[kEcho] is the reference of every controller case
   auto row = [&](const std::string& title, const CaseResult& r) {
     if (json_out) return;
     std::cout << "  " << std::left << std::setw(36) << title << std::right << std::setw(6) << r.latency.sent
@@ -566,6 +856,7 @@ int run(int argc, char** argv) {
     std::sort(v.begin(), v.end());
     return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
   };
+  auto finite = [](double x) { return std::isfinite(x) ? json(x) : json(nullptr); };
   for (std::size_t i = 0; i < specs.size(); ++i) {
     const Spec& spec = specs[i];
     // The round with the median p99 stands for the case; every round is listed too.
@@ -586,18 +877,21 @@ int run(int argc, char** argv) {
     j["rounds"] = json::array();
     for (const CaseResult& each : results[i]) j["rounds"].push_back(to_json(each.latency));
     out["latency"][spec.name] = j;
-    if (spec.kind == Kind::kEcho) continue;
+    if (i == kBare) continue;
+    // Controller cases against the echo (same protocol); the echo against the bare echo.
+    const std::size_t ref = i == kEcho ? kBare : kEcho;
+    const std::string key = spec.name + "_over_" + specs[ref].name;
     std::vector<double> ratio99, ratio50;
     for (std::size_t round = 0; round < results[i].size(); ++round) {
-      ratio99.push_back(results[i][round].latency.p99 / results[0][round].latency.p99);
-      ratio50.push_back(results[i][round].latency.p50 / results[0][round].latency.p50);
+      ratio99.push_back(results[i][round].latency.p99 / results[ref][round].latency.p99);
+      ratio50.push_back(results[i][round].latency.p50 / results[ref][round].latency.p50);
     }
     const double r99 = median(ratio99);
     const double r50 = median(ratio50);
-    out["ratios"]["p99_" + spec.name + "_over_echo"] = std::isfinite(r99) ? json(r99) : json(nullptr);
-    out["ratios"]["p50_" + spec.name + "_over_echo"] = std::isfinite(r50) ? json(r50) : json(nullptr);
-    out["ratios"]["p99_" + spec.name + "_over_echo_per_round"] = ratio99;
-    out["goals"]["p99_" + spec.name + "_le_1.5x_echo"] = std::isfinite(r99) && r99 <= 1.5;
+    out["ratios"]["p99_" + key] = finite(r99);
+    out["ratios"]["p50_" + key] = finite(r50);
+    out["ratios"]["p99_" + key + "_per_round"] = ratio99;
+    if (i != kEcho) out["goals"]["p99_" + spec.name + "_le_1.5x_echo"] = std::isfinite(r99) && r99 <= 1.5;
   }
   const CaseResult over =
       run_case(settings, Kind::kOverrun, pose.q, scenario, "controller_overrun", settings.overrun_duration);
@@ -610,7 +904,7 @@ int run(int argc, char** argv) {
                     {"duration_s", settings.overrun_duration},
                     {"cycles", over.cycles},
                     {"overruns", over.overruns},
-                    {"percent", std::isfinite(percent) ? json(percent) : json(nullptr)},
+                    {"percent", finite(percent)},
                     {"cycle_max_us", over.cycle_max_us},
                     {"slow_steps", over.slow_steps},
                     {"wake_late_max_us", over.wake_late_max_us},
@@ -618,25 +912,31 @@ int run(int argc, char** argv) {
   if (!over.ok) out["overrun"]["error"] = over.error;
   out["goals"]["overruns_below_0.1_percent"] = std::isfinite(percent) && percent < 0.1;
   out["machine"]["load_average_at_end"] = load_average();
+  auto percent_text = [&](const char* key) {
+    const json& r = out["ratios"][key];
+    return r.is_number() ? us(r.get<double>() * 100) + " %" : std::string("-");
+  };
   if (json_out) {
     std::cout << out.dump(2) << "\n";
   } else {
     row("controller --trigger rate, RCM", over);
-    std::cout << "\n  p99 ratio controller/echo: HOLD "
-              << (out["ratios"]["p99_controller_hold_over_echo"].is_number()
-                      ? us(out["ratios"]["p99_controller_hold_over_echo"].get<double>() * 100) + " %"
-                      : "-")
-              << ", RCM "
-              << (out["ratios"]["p99_controller_rcm_over_echo"].is_number()
-                      ? us(out["ratios"]["p99_controller_rcm_over_echo"].get<double>() * 100) + " %"
-                      : "-")
-              << " (goal <= 150 %; median over " << settings.rounds << " round(s), each ratio within one round)\n  overruns (rate trigger, RCM, " << settings.overrun_duration
-              << " s): " << over.overruns << " of " << over.cycles
+    std::cout << "\n  p99 ratio controller/echo: HOLD " << percent_text("p99_controller_hold_over_echo") << ", RCM "
+              << percent_text("p99_controller_rcm_over_echo") << " (goal <= 150 %; median over " << settings.rounds
+              << " round(s), each ratio within one round)\n  authentication end to end (echo / bare echo): p50 "
+              << percent_text("p50_echo_over_echo_bare") << ", p99 " << percent_text("p99_echo_over_echo_bare")
+              << "\n  overruns (rate trigger, RCM, " << settings.overrun_duration << " s): " << over.overruns
+              << " of " << over.cycles
               << " cycles = " << (std::isfinite(percent) ? std::to_string(percent) : std::string("-"))
               << " % (goal < 0.1 %); steps longer than a period " << over.slow_steps << ", longest step "
               << over.cycle_max_us << " us, latest wake-up " << over.wake_late_max_us << " us\n  load average at end "
               << load_average().dump() << "\n";
   }
+  if (!save_json.empty()) {
+    std::ofstream file(save_json, std::ios::trunc);
+    file << out.dump(2) << "\n";
+    if (!file) throw trocar::Error("--save-json " + save_json + ": cannot write it");
+  }
+  if (!doc.empty()) update_doc(doc, render_markdown(out, save_json.empty() ? "<saved JSON>" : save_json));
   return all_ok ? 0 : 1;
 }
 

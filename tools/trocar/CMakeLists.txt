@@ -52,3 +52,6 @@ trocar_set_warnings(trocar_log_bench)
 # `trocar calibrate` (issue 5): jogs the servos through the bridge protocol, writes config/calibration/*.yaml.
 target_sources(trocar_cli PRIVATE calibrate.cpp)
 target_link_libraries(trocar_cli PRIVATE trocar::bridge CLI11::CLI11)
+# `trocar chaos` (docs/reliability.md): the fault campaign library in tools/chaos.
+add_subdirectory(${CMAKE_CURRENT_SOURCE_DIR}/../chaos ${CMAKE_CURRENT_BINARY_DIR}/chaos)
+target_link_libraries(trocar PRIVATE trocar::chaos)

@@ -1,12 +1,16 @@
 #include "log_command.hpp"
 
 #include <CLI/CLI.hpp>
+#include <nlohmann/json.hpp>
 
 #include <iostream>
 #include <ostream>
+#include <sstream>
 
 #include "log_plot.hpp"
+#include "trocar/arm_model.hpp"
 #include "trocar/error.hpp"
+#include "trocar/log_check.hpp"
 #include "trocar/log_export.hpp"
 #include "trocar/log_info.hpp"
 
@@ -18,6 +22,9 @@ struct LogCommand::Impl {
   CLI::App* export_ = nullptr;
   CLI::App* plot = nullptr;
   CLI::App* reanalyze = nullptr;
+  CLI::App* check = nullptr;
+  std::string arm;
+  log::CheckConfig check_config;
   std::string file;
   bool json = false;
   bool quiet = false;
@@ -64,6 +71,49 @@ LogCommand::LogCommand(CLI::App& app) : impl_(std::make_unique<Impl>()) {
       ->capture_default_str();
   m.reanalyze_options.out_dir = "reanalysis";
   m.reanalyze->add_option("--gnuplot", m.reanalyze_options.gnuplot, "gnuplot executable")->capture_default_str();
+  add_check(m);
+}
+
+void LogCommand::add_check(Impl& m) {
+  m.check = m.log->add_subcommand(
+      "check", "Verify the safety invariants from a recording alone (stops hold, clears before motion, limits, "
+               "authorised writer, RCM bound); exit 0 pass, 1 violation (names the first event), 2 cannot check");
+  m.check->add_option("file", m.file, "lcm-logger file")->required()->check(CLI::ExistingFile);
+  m.check->add_option("--arm", m.arm, "arm YAML (default: arm_path of summary.json beside the recording)")
+      ->check(CLI::ExistingFile);
+  m.check->add_flag("--json", m.json, "print the report as JSON");
+  log::CheckConfig& c = m.check_config;
+  constexpr double kDeg = 3.14159265358979323846 / 180.0;
+  auto degrees = [&m](const char* name, double& value, const char* help) {
+    m.check->add_option_function<double>(name, [&value](double v) { value = v * kDeg; }, help)
+        ->default_str((std::ostringstream() << value / kDeg).str());
+  };
+  m.check->add_option("--stop-grace", c.stop_grace, "the arm may still move this long after a stop latches [s]")
+      ->capture_default_str();
+  degrees("--motion-tolerance-deg", c.motion_tolerance,
+          "while latched (after the grace) no joint moves further than this [deg]");
+  degrees("--command-tolerance-deg", c.command_tolerance,
+          "a command applied while latched may differ from the held one by this much [deg]");
+  m.check->add_option("--speed-tolerance", c.speed_tolerance, "speeds may exceed max_velocity by this fraction [-]")
+      ->capture_default_str();
+  m.check->add_option("--velocity-tolerance", c.velocity_tolerance,
+                      "measured joint velocities may exceed max_velocity by this fraction [-]")
+      ->capture_default_str();
+  m.check->add_option("--step-jitter", c.step_jitter, "time added to the logger's dt in the step bound [s]")
+      ->capture_default_str();
+  degrees("--limit-tolerance-deg", c.limit_tolerance, "measured joints may be this far beyond a limit [deg]");
+  m.check->add_option("--max-rcm-error", c.max_rcm_error, "in RCM, |x_c| above this ... (controller default) [m]")
+      ->capture_default_str();
+  m.check->add_option("--rcm-error-timeout", c.rcm_error_timeout, "... for this long needs a stop (controller default) [s]")
+      ->capture_default_str();
+  m.check->add_option("--rcm-stop-allowance", c.rcm_stop_allowance, "... which may reach the recording this late [s]")
+      ->capture_default_str();
+  m.check->add_option("--monitor-timeout", c.monitor_timeout,
+                      "a monitor silent this long is a stop, 0 = not checked [s]")
+      ->capture_default_str();
+  m.check->add_option("--channel-prefix", c.channel_prefix, "prefix of the channel names (the services' one)");
+  m.check->add_option("--max-violations", c.max_violations, "violations listed (all are counted)")->capture_default_str();
+  m.check->add_flag("--allow-damage", c.allow_damage, "check what is readable of a recording damaged inside");
 }
 
 LogCommand::~LogCommand() = default;
@@ -82,11 +132,61 @@ void print_damage(const std::vector<log::LogDamage>& damage, int64_t count, cons
 
 }  // namespace
 
+int LogCommand::run_check(Impl& m, std::ostream& out, std::ostream& err) {
+  // Setup problems (no arm, no key, bad flags) throw trocar::Error: main prints them, exit 2.
+  const log::ArmChoice arm = log::choose_arm(m.file, m.arm);
+  const ArmModel model = load_arm_model(arm.path);
+  const std::string key_path = service::resolve_key_path("");
+  const service::BusKey key = service::BusKey::load(key_path);
+  log::ProgressPrinter progress("check", err);
+  log::CheckReport report = log::check_log(m.file, model, key, m.check_config, progress.callback());
+  progress.finish();
+  report.arm_path = arm.path;
+  report.arm_source = arm.source;
+  if (m.json) {
+    out << log::check_json(report);
+  } else {
+    log::print_check(report, out);
+  }
+  return log::check_exit_code(report);
+}
+
+int check_demo_recording(const std::string& log, const std::string& arm_path, std::string& summary_json,
+                         std::ostream& out) {
+  nlohmann::json entry;
+  int code = 2;
+  try {
+    const ArmModel model = load_arm_model(arm_path);
+    const service::BusKey key = service::BusKey::load(service::resolve_key_path(""));
+    log::CheckReport report = log::check_log(log, model, key, log::CheckConfig{});
+    report.arm_path = arm_path;
+    report.arm_source = "the demo's arm";
+    code = log::check_exit_code(report);
+    entry = nlohmann::json::parse(log::check_json(report, true));
+    out << "log check: " << log::check_verdict(report) << " (" << report.events << " events, "
+        << report.latch_count << " latch(es), " << report.violation_count << " violation(s))";
+    if (const log::Violation* v = report.first()) out << "; first: " << v->describe();
+    if (code == 2) out << "; " << log::cannot_check_reason(report);
+    out << "\n";
+  } catch (const std::exception& e) {
+    entry = {{"verdict", "cannot_check"}, {"cannot_check", e.what()}};
+    out << "log check: cannot_check: " << e.what() << "\n";
+  }
+  entry["exit_code"] = code;
+  nlohmann::json summary = nlohmann::json::parse(summary_json, nullptr, false);
+  if (summary.is_object()) {
+    summary["log_check"] = entry;
+    summary_json = summary.dump(2) + "\n";
+  }
+  return code;
+}
+
 int LogCommand::run(std::ostream& out, std::ostream& err) {
   Impl& m = *impl_;
   if (m.info->parsed()) {
     log::ProgressPrinter progress("info", err);
-    const log::LogInfo info = log::analyze_log(m.file, progress.callback());
+    // MACs are checked with the system key when there is one (--key-file sets TROCAR_KEY_FILE).
+    const log::LogInfo info = log::analyze_log(m.file, progress.callback(), log::find_info_key());
     progress.finish();
     if (m.json) {
       out << log::info_json(info);
@@ -130,6 +230,7 @@ int LogCommand::run(std::ostream& out, std::ostream& err) {
     return result.damage_count > 0 ? 1 : 0;
   }
   if (m.reanalyze->parsed()) return reanalyze_log(m.reanalyze_options, out);
+  if (m.check->parsed()) return run_check(m, out, err);
   return 2;
 }
 

@@ -19,6 +19,7 @@
 #include "system_commands.hpp"
 #include "system_demo.hpp"
 #include "teleop.hpp"
+#include "trocar/chaos/chaos_command.hpp"
 #include "trocar/error.hpp"
 
 namespace {
@@ -123,6 +124,7 @@ int main(int argc, char** argv) {
                    "run dir of `trocar up` (PIDs; its bus unless --lcm-url / --channel-prefix)")
       ->capture_default_str();
   status->add_option("--listen", status_options.listen, "listen this long [s]")->capture_default_str();
+  status->add_flag("--json", status_options.json, "print the report as one JSON object");
 
   trocar::SafetyCommandOptions safety_options;
   auto* safety = app.add_subcommand("safety", "Clear a latched safety stop, or latch an operator stop");
@@ -181,6 +183,8 @@ int main(int argc, char** argv) {
   trocar::add_calibrate_command(app, calibrate_options,
                                 std::string(TROCAR_SOURCE_DIR) + "/config/calibration/lab_arm.yaml");
 
+  trocar::chaos::ChaosCommand chaos_command(app, TROCAR_SOURCE_DIR);  // `trocar chaos` (docs/reliability.md)
+
   CLI11_PARSE(app, argc, argv);
   try {
     if (keys_init->parsed()) return trocar::run_keys_init(keys_options, std::cout);
@@ -209,6 +213,7 @@ int main(int argc, char** argv) {
     if (log_command.parsed()) return log_command.run(std::cout, std::cerr);
     if (record->parsed()) return trocar::run_record(record_options, std::cout);
     if (spy->parsed()) return trocar::run_spy(spy_options, std::cout);
+    if (chaos_command.parsed()) return chaos_command.run(argc, argv, std::cout);
   } catch (const trocar::Error& e) {
     std::cerr << "trocar: " << e.what() << '\n';
     return 2;

@@ -9,6 +9,8 @@
 #include <ostream>
 #include <set>
 
+#include <nlohmann/json.hpp>
+
 #include "trocar/error.hpp"
 #include "trocar/service/options.hpp"
 #include "trocar/service/safety_latch.hpp"
@@ -100,6 +102,68 @@ std::string detail_value(const std::string& details, const std::string& key) {
 
 namespace {
 
+//! The count in `digits` (at most 18 decimal digits, so it fits an int64), -1 when it is not one:
+//! a heartbeat's text comes from the bus and must not make the listener throw.
+int64_t parse_count(const std::string& digits) {
+  if (digits.empty() || digits.size() > 18) return -1;
+  int64_t value = 0;
+  for (const char c : digits) {
+    if (!std::isdigit(static_cast<unsigned char>(c))) return -1;
+    value = value * 10 + (c - '0');
+  }
+  return value;
+}
+
+}  // namespace
+
+bool is_rejection_item(const std::string& item) {
+  const auto eq = item.find('=');
+  if (eq == std::string::npos || parse_count(item.substr(eq + 1)) < 0) return false;
+  const auto dot = item.rfind('.', eq);
+  if (dot == std::string::npos || dot == 0) return false;
+  const std::string reason = item.substr(dot + 1, eq - dot - 1);
+  for (int r = 1; r < service::kRejectCount; ++r) {
+    if (reason == service::to_string(static_cast<Reject>(r))) return true;
+  }
+  return false;
+}
+
+Rejections Rejections::parse(const std::string& text) {
+  Rejections out;
+  std::size_t pos = 0;
+  while (pos < text.size()) {
+    auto end = text.find(' ', pos);
+    if (end == std::string::npos) end = text.size();
+    const std::string item = text.substr(pos, end - pos);
+    pos = end + 1;
+    if (item.rfind("rejected=", 0) == 0) {
+      if (const int64_t total = parse_count(item.substr(9)); total >= 0) out.total = total;
+    } else if (is_rejection_item(item)) {
+      const auto eq = item.find('=');
+      const auto dot = item.rfind('.', eq);
+      out.counts.push_back({item.substr(0, dot), item.substr(dot + 1, eq - dot - 1), parse_count(item.substr(eq + 1))});
+    }
+  }
+  return out;
+}
+
+Rejections Rejections::of(const service::LcmNode& node) { return parse(node.rejection_summary()); }
+
+std::string Rejections::describe() const {
+  std::string out;
+  const std::string* channel = nullptr;
+  for (const RejectionCount& c : counts) {
+    if (channel == nullptr || *channel != c.channel) {
+      out += (out.empty() ? "" : ", ") + c.channel;
+      channel = &c.channel;
+    }
+    out += " " + c.reason + "=" + std::to_string(c.count);
+  }
+  return out;
+}
+
+namespace {
+
 //! Keeps in `latest` the newest message on `channel` that `check` accepts (ordered by `gate`).
 template <typename T>
 void keep_latest(service::LcmNode& node, const std::string& channel, Verdict (*check)(const T&),
@@ -115,8 +179,8 @@ void keep_latest(service::LcmNode& node, const std::string& channel, Verdict (*c
 }  // namespace
 
 SystemMonitor::SystemMonitor(service::LcmNode& node, const SystemChannels& channels, const service::Clock& clock)
-    : clock_(clock) {
-  node.subscribe<heartbeat_t>(channels.heartbeat, [this](const heartbeat_t& msg, const service::MessageInfo&) {
+    : node_(node), clock_(clock) {
+  node.subscribe<heartbeat_t>(channels.heartbeat, [this](const heartbeat_t& msg, const service::MessageInfo& info) {
     Verdict v = service::check_heartbeat(msg);
     if (!v.ok()) return v;
     peers_.observe(msg, clock_.now());
@@ -126,6 +190,8 @@ SystemMonitor::SystemMonitor(service::LcmNode& node, const SystemChannels& chann
     view.state = msg.state;
     view.period = msg.period;
     view.received = clock_.now();
+    view.writer = info.writer;
+    view.rejections = msg.rejections;
     ++view.count;
     return v;
   });
@@ -191,17 +257,23 @@ StatusReport build_status_report(const SystemMonitor& monitor, const std::vector
     std::string note;
     if (heard) {
       row.pid = hb->second.pid;
+      row.writer = service::writer_name(hb->second.writer);
       row.state = state_word(hb->second.state);
       const std::string details = state_details(hb->second.state);
-      row.rejected = detail_value(details, "rejected");
-      // Everything but "rejected=<n>", which has its own column.
+      // The counters travel in heartbeat_t.rejections; a state that still lists them (older
+      // services) is read as a fallback. Either way they get their own column and section.
+      const Rejections rejections = Rejections::parse(hb->second.rejections.empty() ? details : hb->second.rejections);
+      if (rejections.total >= 0) row.rejected = std::to_string(rejections.total);
+      row.rejections = rejections.counts;
       std::string rest;
       std::size_t pos = 0;
       while (pos < details.size()) {
         auto end = details.find(' ', pos);
         if (end == std::string::npos) end = details.size();
         const std::string item = details.substr(pos, end - pos);
-        if (!item.empty() && item.rfind("rejected=", 0) != 0) rest += (rest.empty() ? "" : " ") + item;
+        if (!item.empty() && item.rfind("rejected=", 0) != 0 && !is_rejection_item(item)) {
+          rest += (rest.empty() ? "" : " ") + item;
+        }
         pos = end + 1;
       }
       row.details = rest;
@@ -209,6 +281,7 @@ StatusReport build_status_report(const SystemMonitor& monitor, const std::vector
       if (live > 1) note = "heartbeats from " + std::to_string(live) + " pids alive (two systems on one bus?)";
     } else {
       row.state = "-";
+      row.writer = "-";
     }
     if (row.rejected.empty()) row.rejected = "-";
 
@@ -287,23 +360,75 @@ StatusReport build_status_report(const SystemMonitor& monitor, const std::vector
     if (bridge->stop_latched) line += ", stop latched: " + latch_text(bridge->stop_cause, bridge->stop_reason);
     report.lines.push_back(line);
   }
+  report.listener_writer = service::writer_name(monitor.node().writer());
+  report.listener = Rejections::of(monitor.node());
   return report;
 }
 
 std::string format_status(const StatusReport& report) {
   std::size_t name_width = 8;
   for (const ServiceRow& row : report.services) name_width = std::max(name_width, row.name.size() + 2);
-  std::string out = pad("SERVICE", name_width) + pad("ALIVE", 7) + pad("PID", 9) + pad("STATE", 10) +
-                    pad("REJECTED", 10) + "DETAILS\n";
+  std::string out = pad("SERVICE", name_width) + pad("ALIVE", 7) + pad("PID", 9) + pad("WRITER", 18) +
+                    pad("STATE", 10) + pad("REJECTED", 10) + "DETAILS\n";
   for (const ServiceRow& row : report.services) {
     out += pad(row.name, name_width) + pad(row.alive ? "yes" : "NO", 7) +
-           pad(row.pid > 0 ? std::to_string(row.pid) : "-", 9) + pad(row.state, 10) + pad(row.rejected, 10) +
-           row.details + "\n";
+           pad(row.pid > 0 ? std::to_string(row.pid) : "-", 9) + pad(row.writer.empty() ? "-" : row.writer, 18) +
+           pad(row.state, 10) + pad(row.rejected, 10) + row.details + "\n";
   }
+  // Why inputs were dropped, one line per process that dropped any: a key-less sender shows up as
+  // unsigned/bad_mac, a replayed recording as replayed, a second live writer as second_writer.
+  const std::string listener = "(trocar status)";
+  std::size_t width = std::max(name_width, listener.size() + 2);
+  std::string reasons;
+  for (const ServiceRow& row : report.services) {
+    if (row.rejections.empty()) continue;
+    reasons += "  " + pad(row.name, width) + Rejections{0, row.rejections}.describe() + "\n";
+  }
+  if (!report.listener.counts.empty()) {
+    reasons += "  " + pad(listener, width) + report.listener.describe() + " (writer " + report.listener_writer +
+               ")\n";
+  }
+  out += "\nrejected inputs by channel and reason: " + (reasons.empty() ? std::string("none\n") : "\n" + reasons);
   out += "\n";
   for (const std::string& line : report.lines) out += line + "\n";
   return out;
 }
+
+namespace {
+
+nlohmann::json rejections_json(const std::vector<RejectionCount>& counts) {
+  nlohmann::json by_channel = nlohmann::json::object();
+  for (const RejectionCount& c : counts) by_channel[c.channel][c.reason] = c.count;
+  return by_channel;
+}
+
+nlohmann::json status_object(const StatusReport& report) {
+  nlohmann::json services = nlohmann::json::array();
+  for (const ServiceRow& row : report.services) {
+    const bool has_writer = !row.writer.empty() && row.writer != "-";
+    const int64_t total = parse_count(row.rejected);
+    services.push_back({{"name", row.name},
+                        {"alive", row.alive},
+                        {"pid", row.pid > 0 ? nlohmann::json(row.pid) : nlohmann::json(nullptr)},
+                        {"writer", has_writer ? nlohmann::json(row.writer) : nlohmann::json(nullptr)},
+                        {"state", row.state},
+                        {"rejected", total >= 0 ? nlohmann::json(total) : nlohmann::json(nullptr)},
+                        {"rejections", rejections_json(row.rejections)},
+                        {"details", row.details}});
+  }
+  return {
+      {"all_alive", report.all_alive},
+      {"services", services},
+      {"listener",
+       {{"writer", report.listener_writer},
+        {"rejected", report.listener.total < 0 ? 0 : report.listener.total},
+        {"rejections", rejections_json(report.listener.counts)}}},
+      {"lines", report.lines}};
+}
+
+}  // namespace
+
+std::string status_json(const StatusReport& report) { return status_object(report).dump(2) + "\n"; }
 
 int run_status(const StatusOptions& options, std::ostream& out) {
   if (!std::isfinite(options.listen) || options.listen <= 0.0 || options.listen > 3600.0) {
@@ -328,12 +453,20 @@ int run_status(const StatusOptions& options, std::ostream& out) {
     if (node.handle_until(deadline) < 0) throw Error("status: LCM error while listening on " + node.url());
   }
   const StatusReport report = build_status_report(monitor, run_dir);
+  if (options.json) {
+    nlohmann::json j = status_object(report);
+    j["listened_s"] = options.listen;
+    j["url"] = node.url();
+    j["channel_prefix"] = prefix;
+    j["run_dir"] = run_dir.empty() ? nlohmann::json(nullptr) : nlohmann::json(options.run_dir);
+    out << j.dump(2) << "\n";
+    return report.all_alive ? 0 : 1;
+  }
   out << "listened " << fixed(options.listen, 1) << " s on " << node.url();
   if (!prefix.empty()) out << " (channel prefix " << prefix << ")";
   if (!run_dir.empty()) out << ", run dir " << options.run_dir;
   if (bus && options.lcm_url.empty()) out << " (its recorded bus)";
   out << "\n\n" << format_status(report);
-  if (node.rejected_total() > 0) out << "inputs rejected by trocar status: " << node.rejection_summary() << "\n";
   out << (report.all_alive ? "all expected services alive\n" : "NOT all expected services alive\n");
   return report.all_alive ? 0 : 1;
 }

@@ -4,6 +4,9 @@
 // heartbeat, controller, safety, clearance, scenario and bridge channels and keeps the latest of
 // each; build_status_report() joins that with a run dir's PIDs into the table format_status()
 // prints. With a run dir, it listens on the bus (URL, channel prefix) its system was started on.
+// Each service's row names its writer id (auth.writer of its heartbeats) and the inputs it
+// rejected (heartbeat_t.rejections: unsigned, bad_mac, replayed, second_writer, ... per channel);
+// the listener's own rejections (a rogue's datagrams on the channels it reads) are shown too.
 
 #include <sys/types.h>
 
@@ -59,7 +62,32 @@ struct HeartbeatView {
   double period = 0.0;         //!< announced period [s]
   int64_t received = 0;        //!< monotonic receive time of the clock given to SystemMonitor [us]
   int64_t count = 0;           //!< heartbeats received from it [count]
+  int64_t writer = 0;          //!< auth.writer of its last heartbeat (checked by its MAC) [-]
+  std::string rejections;      //!< heartbeat_t.rejections: "rejected=<n> <CHANNEL>.<reason>=<n> ..."
 };
+
+//! Inputs one process dropped on one channel for one reason.
+struct RejectionCount {
+  std::string channel;  //!< channel name
+  std::string reason;   //!< service::to_string(Reject): "bad_mac", "unsigned", "replayed", ...
+  int64_t count = 0;    //!< [count]
+};
+
+//! A process's rejected inputs: the total and the nonzero counters by channel and reason.
+struct Rejections {
+  int64_t total = -1;                   //!< -1 when the process did not say
+  std::vector<RejectionCount> counts;   //!< in the order the process listed them
+  //! "rejected=<n>" and "<CHANNEL>.<reason>=<n>" items out of a space-separated text (a
+  //! heartbeat's rejections field or its state details); other items are ignored.
+  static Rejections parse(const std::string& text);
+  //! The counters of `node`.
+  static Rejections of(const service::LcmNode& node);
+  //! "TROCAR_SAFETY bad_mac=4 unsigned=1, TROCAR_PLAN replayed=2" ("" when none).
+  std::string describe() const;
+};
+
+//! True when `item` is a "<CHANNEL>.<reason>=<n>" counter (reason one of service::Reject's names).
+bool is_rejection_item(const std::string& item);
 
 //! First word of a heartbeat state ("running", "error:" -> "error"); see services/README.md.
 std::string state_word(const std::string& state);
@@ -94,8 +122,11 @@ class SystemMonitor {
   const std::optional<scenario_status_t>& scenario_status() const { return scenario_status_; }
   //! Latest bridge status, if any.
   const std::optional<bridge_status_t>& bridge_status() const { return bridge_status_; }
+  //! The node it listens with (its writer id and its own rejection counters).
+  const service::LcmNode& node() const { return node_; }
 
  private:
+  const service::LcmNode& node_;
   const service::Clock& clock_;
   std::map<std::string, HeartbeatView> heartbeats_;
   service::PeerWatch peers_;
@@ -122,8 +153,10 @@ struct ServiceRow {
   std::string name;          //!< service name
   bool alive = false;        //!< process (run dir) and heartbeat (if it sends one) alive
   pid_t pid = -1;            //!< from the heartbeat, else the run dir, -1 unknown
+  std::string writer;        //!< its heartbeats' auth.writer (service::writer_name), "-" when none
   std::string state;         //!< heartbeat state word, "-" when none
-  std::string rejected;      //!< rejected-input total from the heartbeat details, "-" when none
+  std::string rejected;      //!< rejected-input total (heartbeat rejections field, else its details), "-" when none
+  std::vector<RejectionCount> rejections;  //!< the nonzero counters by channel and reason
   std::string details;       //!< the rest of the heartbeat details, or a note
 };
 
@@ -132,6 +165,8 @@ struct StatusReport {
   std::vector<ServiceRow> services;  //!< expected services first (run dir order), then others heard
   bool all_alive = false;            //!< every expected service alive
   std::vector<std::string> lines;    //!< controller, safety, clearance, scenario lines
+  std::string listener_writer;       //!< writer id of the listening node (`trocar status` itself)
+  Rejections listener;               //!< what the listening node rejected (e.g. a rogue's datagrams)
 };
 
 //! Joins heartbeats and run-dir PIDs. Expected services are the run dir's when it has any, else
@@ -139,8 +174,12 @@ struct StatusReport {
 //! heartbeat (lcm_logger) is judged by its PID alone.
 StatusReport build_status_report(const SystemMonitor& monitor, const std::vector<RunDirEntry>& run_dir);
 
-//! The report as a table and summary lines.
+//! The report as a table, the rejected inputs by service, channel and reason, and summary lines.
 std::string format_status(const StatusReport& report);
+
+//! The report as one JSON object (`trocar status --json`): services (name, alive, pid, writer,
+//! state, rejected, rejections, details), listener (writer, rejected, rejections), lines, all_alive.
+std::string status_json(const StatusReport& report);
 
 //! Controller mode name: "HOLD", "TRACK", "RCM" or "mode <n>".
 std::string mode_name(int mode);
@@ -158,10 +197,12 @@ struct StatusOptions {
   std::string channel_prefix;      //!< prefix of every channel name, empty = the run dir's recorded one
   std::string run_dir = "build/run";  //!< services.json of `trocar up`; missing = heartbeats only
   double listen = 1.5;             //!< how long to listen [s]
+  bool json = false;               //!< print status_json() instead of the table
 };
 
 //! Listens for `options.listen` seconds on the bus (the run dir's recorded one unless --lcm-url
-//! is given) and prints the report on `out`; 0 when every expected service is alive, 1 otherwise.
+//! is given) and prints the report (table, or JSON with options.json) on `out`; 0 when every
+//! expected service is alive, 1 otherwise.
 //! @throw trocar::Error on a bad flag value, an unusable LCM URL or an unreadable services.json.
 int run_status(const StatusOptions& options, std::ostream& out);
 

@@ -15,6 +15,7 @@
 #include <sstream>
 #include <vector>
 
+#include "log_command.hpp"
 #include "log_plot.hpp"
 #include "scenario_observer.hpp"
 #include "trocar/arm_model.hpp"
@@ -230,7 +231,10 @@ int run_system_demo(const SystemDemoOptions& options, std::ostream& out) {
   DemoSummary summary = to_summary(observer.observed(), arm.name, log_path);
   summary.arm_path = arm_path;
   summary.arm_backend = launch::to_string(options.system.backend);
-  file << summary_json(summary);
+  // The run's own recording checked independently (`trocar log check`); the verdict goes into the summary.
+  std::string summary_text = summary_json(summary);
+  const int check = log_path.empty() ? 0 : check_demo_recording(log_path, arm_path, summary_text, out);
+  file << summary_text;
   out << "\nsummary: " << summary_path << "\n";
   if (!log_path.empty()) out << "recording: " << log_path << "\n";
 
@@ -248,7 +252,7 @@ int run_system_demo(const SystemDemoOptions& options, std::ostream& out) {
       out << "plots: not made: " << e.what() << "\n";
     }
   }
-  return failure.empty() && observer.succeeded() ? 0 : 1;
+  return failure.empty() && observer.succeeded() && check == 0 ? 0 : 1;
 }
 
 }  // namespace trocar

@@ -77,7 +77,7 @@ LatchEvent SafetyLatch::authority_command(const safety_command_t& cmd, int64_t w
     return latch(safety_t::CAUSE_OPERATOR, text, now);
   }
   if (cmd.request != safety_command_t::REQUEST_CLEAR) return LatchEvent::kNone;
-  if (cmd.target_writer != writer_ || cmd.target_latch != latches_) {
+  if (!names_this_latch(cmd)) {
     ++clears_refused_;
     std::snprintf(refusal_.data(), refusal_.size(),
                   "the clear names monitor %016llx latch %lld: this monitor is %016llx at latch %lld (a replayed "

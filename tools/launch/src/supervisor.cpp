@@ -209,6 +209,31 @@ pid_t Supervisor::start(const ServiceSpec& spec) {
   for (const Child& c : children_) {
     if (c.record.name == spec.name) throw Error("supervisor: service name '" + spec.name + "' is already used");
   }
+  children_.push_back(spawn(spec, (fs::path(run_dir_) / "logs" / (spec.name + ".log")).string()));
+  write_services();
+  return children_.back().record.pid;
+}
+
+pid_t Supervisor::restart(const ServiceSpec& spec) {
+  Child& old = find(spec.name);
+  if (poll(old)) {
+    throw Error("supervisor: cannot restart " + spec.name + " (pid " + std::to_string(old.record.pid) +
+                "): it still runs; expected it to have ended");
+  }
+  const int restarts = old.restarts + 1;
+  Child child = spawn(spec, (fs::path(run_dir_) / "logs" / (spec.name + "." + std::to_string(restarts) + ".log")).string());
+  child.restarts = restarts;
+  old = std::move(child);
+  write_services();
+  return old.record.pid;
+}
+
+bool Supervisor::signal(const std::string& name, int signal_number) {
+  Child& c = find(name);
+  return poll(c) && c.process.signal(signal_number);
+}
+
+Supervisor::Child Supervisor::spawn(const ServiceSpec& spec, const std::string& log_path) const {
   const std::string path = find_on_path(spec.executable);
   if (path.empty() || !is_executable_file(path)) {
     throw Error("supervisor: executable '" + spec.executable + "' for service " + spec.name +
@@ -219,7 +244,7 @@ pid_t Supervisor::start(const ServiceSpec& spec) {
   record.name = spec.name;
   record.executable = fs::absolute(path).lexically_normal().string();
   record.args = spec.args;
-  record.log_path = (fs::path(run_dir_) / "logs" / (spec.name + ".log")).string();
+  record.log_path = log_path;
 
   // A session of its own: the terminal's Ctrl-C reaches only `trocar`, which stops services in order.
   SpawnOptions spawn;
@@ -228,6 +253,7 @@ pid_t Supervisor::start(const ServiceSpec& spec) {
   spawn.log_path = record.log_path;
   spawn.group = ProcessGroup::kOwnSession;
   spawn.die_with_parent = spec.die_with_parent;
+  spawn.extra_env = spec.env;
   Process process;
   try {
     process = Process(spawn);
@@ -255,9 +281,7 @@ pid_t Supervisor::start(const ServiceSpec& spec) {
   Child child;
   child.record = std::move(record);
   child.process = std::move(process);
-  children_.push_back(std::move(child));
-  write_services();
-  return pid;
+  return child;
 }
 
 void Supervisor::detach() {

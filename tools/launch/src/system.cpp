@@ -56,8 +56,12 @@ SystemDescription describe_system(const SystemConfig& config) {
   const std::string bin_dir = config.bin_dir.empty() ? executable_dir() : config.bin_dir;
   const bool firmware = config.backend == ArmBackend::kFirmwareSim;
 
-  std::vector<std::string> common = {"--lcm-url", system.lcm_url};
-  if (!config.channel_prefix.empty()) common.insert(common.end(), {"--channel-prefix", config.channel_prefix});
+  std::vector<std::string> prefix_flags;
+  if (!config.channel_prefix.empty()) prefix_flags = {"--channel-prefix", config.channel_prefix};
+  auto url_of = [&](const char* name) {
+    const auto it = config.service_lcm_url.find(name);
+    return it == config.service_lcm_url.end() ? system.lcm_url : service::resolve_lcm_url(it->second).url;
+  };
   const std::vector<std::string> model = {"--arm", system.arm_path, "--scenario", system.scenario_path};
   const std::string start = joined(system.scenario.start);
   const int priority = config.realtime ? kControlLoopPriority : 0;
@@ -74,9 +78,10 @@ SystemDescription describe_system(const SystemConfig& config) {
   // An LCM service: its own flags, then the bus every service shares.
   auto add = [&](const char* name, const char* exe, std::vector<std::string> args, int realtime_priority,
                  Readiness ready = Readiness::kHeartbeatRunning) {
-    args.insert(args.end(), common.begin(), common.end());
+    args.insert(args.end(), {"--lcm-url", url_of(name)});
+    args.insert(args.end(), prefix_flags.begin(), prefix_flags.end());
     ServiceLaunch s;
-    s.spec = {name, require(exe), std::move(args), realtime_priority, config.die_with_parent};
+    s.spec = {name, require(exe), std::move(args), realtime_priority, config.die_with_parent, {}};
     s.ready = ready;
     system.services.push_back(std::move(s));
   };
@@ -90,7 +95,8 @@ SystemDescription describe_system(const SystemConfig& config) {
               logger,
               {"-q", "--lcm-url=" + system.lcm_url, absolute(config.recording)},
               0,
-              config.die_with_parent};
+              config.die_with_parent,
+              {}};
     s.ready = Readiness::kStarted;
     system.services.push_back(std::move(s));
   }
@@ -118,13 +124,14 @@ SystemDescription describe_system(const SystemConfig& config) {
                 require("trocar-firmware-sim"),
                 {absolute(elf.string()), "--pty-link", pty},
                 config.realtime ? kFirmwareSimPriority : 0,
-                config.die_with_parent};
+                config.die_with_parent,
+                {}};
     sim.ready = Readiness::kFileExists;
     sim.ready_file = pty;
     system.services.push_back(std::move(sim));
     // The bridge publishes the joint state from the pulses the firmware reports applying.
     add(kBridgeName, "trocar-bridge",
-        {"--port", pty, "--transport", "termios", "--auto-arm", "--arm", system.arm_path, "--calibration",
+        {"--port", config.bridge_port.empty() ? pty : absolute(config.bridge_port), "--transport", "termios", "--auto-arm", "--arm", system.arm_path, "--calibration",
          absolute(config.calibration), "--initial-rad", start},
         priority, Readiness::kJointState);
   } else {
@@ -141,6 +148,18 @@ SystemDescription describe_system(const SystemConfig& config) {
       add(kPlannerName, "trocar-planner", std::move(args), 0);  // plans at normal priority
       system.services.back().may_exit = config.planner_exits_when_done;
     }
+  }
+  auto require_service = [&](const std::string& name, const char* what) -> ServiceLaunch& {
+    for (ServiceLaunch& s : system.services) {
+      if (s.spec.name == name) return s;
+    }
+    throw ConfigError("launch: " + std::string(what) + " names service '" + name +
+                      "', which this system does not start: expected one of its services");
+  };
+  for (const auto& [name, url] : config.service_lcm_url) (void)require_service(name, "service_lcm_url");
+  for (const auto& [name, env] : config.service_env) {
+    std::vector<std::string>& to = require_service(name, "service_env").spec.env;
+    to.insert(to.end(), env.begin(), env.end());
   }
   return system;
 }

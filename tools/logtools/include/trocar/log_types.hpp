@@ -64,7 +64,14 @@ DecodeError decode_checked(const uint8_t* data, std::size_t size, T& msg, std::s
 //   v.text(name, s)            string
 //   v.fixed(name, p, n)        fixed-size double array
 //   v.list(name, vec)          variable-size array (std::vector<double> or std::vector<std::string>)
-// The length fields (num_*) are visited as ordinary scalars too.
+// The length fields (num_*) are visited as ordinary scalars too; auth.writer and auth.counter come
+// last as auth_writer and auth_counter.
+
+//! auth_t's writer and counter, last in every row as in every message (the MAC is not exported):
+//! who wrote each row, e.g. to match joint_state_t.command_writer with the command's writer.
+template <typename M, typename V> void auth_fields(const M& m, V& v) {
+  v.value("auth_writer", m.auth.writer); v.value("auth_counter", m.auth.counter);
+}
 
 template <typename V> void fields(const bridge_status_t& m, V& v) {
   v.value("utime", m.utime); v.value("seq", m.seq); v.value("link_state", m.link_state); v.text("port", m.port);
@@ -74,6 +81,7 @@ template <typename V> void fields(const bridge_status_t& m, V& v) {
   v.value("dropped_frames", m.dropped_frames); v.value("late_frames", m.late_frames);
   v.value("watchdog_trips", m.watchdog_trips); v.value("reconnects", m.reconnects); v.value("armed", m.armed);
   v.value("stop_latched", m.stop_latched); v.value("stop_cause", m.stop_cause); v.text("stop_reason", m.stop_reason);
+  auth_fields(m, v);
 }
 template <typename V> void fields(const clearance_t& m, V& v) {
   v.value("utime", m.utime); v.value("seq", m.seq); v.value("joint_state_seq", m.joint_state_seq);
@@ -83,33 +91,40 @@ template <typename V> void fields(const clearance_t& m, V& v) {
   v.value("joint_limit_metric", m.joint_limit_metric); v.value("num_joints", m.num_joints);
   v.list("joint_limit_terms", m.joint_limit_terms); v.value("min_joint_margin", m.min_joint_margin);
   v.value("min_margin_joint", m.min_margin_joint);
+  auth_fields(m, v);
 }
 template <typename V> void fields(const controller_request_t& m, V& v) {
   v.value("utime", m.utime); v.value("seq", m.seq); v.value("mode", m.mode); v.value("plan_seq", m.plan_seq);
   v.value("time_scale", m.time_scale); v.value("rcm_gain", m.rcm_gain); v.text("who", m.who);
+  auth_fields(m, v);
 }
 template <typename V> void fields(const heartbeat_t& m, V& v) {
   v.value("utime", m.utime); v.value("seq", m.seq); v.text("service", m.service); v.value("pid", m.pid);
   v.text("state", m.state); v.text("rejections", m.rejections); v.value("period", m.period);
+  auth_fields(m, v);
 }
 template <typename V> void fields(const incision_t& m, V& v) {
   v.value("utime", m.utime); v.value("seq", m.seq); v.fixed("centre", m.centre, 3); v.fixed("rotation", m.rotation, 9);
   v.value("radius", m.radius); v.value("tube_radius", m.tube_radius);
   v.fixed("linear_velocity", m.linear_velocity, 3); v.fixed("angular_velocity", m.angular_velocity, 3);
+  auth_fields(m, v);
 }
 template <typename V> void fields(const joint_command_t& m, V& v) {
   v.value("utime", m.utime); v.value("seq", m.seq); v.value("mode", m.mode); v.value("source_seq", m.source_seq);
   v.value("num_joints", m.num_joints); v.list("positions", m.positions); v.list("velocities", m.velocities);
+  auth_fields(m, v);
 }
 template <typename V> void fields(const joint_state_t& m, V& v) {
   v.value("utime", m.utime); v.value("seq", m.seq); v.value("command_seq", m.command_seq);
   v.value("command_writer", m.command_writer); v.value("num_joints", m.num_joints); v.list("names", m.names); v.list("positions", m.positions);
   v.list("velocities", m.velocities);
+  auth_fields(m, v);
 }
 template <typename V> void fields(const plan_t& m, V& v) {
   v.value("utime", m.utime); v.value("seq", m.seq); v.text("name", m.name); v.value("joint_state_seq", m.joint_state_seq);
   v.value("num_points", m.num_points); v.value("num_joints", m.num_joints); v.list("time_from_start", m.time_from_start);
   v.value("num_values", m.num_values); v.list("positions", m.positions); v.list("velocities", m.velocities);
+  auth_fields(m, v);
 }
 template <typename V> void fields(const rcm_status_t& m, V& v) {
   v.value("utime", m.utime); v.value("seq", m.seq); v.value("mode", m.mode); v.value("safety_state", m.safety_state);
@@ -121,26 +136,31 @@ template <typename V> void fields(const rcm_status_t& m, V& v) {
   v.value("rejected_size_mismatch", m.rejected_size_mismatch); v.value("rejected_out_of_range", m.rejected_out_of_range);
   v.value("rejected_out_of_order", m.rejected_out_of_order); v.value("rejected_stale", m.rejected_stale);
   v.value("rejected_wrong_mode", m.rejected_wrong_mode);
+  auth_fields(m, v);
 }
 template <typename V> void fields(const safety_command_t& m, V& v) {
   v.value("utime", m.utime); v.value("seq", m.seq); v.value("request", m.request); v.text("who", m.who);
   v.text("reason", m.reason); v.value("target_writer", m.target_writer); v.value("target_latch", m.target_latch);
+  auth_fields(m, v);
 }
 template <typename V> void fields(const safety_t& m, V& v) {
   v.value("utime", m.utime); v.value("seq", m.seq); v.value("state", m.state); v.value("latched", m.latched);
   v.value("cause", m.cause); v.text("reason", m.reason); v.text("source", m.source);
   v.value("latched_utime", m.latched_utime); v.value("clear_writer", m.clear_writer); v.value("clear_seq", m.clear_seq);
   v.value("latch_id", m.latch_id);
+  auth_fields(m, v);
 }
 template <typename V> void fields(const scenario_status_t& m, V& v) {
   v.value("utime", m.utime); v.value("seq", m.seq); v.text("scenario", m.scenario); v.value("state", m.state);
   v.value("step_index", m.step_index); v.value("num_steps", m.num_steps); v.text("step_kind", m.step_kind);
   v.value("run_index", m.run_index); v.fixed("v_u", m.v_u, 4); v.value("step_elapsed", m.step_elapsed);
   v.value("step_duration", m.step_duration); v.text("detail", m.detail);
+  auth_fields(m, v);
 }
 template <typename V> void fields(const tool_motion_t& m, V& v) {
   v.value("utime", m.utime); v.value("seq", m.seq); v.value("insertion_speed", m.insertion_speed);
   v.fixed("angular_velocity", m.angular_velocity, 3);
+  auth_fields(m, v);
 }
 
 // ---- Implementation of the templates -------------------------------------------------------------

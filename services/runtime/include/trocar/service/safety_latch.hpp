@@ -113,6 +113,13 @@ class SafetyLatch {
 
   //! The authority's own writer id (its LcmNode's), which a clear must name.
   void set_writer(int64_t writer) { writer_ = writer; }
+  //! The authority's writer id (0 before set_writer()).
+  int64_t writer() const { return writer_; }
+  //! True when `cmd` names this authority's writer and its current latch_id (a REQUEST_CLEAR it
+  //! may accept; any other is refused by authority_command()).
+  bool names_this_latch(const safety_command_t& cmd) const {
+    return cmd.target_writer == writer_ && cmd.target_latch == latches_;
+  }
   //! Latches set so far: the latch_id a clear must name (safety_t.latch_id).
   int64_t latch_id() const { return latches_; }
   //! An operator's command from `writer` received at `now` [us] (validated, admitted).

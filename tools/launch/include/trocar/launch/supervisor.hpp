@@ -27,6 +27,8 @@ struct ServiceSpec {
   //! SIGKILL when the supervising thread ends, even by SIGKILL (`trocar demo`, whose services
   //! must not outlive it); false for services that are detached (`trocar up`).
   bool die_with_parent = false;
+  //! "NAME=value" entries added to its environment (`trocar chaos`: LD_PRELOAD of libfaketime).
+  std::vector<std::string> env;
 };
 
 //! The bus a run dir's services were started on.
@@ -89,6 +91,18 @@ class Supervisor {
   //! invalid or already used.
   pid_t start(const ServiceSpec& spec);
 
+  //! Starts `spec` again under the name of a service of this supervisor that has ended (killed
+  //! or exited): a new process (a new writer on the bus), its output to logs/<name>.<n>.log for
+  //! the n-th restart so that the log of the one that ended stays. Returns the new pid.
+  //! @throw trocar::Error when no service of that name was started, it still runs, or it cannot
+  //! be spawned.
+  pid_t restart(const ServiceSpec& spec);
+
+  //! Sends `signal_number` to the process group of `name` (SIGKILL, SIGSTOP, SIGCONT, ...);
+  //! false when it has already ended.
+  //! @throw trocar::Error when no service of that name was started.
+  bool signal(const std::string& name, int signal_number);
+
   //! True while `name` runs; reaps it (and keeps its exit status) when it has ended.
   //! @throw trocar::Error when no service of that name was started.
   bool alive(const std::string& name);
@@ -142,7 +156,9 @@ class Supervisor {
     Process process;
     bool reaped = false;
     ServiceExit exit;
+    int restarts = 0;
   };
+  Child spawn(const ServiceSpec& spec, const std::string& log_path) const;
   Child& find(const std::string& name);
   bool poll(Child& child);
   void write_services() const;

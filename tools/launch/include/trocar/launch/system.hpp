@@ -6,6 +6,7 @@
 // (trocar-firmware-sim) driven through trocar-bridge over a pseudo-terminal.
 
 #include <cstdint>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -77,6 +78,14 @@ struct SystemConfig {
   bool realtime = true;                   //!< control loops under SCHED_FIFO kControlLoopPriority when allowed
   //! Every service gets SIGKILL when the starting thread ends (ServiceSpec::die_with_parent).
   bool die_with_parent = false;
+  //! Service name -> the LCM URL it gets instead of lcm_url (`trocar chaos`: the arm on a bus of
+  //! its own behind a datagram relay); names not in the system are refused.
+  std::map<std::string, std::string> service_lcm_url;
+  //! Service name -> "NAME=value" entries added to its environment (ServiceSpec::env).
+  std::map<std::string, std::vector<std::string>> service_env;
+  //! kFirmwareSim: the serial port the bridge opens instead of the simulator's pty link (a relay
+  //! in between, `trocar chaos`); empty = the link itself.
+  std::string bridge_port;
 };
 
 //! The system to start, with what it was derived from.
@@ -93,10 +102,10 @@ struct SystemDescription {
 //! Everything `config` starts, in order: lcm-logger (when recording), the arm backend
 //! (trocar-arm-sim; or trocar-firmware-sim then trocar-bridge), trocar-distance-monitor,
 //! trocar-rcm-controller, trocar-planner. Every LCM service gets the same --lcm-url and
-//! --channel-prefix.
+//! --channel-prefix (service_lcm_url: another URL for the named ones).
 //! @throw trocar::Error when the scenario or arm cannot be loaded, they disagree on the number of
-//! joints, the prefix has a character not allowed, or an executable, the firmware ELF or the
-//! calibration is missing.
+//! joints, the prefix has a character not allowed, an executable, the firmware ELF or the
+//! calibration is missing, or service_lcm_url / service_env name a service the system does not start.
 SystemDescription describe_system(const SystemConfig& config);
 
 //! "a,b,c" with every value printed exactly (%.17g).
