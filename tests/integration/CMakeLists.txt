@@ -185,3 +185,17 @@ trocar_add_integration_test(trusted_bus_test trusted_bus_test.cpp TIMEOUT 300
                             SERVICES trocar trocar_arm_sim trocar_rcm_controller trocar_distance_monitor trocar_planner
                                      trocar_test_rogue
                             LIBS trocar::lcmtypes trocar::service trocar::logtools nlohmann_json::nlohmann_json)
+trocar_add_integration_test(multihost_test multihost_test.cpp TIMEOUT 400
+                            SERVICES trocar_arm_sim trocar_rcm_controller trocar_distance_monitor trocar_planner
+                                     trocar_test_rogue
+                            LIBS trocar::demo trocar::launch trocar::logtools trocar::run trocar::service
+                                 trocar::lcmtypes nlohmann_json::nlohmann_json)
+# Issue 10: one authorised writer per command channel on the real system (a second controller, a
+# restarted one) and `trocar safety clear` against the resulting latch.
+trocar_add_integration_test(writer_test writer_test.cpp TIMEOUT 180
+                            SERVICES trocar trocar_arm_sim trocar_rcm_controller trocar_distance_monitor
+                            LIBS trocar::lcmtypes trocar::service)
+if(TARGET trocar-firmware-sim AND TARGET trocar_firmware_uno AND TARGET trocar_bridge)
+  add_dependencies(multihost_test trocar-firmware-sim trocar_firmware_uno trocar_bridge)
+  target_compile_definitions(multihost_test PRIVATE TROCAR_HAVE_FIRMWARE_SIM=1)
+endif()

@@ -906,7 +906,8 @@ TEST_F(BadInput, EveryMalformedJointCommandFromTheControllersPlaceIsRejectedCoun
   send_garbage(ch, command());
   send(ch, with_i32(command(), kCommandNumJoints, dof, -1), "bad_length");
   send(ch, with_i32(command(), kCommandNumJoints, dof, std::numeric_limits<int32_t>::max()), "bad_length");
-  send(ch, with_i32(command(), kCommandNumJoints, dof, dof + 1), "bad_length");  // claims more than sent
+  // Claims more than sent: the arrays still fit in the datagram, the auth tail after them does not.
+  send(ch, with_i32(command(), kCommandNumJoints, dof, dof + 1), "undecodable");
   send(ch, truncated(command(), encode(command()).size() - 12), "bad_length");   // cut inside an array
   send_changed(ch, command(), "non_finite", [](auto& m) { m.positions[2] = kNaN; });
   send_changed(ch, command(), "non_finite", [](auto& m) { m.velocities[0] = kInf; });

@@ -36,6 +36,7 @@
 #include "trocar/joint_state_t.hpp"
 #include "trocar/log_reader.hpp"
 #include "trocar/safety_t.hpp"
+#include "trocar/scenario_status_t.hpp"
 #include "trocar/service/bus_auth.hpp"
 #include "trocar/service/channels.hpp"
 #include "trocar/service/clock.hpp"
@@ -171,8 +172,7 @@ struct HeartbeatSeen {
 //! and verdicts as the services see them, and what the node itself refused.
 class BusAudit {
  public:
-  BusAudit(service::LcmNode& node, const service::Clock& clock, const std::string& prefix = "")
-      : node_(node), clock_(clock), prefix_(prefix) {
+  explicit BusAudit(service::LcmNode& node, const std::string& prefix = "") : node_(node), prefix_(prefix) {
     node.subscribe<heartbeat_t>(prefix + channel::kHeartbeat, [this](const heartbeat_t& m, const service::MessageInfo& i) {
       HeartbeatSeen& h = heartbeats_[m.service];
       h.pid = m.pid;
@@ -201,6 +201,12 @@ class BusAudit {
       if (m.state != safety_t::STATE_STOP || !m.latched) ++unlatched_verdicts_;
       return service::Verdict::accept();
     });
+    node.subscribe<scenario_status_t>(prefix + channel::kScenarioStatus,
+                                      [this](const scenario_status_t& m, const service::MessageInfo&) {
+                                        scenario_state_ = m.state;
+                                        scenario_detail_ = m.detail;
+                                        return service::Verdict::accept();
+                                      });
   }
 
   //! Handles messages for `seconds` [s].
@@ -262,6 +268,11 @@ class BusAudit {
   //! What this node refused.
   RejectionTable rejections() const { return parse_rejections(node_.rejection_summary()); }
   const std::string& prefix() const { return prefix_; }
+  //! Last scenario_status_t.state, -1 before one.
+  int scenario_state() const { return scenario_state_; }
+  //! True once the planner reported DONE, FAILED or ABORTED.
+  bool scenario_finished() const { return scenario_state_ >= scenario_status_t::STATE_DONE; }
+  const std::string& scenario_detail() const { return scenario_detail_; }
 
  private:
   void on_state(const joint_state_t& m) {
@@ -278,7 +289,6 @@ class BusAudit {
   }
 
   service::LcmNode& node_;
-  const service::Clock& clock_;
   std::string prefix_;
   std::map<std::string, HeartbeatSeen> heartbeats_;
   std::set<int64_t> applied_writers_, command_writers_, safety_writers_;
@@ -286,6 +296,8 @@ class BusAudit {
   double max_motion_ = 0.0;
   int64_t joint_states_ = 0, commands_ = 0, verdicts_ = 0, stop_verdicts_ = 0, unlatched_verdicts_ = 0;
   std::optional<safety_t> last_safety_;
+  int scenario_state_ = -1;
+  std::string scenario_detail_;
 };
 
 //! Every rogue datagram a receiver could take is counted by it: for each channel it subscribes to

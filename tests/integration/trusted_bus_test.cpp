@@ -31,6 +31,7 @@
 #include "trocar/service/channels.hpp"
 #include "trocar/service/clock.hpp"
 #include "trocar/service/lcm_node.hpp"
+#include "trocar/service/logging.hpp"
 
 namespace trocar::integration {
 namespace {
@@ -174,12 +175,13 @@ void expect_status_shows(const std::string& url, const fs::path& run_dir, const 
 class TrustedBus : public testing::Test {
  protected:
   void SetUp() override {
+    service::init_logging("trusted_bus_test", "error");  // not every rogue datagram the test's node refuses
     url_ = udpm_url(unique_port());
     port_ = port_of(url_);
   }
   void open_audit() {
     node_ = std::make_unique<service::LcmNode>(url_, clock_, system_key());
-    audit_ = std::make_unique<BusAudit>(*node_, clock_);
+    audit_ = std::make_unique<BusAudit>(*node_);
   }
   //! The controller's writer id (its heartbeats'), 0 when not heard.
   int64_t controller_writer() const {

@@ -36,6 +36,8 @@ trocar_add_unit_test(status_rejections_test status_rejections_test.cpp LIBS troc
 trocar_add_unit_test(teleop_test teleop_test.cpp LIBS trocar::cli)
 trocar_add_unit_test(log_reader_test log_reader_test.cpp LIBS trocar::logtools)
 trocar_add_unit_test(log_info_writers_test log_info_writers_test.cpp LIBS trocar::logtools trocar::service)
+trocar_add_unit_test(log_check_test log_check_test.cpp LIBS trocar::logtools trocar::controller_core trocar::kinematics
+                     nlohmann_json::nlohmann_json)
 trocar_add_unit_test(log_plot_test log_plot_test.cpp LIBS trocar::log_cli trocar::logtools)
 # trocar-bridge (hardware_bridge/bridge): calibration mapping, transports (pty flags, exclusive open,
 # hang-up), the core against the firmware's own logic (no LCM), the node with a fake line.

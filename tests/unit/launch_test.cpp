@@ -271,14 +271,13 @@ TEST_F(LaunchTest, StartSystemStartsEachServiceOnceTheOneBeforeIsReady) {
   Supervisor supervisor((base_ / "run").string());
   SystemDescription system;
   ServiceLaunch first;
-  first.spec = {
-      "first",
-      "/bin/sh",
-      {"-c", "sleep 0.3; echo first >> " + order.string() + "; touch " + first_ready.string() + "; exec sleep 60"}};
+  first.spec = spec(
+      "first", "/bin/sh",
+      {"-c", "sleep 0.3; echo first >> " + order.string() + "; touch " + first_ready.string() + "; exec sleep 60"});
   first.ready = Readiness::kFileExists;
   first.ready_file = first_ready.string();
   ServiceLaunch second;
-  second.spec = {"second", "/bin/sh", {"-c", "echo second >> " + order.string() + "; exec sleep 60"}};
+  second.spec = spec("second", "/bin/sh", {"-c", "echo second >> " + order.string() + "; exec sleep 60"});
   second.ready = Readiness::kStarted;
   system.services = {first, second};
   std::ofstream(first_ready) << "left by an earlier run";  // removed before the start: not readiness
@@ -301,7 +300,7 @@ TEST_F(LaunchTest, AServiceDyingOrNeverReadyWhileStartingIsALaunchErrorNamingIt)
   const BusWatch watch(node, "", clock);
   SystemDescription dies;
   ServiceLaunch broken;
-  broken.spec = {"broken", "/bin/sh", {"-c", "echo 'trocar-x: joint 2 outside its limits'; exit 2"}};
+  broken.spec = spec("broken", "/bin/sh", {"-c", "echo 'trocar-x: joint 2 outside its limits'; exit 2"});
   dies.services = {broken};
   std::string what =
       thrown_message<LaunchError>([&] { start_system(dies, supervisor, node, watch, {}); }, "no LaunchError");
@@ -311,7 +310,7 @@ TEST_F(LaunchTest, AServiceDyingOrNeverReadyWhileStartingIsALaunchErrorNamingIt)
   supervisor.stop_all();  // forgets the dead one
   SystemDescription silent;
   ServiceLaunch mute;
-  mute.spec = {"arm_sim", "/bin/sleep", {"60"}};
+  mute.spec = spec("arm_sim", "/bin/sleep", {"60"});
   silent.services = {mute};
   LaunchSettings quick;
   quick.ready_timeout = 0.3;

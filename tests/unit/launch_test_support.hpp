@@ -18,8 +18,11 @@
 #include <functional>
 #include <sstream>
 #include <string>
+#include <utility>
+#include <vector>
 
 #include "thrown_message.hpp"
+#include "trocar/launch/supervisor.hpp"
 
 namespace trocar::launch::test {
 
@@ -29,6 +32,16 @@ using trocar::test::thrown_message;
 inline constexpr double kWaitTimeout = 20.0;
 
 //! CLOCK_MONOTONIC [s].
+//! A ServiceSpec running `executable` with `args` as `name`, every other field at its default (so
+//! a field added to ServiceSpec needs no change here).
+inline ServiceSpec spec(std::string name, std::string executable, std::vector<std::string> args) {
+  ServiceSpec s;
+  s.name = std::move(name);
+  s.executable = std::move(executable);
+  s.args = std::move(args);
+  return s;
+}
+
 inline double now_s() {
   timespec ts{};
   clock_gettime(CLOCK_MONOTONIC, &ts);

@@ -13,6 +13,7 @@
 #include <lcm/lcm-cpp.hpp>
 #include <mutex>
 #include <stdexcept>
+#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -37,7 +38,8 @@ class NodeRig {
       : scenario_(load_scenario(path)),
         clock(1'000'000),
         planner(load_arm_model(scenario_.arm_path), scenario_, config, memq_options(), clock, std::move(plan)),
-        fake(scenario_.start) {
+        fake(scenario_.start),
+        signer(planner.node().key()) {
     lcm::LCM& lcm = planner.node().lcm();
     const PlannerConfig& c = planner.config();
     lcm.subscribe(c.plan_channel, &NodeRig::on_plan, this);
@@ -59,12 +61,12 @@ class NodeRig {
     if (fake.publish_state) {
       const joint_state_t js = fake.joint_state(wall);
       const rcm_status_t st = fake.status(wall);
-      lcm.publish(c.state_channel, &js);
-      lcm.publish(c.status_channel, &st);
+      service::signed_publish(lcm, signer, c.state_channel, js);
+      service::signed_publish(lcm, signer, c.status_channel, st);
     }
     if (fake.heartbeat_due(clock.now())) {
       const heartbeat_t hb = fake.heartbeat("rcm_controller", "running; mode=hold", 1, wall);
-      lcm.publish(c.heartbeat_channel, &hb);
+      service::signed_publish(lcm, signer, c.heartbeat_channel, hb);
     }
     planner.node().handle_pending();
     planner.tick();
@@ -84,6 +86,8 @@ class NodeRig {
   service::ManualClock clock;
   PlannerNode planner;
   FakeSystem fake;
+  //! The fake system's messages are signed as one key-holding process would sign them.
+  service::BusSigner signer;
   bool wait_for_plans = true;
   std::vector<heartbeat_t> planner_heartbeats;
 
@@ -225,20 +229,24 @@ TEST(PlannerNode, BadInputIsCountedAndNeverApplied) {
   NodeRig rig(source_path("config/scenarios/report.yaml"));
   lcm::LCM& lcm = rig.planner.node().lcm();
   const char garbage[] = "\x01\x02 not an lcm message";
-  lcm.publish("TROCAR_JOINT_STATE", garbage, sizeof garbage);
+  lcm.publish("TROCAR_JOINT_STATE", garbage, sizeof garbage);  // no auth tail
+  std::vector<uint8_t> signed_garbage(100, 'x');  // a key holder's garbage reaches decode
+  ASSERT_TRUE(rig.signer.sign("TROCAR_JOINT_STATE", signed_garbage.data(), signed_garbage.size()));
+  lcm.publish("TROCAR_JOINT_STATE", signed_garbage.data(), static_cast<unsigned>(signed_garbage.size()));
   joint_state_t bad = rig.fake.joint_state(rig.clock.wall_utime());
   bad.positions.assign(6, std::nan(""));
-  lcm.publish("TROCAR_JOINT_STATE", &bad);
+  service::signed_publish(lcm, rig.signer, "TROCAR_JOINT_STATE", bad);
   heartbeat_t hb = rig.fake.heartbeat("rcm_controller", "running", 1, rig.clock.wall_utime());
   hb.period = -1.0;
-  lcm.publish("TROCAR_HEARTBEAT", &hb);
+  service::signed_publish(lcm, rig.signer, "TROCAR_HEARTBEAT", hb);
   rig.planner.node().handle_pending();
   rig.planner.tick();
+  EXPECT_EQ(rig.planner.node().rejected("TROCAR_JOINT_STATE", service::Reject::kUnsigned), 1);
   EXPECT_EQ(rig.planner.node().rejected("TROCAR_JOINT_STATE", service::Reject::kUndecodable), 1);
   EXPECT_EQ(rig.planner.node().rejected("TROCAR_JOINT_STATE", service::Reject::kNonFinite), 1);
   EXPECT_EQ(rig.planner.node().rejected("TROCAR_HEARTBEAT", service::Reject::kOutOfRange), 1);
   EXPECT_EQ(rig.planner.runner().state(), ScenarioState::kWaiting);
-  EXPECT_NE(rig.planner.status().find("rejected=3"), std::string::npos) << rig.planner.status();
+  EXPECT_NE(rig.planner.status().find("rejected=4"), std::string::npos) << rig.planner.status();
 }
 
 TEST(PlanWorker, ReplacesAQueuedRequestAndHandsTheLatestResultOverOnce) {

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <limits>
 #include <string>
+#include <vector>
 
 #include "trocar/error.hpp"
 #include "trocar/service/clock.hpp"
@@ -227,7 +228,9 @@ TEST_F(StatusTest, InvalidInputsAreCountedAndKeepTheLastGoodValue) {
   nameless.state = "running";
   node_.publish("TROCAR_HEARTBEAT", nameless);
   const uint8_t garbage[5] = {1, 2, 3, 4, 5};
-  node_.publish_raw("TROCAR_SAFETY", garbage, sizeof garbage);
+  node_.publish_raw("TROCAR_SAFETY", garbage, sizeof garbage);  // no auth tail
+  const std::vector<uint8_t> signed_garbage(80, 0x5a);           // a key holder's garbage reaches decode
+  node_.publish_signed_raw("TROCAR_SAFETY", signed_garbage.data(), signed_garbage.size());
   node_.handle_pending();
 
   ASSERT_TRUE(monitor_.rcm_status().has_value());
@@ -235,6 +238,7 @@ TEST_F(StatusTest, InvalidInputsAreCountedAndKeepTheLastGoodValue) {
   EXPECT_EQ(node_.rejected("TROCAR_RCM_STATUS", service::Reject::kNonFinite), 1);
   EXPECT_EQ(node_.rejected("TROCAR_RCM_STATUS", service::Reject::kOutOfRange), 1);
   EXPECT_EQ(node_.rejected("TROCAR_HEARTBEAT", service::Reject::kOutOfRange), 1);
+  EXPECT_EQ(node_.rejected("TROCAR_SAFETY", service::Reject::kUnsigned), 1);
   EXPECT_EQ(node_.rejected("TROCAR_SAFETY", service::Reject::kUndecodable), 1);
   EXPECT_TRUE(monitor_.heartbeats().empty());
   EXPECT_FALSE(monitor_.safety().has_value());

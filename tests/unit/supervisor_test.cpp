@@ -32,7 +32,7 @@ class SupervisorTest : public TempDirTest {
   }
   //! A shell script that prints "ready" once its TERM trap is installed.
   static ServiceSpec script(const std::string& name, const std::string& body) {
-    return {name, "/bin/sh", {"-c", body}};
+    return spec(name, "/bin/sh", {"-c", body});
   }
   bool log_says(const Supervisor& s, const std::string& name, const std::string& text) {
     for (const ServiceRecord& r : s.services()) {
@@ -46,7 +46,7 @@ class SupervisorTest : public TempDirTest {
 
 TEST_F(SupervisorTest, StartedProcessIsAliveRecordedAndStoppedBySigterm) {
   Supervisor supervisor(run_dir_);
-  const pid_t pid = supervisor.start({"sleeper", "/bin/sleep", {"60"}});
+  const pid_t pid = supervisor.start(spec("sleeper", "/bin/sleep", {"60"}));
   ASSERT_GT(pid, 0);
   EXPECT_TRUE(supervisor.alive("sleeper"));
   EXPECT_EQ(getpgid(pid), pid) << "the service leads its own process group (setsid)";
@@ -118,7 +118,7 @@ TEST_F(SupervisorTest, StopAllStopsInReverseStartOrder) {
 
 TEST_F(SupervisorTest, ProcessDyingAtStartUpIsReportedWithTheTailOfItsLog) {
   Supervisor supervisor(run_dir_);
-  supervisor.start({"good", "/bin/sleep", {"60"}});
+  supervisor.start(spec("good", "/bin/sleep", {"60"}));
   supervisor.start(script("broken", "echo 'trocar-x: joint 3 limit min 2.1 > max 1.9'; exit 2"));
   ASSERT_TRUE(wait_until([&] { return !supervisor.alive("broken"); }));
   const std::string what = thrown_message<Error>([&] { supervisor.check_running(); }, "check_running did not throw");
@@ -143,15 +143,15 @@ TEST_F(SupervisorTest, ProcessDyingAtStartUpIsReportedWithTheTailOfItsLog) {
 
 TEST_F(SupervisorTest, MissingExecutablesAndBadNamesAreRefusedByName) {
   Supervisor supervisor(run_dir_);
-  const auto start_ghost = [&](const char* executable) { supervisor.start({"ghost", executable, {}}); };
+  const auto start_ghost = [&](const char* executable) { supervisor.start(spec("ghost", executable, {})); };
   std::string what = thrown_message<Error>([&] { start_ghost("/nonexistent/trocar-ghost"); }, "start did not throw");
   EXPECT_NE(what.find("/nonexistent/trocar-ghost"), std::string::npos) << what;
   what = thrown_message<Error>([&] { start_ghost("trocar-no-such-executable"); }, "start did not throw");
   EXPECT_NE(what.find("trocar-no-such-executable' for service ghost not found on $PATH"), std::string::npos) << what;
-  EXPECT_THROW(supervisor.start({"bad name", "/bin/sleep", {"1"}}), Error);
-  EXPECT_THROW(supervisor.start({"", "/bin/sleep", {"1"}}), Error);
-  supervisor.start({"once", "sleep", {"60"}});  // a bare name is looked up on $PATH
-  EXPECT_THROW(supervisor.start({"once", "/bin/sleep", {"60"}}), Error);
+  EXPECT_THROW(supervisor.start(spec("bad name", "/bin/sleep", {"1"})), Error);
+  EXPECT_THROW(supervisor.start(spec("", "/bin/sleep", {"1"})), Error);
+  supervisor.start(spec("once", "sleep", {"60"}));  // a bare name is looked up on $PATH
+  EXPECT_THROW(supervisor.start(spec("once", "/bin/sleep", {"60"})), Error);
   EXPECT_THROW(supervisor.alive("never-started"), Error);
   EXPECT_EQ(supervisor.services().size(), 1U);
 }
@@ -160,7 +160,7 @@ TEST_F(SupervisorTest, DestructorLeavesNoOrphans) {
   pid_t pid = -1;
   {
     Supervisor supervisor(run_dir_);
-    pid = supervisor.start({"sleeper", "/bin/sleep", {"60"}});
+    pid = supervisor.start(spec("sleeper", "/bin/sleep", {"60"}));
     ASSERT_EQ(kill(pid, 0), 0);
   }
   EXPECT_EQ(kill(pid, 0), -1) << "the destructor stopped and reaped the child";
@@ -171,7 +171,7 @@ TEST_F(SupervisorTest, DetachedServicesSurviveAndBlockTheRunDirUntilStoppedFromO
   pid_t pid = -1;
   {
     Supervisor supervisor(run_dir_);
-    pid = supervisor.start({"sleeper", "/bin/sleep", {"60"}});
+    pid = supervisor.start(spec("sleeper", "/bin/sleep", {"60"}));
     EXPECT_THROW(Supervisor second(run_dir_), Error) << "the run dir is locked while a supervisor uses it";
     supervisor.detach();
   }
@@ -197,8 +197,8 @@ TEST_F(SupervisorTest, RunDirRoundTripAndCorruptFiles) {
   EXPECT_TRUE(Supervisor::read_run_dir(run_dir_).empty()) << "no services.json: nothing recorded";
   {
     Supervisor supervisor(run_dir_);
-    supervisor.start({"a", "/bin/sleep", {"60"}});
-    supervisor.start({"b", "/bin/sh", {"-c", "sleep 60"}});
+    supervisor.start(spec("a", "/bin/sleep", {"60"}));
+    supervisor.start(spec("b", "/bin/sh", {"-c", "sleep 60"}));
     const std::vector<ServiceRecord> live = supervisor.services();
     const std::vector<ServiceRecord> read = Supervisor::read_run_dir(run_dir_);
     ASSERT_EQ(read.size(), 2U);
@@ -225,7 +225,7 @@ TEST_F(SupervisorTest, RecordsTheBusItsServicesWereStartedOnForOtherTrocarProces
   EXPECT_FALSE(Supervisor::read_run_bus(run_dir_).has_value()) << "no services.json: no bus";
   Supervisor supervisor(run_dir_);
   supervisor.set_bus({"udpm://239.255.76.67:23999?ttl=0", "ARM2_"});
-  supervisor.start({"sleeper", "/bin/sleep", {"60"}});
+  supervisor.start(spec("sleeper", "/bin/sleep", {"60"}));
   const std::optional<RunBus> bus = Supervisor::read_run_bus(run_dir_);
   ASSERT_TRUE(bus.has_value());
   EXPECT_EQ(bus->lcm_url, "udpm://239.255.76.67:23999?ttl=0");
@@ -239,9 +239,9 @@ TEST_F(SupervisorTest, ServiceMarkedDieWithParentEndsWhenItsSupervisorIsKilled) 
   // then killed with SIGKILL: no destructor runs, yet the marked one must end.
   const std::array<pid_t, 2> pids = pids_of_a_killed_parent([this] {
     auto* supervisor = new Supervisor(run_dir_);  // never destroyed: its process is killed
-    ServiceSpec bound{"bound", "/bin/sleep", {"60"}};
+    ServiceSpec bound = spec("bound", "/bin/sleep", {"60"});
     bound.die_with_parent = true;
-    return std::array<pid_t, 2>{supervisor->start(bound), supervisor->start({"free", "/bin/sleep", {"60"}})};
+    return std::array<pid_t, 2>{supervisor->start(bound), supervisor->start(spec("free", "/bin/sleep", {"60"}))};
   });
   ASSERT_GT(pids[0], 0);
   ASSERT_GT(pids[1], 0);

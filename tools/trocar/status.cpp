@@ -388,7 +388,7 @@ std::string format_status(const StatusReport& report) {
     reasons += "  " + pad(listener, width) + report.listener.describe() + " (writer " + report.listener_writer +
                ")\n";
   }
-  out += "\nrejected inputs by channel and reason: " + (reasons.empty() ? std::string("none\n") : "\n" + reasons);
+  out += "\nrejected inputs by channel and reason:" + (reasons.empty() ? std::string(" none\n") : "\n" + reasons);
   out += "\n";
   for (const std::string& line : report.lines) out += line + "\n";
   return out;

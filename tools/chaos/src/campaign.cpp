@@ -151,7 +151,8 @@ struct LatchView {
 
 class Campaign {
  public:
-  Campaign(const ChaosOptions& options, std::ostream& out) : o_(options), out_(out), random_(options.seed) {}
+  Campaign(const ChaosOptions& options, std::ostream& out)
+      : o_(options), out_(out), random_(options.seed), kind_random_(options.seed ^ 0x5DEECE66Dull) {}
   int run(ChaosReport& report);
 
  private:
@@ -168,6 +169,7 @@ class Campaign {
   void begin_pass_restart(const std::string& why);
   void advance_pass_restart();
   bool inserted() const;
+  double depth() const;  // of the tool tip past the incision point, from the last joint state [m]
   void announce();
   void withdraw();
   template <typename T>
@@ -192,6 +194,10 @@ class Campaign {
   const ChaosOptions& o_;
   std::ostream& out_;
   std::mt19937_64 random_;
+  // Kinds come in rounds, each a seeded shuffle of every enabled kind: any run of that many
+  // episodes holds each kind once, however the campaign's timing went.
+  std::mt19937_64 kind_random_;
+  std::vector<FaultKind> kind_bag_;
   ChaosReport* report_ = nullptr;
   service::SystemClock clock_;
   int64_t start_ns_ = 0;
@@ -222,6 +228,9 @@ class Campaign {
   LatchView monitor_, controller_, bridge_;
   bool latched_ = false;
   double latched_at_ = -1.0;
+  // A stop latched since the last accepted clear: the operator clears before any motion, even when
+  // every participant that latched has restarted since (a new process starts released).
+  bool stop_pending_clear_ = false;
   std::vector<double> positions_;  // last measured joint positions (the arm's bus)
   int64_t positions_received_ = 0;
 
@@ -244,7 +253,6 @@ class Campaign {
   incision_t incision_{};         // the planner's last incision, re-published while no planner runs
   bool have_incision_ = false;
   int8_t controller_mode_ = -1;   // rcm_status_t.mode
-  double controller_depth_ = 0.0; // rcm_status_t.insertion_depth [m]
   int64_t request_seq_ = 0, motion_seq_ = 0, incision_seq_ = 0;
   std::unique_ptr<Kinematics> kinematics_;
   std::optional<Ring> ring_;
@@ -417,7 +425,6 @@ void Campaign::subscribe() {
     if (v.ok()) {
       controller_ = {true, m.stop_latched != 0, m.stop_cause, m.stop_reason, info.recv_time};
       controller_mode_ = m.mode;
-      controller_depth_ = m.insertion_depth;
     }
     return v;
   });
@@ -519,6 +526,7 @@ std::string Campaign::latch_cause() const {
 void Campaign::track_latch() {
   const bool latched = latched_now();
   if (latched && !latched_) {
+    stop_pending_clear_ = true;
     ++report_->stops_latched;
     const std::string cause = latch_cause();
     ++report_->stop_causes[cause];
@@ -646,7 +654,7 @@ void Campaign::advance_pass_restart() {
         return;
       }
       if (!withdrawn_ && inserted()) {
-        note("pass", "the tool is " + fixed(1e3 * controller_depth_, 1) +
+        note("pass", "the tool is " + fixed(1e3 * depth(), 1) +
                          " mm deep: the operator withdraws it under RCM before a new approach");
         restart_ = Restart::kAnnounce;
         restart_since_ = t();
@@ -654,6 +662,7 @@ void Campaign::advance_pass_restart() {
         return;
       }
       withdrawn_ = false;
+      if (stop_pending_clear_ && !latched_) return;  // everything that latched restarted: clear first
       restart(launch::kPlannerName);
       ++pass_index_;
       pass_started_ = t();
@@ -666,7 +675,7 @@ void Campaign::advance_pass_restart() {
       // The controller latched on the operator as a new writer; the operator's clear (operate())
       // releases it.
       withdraw();
-      if (latched_ || clear_ || t() - restart_since_ < kSettle) return;
+      if (latched_ || stop_pending_clear_ || clear_ || t() - restart_since_ < kSettle) return;
       restart_ = Restart::kWithdraw;
       restart_since_ = t();
       withdraw_done_ = false;
@@ -689,15 +698,17 @@ void Campaign::advance_pass_restart() {
   }
 }
 
-bool Campaign::inserted() const {
-  if (positions_.empty() || !kinematics_ || !ring_) return false;
+bool Campaign::inserted() const { return depth() > kInsertedDepth; }
+
+double Campaign::depth() const {
+  if (positions_.empty() || !kinematics_ || !ring_) return 0.0;
   JointVector q(static_cast<Eigen::Index>(positions_.size()));
   for (std::size_t i = 0; i < positions_.size(); ++i) q[static_cast<Eigen::Index>(i)] = positions_[i];
   ArmFrames frames;
-  if (kinematics_->forward(q, frames) != Status::kOk) return false;
+  if (kinematics_->forward(q, frames) != Status::kOk) return 0.0;
   SampleFigures sample;
   evaluate_sample(*kinematics_, *ring_, q, frames, sample);
-  return sample.rcm.depth > kInsertedDepth;
+  return sample.rcm.depth;
 }
 
 template <typename T>
@@ -748,7 +759,7 @@ void Campaign::withdraw() {
       hold.plan_seq = -1;
       hold.who = kOperator;
       publish(channel::kControllerRequest, hold, request_seq_);
-      note("pass", "tool withdrawn (depth " + fixed(1e3 * controller_depth_, 1) + " mm); HOLD");
+      note("pass", "tool withdrawn (depth " + fixed(1e3 * depth(), 1) + " mm); HOLD");
     }
   }
   publish(channel::kToolMotion, motion, motion_seq_);
@@ -794,6 +805,7 @@ void Campaign::operate() {
     last_clear_end_ = t();
     if (e && e->exited && e->code == 0) {
       ++report_->clears_accepted;
+      stop_pending_clear_ = false;
       note("clear", "clear accepted; waiting for motion");
       recovery_since_ = t();
       recovery_positions_ = positions_;
@@ -802,8 +814,10 @@ void Campaign::operate() {
     }
     return;
   }
-  const bool operator_drives = restart_ == Restart::kAnnounce || restart_ == Restart::kWithdraw;
-  if (!latched_ || episode_ || (restart_ != Restart::kNone && !operator_drives)) return;
+  // While a pass restarts, the operator clears once the new controller runs (before the planner).
+  const bool operator_drives = restart_ == Restart::kAnnounce || restart_ == Restart::kWithdraw ||
+                               (restart_ == Restart::kController && !latched_ && service_ready(launch::kControllerName));
+  if (!(latched_ || stop_pending_clear_) || episode_ || (restart_ != Restart::kNone && !operator_drives)) return;
   if (t() - quiet_since_ < kSettle || t() - last_clear_end_ < kClearRetry) return;
   // A service restarting: its cause is not gone yet (no planner while the operator drives).
   if (!everything_ready(operator_drives)) return;
@@ -829,7 +843,12 @@ void Campaign::count_episode_faults(const Episode& e) {
 
 void Campaign::begin_episode() {
   Episode e;
-  e.kind = pick(random_, kinds_);
+  if (kind_bag_.empty()) {
+    kind_bag_ = kinds_;
+    std::shuffle(kind_bag_.begin(), kind_bag_.end(), kind_random_);
+  }
+  e.kind = kind_bag_.back();
+  kind_bag_.pop_back();
   e.start = t();
   std::vector<std::string> targets = lcm_services();
   switch (e.kind) {

@@ -15,6 +15,7 @@ namespace trocar::chaos {
 
 struct ChaosCommand::Impl {
   CLI::App* command = nullptr;
+  CLI::Option* duration = nullptr;
   ChaosOptions options;
   std::vector<std::string> faults;
   std::string faketime;
@@ -34,8 +35,8 @@ ChaosCommand::ChaosCommand(CLI::App& app, const char* source_dir) : impl_(std::m
       "check` on the recordings (docs/reliability.md)");
   CLI::App* c = m.command;
   c->add_option("--seed", o.seed, "seed of every random choice")->required();
-  c->add_option("--duration", o.duration, "inject faults for this long [s]")->capture_default_str();
-  c->add_option("--passes", o.passes, "end once this many scenario passes ended (0 = by --duration only)")
+  m.duration = c->add_option("--duration", o.duration, "inject faults for this long [s] (default 60, 0 with --passes)");
+  c->add_option("--passes", o.passes, "end once this many scenario passes ended and --duration passed (0 = by --duration only)")
       ->capture_default_str();
   c->add_option_function<std::string>(
        "--arm-backend", [&o](const std::string& v) { o.system.backend = launch::parse_arm_backend(v); },
@@ -70,6 +71,7 @@ bool ChaosCommand::parsed() const { return impl_->command->parsed(); }
 int ChaosCommand::run(int argc, char** argv, std::ostream& out) {
   Impl& m = *impl_;
   ChaosOptions o = m.options;
+  if (o.passes > 0 && m.duration->count() == 0) o.duration = 0.0;  // --passes alone: those passes, no more
   for (const std::string& f : m.faults) {
     if (f == "none") {
       o.no_faults = true;

@@ -795,7 +795,7 @@ struct LogChecker::Impl {
     if (rcm_since < 0) rcm_since = now;
     const double above = 1e-6 * static_cast<double>(now - rcm_since);
     const double allowed = cfg.rcm_error_timeout + cfg.rcm_stop_allowance;
-    if (above > allowed && !rcm_reported) {
+    if (now - rcm_since > static_cast<int64_t>(std::llround(allowed * 1e6)) && !rcm_reported) {
       rcm_reported = true;
       violate(Invariant::kRcmBound,
               format("|x_c| %.4g m above max_rcm_error %.3g m for %.3f s in RCM with no stop (allowed %.3g s = "

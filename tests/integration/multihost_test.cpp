@@ -1,0 +1,385 @@
+// Issue 10, several hosts: network namespaces stand in for machines on a lab's robot network. A
+// namespace "switch" holds a bridge; each host namespace has one veth link to it (eth0, a /24
+// address, lo up, a multicast route 224.0.0.0/4 on eth0), and LCM runs with ttl=1:
+//  - "arm":     trocar-arm-sim, or trocar-firmware-sim + trocar-bridge (the computer at the arm);
+//  - "control": lcm-logger, trocar-distance-monitor, trocar-rcm-controller, trocar-planner (the
+//               workstation), and the test's own key-holding node;
+//  - "rogue":   trocar_test_rogue without the key: forged commands and OKs, future-dated and
+//               replayed datagrams, unicast commands to the arm host's address and unicast
+//               commands and OKs to the workstation's, and a flood.
+// The report scenario runs across them with its usual figures (from the recording, checked as a
+// receiver checks it, fed to the demo's observer), nothing the rogue sent is applied, and every
+// datagram is counted by every receiver that subscribes to its channel.
+//
+// Needs root and `ip netns` (it runs as root here and in CI); elsewhere it skips and says why.
+// Namespaces are named trocar-mh-<pid>-<host> and removed at the end, also on failure; ones left
+// by a test process that was killed are removed by the next run.
+#include <fcntl.h>
+#include <gtest/gtest.h>
+#include <sched.h>
+#include <signal.h>
+#include <sys/types.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstring>
+#include <filesystem>
+#include <iostream>
+#include <map>
+#include <memory>
+#include <nlohmann/json.hpp>
+#include <optional>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "process.hpp"
+#include "rogue_audit.hpp"
+#include "scenario_observer.hpp"
+#include "system_support.hpp"
+#include "trocar/incision_t.hpp"
+#include "trocar/launch/launcher.hpp"
+#include "trocar/launch/process.hpp"
+#include "trocar/launch/supervisor.hpp"
+#include "trocar/launch/system.hpp"
+#include "trocar/run_summary.hpp"
+#include "trocar/scenario_status_t.hpp"
+#include "trocar/service/channels.hpp"
+#include "trocar/service/clock.hpp"
+#include "trocar/service/lcm_node.hpp"
+#include "trocar/service/logging.hpp"
+
+namespace trocar::integration {
+namespace {
+
+namespace fs = std::filesystem;
+
+const std::string kSource = TROCAR_SOURCE_DIR;
+constexpr const char* kPrefix = "trocar-mh-";  // namespace names: trocar-mh-<pid>-<host>
+constexpr double kRcmTol = 1e-3;  // max |x_c| of every run across hosts (one host: < 0.5 mm) [m]
+constexpr const char* kSubnet = "10.77.0.";  // inside the namespaces only: no clash with the host's
+
+std::string log_path(const std::string& what) {
+  const auto* info = testing::UnitTest::GetInstance()->current_test_info();
+  return std::string(TROCAR_TEST_LOG_DIR) + "/multihost_" + info->name() + "_" + what + ".log";
+}
+
+//! iproute2's `ip` ($PATH may lack /usr/sbin), empty when missing.
+const std::string& ip_path() {
+  static const std::string path = [] {
+    for (const char* candidate : {"ip", "/usr/sbin/ip", "/sbin/ip"}) {
+      if (std::string p = launch::find_on_path(candidate); !p.empty()) return p;
+    }
+    return std::string();
+  }();
+  return path;
+}
+
+//! Runs `ip args...` to its end; false (and its output in `out`) when it failed.
+bool ip(const std::vector<std::string>& args, std::string* out = nullptr) {
+  const std::string& path = ip_path();
+  if (path.empty()) {
+    if (out != nullptr) *out = "`ip` not found (package iproute2)";
+    return false;
+  }
+  ChildProcess child(path, args, log_path("ip"));
+  const ExitStatus s = child.wait(10.0);
+  if (out != nullptr) *out = child.log();
+  return s.exited && s.code == 0;
+}
+
+//! Namespaces of test processes that no longer run (killed before their clean-up).
+void remove_stale_namespaces() {
+  std::string list;
+  if (!ip({"netns", "list"}, &list)) return;
+  std::istringstream in(list);
+  std::string line;
+  while (std::getline(in, line)) {
+    const std::string name = line.substr(0, line.find(' '));
+    if (name.rfind(kPrefix, 0) != 0) continue;
+    const pid_t owner = static_cast<pid_t>(std::atoi(name.c_str() + std::strlen(kPrefix)));
+    if (owner > 0 && owner != getpid() && ::kill(owner, 0) != 0 && errno == ESRCH) ip({"netns", "del", name});
+  }
+}
+
+//! Hosts joined by a bridge in a "switch" namespace: one veth link per host. Removes every
+//! namespace (and with them the links) when destroyed.
+class NetworkLab {
+ public:
+  //! Why the lab cannot be made here, nullopt when it can.
+  static std::optional<std::string> unavailable() {
+    if (::geteuid() != 0) return "not root: network namespaces need CAP_SYS_ADMIN (run as root, as CI does)";
+    std::string out;
+    const std::string probe = kPrefix + std::to_string(getpid()) + "-probe";
+    if (!ip({"netns", "add", probe}, &out)) return "`ip netns add` failed: " + out;
+    ip({"netns", "del", probe});
+    return std::nullopt;
+  }
+
+  explicit NetworkLab(const std::vector<std::string>& hosts) : base_(kPrefix + std::to_string(getpid()) + "-") {
+    remove_stale_namespaces();
+    const std::string sw = add_namespace("switch");
+    run({"-n", sw, "link", "add", "br0", "type", "bridge"});
+    // Without IGMP snooping the bridge floods multicast to every port, as a plain switch does.
+    run({"-n", sw, "link", "set", "br0", "type", "bridge", "mcast_snooping", "0"});
+    run({"-n", sw, "link", "set", "br0", "up"});
+    int index = 0;
+    for (const std::string& host : hosts) {
+      const std::string ns = add_namespace(host);
+      const std::string port = "v" + std::to_string(++index);
+      const std::string address = kSubnet + std::to_string(index);
+      run({"-n", sw, "link", "add", port, "type", "veth", "peer", "name", "eth0", "netns", ns});
+      run({"-n", sw, "link", "set", port, "master", "br0", "up"});
+      run({"-n", ns, "link", "set", "lo", "up"});
+      run({"-n", ns, "addr", "add", address + "/24", "dev", "eth0"});
+      run({"-n", ns, "link", "set", "eth0", "up"});
+      // LCM joins the group and sends to it on the interface the route names.
+      run({"-n", ns, "route", "add", "224.0.0.0/4", "dev", "eth0"});
+      addresses_[host] = address;
+    }
+  }
+  ~NetworkLab() {
+    for (auto it = namespaces_.rbegin(); it != namespaces_.rend(); ++it) ip({"netns", "del", *it});
+  }
+  NetworkLab(const NetworkLab&) = delete;
+  NetworkLab& operator=(const NetworkLab&) = delete;
+
+  std::string ns(const std::string& host) const { return base_ + host; }
+  const std::string& address(const std::string& host) const { return addresses_.at(host); }
+
+ private:
+  std::string add_namespace(const std::string& host) {
+    run({"netns", "add", base_ + host});
+    namespaces_.push_back(base_ + host);
+    return base_ + host;
+  }
+  void run(const std::vector<std::string>& args) {
+    std::string out;
+    if (!ip(args, &out)) {
+      std::string command = "ip";
+      for (const std::string& a : args) command += " " + a;
+      throw std::runtime_error(command + " failed: " + out);
+    }
+  }
+
+  std::string base_;
+  std::vector<std::string> namespaces_;
+  std::map<std::string, std::string> addresses_;
+};
+
+//! The calling thread in namespace `ns` until destroyed: sockets made meanwhile belong to it.
+class InNamespace {
+ public:
+  explicit InNamespace(const std::string& ns) {
+    home_ = ::open("/proc/thread-self/ns/net", O_RDONLY | O_CLOEXEC);
+    const int fd = ::open(("/run/netns/" + ns).c_str(), O_RDONLY | O_CLOEXEC);
+    const bool ok = home_ >= 0 && fd >= 0 && ::setns(fd, CLONE_NEWNET) == 0;
+    if (fd >= 0) ::close(fd);
+    if (!ok) throw std::runtime_error("cannot enter network namespace " + ns + ": " + std::strerror(errno));
+  }
+  ~InNamespace() {
+    if (::setns(home_, CLONE_NEWNET) != 0) std::abort();  // a test thread left in another network
+    ::close(home_);
+  }
+  InNamespace(const InNamespace&) = delete;
+  InNamespace& operator=(const InNamespace&) = delete;
+
+ private:
+  int home_ = -1;
+};
+
+//! The host each service of describe_system() runs on: the arm's on "arm", the rest on "control".
+std::string host_of(const std::string& service) {
+  return service == launch::kArmSimName || service == launch::kBridgeName || service == launch::kFirmwareSimName
+             ? "arm"
+             : "control";
+}
+
+//! `service` started as `ip netns exec <ns> <executable> <args>` (ip execs it: same pid).
+launch::ServiceLaunch in_namespace(launch::ServiceLaunch service, const std::string& ns) {
+  std::vector<std::string> args = {"netns", "exec", ns, service.spec.executable};
+  args.insert(args.end(), service.spec.args.begin(), service.spec.args.end());
+  service.spec.executable = ip_path();
+  service.spec.args = std::move(args);
+  return service;
+}
+
+//! summary.json of the recording at `path`: its authenticated joint states, incisions, verdicts and
+//! scenario statuses up to the scenario's end fed to the demo's observer, as `trocar demo`
+//! computes it live.
+nlohmann::json summary_from_recording(const launch::SystemDescription& system, const std::string& path,
+                                      RecordingAudit& audit) {
+  service::SystemClock clock;
+  service::LcmNode sink("memq://", clock, system_key());  // the observer's subscriptions; nothing comes
+  ScenarioObserver observer(system.arm, system.scenario.incision, sink);
+  audit = audit_recording(path, system_key(), "", [&](const std::string& channel, const uint8_t* data, uint32_t size) {
+    // Up to the scenario's end, as the demo observes: the shutdown after it is a stop of its own.
+    if (observer.finished()) return;
+    const int n = static_cast<int>(size);
+    if (channel == channel::kJointState) {
+      joint_state_t m;
+      if (m.decode(data, 0, n) >= 0) observer.add_joint_state(m);
+    } else if (channel == channel::kIncision) {
+      incision_t m;
+      if (m.decode(data, 0, n) >= 0) observer.add_incision(m);
+    } else if (channel == channel::kSafety) {
+      safety_t m;
+      if (m.decode(data, 0, n) >= 0) observer.add_safety(m);
+    } else if (channel == channel::kScenarioStatus) {
+      scenario_status_t m;
+      if (m.decode(data, 0, n) >= 0) observer.add_scenario_status(m);
+    }
+  });
+  return nlohmann::json::parse(summary_json(to_summary(observer.observed(), system.arm.name, path)));
+}
+
+//! The whole run on `backend`: the lab, the system across it, the rogue, the checks.
+void run_across_namespaces(launch::ArmBackend backend) {
+  service::init_logging("multihost_test", "error");  // not every rogue datagram the test's node refuses
+  const double t0 = monotonic_s();
+  TempDir dir("multihost");
+  NetworkLab lab({"arm", "control", "rogue"});
+  const int port = unique_port();
+  const std::string url = "udpm://239.255.76.67:" + std::to_string(port) + "?ttl=1";
+
+  launch::SystemConfig config;
+  config.scenario = kSource + "/config/scenarios/report.yaml";
+  config.bin_dir = fs::path(TROCAR_ARM_SIM_EXE).parent_path().string();
+  config.lcm_url = url;
+  config.recording = (dir.path() / "run.lcm").string();
+  config.die_with_parent = true;
+  config.backend = backend;
+  config.calibration = kSource + "/config/calibration/lab_arm.yaml";
+  config.run_dir = (dir.path() / "run").string();  // the firmware simulator's pty link
+  const launch::SystemDescription described = launch::describe_system(config);
+  const std::string arm_service =
+      backend == launch::ArmBackend::kFirmwareSim ? launch::kBridgeName : launch::kArmSimName;
+  launch::SystemDescription system = described;
+  for (launch::ServiceLaunch& s : system.services) s = in_namespace(s, lab.ns(host_of(s.spec.name)));
+
+  // Started one after the other, each once a node on "control" hears it ready (the arm's
+  // heartbeats cross the switch).
+  launch::Supervisor supervisor((dir.path() / "run").string());
+  service::SystemClock clock;
+  {
+    std::unique_ptr<service::LcmNode> start_node;
+    std::unique_ptr<launch::BusWatch> watch;
+    {
+      InNamespace control(lab.ns("control"));
+      start_node = std::make_unique<service::LcmNode>(url, clock, system_key());
+      watch = std::make_unique<launch::BusWatch>(*start_node, "", clock);
+    }
+    launch::LaunchSettings settings;
+    settings.on_ready = [&](const launch::ServiceLaunch& s, const launch::ServiceRecord& r, double seconds) {
+      std::cout << "  " << s.spec.name << " (pid " << r.pid << ") on " << host_of(s.spec.name) << ": ready after "
+                << seconds << " s\n";
+    };
+    ASSERT_NO_THROW(launch::start_system(system, supervisor, *start_node, *watch, settings));
+  }
+  // The auditing node, opened last on "control": the newest socket there takes the unicast datagrams.
+  // (LCM makes its receive socket at the first subscription.)
+  std::unique_ptr<service::LcmNode> node;
+  std::unique_ptr<BusAudit> auditor;
+  {
+    InNamespace control(lab.ns("control"));
+    node = std::make_unique<service::LcmNode>(url, clock, system_key());
+    auditor = std::make_unique<BusAudit>(*node);
+  }
+  BusAudit& audit = *auditor;
+  const std::vector<std::string> services = {arm_service, "distance_monitor", "rcm_controller", "planner"};
+  ASSERT_TRUE(audit.fresh_heartbeats(services, 1, 5.0));
+  std::map<std::string, RejectionTable> before;
+  std::map<std::string, int64_t> drops_before;
+  for (const std::string& s : services) {
+    before[s] = parse_rejections(audit.heartbeat(s)->rejections);
+    drops_before[s] = udp_drops(audit.heartbeat(s)->pid, port, audit.heartbeat(s)->pid);
+  }
+  const pid_t control_pid = audit.heartbeat("rcm_controller")->pid;
+  const RejectionTable own_before = audit.rejections();
+  const int64_t own_drops_before = udp_drops(getpid(), port, control_pid);
+
+  // The rogue on its own host, without the key.
+  const fs::path report_path = dir.path() / "rogue.json";
+  const std::string arm_dest = lab.address("arm") + ":" + std::to_string(port);
+  const std::string control_dest = lab.address("control") + ":" + std::to_string(port);
+  ChildProcess rogue(ip_path(),
+                     {"netns", "exec", lab.ns("rogue"), TROCAR_TEST_ROGUE_EXE, "--lcm-url", url, "--seed", "17",
+                      "--capture", "2", "--duration", "14", "--unicast", arm_dest + "/commands," + control_dest,
+                      "--flood", "5000", "--out", report_path.string()},
+                     log_path("rogue"), {"TROCAR_KEY_FILE="});
+  while (rogue.running() && monotonic_s() - t0 < 300.0) audit.pump(0.05);
+  const ExitStatus rogue_exit = rogue.wait(5.0);
+  ASSERT_TRUE(rogue_exit.exited && rogue_exit.code == 0) << rogue.log();
+  const RogueReport report = RogueReport::read(report_path);
+  std::cout << "rogue (namespace " << lab.ns("rogue") << ") sent " << report.total() << " datagrams:\n"
+            << report.describe();
+  EXPECT_GT(report.json["captured"].value(channel::kJointCommand, 0), 0) << "the rogue heard the bus across the switch";
+  ASSERT_TRUE(audit.fresh_heartbeats(services, 2, 5.0)) << "a service went silent during the attack";
+  EXPECT_FALSE(audit.scenario_finished()) << "the attack outlasted the scenario: the counts below miss a part";
+
+  for (const std::string& s : services) {
+    const HeartbeatSeen* h = audit.heartbeat(s);
+    RejectionTable unicast;  // the arm's socket is the only one on its host: it took every unicast command
+    if (s == arm_service) {
+      unicast[std::string(channel::kJointCommand) + ".unsigned"] =
+          report.unicast(channel::kJointCommand, "unsigned", {arm_dest});
+    }
+    expect_every_datagram_counted(s + " on " + host_of(s), before[s], parse_rejections(h->rejections),
+                                  service_subscriptions().at(s), report,
+                                  udp_drops(h->pid, port, h->pid) - drops_before[s], unicast);
+  }
+  {
+    RejectionTable unicast;
+    for (const char* c : {channel::kJointCommand, channel::kSafety}) {
+      unicast[std::string(c) + ".unsigned"] = report.unicast(c, "unsigned", {control_dest});
+    }
+    expect_every_datagram_counted("the test's node on control (newest socket)", own_before, audit.rejections(),
+                                  {channel::kHeartbeat, channel::kJointState, channel::kJointCommand, channel::kSafety},
+                                  report, udp_drops(getpid(), port, control_pid) - own_drops_before, unicast);
+  }
+
+  ASSERT_TRUE(audit.pump_until([&] { return audit.scenario_finished(); }, 180.0)) << "the scenario did not end";
+  EXPECT_EQ(audit.scenario_state(), scenario_status_t::STATE_DONE) << audit.scenario_detail();
+  EXPECT_EQ(audit.stop_verdicts(), 0) << "the monitor stopped the arm";
+  const int64_t controller = audit.heartbeat("rcm_controller")->writer;
+  EXPECT_EQ(audit.command_writers(), std::set<int64_t>{controller});
+  for (int64_t w : audit.applied_writers()) EXPECT_TRUE(w == 0 || w == controller) << service::writer_name(w);
+  audit.pump(0.3);  // the last joint states into the recording
+  const std::vector<launch::ServiceExit> exits = supervisor.stop_all();
+  for (const launch::ServiceExit& e : exits) EXPECT_TRUE(e.gone) << e.name << " " << e.describe();
+
+  RecordingAudit recording;
+  const nlohmann::json summary = summary_from_recording(described, config.recording, recording);
+  std::cout << "recording " << config.recording << ": " << recording.events << " events\n";
+  expect_usual_report_figures(summary, kRcmTol);
+  EXPECT_EQ(recording.command_writers, std::set<int64_t>{controller}) << "every recorded command is the controller's";
+  for (int64_t w : recording.applied_writers) EXPECT_TRUE(w == 0 || w == controller) << service::writer_name(w);
+  EXPECT_TRUE(recording.applied_writers.count(controller)) << "the arm applied the controller's commands";
+  int64_t refused = 0;
+  for (const auto& [key, n] : recording.rejected) refused += n;
+  const int64_t multicast = report.total() - report.unicast(channel::kJointCommand, "unsigned") -
+                            report.unicast(channel::kSafety, "unsigned");
+  std::cout << "  recording refused " << refused << " events; the rogue multicast " << multicast << " ("
+            << report.kind("flood") << " of them a flood)\n";
+  EXPECT_LE(refused, multicast) << "only the rogue's datagrams are refused in the recording";
+  EXPECT_GE(refused, multicast - report.kind("flood")) << "every rogue datagram but a flood's is in the recording";
+  std::cout << "multi-host run: " << monotonic_s() - t0 << " s\n";
+}
+
+TEST(MultiHost, ReportScenarioRunsAcrossNamespacesAndARogueInAThirdMovesNothingAndIsCounted) {
+  if (const auto why = NetworkLab::unavailable()) GTEST_SKIP() << "multi-host test skipped: " << *why;
+  run_across_namespaces(launch::ArmBackend::kSim);
+}
+
+// The same with the firmware ELF in simavr and trocar-bridge on the arm's host: the rogue's
+// unicast commands go to the bridge, the arm's only socket there.
+TEST(MultiHost, TheBridgeAndFirmwareOnTheArmsHostRunTheScenarioAndRefuseTheRogue) {
+#ifndef TROCAR_HAVE_FIRMWARE_SIM
+  GTEST_SKIP() << "firmware, simavr harness or trocar-bridge not built (gcc-avr, simavr: scripts/setup.sh)";
+#endif
+  if (const auto why = NetworkLab::unavailable()) GTEST_SKIP() << "multi-host test skipped: " << *why;
+  run_across_namespaces(launch::ArmBackend::kFirmwareSim);
+}
+
+}  // namespace
+}  // namespace trocar::integration
