@@ -94,6 +94,10 @@ if(TARGET trocar-firmware-sim AND TARGET trocar_firmware_uno AND TARGET trocar_b
   add_dependencies(system_test trocar-firmware-sim trocar_firmware_uno trocar_bridge)
   target_compile_definitions(system_test PRIVATE TROCAR_HAVE_FIRMWARE_SIM=1)
 endif()
+# `trocar log check` on the demo's recording, on one with a real stop, and on that one doctored (issue 10).
+trocar_add_integration_test(log_check_integration_test log_check_integration_test.cpp TIMEOUT 900
+                            SERVICES trocar trocar_arm_sim trocar_rcm_controller trocar_distance_monitor trocar_planner
+                            LIBS trocar::logtools nlohmann_json::nlohmann_json)
 # The `trocar` system subcommands (up, status, safety, teleop, down) against the real services.
 trocar_add_integration_test(system_cli_test system_cli_test.cpp
                             SERVICES trocar trocar_arm_sim trocar_distance_monitor trocar_rcm_controller
@@ -198,4 +202,19 @@ trocar_add_integration_test(writer_test writer_test.cpp TIMEOUT 180
 if(TARGET trocar-firmware-sim AND TARGET trocar_firmware_uno AND TARGET trocar_bridge)
   add_dependencies(multihost_test trocar-firmware-sim trocar_firmware_uno trocar_bridge)
   target_compile_definitions(multihost_test PRIVATE TROCAR_HAVE_FIRMWARE_SIM=1)
+endif()
+# Issue 10: wall-clock steps under libfaketime on one service at a time, and the seeded fault
+# campaign (`trocar chaos`, docs/reliability.md) on both arm backends. Both start the system with
+# `trocar chaos` (which needs lcm-logger) and check the recordings with `trocar log check`.
+if(TROCAR_LCM_LOGGER)
+  trocar_add_integration_test(faketime_test faketime_test.cpp TIMEOUT 420
+                              SERVICES trocar trocar_arm_sim trocar_rcm_controller trocar_distance_monitor trocar_planner
+                              LIBS nlohmann_json::nlohmann_json)
+  trocar_add_integration_test(chaos_test chaos_test.cpp TIMEOUT 360
+                              SERVICES trocar trocar_arm_sim trocar_rcm_controller trocar_distance_monitor trocar_planner
+                              LIBS nlohmann_json::nlohmann_json)
+  if(TARGET trocar-firmware-sim AND TARGET trocar_firmware_uno AND TARGET trocar_bridge)
+    add_dependencies(chaos_test trocar-firmware-sim trocar_firmware_uno trocar_bridge)
+    target_compile_definitions(chaos_test PRIVATE TROCAR_HAVE_FIRMWARE_SIM=1)
+  endif()
 endif()

@@ -102,8 +102,8 @@ void remove_stale_namespaces() {
   }
 }
 
-//! Hosts joined by a bridge in a "switch" namespace: one veth link per host. Removes every
-//! namespace (and with them the links) when destroyed.
+//! Network namespaces ("hosts") and the veth links between them. Every namespace it made is
+//! removed (with its links) when it is destroyed, also when a step failed half-way.
 class NetworkLab {
  public:
   //! Why the lab cannot be made here, nullopt when it can.
@@ -116,44 +116,34 @@ class NetworkLab {
     return std::nullopt;
   }
 
-  explicit NetworkLab(const std::vector<std::string>& hosts) : base_(kPrefix + std::to_string(getpid()) + "-") {
-    remove_stale_namespaces();
-    const std::string sw = add_namespace("switch");
-    run({"-n", sw, "link", "add", "br0", "type", "bridge"});
-    // Without IGMP snooping the bridge floods multicast to every port, as a plain switch does.
-    run({"-n", sw, "link", "set", "br0", "type", "bridge", "mcast_snooping", "0"});
-    run({"-n", sw, "link", "set", "br0", "up"});
-    int index = 0;
-    for (const std::string& host : hosts) {
-      const std::string ns = add_namespace(host);
-      const std::string port = "v" + std::to_string(++index);
-      const std::string address = kSubnet + std::to_string(index);
-      run({"-n", sw, "link", "add", port, "type", "veth", "peer", "name", "eth0", "netns", ns});
-      run({"-n", sw, "link", "set", port, "master", "br0", "up"});
-      run({"-n", ns, "link", "set", "lo", "up"});
-      run({"-n", ns, "addr", "add", address + "/24", "dev", "eth0"});
-      run({"-n", ns, "link", "set", "eth0", "up"});
-      // LCM joins the group and sends to it on the interface the route names.
-      run({"-n", ns, "route", "add", "224.0.0.0/4", "dev", "eth0"});
-      addresses_[host] = address;
-    }
-  }
+  NetworkLab() : base_(kPrefix + std::to_string(getpid()) + "-") { remove_stale_namespaces(); }
   ~NetworkLab() {
     for (auto it = namespaces_.rbegin(); it != namespaces_.rend(); ++it) ip({"netns", "del", *it});
   }
   NetworkLab(const NetworkLab&) = delete;
   NetworkLab& operator=(const NetworkLab&) = delete;
 
-  std::string ns(const std::string& host) const { return base_ + host; }
-  const std::string& address(const std::string& host) const { return addresses_.at(host); }
-
- private:
-  std::string add_namespace(const std::string& host) {
-    run({"netns", "add", base_ + host});
-    namespaces_.push_back(base_ + host);
-    return base_ + host;
+  //! A new namespace for `host`, lo up.
+  void add(const std::string& host) {
+    run({"netns", "add", ns(host)});
+    namespaces_.push_back(ns(host));
+    run({"-n", ns(host), "link", "set", "lo", "up"});
   }
-  void run(const std::vector<std::string>& args) {
+  //! A veth link from `a`'s interface `if_a` to `b`'s `if_b`, both up.
+  void link(const std::string& a, const std::string& if_a, const std::string& b, const std::string& if_b) {
+    run({"-n", ns(a), "link", "add", if_a, "type", "veth", "peer", "name", if_b, "netns", ns(b)});
+    run({"-n", ns(a), "link", "set", if_a, "up"});
+    run({"-n", ns(b), "link", "set", if_b, "up"});
+  }
+  //! `address` (a /24) on `host`'s `interface`, and the multicast route 224.0.0.0/4 through it
+  //! when `multicast`: LCM joins the group and sends to it on the interface the route names.
+  void configure(const std::string& host, const std::string& interface, const std::string& address, bool multicast) {
+    run({"-n", ns(host), "addr", "add", address + "/24", "dev", interface});
+    if (multicast) run({"-n", ns(host), "route", "add", "224.0.0.0/4", "dev", interface});
+    addresses_[host + "/" + interface] = address;
+  }
+  //! `ip args...` (e.g. {"-n", lab.ns("x"), "route", ...}). @throw std::runtime_error when it fails.
+  void run(const std::vector<std::string>& args) const {
     std::string out;
     if (!ip(args, &out)) {
       std::string command = "ip";
@@ -162,10 +152,36 @@ class NetworkLab {
     }
   }
 
+  std::string ns(const std::string& host) const { return base_ + host; }
+  //! The address of `host`'s interface `interface`.
+  const std::string& address(const std::string& host, const std::string& interface = "eth0") const {
+    return addresses_.at(host + "/" + interface);
+  }
+
+ private:
   std::string base_;
   std::vector<std::string> namespaces_;
   std::map<std::string, std::string> addresses_;
 };
+
+//! `hosts` on one switch: a "switch" namespace with a bridge, each host's eth0 linked to a port
+//! of it, with the address <subnet><1, 2, ...> and the multicast route.
+void join_switch(NetworkLab& lab, const std::vector<std::string>& hosts) {
+  lab.add("switch");
+  const std::string sw = lab.ns("switch");
+  lab.run({"-n", sw, "link", "add", "br0", "type", "bridge"});
+  // Without IGMP snooping the bridge floods multicast to every port, as a plain switch does.
+  lab.run({"-n", sw, "link", "set", "br0", "type", "bridge", "mcast_snooping", "0"});
+  lab.run({"-n", sw, "link", "set", "br0", "up"});
+  int index = 0;
+  for (const std::string& host : hosts) {
+    lab.add(host);
+    const std::string port = "v" + std::to_string(++index);
+    lab.link(host, "eth0", "switch", port);
+    lab.configure(host, "eth0", kSubnet + std::to_string(index), true);
+    lab.run({"-n", sw, "link", "set", port, "master", "br0"});
+  }
+}
 
 //! The calling thread in namespace `ns` until destroyed: sockets made meanwhile belong to it.
 class InNamespace {
@@ -238,7 +254,8 @@ void run_across_namespaces(launch::ArmBackend backend) {
   service::init_logging("multihost_test", "error");  // not every rogue datagram the test's node refuses
   const double t0 = monotonic_s();
   TempDir dir("multihost");
-  NetworkLab lab({"arm", "control", "rogue"});
+  NetworkLab lab;
+  join_switch(lab, {"arm", "control", "rogue"});
   const int port = unique_port();
   const std::string url = "udpm://239.255.76.67:" + std::to_string(port) + "?ttl=1";
 

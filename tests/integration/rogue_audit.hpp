@@ -343,8 +343,8 @@ inline void expect_every_datagram_counted(const std::string& who, const Rejectio
 }
 
 //! A recording (lcm-logger: every datagram on the bus, the rogue's too) checked as a receiver
-//! checks it: each channel's auth (MAC, writer order, one writer except on heartbeats and operator
-//! commands), with the logger's receive time as the time.
+//! checks it: each trocar channel's auth (MAC, writer order, one writer except on heartbeats and
+//! operator commands), with the logger's receive time as the time.
 struct RecordingAudit {
   RejectionTable rejected;                  //!< "CHANNEL.reason" -> refused events [count]
   std::map<std::string, int64_t> accepted;  //!< channel -> authenticated events [count]
@@ -365,6 +365,7 @@ RecordingAudit audit_recording(const std::string& path, const service::BusKey& k
   while (reader.next(event)) {
     ++out.events;
     const std::string channel(event.channel);
+    if (channel.rfind(prefix + "TROCAR_", 0) != 0) continue;  // LCM_SELF_TEST: LCM's own, read by no one
     auto it = auth.find(channel);
     if (it == auth.end()) {
       const bool many = channel == prefix + channel::kHeartbeat || channel == prefix + channel::kSafetyCommand;

@@ -7,6 +7,8 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstddef>
 #include <cstdint>
 #include <functional>
@@ -91,6 +93,26 @@ inline void pump_for(lcm::LCM& lcm, double seconds) {
   const double deadline = monotonic_s() + seconds;
   while (monotonic_s() < deadline) lcm.handleTimeout(5);
 }
+
+//! The largest joint motion since start(), from the joint states fed to it.
+struct MotionWatch {
+  //! Measures from `q` [rad] on.
+  void start(const std::vector<double>& q) {
+    from = q;
+    largest = 0.0;
+    on = true;
+  }
+  //! One joint state's positions [rad]; ignored unless started.
+  void feed(const std::vector<double>& q) {
+    if (!on) return;
+    for (std::size_t i = 0; i < q.size() && i < from.size(); ++i) {
+      largest = std::max(largest, std::abs(q[i] - from[i]));
+    }
+  }
+  std::vector<double> from;  //!< positions at start() [rad]
+  double largest = 0.0;      //!< largest |q_i - from_i| since start() [rad]
+  bool on = false;           //!< started (and not stopped by setting it false)
+};
 
 //! A test on a bus of its own: a unique udpm URL and the test's LCM instance on it. A fixture's
 //! SetUp calls ASSERT_NO_FATAL_FAILURE(BusTest::SetUp()) before it subscribes.

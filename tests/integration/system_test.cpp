@@ -244,11 +244,7 @@ class IncisionOntoTheArm : public BusTest {
   void on_state(const lcm::ReceiveBuffer*, const std::string&, const joint_state_t* msg) {
     state_ = *msg;
     ++states_;
-    if (watching_) {
-      for (std::size_t i = 0; i < msg->positions.size() && i < watch_start_.size(); ++i) {
-        max_motion_ = std::max(max_motion_, std::abs(msg->positions[i] - watch_start_[i]));
-      }
-    }
+    motion_.feed(msg->positions);
   }
   void on_command(const lcm::ReceiveBuffer*, const std::string&, const joint_command_t* msg) {
     command_ = *msg;
@@ -273,9 +269,7 @@ class IncisionOntoTheArm : public BusTest {
   safety_t safety_{};
   std::vector<std::string> running_;
   int64_t states_ = 0, commands_ = 0, safeties_ = 0;
-  bool watching_ = false;
-  std::vector<double> watch_start_;
-  double max_motion_ = 0.0;
+  MotionWatch motion_;  // the arm after the stop
 };
 
 TEST_F(IncisionOntoTheArm, LatchesAStopTheControllerHoldsAndTheArmStandsStill) {
@@ -362,14 +356,12 @@ TEST_F(IncisionOntoTheArm, LatchesAStopTheControllerHoldsAndTheArmStandsStill) {
   EXPECT_TRUE(pump_until([this] { return status_.mode == rcm_status_t::MODE_HOLD; }, 1.0));
   pump_for(0.5);  // the servo lag settles (time constant 0.02 s)
 
-  watch_start_ = state_.positions;
-  max_motion_ = 0.0;
-  watching_ = true;
+  motion_.start(state_.positions);
   const int64_t states_before = states_;
   pump_for(2.0);
-  watching_ = false;
+  motion_.on = false;
   EXPECT_GT(states_ - states_before, 10);
-  EXPECT_LT(max_motion_, 1e-9) << "the arm moved after the stop";
+  EXPECT_LT(motion_.largest, 1e-9) << "the arm moved after the stop";
   EXPECT_GT(std::abs(state_.positions[0] - q0[0]), 5.0 * kDeg);
   EXPECT_LT(std::abs(state_.positions[0] - q0[0]), 30.0 * kDeg - 1e-3) << "the plan went on to its end";
 

@@ -1,10 +1,11 @@
 // One authorised writer per command channel, on the real system (trocar-arm-sim, -distance-monitor,
 // -rcm-controller over UDP multicast, a unique port per test):
-//  - a second key-holding rcm_controller started beside the running one is a latched stop whose
-//    reason names both writer ids; `trocar safety clear` is refused while both live, and accepted
-//    once the intruder is gone; the arm never follows the intruder;
+//  - a second key-holding rcm_controller started beside the running one is a latched stop;
+//    `trocar safety clear` is refused while both live, and accepted once the intruder is gone; the
+//    arm never follows the intruder;
 //  - a controller killed with SIGKILL and started again is a new writer: a latched stop until an
-//    operator's clear, and nothing moves before it (a TRACK request to the new one is refused).
+//    operator's clear, and nothing moves before it (a TRACK request to the new one is refused);
+//  - in both cases the stop is a writer fault (CAUSE_WRITER) whose reason names both writer ids.
 // Nothing asserts how long anything took.
 #include <gtest/gtest.h>
 #include <signal.h>
@@ -110,12 +111,6 @@ class WriterFaults : public BusTest {
         << "safety " << int(safety_.state) << ": " << safety_.reason << "; controller: " << status_.stop_reason;
   }
 
-  //! The joint states from now on are compared with the current one (max_motion_).
-  void watch_motion() {
-    watch_start_ = state_.positions;
-    max_motion_ = 0.0;
-    watching_ = true;
-  }
 
   //! A 10 deg turn of joint 1 in 2 s from where the arm is, and the TRACK request to follow it.
   void request_turn(const std::string& who) {
@@ -132,11 +127,7 @@ class WriterFaults : public BusTest {
   void on_state(const lcm::ReceiveBuffer*, const std::string&, const joint_state_t* msg) {
     state_ = *msg;
     ++states_;
-    if (watching_) {
-      for (std::size_t i = 0; i < msg->positions.size() && i < watch_start_.size(); ++i) {
-        max_motion_ = std::max(max_motion_, std::abs(msg->positions[i] - watch_start_[i]));
-      }
-    }
+    motion_.feed(msg->positions);
   }
   void on_command(const lcm::ReceiveBuffer*, const std::string&, const joint_command_t* msg) {
     command_writers_.insert(msg->auth.writer);
@@ -152,6 +143,11 @@ class WriterFaults : public BusTest {
   void on_heartbeat(const lcm::ReceiveBuffer*, const std::string&, const heartbeat_t* msg) {
     if (msg->service == "distance_monitor") monitor_heartbeat_ = msg->state;
   }
+
+  int64_t start_intruder();
+  int64_t restart_controller();
+  int64_t await_new_writer(const char* who);
+  void expect_writer_stop_naming(int64_t first, int64_t second);
 
   //! The writers of joint commands heard since the first, other than `known`.
   std::set<int64_t> writers_besides(const std::set<int64_t>& known) const {
@@ -176,32 +172,73 @@ class WriterFaults : public BusTest {
   std::set<int64_t> command_writers_;
   int64_t last_command_writer_ = 0;
   int64_t first_ = 0;  //!< the first controller's writer id
-  bool watching_ = false;
-  std::vector<double> watch_start_;
-  double max_motion_ = 0.0;
+  MotionWatch motion_;  //!< the arm from the fault on
   int64_t clear_seq_ = 1, plan_seq_ = 1, request_seq_ = 1;
 };
 
-TEST_F(WriterFaults, ASecondControllerIsAStopNamingBothWritersAndAClearIsRefusedWhileBothLive) {
-  // The first controller's status is the one watched (the intruder latches too, from the verdict).
-  ASSERT_TRUE(pump_until([this] { return status_.auth.writer != 0; }, 2.0));
-  controller_writer_ = status_.auth.writer;
-  watch_motion();
+//! A second controller started beside the first: its writer id once its commands are heard, and
+//! the monitor's verdict latched.
+int64_t WriterFaults::start_intruder() {
   second_ = start_controller("intruder");
-  ASSERT_TRUE(pump_until([this] { return !writers_besides({first_}).empty(); }, kStartTimeout))
-      << "no joint command from the second controller";
-  const int64_t intruder = *writers_besides({first_}).begin();
-  const std::string a = service::writer_name(first_);
-  const std::string b = service::writer_name(intruder);
-  ASSERT_EQ(a.size(), 16u);
-  ASSERT_TRUE(pump_until([this] { return safety_.state == safety_t::STATE_STOP && safety_.latched; }, kFaultTimeout))
+  return await_new_writer("the second controller");
+}
+
+//! A controller killed with SIGKILL and started again: the new writer id once its commands are
+//! heard, and the monitor's verdict latched.
+int64_t WriterFaults::restart_controller() {
+  const ExitStatus killed = controller_->stop(SIGKILL, 5.0);
+  EXPECT_EQ(killed.signal, SIGKILL);
+  controller_ = start_controller("restarted");
+  return await_new_writer("the restarted controller");
+}
+
+//! Waits for joint commands from a writer other than the first controller and for the monitor's
+//! latched verdict; that writer's id, 0 when none was heard.
+int64_t WriterFaults::await_new_writer(const char* who) {
+  EXPECT_TRUE(pump_until([this] { return !writers_besides({first_}).empty(); }, kStartTimeout))
+      << "no joint command from " << who;
+  if (writers_besides({first_}).empty()) return 0;
+  EXPECT_TRUE(pump_until([this] { return safety_.state == safety_t::STATE_STOP && safety_.latched; }, kFaultTimeout))
       << safety_.reason;
+  return *writers_besides({first_}).begin();
+}
+
+//! The verdict is a writer fault (CAUSE_WRITER) whose reason names both writers as
+//! service::writer_name prints them, and so is the running controller's stop.
+void WriterFaults::expect_writer_stop_naming(int64_t first, int64_t second) {
+  const std::string a = service::writer_name(first);
+  const std::string b = service::writer_name(second);
+  ASSERT_EQ(a.size(), 16u);
   EXPECT_EQ(safety_.cause, safety_t::CAUSE_WRITER) << safety_.reason;
-  EXPECT_NE(safety_.reason.find(a), std::string::npos) << "first writer " << a << " not in: " << safety_.reason;
-  EXPECT_NE(safety_.reason.find(b), std::string::npos) << "second writer " << b << " not in: " << safety_.reason;
-  // The running controller (arm_sim has no latch of its own) follows the monitor's stop.
+  EXPECT_NE(safety_.reason.find(a), std::string::npos) << "writer " << a << " not in: " << safety_.reason;
+  EXPECT_NE(safety_.reason.find(b), std::string::npos) << "writer " << b << " not in: " << safety_.reason;
   ASSERT_TRUE(pump_until([this] { return status_.stop_latched; }, kFaultTimeout)) << status_.stop_reason;
   EXPECT_NE(status_.stop_reason.find(b), std::string::npos) << status_.stop_reason;
+}
+
+// The issue: "a second live writer is a latched stop whose reason names both writers".
+TEST_F(WriterFaults, ASecondControllersStopIsAWriterFaultNamingBothWriterIds) {
+  controller_writer_ = first_;  // the running controller's status (the intruder latches too)
+  const int64_t intruder = start_intruder();
+  ASSERT_NE(intruder, 0);
+  expect_writer_stop_naming(first_, intruder);
+}
+
+// ... "a writer that restarted (new id) is accepted only under the rules of the safety latch".
+TEST_F(WriterFaults, ARestartedControllersStopIsAWriterFaultNamingTheOldAndTheNewWriterIds) {
+  const int64_t restarted = restart_controller();
+  ASSERT_NE(restarted, 0);
+  controller_writer_ = restarted;
+  expect_writer_stop_naming(first_, restarted);
+}
+
+TEST_F(WriterFaults, ASecondControllerIsALatchedStopAndAClearIsRefusedWhileBothLive) {
+  controller_writer_ = first_;  // the running controller's status (the intruder latches too)
+  motion_.start(state_.positions);
+  const int64_t intruder = start_intruder();
+  ASSERT_NE(intruder, 0);
+  // The running controller (arm_sim has no latch of its own) follows the monitor's stop.
+  ASSERT_TRUE(pump_until([this] { return status_.stop_latched; }, kFaultTimeout)) << status_.stop_reason;
 
   // Refused while both live: the clear is an operator's word on one writer, not on two.
   std::string out;
@@ -227,27 +264,18 @@ TEST_F(WriterFaults, ASecondControllerIsAStopNamingBothWritersAndAClearIsRefused
   EXPECT_TRUE(pump_until([this] { return safety_.state == safety_t::STATE_OK && !status_.stop_latched; }, 3.0))
       << safety_.reason << " / " << status_.stop_reason;
   // The arm held through all of it: it never followed either controller anywhere.
-  EXPECT_LT(max_motion_, kStill) << "the arm moved";
+  EXPECT_LT(motion_.largest, kStill) << "the arm moved";
   EXPECT_EQ(last_command_writer_, first_);
   EXPECT_NE(sim_->log().find("second_writer"), std::string::npos)
       << "arm_sim never saw (and refused) the second writer's commands";
 }
 
 TEST_F(WriterFaults, ARestartedControllerIsALatchedStopUntilAnOperatorsClearAndNothingMovesBeforeIt) {
-  watch_motion();
-  const ExitStatus killed = controller_->stop(SIGKILL, 5.0);
-  EXPECT_EQ(killed.signal, SIGKILL);
-  controller_ = start_controller("restarted");
-  ASSERT_TRUE(pump_until([this] { return !writers_besides({first_}).empty(); }, kStartTimeout))
-      << "no joint command from the restarted controller";
-  const int64_t restarted = *writers_besides({first_}).begin();
-  ASSERT_TRUE(pump_until([this] { return status_.auth.writer != 0 && status_.auth.writer != first_; }, 3.0));
-  controller_writer_ = 0;
-  ASSERT_TRUE(pump_until([this] { return safety_.state == safety_t::STATE_STOP && safety_.latched; }, kFaultTimeout))
-      << safety_.reason;
-  EXPECT_EQ(safety_.cause, safety_t::CAUSE_WRITER) << safety_.reason;
-  EXPECT_NE(safety_.reason.find(service::writer_name(restarted)), std::string::npos) << safety_.reason;
-  EXPECT_NE(safety_.reason.find(service::writer_name(first_)), std::string::npos) << safety_.reason;
+  motion_.start(state_.positions);
+  const int64_t restarted = restart_controller();
+  ASSERT_NE(restarted, 0);
+  controller_writer_ = restarted;
+  ASSERT_TRUE(pump_until([this] { return status_.auth.writer == controller_writer_; }, 3.0));
 
   // Latched until a clear: a TRACK request to the new controller is refused, nothing moves.
   pump_for(2.0);  // past the live window of the old writer: the new one is arm_sim's writer now
@@ -257,7 +285,7 @@ TEST_F(WriterFaults, ARestartedControllerIsALatchedStopUntilAnOperatorsClearAndN
   EXPECT_EQ(status_.mode, rcm_status_t::MODE_HOLD);
   EXPECT_TRUE(status_.stop_latched) << status_.stop_reason;
   EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
-  EXPECT_LT(max_motion_, kStill) << "the arm moved before an operator's clear";
+  EXPECT_LT(motion_.largest, kStill) << "the arm moved before an operator's clear";
   EXPECT_EQ(last_command_writer_, restarted);
 
   // The operator's clear (through `trocar safety clear`) releases it; then the arm follows a plan.
@@ -272,9 +300,9 @@ TEST_F(WriterFaults, ARestartedControllerIsALatchedStopUntilAnOperatorsClearAndN
   ASSERT_TRUE(cleared) << out;
   ASSERT_TRUE(pump_until([this] { return safety_.state == safety_t::STATE_OK && !status_.stop_latched; }, 3.0))
       << safety_.reason << " / " << status_.stop_reason;
-  EXPECT_LT(max_motion_, kStill) << "the arm moved before the TRACK request";
+  EXPECT_LT(motion_.largest, kStill) << "the arm moved before the TRACK request";
   request_turn("writer_test");
-  EXPECT_TRUE(pump_until([this] { return max_motion_ > 2.0 * kDeg; }, 10.0))
+  EXPECT_TRUE(pump_until([this] { return motion_.largest > 2.0 * kDeg; }, 10.0))
       << "the arm does not follow the restarted controller after the clear (mode " << int(status_.mode) << ")";
 }
 

@@ -421,9 +421,10 @@ TEST(BridgeCore, AWriterFaultLatchesDisarmsAndHoldsUntilAVerdictNamesAnAcceptedC
   Rig rig(auto_arm());
   rig.run(kPoseA, 60);
   ASSERT_TRUE(rig.core().armed());
-  rig.core().on_writer_fault("TROCAR_JOINT_COMMAND: second live writer 00000000000000b2 besides the authorised "
-                             "0c0c000000000001",
-                             rig.now());
+  rig.core().on_writer_fault(
+      "TROCAR_JOINT_COMMAND: second live writer 00000000000000b2 besides the authorised "
+      "0c0c000000000001",
+      rig.now());
   rig.step();
   EXPECT_TRUE(rig.core().latch().latched());
   EXPECT_EQ(rig.core().latch().cause(), safety_t::CAUSE_WRITER);

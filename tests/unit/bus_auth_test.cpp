@@ -88,9 +88,8 @@ AuthOutcome check(ChannelAuth& auth, const BusKey& key, const std::vector<uint8_
 class BusKeyFile : public testing::Test {
  protected:
   void SetUp() override {
-    dir_ = fs::temp_directory_path() /
-           ("trocar_bus_auth_test_" + std::to_string(::getpid()) + "_" +
-            testing::UnitTest::GetInstance()->current_test_info()->name());
+    dir_ = fs::temp_directory_path() / ("trocar_bus_auth_test_" + std::to_string(::getpid()) + "_" +
+                                        testing::UnitTest::GetInstance()->current_test_info()->name());
     fs::remove_all(dir_);
     fs::create_directories(dir_);
   }
@@ -327,9 +326,17 @@ TEST(BusSigner, RefusesADatagramTooShortToHoldAFingerprintAndATail) {
 
 // --- ChannelAuth, one authorised writer ------------------------------------------------------------
 
-TEST(ChannelAuthSingle, FirstWriterBecomesTheAuthorisedOne) {
+//! One system key and two key holders, A and B.
+class ChannelAuthTest : public testing::Test {
+ protected:
   const BusKey key = key_of(1);
-  BusSigner a(key, kWriterA);
+  BusSigner a{key, kWriterA};
+  BusSigner b{key, kWriterB};
+};
+using ChannelAuthSingle = ChannelAuthTest;
+using ChannelAuthMany = ChannelAuthTest;
+
+TEST_F(ChannelAuthSingle, FirstWriterBecomesTheAuthorisedOne) {
   ChannelAuth auth;
   EXPECT_EQ(auth.policy(), WriterPolicy::kSingle);
   const AuthOutcome out = check(auth, key, signed_command(a), 0);
@@ -341,9 +348,7 @@ TEST(ChannelAuthSingle, FirstWriterBecomesTheAuthorisedOne) {
   EXPECT_EQ(check(auth, key, signed_command(a), 1).event, WriterEvent::kSame);
 }
 
-TEST(ChannelAuthSingle, ReplayedAndReorderedDatagramsAreReplayed) {
-  const BusKey key = key_of(1);
-  BusSigner a(key, kWriterA);
+TEST_F(ChannelAuthSingle, ReplayedAndReorderedDatagramsAreReplayed) {
   ChannelAuth auth;
   const std::vector<uint8_t> first = signed_command(a);
   const std::vector<uint8_t> second = signed_command(a);
@@ -358,10 +363,7 @@ TEST(ChannelAuthSingle, ReplayedAndReorderedDatagramsAreReplayed) {
   EXPECT_TRUE(check(auth, key, signed_command(a), 4).verdict.ok());
 }
 
-TEST(ChannelAuthSingle, SecondLiveWriterIsRejectedNamingBothWriters) {
-  const BusKey key = key_of(1);
-  BusSigner a(key, kWriterA);
-  BusSigner b(key, kWriterB);
+TEST_F(ChannelAuthSingle, SecondLiveWriterIsRejectedNamingBothWriters) {
   ChannelAuth auth;
   ASSERT_TRUE(check(auth, key, signed_command(a), 0).verdict.ok());
   for (const int64_t t : {int64_t{1}, kS / 2, kS}) {  // heard within the live window: live
@@ -377,10 +379,7 @@ TEST(ChannelAuthSingle, SecondLiveWriterIsRejectedNamingBothWriters) {
   EXPECT_TRUE(check(auth, key, signed_command(a), kS).verdict.ok());
 }
 
-TEST(ChannelAuthSingle, WriterChangedAfterMoreThanOneSecondOfSilenceReplacesTheOldOne) {
-  const BusKey key = key_of(1);
-  BusSigner a(key, kWriterA);
-  BusSigner b(key, kWriterB);
+TEST_F(ChannelAuthSingle, WriterChangedAfterMoreThanOneSecondOfSilenceReplacesTheOldOne) {
   ChannelAuth auth;
   ASSERT_TRUE(check(auth, key, signed_command(a), 0).verdict.ok());
   const AuthOutcome out = check(auth, key, signed_command(b), kS + 1);
@@ -391,10 +390,7 @@ TEST(ChannelAuthSingle, WriterChangedAfterMoreThanOneSecondOfSilenceReplacesTheO
   EXPECT_EQ(check(auth, key, signed_command(b), kS + 2).event, WriterEvent::kSame);
 }
 
-TEST(ChannelAuthSingle, RetiredWritersLaterMessagesAreRefusedAsReplayed) {
-  const BusKey key = key_of(1);
-  BusSigner a(key, kWriterA);
-  BusSigner b(key, kWriterB);
+TEST_F(ChannelAuthSingle, RetiredWritersLaterMessagesAreRefusedAsReplayed) {
   ChannelAuth auth;
   ASSERT_TRUE(check(auth, key, signed_command(a), 0).verdict.ok());
   const std::vector<uint8_t> recorded = signed_command(a);  // a message of A never delivered (or recorded)
@@ -407,23 +403,18 @@ TEST(ChannelAuthSingle, RetiredWritersLaterMessagesAreRefusedAsReplayed) {
   EXPECT_EQ(auth.authorised(), kWriterB);
 }
 
-TEST(ChannelAuthSingle, UnsignedDatagramsAreUnsigned) {
-  const BusKey key = key_of(1);
+TEST_F(ChannelAuthSingle, UnsignedDatagramsAreUnsigned) {
   ChannelAuth auth;
   const std::vector<uint8_t> plain = encoded_command();  // what a plain lcm publisher sends: writer 0
   EXPECT_EQ(check(auth, key, plain, 0).verdict.reason, Reject::kUnsigned);
-  EXPECT_EQ(check(auth, key, std::vector<uint8_t>(8 + kAuthTailSize - 1, 0xff), 0).verdict.reason,
-            Reject::kUnsigned);
+  EXPECT_EQ(check(auth, key, std::vector<uint8_t>(8 + kAuthTailSize - 1, 0xff), 0).verdict.reason, Reject::kUnsigned);
   EXPECT_EQ(check(auth, key, {}, 0).verdict.reason, Reject::kUnsigned);
   EXPECT_EQ(auth.authorised(), 0);
 }
 
 // --- ChannelAuth, many writers ---------------------------------------------------------------------
 
-TEST(ChannelAuthMany, EveryWriterIsInItsOwnOrderAndNoneIsASecondWriter) {
-  const BusKey key = key_of(1);
-  BusSigner a(key, kWriterA);
-  BusSigner b(key, kWriterB);
+TEST_F(ChannelAuthMany, EveryWriterIsInItsOwnOrderAndNoneIsASecondWriter) {
   ChannelAuth auth(WriterPolicy::kMany);
   EXPECT_EQ(auth.authorised(), 0);
   const std::vector<uint8_t> a1 = signed_command(a);
@@ -436,11 +427,11 @@ TEST(ChannelAuthMany, EveryWriterIsInItsOwnOrderAndNoneIsASecondWriter) {
   EXPECT_EQ(check(auth, key, a1, 10).verdict.reason, Reject::kReplayed);
 }
 
-TEST(ChannelAuthMany, TheLeastRecentlyHeardWriterIsForgottenFirstAndItsMessagesAreRefused) {
-  const BusKey key = key_of(1);
+TEST_F(ChannelAuthMany, TheLeastRecentlyHeardWriterIsForgottenFirstAndItsMessagesAreRefused) {
   ChannelAuth auth(WriterPolicy::kMany);
   std::vector<BusSigner> signers;
-  for (std::size_t i = 0; i <= ChannelAuth::kWriters; ++i) signers.emplace_back(key, kWriterA + static_cast<int64_t>(i));
+  for (std::size_t i = 0; i <= ChannelAuth::kWriters; ++i)
+    signers.emplace_back(key, kWriterA + static_cast<int64_t>(i));
   std::vector<std::vector<uint8_t>> first;
   for (std::size_t i = 0; i < ChannelAuth::kWriters; ++i) {
     first.push_back(signed_command(signers[i]));
@@ -461,9 +452,9 @@ TEST(ChannelAuthMany, TheLeastRecentlyHeardWriterIsForgottenFirstAndItsMessagesA
 
 // --- layout: auth_t ends every message -------------------------------------------------------------
 
-using AllTypes = std::tuple<bridge_status_t, clearance_t, controller_request_t, heartbeat_t, incision_t,
-                            joint_command_t, joint_state_t, plan_t, rcm_status_t, safety_command_t, safety_t,
-                            scenario_status_t, tool_motion_t>;
+using AllTypes =
+    std::tuple<bridge_status_t, clearance_t, controller_request_t, heartbeat_t, incision_t, joint_command_t,
+               joint_state_t, plan_t, rcm_status_t, safety_command_t, safety_t, scenario_status_t, tool_motion_t>;
 
 int64_t be64(const uint8_t* p) {
   uint64_t v = 0;

@@ -270,14 +270,14 @@ class ControllerCoreTest : public testing::Test {
   int64_t incision_seq_ = 0;
   int64_t plan_seq_ = 0;
   int64_t steps_ = 0;
-  ClearId accepted_{};                         // the clear the stand-in monitor names
+  ClearId accepted_{};                             // the clear the stand-in monitor names
   int64_t monitor_writer_ = test::kMonitorWriter;  // auth.writer of the stand-in monitor
-  bool monitor_on_ = true;                     // the stand-in monitor publishes at 10 Hz
-  bool frozen_ = false;                        // the stand-in arm ignores its commands
-  double lag_ = 0.0;                           // first-order lag of the stand-in arm, 0 = none [s]
-  double worst_step_ = 0.0;                    // largest last_step_speed_ratio() since reset [-]
-  bool count_allocations_ = false;             // count heap allocations inside core_->step()
-  int8_t monitor_state_ = safety_t::STATE_OK;  // what it publishes
+  bool monitor_on_ = true;                         // the stand-in monitor publishes at 10 Hz
+  bool frozen_ = false;                            // the stand-in arm ignores its commands
+  double lag_ = 0.0;                               // first-order lag of the stand-in arm, 0 = none [s]
+  double worst_step_ = 0.0;                        // largest last_step_speed_ratio() since reset [-]
+  bool count_allocations_ = false;                 // count heap allocations inside core_->step()
+  int8_t monitor_state_ = safety_t::STATE_OK;      // what it publishes
 };
 
 // --- start-up, RCM, TRACK (behaviour kept from the LCM-level tests) -------------------------------
@@ -897,13 +897,15 @@ TEST_F(ControllerCoreTest, WriterFaultLatchesCauseWriterAndHoldsUntilAVerdictNam
   run(20, 0.01);
   publish_state();
   const JointVector measured = q_arm_;
-  core_->on_writer_fault("TROCAR_TOOL_MOTION: second live writer 00000000000000b2 besides the authorised "
-                         "00000000000000a1",
-                         now_);
+  core_->on_writer_fault(
+      "TROCAR_TOOL_MOTION: second live writer 00000000000000b2 besides the authorised "
+      "00000000000000a1",
+      now_);
   EXPECT_EQ(core_->mode(), ControllerMode::kHold);
   EXPECT_TRUE(core_->latch().latched());
   EXPECT_EQ(core_->latch().cause(), safety_t::CAUSE_WRITER);
-  EXPECT_NE(std::string(core_->latch().reason()).find("00000000000000b2"), std::string::npos) << core_->latch().reason();
+  EXPECT_NE(std::string(core_->latch().reason()).find("00000000000000b2"), std::string::npos)
+      << core_->latch().reason();
   run(100, 0.02);  // v_u keeps coming, the monitor keeps saying OK (naming no clear)
   EXPECT_LT((q_arm_ - measured).norm(), kTol) << "no motion while the writer stop is latched";
   EXPECT_TRUE(status_.stop_latched);

@@ -107,8 +107,7 @@ inline safety_t monitor_verdict(int8_t state, int64_t utime, int64_t seq, const 
 }
 
 //! An operator's command from "test", written by `writer`.
-inline safety_command_t operator_command(int8_t request, int64_t utime, int64_t seq,
-                                         int64_t writer = kOperatorWriter) {
+inline safety_command_t operator_command(int8_t request, int64_t utime, int64_t seq, int64_t writer = kOperatorWriter) {
   safety_command_t msg{};
   msg.utime = utime;
   msg.seq = seq;

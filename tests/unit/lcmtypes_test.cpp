@@ -105,7 +105,8 @@ T sample();
 
 template <>
 trocar::joint_state_t sample<trocar::joint_state_t>() {
-  return {.utime = kUtime, .seq = kSeq, .command_seq = 0x2122232425262728, .command_writer = 0x2A2B2C2D2E2F3031, .num_joints = 3,
+  return {.utime = kUtime, .seq = kSeq, .command_seq = 0x2122232425262728, .command_writer = 0x2A2B2C2D2E2F3031,
+          .num_joints = 3,
           .names = {"shoulder_yaw", "", "wrist-\xc3\xbc"},  // empty and non-ASCII names survive too
           .positions = {0.125, -1.5, 3.0625}, .velocities = {-0.25, 2.75, -1e-9}, .auth = sample_auth()};
 }
@@ -207,10 +208,12 @@ trocar::scenario_status_t sample<trocar::scenario_status_t>() {
 // Every field of a message in .lcm order (fixed arrays as vectors), for one comparison of all of them.
 auto auth_fields(const trocar::auth_t& a) { return std::tuple(a.writer, a.counter, to_vector(a.mac)); }
 auto fields(const trocar::joint_state_t& m) {
-  return std::tuple(m.utime, m.seq, m.command_seq, m.command_writer, m.num_joints, m.names, m.positions, m.velocities, auth_fields(m.auth));
+  return std::tuple(m.utime, m.seq, m.command_seq, m.command_writer, m.num_joints, m.names, m.positions, m.velocities,
+                    auth_fields(m.auth));
 }
 auto fields(const trocar::joint_command_t& m) {
-  return std::tuple(m.utime, m.seq, m.mode, m.source_seq, m.num_joints, m.positions, m.velocities, auth_fields(m.auth));
+  return std::tuple(m.utime, m.seq, m.mode, m.source_seq, m.num_joints, m.positions, m.velocities,
+                    auth_fields(m.auth));
 }
 auto fields(const trocar::incision_t& m) {
   return std::tuple(m.utime, m.seq, to_vector(m.centre), to_vector(m.rotation), m.radius, m.tube_radius,
@@ -235,8 +238,8 @@ auto fields(const trocar::safety_t& m) {
   return std::tuple(m.utime, m.seq, m.state, m.latched, m.cause, m.reason, m.source, m.latched_utime, m.clear_writer,
                     m.clear_seq, m.latch_id, auth_fields(m.auth));
 }
-auto fields(const trocar::safety_command_t& m) { return std::tuple(m.utime, m.seq, m.request, m.who, m.reason, m.target_writer,
-                                                                  m.target_latch, auth_fields(m.auth));
+auto fields(const trocar::safety_command_t& m) {
+  return std::tuple(m.utime, m.seq, m.request, m.who, m.reason, m.target_writer, m.target_latch, auth_fields(m.auth));
 }
 auto fields(const trocar::plan_t& m) {
   return std::tuple(m.utime, m.seq, m.name, m.joint_state_seq, m.num_points, m.num_joints, m.time_from_start,
@@ -251,7 +254,8 @@ auto fields(const trocar::heartbeat_t& m) {
 auto fields(const trocar::bridge_status_t& m) {
   return std::tuple(m.utime, m.seq, m.link_state, m.port, m.round_trip_time, m.round_trip_time_max, m.frames_sent,
                     m.frames_received, m.crc_errors, m.framing_errors, m.dropped_frames, m.late_frames,
-                    m.watchdog_trips, m.reconnects, m.armed, m.stop_latched, m.stop_cause, m.stop_reason, auth_fields(m.auth));
+                    m.watchdog_trips, m.reconnects, m.armed, m.stop_latched, m.stop_cause, m.stop_reason,
+                    auth_fields(m.auth));
 }
 auto fields(const trocar::scenario_status_t& m) {
   return std::tuple(m.utime, m.seq, m.scenario, m.state, m.step_index, m.num_steps, m.step_kind, m.run_index,

@@ -563,8 +563,8 @@ TEST(LogCheck, RcmErrorAboveTheBoundFollowedByAStopInTimePasses) {
   run.rcm_status(kRcm, false);
   run.steps(20, kRcm);
   run.incision(incision_at(run, 0.004));  // 4 mm off: above the 3 mm bound
-  run.steps(15, kRcm);                     // 0.15 s, inside 0.1 s + 0.1 s
-  run.rcm_status(kHold, true);             // the controller's stop
+  run.steps(15, kRcm);                    // 0.15 s, inside 0.1 s + 0.1 s
+  run.rcm_status(kHold, true);            // the controller's stop
   run.steps(30, kHold);
   const log::CheckReport r = run.check();
   expect_pass(r);
@@ -580,8 +580,8 @@ TEST(LogCheck, RcmErrorAboveTheBoundWithoutAStopIsNamedWhenTheAllowedTimeEnds) {
   run.steps(20, kRcm);
   run.incision(incision_at(run, 0.004));
   const int64_t first_above = run.step(kRcm);
-  run.steps(19, kRcm);  // t = first_above + 0.19 s
-  const int64_t late = run.step(kRcm);   // + 0.20 s: not yet beyond 0.2 s
+  run.steps(19, kRcm);                    // t = first_above + 0.19 s
+  const int64_t late = run.step(kRcm);    // + 0.20 s: not yet beyond 0.2 s
   const int64_t beyond = run.step(kRcm);  // + 0.21 s
   run.steps(5, kRcm);
   const log::CheckReport r = run.check();
@@ -685,7 +685,7 @@ TEST(LogCheck, MonitorSilentLongerThanItsTimeoutIsAStop) {
 // ---- setup: arm choice, JSON, defaults ---------------------------------------------------------
 
 TEST(LogCheck, ArmComesFromTheSummaryBesideTheRecordingOrNamesWhatIsMissing) {
-  const fs::path dir = fs::path(temp_path("arm_choice")) ;
+  const fs::path dir = fs::path(temp_path("arm_choice"));
   fs::create_directories(dir);
   const std::string recording = (dir / "run.lcm").string();
   fs::remove(dir / "summary.json");

@@ -34,9 +34,7 @@ service::BusKey key_of(uint8_t fill) {
   return service::BusKey::from_bytes(bytes);
 }
 
-log::InfoKey info_key(const service::BusKey& key) {
-  return {std::make_shared<const service::BusKey>(key), "test key"};
-}
+log::InfoKey info_key(const service::BusKey& key) { return {std::make_shared<const service::BusKey>(key), "test key"}; }
 
 template <typename T>
 std::vector<uint8_t> encode(const T& msg) {
@@ -170,7 +168,8 @@ TEST(LogInfoWriters, DuplicatesAndLateArrivalsAreCountedApartAndFillNoGap) {
   }
   Recording rec;
   // Counters 1 2 4 3 5 5 6 7 8 9 10 2: 4 before 3 (reordered), 5 twice, 2 again at the end (a replay).
-  for (int order : {0, 1, 3, 2, 4, 4, 5, 6, 7, 8, 9, 1}) rec.add(kCommand, signed_commands[static_cast<std::size_t>(order)]);
+  for (int order : {0, 1, 3, 2, 4, 4, 5, 6, 7, 8, 9, 1})
+    rec.add(kCommand, signed_commands[static_cast<std::size_t>(order)]);
   const log::LogInfo info = log::analyze_log(rec.write("dup.lcm"), {}, info_key(key));
   const log::ChannelInfo* c = info.find(kCommand);
   ASSERT_NE(c, nullptr);

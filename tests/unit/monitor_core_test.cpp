@@ -458,7 +458,8 @@ TEST_F(MonitorCoreTest, AnOperatorStopLatchesUntilAClearNamingItsLatchAndAReplay
   EXPECT_TRUE(send(replayed).ok());
   EXPECT_TRUE(safety_.latched);
   EXPECT_EQ(core_->clears_refused(), 1);
-  EXPECT_TRUE(contains(last_event(MonitorEventKind::kClearRefused), "latch 0")) << last_event(MonitorEventKind::kClearRefused);
+  EXPECT_TRUE(contains(last_event(MonitorEventKind::kClearRefused), "latch 0"))
+      << last_event(MonitorEventKind::kClearRefused);
   safety_command_t unknown = safety_command(safety_command_t::REQUEST_CLEAR);
   unknown.request = 7;
   EXPECT_EQ(send(unknown).reason, Reject::kOutOfRange);
@@ -515,7 +516,8 @@ TEST_F(MonitorCoreTest, AMisdirectedClearDoesNotConfirmARejectedIncision) {
   replayed.target_latch = 0;  // an old clear: it must decide nothing, the ring included
   send(replayed);
   EXPECT_TRUE(core_->ring()->center.isApprox(before));
-  EXPECT_TRUE(last_event(MonitorEventKind::kIncisionConfirmed).empty()) << last_event(MonitorEventKind::kIncisionConfirmed);
+  EXPECT_TRUE(last_event(MonitorEventKind::kIncisionConfirmed).empty())
+      << last_event(MonitorEventKind::kIncisionConfirmed);
   EXPECT_TRUE(safety_.latched);
   EXPECT_EQ(core_->clears_refused(), 1);
   // The clear of this latch confirms it.
@@ -615,9 +617,11 @@ TEST_F(MonitorCoreTest, AnOperatorStopAfterAClearFromAClockAheadLatchesAndIsChec
   EXPECT_EQ(safety_.cause, safety_t::CAUSE_OPERATOR);
   EXPECT_TRUE(safety_.latched);
   // Shape only: a stop stamped in the future, in the past or repeated applies.
-  EXPECT_TRUE(send(test::safety_command(safety_command_t::REQUEST_STOP, wall() + 5'000 * kMs, 1, "console", kConsole)).ok());
+  EXPECT_TRUE(
+      send(test::safety_command(safety_command_t::REQUEST_STOP, wall() + 5'000 * kMs, 1, "console", kConsole)).ok());
   EXPECT_TRUE(send(test::safety_command(safety_command_t::REQUEST_STOP, wall(), 0, "console", kConsole)).ok());
-  EXPECT_TRUE(send(test::safety_command(safety_command_t::REQUEST_STOP, wall() - 2'000 * kMs, 2, "console", kConsole)).ok());
+  EXPECT_TRUE(
+      send(test::safety_command(safety_command_t::REQUEST_STOP, wall() - 2'000 * kMs, 2, "console", kConsole)).ok());
   safety_command_t odd = test::safety_command(safety_command_t::REQUEST_STOP, wall(), 3, "console", kConsole);
   odd.request = 9;
   EXPECT_EQ(send(odd).reason, Reject::kOutOfRange);
@@ -647,8 +651,8 @@ TEST_F(MonitorCoreTest, AClearIsAppliedOnceAndClearsOfDifferentWritersAreNotOrde
   EXPECT_TRUE(safety_.latched);
   EXPECT_EQ(core_->clears_refused(), 0);
   // Writer A's clear, seq 0 too and stamped before B's by a correct clock: no replay, it releases.
-  const safety_command_t a = test::safety_command(safety_command_t::REQUEST_CLEAR, wall(), 0, "a", kA,
-                                                  monitor_writer_, safety_.latch_id);
+  const safety_command_t a =
+      test::safety_command(safety_command_t::REQUEST_CLEAR, wall(), 0, "a", kA, monitor_writer_, safety_.latch_id);
   ASSERT_LT(a.utime, b.utime);
   EXPECT_TRUE(send(a).ok());
   EXPECT_FALSE(safety_.latched);

@@ -10,10 +10,10 @@
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
+#include <cstdint>
 #include <lcm/lcm-cpp.hpp>
 #include <mutex>
 #include <stdexcept>
-#include <cstdint>
 #include <string>
 #include <vector>
 
@@ -230,7 +230,7 @@ TEST(PlannerNode, BadInputIsCountedAndNeverApplied) {
   lcm::LCM& lcm = rig.planner.node().lcm();
   const char garbage[] = "\x01\x02 not an lcm message";
   lcm.publish("TROCAR_JOINT_STATE", garbage, sizeof garbage);  // no auth tail
-  std::vector<uint8_t> signed_garbage(100, 'x');  // a key holder's garbage reaches decode
+  std::vector<uint8_t> signed_garbage(100, 'x');               // a key holder's garbage reaches decode
   ASSERT_TRUE(rig.signer.sign("TROCAR_JOINT_STATE", signed_garbage.data(), signed_garbage.size()));
   lcm.publish("TROCAR_JOINT_STATE", signed_garbage.data(), static_cast<unsigned>(signed_garbage.size()));
   joint_state_t bad = rig.fake.joint_state(rig.clock.wall_utime());

@@ -736,7 +736,8 @@ TEST(Heartbeat, PublishesAtItsRateWithServicePidAndSequence) {
 TEST(Heartbeat, RejectionsFieldCarriesTheNodesRejectionSummary) {
   ManualClock clock;
   LcmNode node("memq://", clock, test_key());
-  node.subscribe<joint_command_t>(kChannel, [](const joint_command_t&, const MessageInfo&) { return Verdict::accept(); });
+  node.subscribe<joint_command_t>(kChannel,
+                                  [](const joint_command_t&, const MessageInfo&) { return Verdict::accept(); });
   std::vector<heartbeat_t> received;
   node.subscribe<heartbeat_t>(channel::kHeartbeat, [&](const heartbeat_t& msg, const MessageInfo&) {
     received.push_back(msg);

@@ -31,8 +31,7 @@ class StatusRejectionsTest : public ::testing::Test {
   StatusRejectionsTest() : node_("memq://", clock_, key_of(0x5a)), monitor_(node_, SystemChannels{}, clock_) {}
 
   //! A heartbeat of `service`, signed as `writer` with the system key.
-  void heartbeat(int64_t writer, const std::string& service, const std::string& state,
-                 const std::string& rejections) {
+  void heartbeat(int64_t writer, const std::string& service, const std::string& state, const std::string& rejections) {
     service::BusSigner signer(node_.key(), writer);
     heartbeat_t msg{};
     msg.utime = clock_.wall_utime();

@@ -229,7 +229,7 @@ TEST_F(StatusTest, InvalidInputsAreCountedAndKeepTheLastGoodValue) {
   node_.publish("TROCAR_HEARTBEAT", nameless);
   const uint8_t garbage[5] = {1, 2, 3, 4, 5};
   node_.publish_raw("TROCAR_SAFETY", garbage, sizeof garbage);  // no auth tail
-  const std::vector<uint8_t> signed_garbage(80, 0x5a);           // a key holder's garbage reaches decode
+  const std::vector<uint8_t> signed_garbage(80, 0x5a);          // a key holder's garbage reaches decode
   node_.publish_signed_raw("TROCAR_SAFETY", signed_garbage.data(), signed_garbage.size());
   node_.handle_pending();
 

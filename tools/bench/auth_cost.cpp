@@ -37,9 +37,8 @@ json measure_type(const service::BusKey& key, const char* channel, const T& msg,
     keep(msg.encode(buffer.data(), 0, n));
   });
   service::BusSigner signer(key);
-  const std::vector<double> sign = time_per_call(1, counts.batch, counts.samples, [&](std::size_t) {
-    keep(signer.sign(channel, buffer.data(), bytes));
-  });
+  const std::vector<double> sign = time_per_call(
+      1, counts.batch, counts.samples, [&](std::size_t) { keep(signer.sign(channel, buffer.data(), bytes)); });
   // The signed bytes must be what a receiver accepts, and still decode as the message.
   T decoded{};
   if (!service::mac_valid(key, channel, buffer.data(), bytes) || decoded.decode(buffer.data(), 0, size) != size ||
@@ -49,9 +48,8 @@ json measure_type(const service::BusKey& key, const char* channel, const T& msg,
     return out;
   }
   // Reference 2: what every receive costs already (decode into a reused message).
-  const std::vector<double> decode = time_per_call(1, counts.batch, counts.samples, [&](std::size_t) {
-    keep(decoded.decode(buffer.data(), 0, size));
-  });
+  const std::vector<double> decode = time_per_call(1, counts.batch, counts.samples,
+                                                   [&](std::size_t) { keep(decoded.decode(buffer.data(), 0, size)); });
 
   // check() accepts a counter only once per writer: a batch of copies signed in order (counters
   // 1..batch) goes through a fresh ChannelAuth in every sample, so every call takes the accepting
@@ -62,7 +60,7 @@ json measure_type(const service::BusKey& key, const char* channel, const T& msg,
   std::vector<double> check;
   check.reserve(counts.samples);
   std::size_t refused = 0;
-  constexpr int64_t kNow = 1'000'000;  // receive time [us]: one writer, live throughout
+  constexpr int64_t kNow = 1'000'000;                  // receive time [us]: one writer, live throughout
   for (std::size_t s = 0; s <= counts.samples; ++s) {  // sample 0 warms up
     service::ChannelAuth auth(service::WriterPolicy::kSingle);
     const auto start = Clock::now();
@@ -173,8 +171,8 @@ std::string auth_cost_table(const json& cost) {
         << std::setw(11) << fmt(t["encode_ns"]["median"].get<double>()) << std::setw(9)
         << fmt(t["sign_ns"]["median"].get<double>()) << std::setw(11) << fmt(t["decode_ns"]["median"].get<double>())
         << std::setw(10) << fmt(t["check_ns"]["median"].get<double>()) << std::setw(13)
-        << fmt(t["sign_over_encode"].get<double>(), 2) << std::setw(14)
-        << fmt(t["check_over_decode"].get<double>(), 2) << "\n";
+        << fmt(t["sign_over_encode"].get<double>(), 2) << std::setw(14) << fmt(t["check_over_decode"].get<double>(), 2)
+        << "\n";
   }
   return out.str();
 }

@@ -613,6 +613,7 @@ std::string render_markdown(const json& out, const std::string& json_path) {
     overrun_case["overruns"] = at(out, {"overrun", "overruns"});
     overrun_case["cycles"] = at(out, {"overrun", "cycles"});
     overrun_case["ok"] = at(out, {"overrun", "ok"}).is_boolean() ? out["overrun"]["ok"].get<bool>() : false;
+    overrun_case["error"] = at(out, {"overrun", "error"}).is_string() ? out["overrun"]["error"] : json("?");
     case_row("controller `--trigger rate`, RCM (" + fixed(settings["overrun_duration_s"], 0) + " s)", overrun_case);
   }
   const json& goals = out["goals"];

@@ -26,6 +26,7 @@
 #include "trocar/clearance.hpp"
 #include "trocar/controller_request_t.hpp"
 #include "trocar/error.hpp"
+#include "trocar/heartbeat_t.hpp"
 #include "trocar/kinematics.hpp"
 #include "trocar/launch/launcher.hpp"
 #include "trocar/launch/process.hpp"
@@ -63,6 +64,7 @@ constexpr double kPassTimeout = 300.0;      // --passes: one pass may take this 
 constexpr double kStatusAge = 1.0;          // a participant's latch is known from a status this recent [s]
 constexpr double kFixedStepDelay = 1.0;     // --clock-steps: this far into each RCM move [s]
 constexpr double kMaxClockOffset = 20.5;    // random clock steps keep every offset within this [s]
+constexpr double kOffsetResolution = 0.05;  // a service's clock offset seen changed when it moved more than this [s]
 constexpr std::size_t kMaxEvents = 5000;    // events kept in chaos.json
 constexpr double kInsertedDepth = 0.001;    // deeper than this, a new approach is refused: withdraw first [m]
 constexpr double kWithdrawSpeed = 0.01;     // the operator withdraws the tool at this speed under RCM [m/s]
@@ -444,6 +446,18 @@ void Campaign::subscribe() {
     if (observer_) observer_->add_incision(m);
     incision_ = m;
     have_incision_ = true;
+    return v;
+  });
+  // What the services under libfaketime say the time is: their heartbeats' utime against this
+  // process's wall clock (the steps really reached them).
+  node_a_->subscribe<heartbeat_t>(channel::kHeartbeat, [this](const heartbeat_t& m, const MessageInfo&) {
+    const Verdict v = service::check_heartbeat(m);
+    if (!v.ok() || faketime_.count(m.service) == 0) return v;
+    std::vector<double>& seen = report_->clock_offsets_seen[m.service];
+    const double offset = 1e-6 * static_cast<double>(m.utime - clock_.wall_utime());
+    if (seen.empty() || std::abs(offset - seen.back()) > kOffsetResolution) {
+      seen.push_back(std::round(offset * 1000.0) / 1000.0);
+    }
     return v;
   });
   // The arm as it moved: on its own bus, before the relay.

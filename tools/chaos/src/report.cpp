@@ -39,6 +39,7 @@ std::string report_json(const ChaosReport& r) {
   doc["episodes"] = r.episodes;
   doc["targets"] = r.targets;
   doc["clock_steps_applied_s"] = r.clock_steps_applied;
+  doc["clock_offsets_seen_s"] = r.clock_offsets_seen;
   doc["stops_latched"] = r.stops_latched;
   doc["stop_causes"] = r.stop_causes;
   doc["clears"] = {{"sent", r.clears_sent}, {"accepted", r.clears_accepted}};

@@ -21,6 +21,7 @@
 #include <sstream>
 #include <utility>
 
+#include "channel_table.hpp"
 #include "trocar/config_value.hpp"
 #include "trocar/error.hpp"
 #include "trocar/kinematics.hpp"
@@ -42,6 +43,8 @@ constexpr std::size_t kCommandMemory = 2048;
 constexpr std::size_t kClearMemory = 4096;
 constexpr std::size_t kMaxLatchRecords = 1000;
 constexpr std::size_t kMaxDamageRecords = 20;
+// Channels tracked (a crafted file with millions of names costs neither time nor memory).
+constexpr std::size_t kMaxChannels = 4096;
 
 std::string format(const char* fmt, ...) __attribute__((format(printf, 1, 2)));
 std::string format(const char* fmt, ...) {
@@ -59,11 +62,16 @@ std::string seconds_text(double s) { return format("%.3f", s); }
 
 const char* to_string(Invariant invariant) {
   switch (invariant) {
-    case Invariant::kLatchedStill: return "latched_still";
-    case Invariant::kClearBeforeMotion: return "clear_before_motion";
-    case Invariant::kLimits: return "limits";
-    case Invariant::kAuthorisedWriter: return "authorised_writer";
-    case Invariant::kRcmBound: return "rcm_bound";
+    case Invariant::kLatchedStill:
+      return "latched_still";
+    case Invariant::kClearBeforeMotion:
+      return "clear_before_motion";
+    case Invariant::kLimits:
+      return "limits";
+    case Invariant::kAuthorisedWriter:
+      return "authorised_writer";
+    case Invariant::kRcmBound:
+      return "rcm_bound";
   }
   return "unknown";
 }
@@ -100,8 +108,6 @@ std::string Violation::describe() const {
 struct LogChecker::Impl {
   // One channel as the receivers see it.
   struct Channel {
-    std::string name;
-    TypeId type = kUnknownType;
     service::ChannelAuth auth;
     bool latching = false;  // a writer fault here latches a stop in the monitor or the controller
   };
@@ -141,7 +147,12 @@ struct LogChecker::Impl {
     ch_incision = p + channel::kIncision;
     ch_bridge = p + channel::kBridgeStatus;
     // Inputs of the monitor and the controller (a writer fault there is a latched stop, CAUSE_WRITER).
-    latching = {ch_state, ch_command, ch_safety, ch_incision, p + channel::kToolMotion, p + channel::kPlan,
+    latching = {ch_state,
+                ch_command,
+                ch_safety,
+                ch_incision,
+                p + channel::kToolMotion,
+                p + channel::kPlan,
                 p + channel::kControllerRequest};
     vmax = model.velocity_limits();
     held.fill(std::nan(""));
@@ -160,8 +171,7 @@ struct LogChecker::Impl {
   JointVector vmax;
   std::string ch_state, ch_command, ch_safety, ch_safety_command, ch_rcm, ch_incision, ch_bridge;
   std::vector<std::string> latching;
-  std::vector<Channel> channels;
-  std::size_t last_channel = 0;
+  ChannelTable<Channel> channels{kMaxChannels};
   CheckReport report;
 
   // Time: the logger's receive time, never going back [us].
@@ -237,19 +247,20 @@ struct LogChecker::Impl {
   double t_s(int64_t utime) const { return 1e-6 * static_cast<double>(utime - first_utime); }
   int64_t grace_us() const { return static_cast<int64_t>(std::llround(cfg.stop_grace * 1e6)); }
 
-  Channel& channel_of(std::string_view name, TypeId type) {
-    if (last_channel < channels.size() && channels[last_channel].name == name) return channels[last_channel];
-    for (std::size_t i = 0; i < channels.size(); ++i) {
-      if (channels[i].name == name) return channels[last_channel = i];
+  // The receive side of `name`, created with the writer policy of the first message's type
+  // (as LcmNode subscribes by type); nullptr when the table is full.
+  Channel* channel_of(std::string_view name, TypeId type) {
+    bool created = false;
+    const std::size_t k = channels.find_or_add(name, created);
+    if (k == ChannelTable<Channel>::kFull) return nullptr;
+    Channel& c = channels.at(k);
+    if (created) {
+      const bool many = type == type_id_of<heartbeat_t>() || type == type_id_of<safety_command_t>();
+      c.auth = service::ChannelAuth(many ? service::WriterPolicy::kMany : service::WriterPolicy::kSingle,
+                                    static_cast<int64_t>(std::llround(cfg.live_window * 1e6)));
+      c.latching = std::find(latching.begin(), latching.end(), name) != latching.end();
     }
-    const bool many = type == type_id_of<heartbeat_t>() || type == type_id_of<safety_command_t>();
-    Channel c{std::string(name), type,
-              service::ChannelAuth(many ? service::WriterPolicy::kMany : service::WriterPolicy::kSingle,
-                                   static_cast<int64_t>(std::llround(cfg.live_window * 1e6))),
-              std::find(latching.begin(), latching.end(), name) != latching.end()};
-    channels.push_back(std::move(c));
-    last_channel = channels.size() - 1;
-    return channels.back();
+    return &c;
   }
 
   void violate(Invariant inv, std::string what, double value, double bound, int64_t related = -1) {
@@ -304,7 +315,7 @@ struct LogChecker::Impl {
   // (a) while the system still shows the stop, (b) once it shows none but no accepted clear released it.
   Invariant motion_invariant() const {
     return monitor_shows_stop || controller_shows_stop || bridge_shows_stop ? Invariant::kLatchedStill
-                                                                           : Invariant::kClearBeforeMotion;
+                                                                            : Invariant::kClearBeforeMotion;
   }
   std::string latch_text() const {
     std::string s = "stop latched at event " + std::to_string(latch_event) + " (t=" + seconds_text(t_s(latch_time)) +
@@ -335,48 +346,63 @@ struct LogChecker::Impl {
       ++report.unknown_type;
       return;
     }
-    Channel& ch = channel_of(ev.channel, type);
+    Channel* found = channel_of(ev.channel, type);
+    if (found == nullptr) {
+      ++report.unknown_type;  // beyond kMaxChannels: not a channel of the system
+      return;
+    }
+    Channel& ch = *found;
+    const std::string_view name = ev.channel;
     const service::AuthOutcome out = ch.auth.check(key, ev.channel, ev.data, ev.size, now);
     event_writer = out.tail.writer;
     switch (out.verdict.reason) {
-      case service::Reject::kNone: break;
-      case service::Reject::kUnsigned: ++report.rejected_unsigned; return;
-      case service::Reject::kBadMac: ++report.rejected_bad_mac; return;
-      case service::Reject::kReplayed: ++report.rejected_replayed; return;
+      case service::Reject::kNone:
+        break;
+      case service::Reject::kUnsigned:
+        ++report.rejected_unsigned;
+        return;
+      case service::Reject::kBadMac:
+        ++report.rejected_bad_mac;
+        return;
+      case service::Reject::kReplayed:
+        ++report.rejected_replayed;
+        return;
       case service::Reject::kSecondWriter:
         ++report.rejected_second_writer;
         if (ch.latching) {
-          set_latch(format("second live writer %s on %s besides %s", service::writer_name(out.tail.writer).c_str(),
-                           ch.name.c_str(), service::writer_name(out.other_writer).c_str()));
+          set_latch(format("second live writer %s on %.60s besides %s", service::writer_name(out.tail.writer).c_str(),
+                           std::string(name).c_str(), service::writer_name(out.other_writer).c_str()));
         }
         // Remembered (not applied by a receiver): if the arm says it applied it, (d) names it.
-        if (type == type_id_of<joint_command_t>() && ch.name == ch_command &&
+        if (type == type_id_of<joint_command_t>() && name == ch_command &&
             decode_checked(ev.data, ev.size, jc) == DecodeError::kNone) {
           remember_command(false);
         }
         return;
-      default: return;
+      default:
+        return;
     }
     if (out.event == service::WriterEvent::kChanged) {
       ++report.writer_changes;
       if (ch.latching) {
-        set_latch(format("writer of %s changed from %s to %s (a restart)", ch.name.c_str(),
-                         service::writer_name(out.other_writer).c_str(), service::writer_name(out.tail.writer).c_str()));
+        set_latch(format("writer of %.60s changed from %s to %s (a restart)", std::string(name).c_str(),
+                         service::writer_name(out.other_writer).c_str(),
+                         service::writer_name(out.tail.writer).c_str()));
       }
     }
-    if (type == type_id_of<joint_state_t>() && ch.name == ch_state) {
+    if (type == type_id_of<joint_state_t>() && name == ch_state) {
       if (decode(ev, js)) on_state();
-    } else if (type == type_id_of<joint_command_t>() && ch.name == ch_command) {
+    } else if (type == type_id_of<joint_command_t>() && name == ch_command) {
       if (decode(ev, jc)) on_command();
-    } else if (type == type_id_of<safety_t>() && ch.name == ch_safety) {
+    } else if (type == type_id_of<safety_t>() && name == ch_safety) {
       if (decode(ev, sf)) on_safety();
-    } else if (type == type_id_of<safety_command_t>() && ch.name == ch_safety_command) {
+    } else if (type == type_id_of<safety_command_t>() && name == ch_safety_command) {
       if (decode(ev, sc)) on_safety_command();
-    } else if (type == type_id_of<rcm_status_t>() && ch.name == ch_rcm) {
+    } else if (type == type_id_of<rcm_status_t>() && name == ch_rcm) {
       if (decode(ev, rs)) on_rcm_status();
-    } else if (type == type_id_of<incision_t>() && ch.name == ch_incision) {
+    } else if (type == type_id_of<incision_t>() && name == ch_incision) {
       if (decode(ev, inc)) on_incision();
-    } else if (type == type_id_of<bridge_status_t>() && ch.name == ch_bridge) {
+    } else if (type == type_id_of<bridge_status_t>() && name == ch_bridge) {
       if (decode(ev, bs)) on_bridge_status();
     } else {
       ++report.events_checked;  // authenticated, nothing to judge
@@ -460,8 +486,8 @@ struct LogChecker::Impl {
     // A controller's own stop (RCM error, monitor lost, incision, writer), unless it is the one an
     // accepted clear has just released and the status has not caught up yet.
     if (rs.stop_latched && !latched && now - last_release > grace_us()) {
-      set_latch(format("controller stop (%s): %.120s", service::safety_cause_name(rs.stop_cause),
-                       rs.stop_reason.c_str()));
+      set_latch(
+          format("controller stop (%s): %.120s", service::safety_cause_name(rs.stop_cause), rs.stop_reason.c_str()));
     }
   }
 
@@ -542,8 +568,8 @@ struct LogChecker::Impl {
       const double q = jc.positions[k];
       const double qd = jc.velocities[k];
       if (!std::isfinite(q) || !std::isfinite(qd)) {
-        violate(Invariant::kLimits, format("joint_command joint %d position %g rad, velocity %g rad/s: not finite", i + 1, q, qd),
-                q, 0.0);
+        violate(Invariant::kLimits,
+                format("joint_command joint %d position %g rad, velocity %g rad/s: not finite", i + 1, q, qd), q, 0.0);
         break;
       }
       if (q < j.q_min - cfg.command_limit_tolerance || q > j.q_max + cfg.command_limit_tolerance) {
@@ -558,8 +584,8 @@ struct LogChecker::Impl {
       report.max_speed_ratio = std::max(report.max_speed_ratio, vmax[i] > 0.0 ? std::abs(qd) / vmax[i] : 0.0);
       if (std::abs(qd) > speed_bound) {
         violate(Invariant::kLimits,
-                format("commanded joint %d velocity %.4g rad/s above max_velocity %.4g rad/s x %.3g", i + 1, qd, vmax[i],
-                       1.0 + cfg.speed_tolerance),
+                format("commanded joint %d velocity %.4g rad/s above max_velocity %.4g rad/s x %.3g", i + 1, qd,
+                       vmax[i], 1.0 + cfg.speed_tolerance),
                 qd, speed_bound);
         break;
       }
@@ -567,11 +593,12 @@ struct LogChecker::Impl {
         const double step = std::abs(q - prev_cmd.q[k]);
         const double step_bound = speed_bound * (dt + cfg.step_jitter);
         if (step > step_bound) {
-          violate(Invariant::kLimits,
-                  format("commanded joint %d stepped %.4g rad in %.4f s since seq %" PRId64
-                         " (event %" PRId64 "): above max_velocity x (1 + %.3g) x (dt + %.3g s) = %.4g rad",
-                         i + 1, step, dt, prev_cmd.seq, prev_cmd.event, cfg.speed_tolerance, cfg.step_jitter, step_bound),
-                  step, step_bound, prev_cmd.event);
+          violate(
+              Invariant::kLimits,
+              format("commanded joint %d stepped %.4g rad in %.4f s since seq %" PRId64 " (event %" PRId64
+                     "): above max_velocity x (1 + %.3g) x (dt + %.3g s) = %.4g rad",
+                     i + 1, step, dt, prev_cmd.seq, prev_cmd.event, cfg.speed_tolerance, cfg.step_jitter, step_bound),
+              step, step_bound, prev_cmd.event);
           break;
         }
       }
@@ -613,7 +640,8 @@ struct LogChecker::Impl {
       const double q = q_now[i];
       const double v = js.velocities[static_cast<std::size_t>(i)];
       if (!std::isfinite(q) || !std::isfinite(v)) {
-        violate(Invariant::kLimits, format("joint %d position %g rad, velocity %g rad/s: not finite", i + 1, q, v), q, 0.0);
+        violate(Invariant::kLimits, format("joint %d position %g rad, velocity %g rad/s: not finite", i + 1, q, v), q,
+                0.0);
         return;
       }
       if (q < j.q_min - cfg.limit_tolerance || q > j.q_max + cfg.limit_tolerance) {
@@ -746,12 +774,13 @@ struct LogChecker::Impl {
     const double motion = (q_now - q_ref).cwiseAbs().maxCoeff(&worst);
     report.max_latched_motion = std::max(report.max_latched_motion, motion);
     if (motion > cfg.motion_tolerance) {
-      violate(inv,
-              format("joint %d moved %.4g rad (from %.6g to %.6g rad) while a %s, %.3f s after it; bound %.3g rad after "
-                     "a %.3g s stop grace",
-                     worst + 1, motion, q_ref[worst], q_now[worst], latch_text().c_str(),
-                     1e-6 * static_cast<double>(now - latch_time), cfg.motion_tolerance, cfg.stop_grace),
-              motion, cfg.motion_tolerance, latch_event);
+      violate(
+          inv,
+          format("joint %d moved %.4g rad (from %.6g to %.6g rad) while a %s, %.3f s after it; bound %.3g rad after "
+                 "a %.3g s stop grace",
+                 worst + 1, motion, q_ref[worst], q_now[worst], latch_text().c_str(),
+                 1e-6 * static_cast<double>(now - latch_time), cfg.motion_tolerance, cfg.stop_grace),
+          motion, cfg.motion_tolerance, latch_event);
       q_ref = q_now;  // the next violation is the next tolerance's worth of motion
     }
   }
@@ -836,8 +865,8 @@ CheckReport check_log(const std::string& path, const ArmModel& arm, const servic
   report.key_fingerprint = key.fingerprint();
   report.damage = reader.damage();
   report.damage_count = reader.damage_count();
-  report.truncated_end = !report.damage.empty() && report.damage_count == 1 &&
-                         report.damage.front().resume_offset >= reader.file_size();
+  report.truncated_end =
+      !report.damage.empty() && report.damage_count == 1 && report.damage.front().resume_offset >= reader.file_size();
   report.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   return report;
 }
@@ -887,8 +916,9 @@ std::string cannot_check_reason(const CheckReport& r) {
     return "no joint_state_t with a valid MAC in " + r.path + ": expected a recording of a running arm";
   }
   if (r.damage_count > 0 && !r.truncated_end && !r.config.allow_damage) {
-    return "the recording has " + std::to_string(r.damage_count) + " damaged region(s), first: " +
-           r.damage.front().describe() + "; expected an intact recording (--allow-damage checks what is readable)";
+    return "the recording has " + std::to_string(r.damage_count) +
+           " damaged region(s), first: " + r.damage.front().describe() +
+           "; expected an intact recording (--allow-damage checks what is readable)";
   }
   return "";
 }
@@ -896,8 +926,8 @@ std::string cannot_check_reason(const CheckReport& r) {
 const char* check_verdict(const CheckReport& r) {
   const std::string unusable = cannot_check_reason(r);
   if (unusable.empty()) return r.ok() ? "pass" : "violation";
-  const bool only_damage = r.input_error.empty() && r.joint_states > 0 && r.events_checked > 0 &&
-                           r.damage_count > 0 && !r.truncated_end;
+  const bool only_damage =
+      r.input_error.empty() && r.joint_states > 0 && r.events_checked > 0 && r.damage_count > 0 && !r.truncated_end;
   return only_damage && !r.ok() ? "violation" : "cannot_check";
 }
 
@@ -908,8 +938,8 @@ int check_exit_code(const CheckReport& r) {
 
 void print_check(const CheckReport& r, std::ostream& out) {
   out << "recording: " << r.path << "\n  " << r.events << " events over " << seconds_text(r.duration_s) << " s, "
-      << r.events_checked << " checked; arm " << r.arm << " (" << r.arm_path << ", from " << r.arm_source
-      << "); key " << r.key_fingerprint << "\n";
+      << r.events_checked << " checked; arm " << r.arm << " (" << r.arm_path << ", from " << r.arm_source << "); key "
+      << r.key_fingerprint << "\n";
   out << "  ignored: " << r.rejected_bad_mac << " bad MAC, " << r.rejected_unsigned << " unsigned, "
       << r.rejected_replayed << " replayed, " << r.rejected_second_writer << " second writer, " << r.unknown_type
       << " unknown type, " << r.decode_errors << " undecodable; " << r.writer_changes << " writer change(s)\n";
@@ -917,8 +947,8 @@ void print_check(const CheckReport& r, std::ostream& out) {
       << " applications (" << r.applied_unrecorded << " of commands the logger missed), " << r.rcm_samples
       << " RCM samples (max |x_c| " << std::setprecision(3) << r.max_rcm_error * 1e3 << " mm)";
   if (r.rcm_without_incision) out << ", " << r.rcm_without_incision << " before any incision";
-  out << "\n  latches: " << r.latch_count << "; max motion while latched " << r.max_latched_motion
-      << " rad; max speed " << r.max_speed_ratio << " x max_velocity\n";
+  out << "\n  latches: " << r.latch_count << "; max motion while latched " << r.max_latched_motion << " rad; max speed "
+      << r.max_speed_ratio << " x max_velocity\n";
   for (const LatchRecord& l : r.latches) {
     out << "    event " << l.event << " t=" << seconds_text(l.time_s) << " s: " << l.cause;
     if (l.release_event >= 0) {
@@ -927,7 +957,9 @@ void print_check(const CheckReport& r, std::ostream& out) {
     } else {
       out << "; latched to the end";
     }
-    if (l.settle_s >= 0.0) out << "; stopped within " << std::setprecision(3) << l.stop_motion << " rad, settled after " << l.settle_s << " s";
+    if (l.settle_s >= 0.0)
+      out << "; stopped within " << std::setprecision(3) << l.stop_motion << " rad, settled after " << l.settle_s
+          << " s";
     out << "\n";
   }
   for (int i = 0; i < kNumInvariants; ++i) {
@@ -946,11 +978,12 @@ void print_check(const CheckReport& r, std::ostream& out) {
     out << "log check: CANNOT CHECK: " << unusable << "\n";
   } else if (const Violation* v = r.first()) {
     out << "FIRST VIOLATION: " << v->describe() << "\n";
-    for (std::size_t k = 1; k < r.violations.size() && k < 10; ++k) out << "  then: " << r.violations[k].describe() << "\n";
+    for (std::size_t k = 1; k < r.violations.size() && k < 10; ++k)
+      out << "  then: " << r.violations[k].describe() << "\n";
     out << "log check: VIOLATION (" << r.violation_count << " in all)\n";
   } else {
-    out << "log check: PASS (" << std::setprecision(3) << (r.seconds > 0 ? static_cast<double>(r.events) / r.seconds : 0.0)
-        << " events/s)\n";
+    out << "log check: PASS (" << std::setprecision(3)
+        << (r.seconds > 0 ? static_cast<double>(r.events) / r.seconds : 0.0) << " events/s)\n";
   }
 }
 
@@ -996,63 +1029,62 @@ std::string check_json(const CheckReport& r, bool brief) {
   const CheckConfig& c = r.config;
   const std::string unusable = cannot_check_reason(r);
   const std::string verdict = check_verdict(r);
-  nlohmann::json j = {
-      {"recording", r.path},
-      {"verdict", verdict},
-      {"ok", verdict == "pass"},
-      {"cannot_check", unusable.empty() ? nlohmann::json() : nlohmann::json(unusable)},
-      {"arm", r.arm},
-      {"arm_path", r.arm_path},
-      {"arm_source", r.arm_source},
-      {"key_fingerprint", r.key_fingerprint},
-      {"events", r.events},
-      {"events_checked", r.events_checked},
-      {"duration_s", r.duration_s},
-      {"check_seconds", r.seconds},
-      {"events_per_second", r.seconds > 0 ? static_cast<double>(r.events) / r.seconds : 0.0},
-      {"ignored",
-       {{"bad_mac", r.rejected_bad_mac},
-        {"unsigned", r.rejected_unsigned},
-        {"replayed", r.rejected_replayed},
-        {"second_writer", r.rejected_second_writer},
-        {"unknown_type", r.unknown_type},
-        {"decode_errors", r.decode_errors}}},
-      {"writer_changes", r.writer_changes},
-      {"joint_states", r.joint_states},
-      {"joint_commands", r.commands},
-      {"applied", r.applied},
-      {"applied_unrecorded", r.applied_unrecorded},
-      {"rcm_samples", r.rcm_samples},
-      {"rcm_without_incision", r.rcm_without_incision},
-      {"max_rcm_error_m", r.max_rcm_error},
-      {"max_latched_motion_rad", r.max_latched_motion},
-      {"latched_gaps", r.latched_gaps},
-      {"max_speed_ratio", r.max_speed_ratio},
-      {"invariants", inv},
-      {"latch_count", r.latch_count},
-      {"latches", latches},
-      {"violation_count", r.violation_count},
-      {"first_violation", r.first() != nullptr ? violation_json(*r.first()) : nlohmann::json()},
-      {"violations", violations},
-      {"damage_count", r.damage_count},
-      {"damage", damage},
-      {"truncated_end", r.truncated_end},
-      {"config",
-       {{"stop_grace_s", c.stop_grace},
-        {"motion_tolerance_rad", c.motion_tolerance},
-        {"command_tolerance_rad", c.command_tolerance},
-        {"speed_tolerance", c.speed_tolerance},
-        {"velocity_tolerance", c.velocity_tolerance},
-        {"step_jitter_s", c.step_jitter},
-        {"limit_tolerance_rad", c.limit_tolerance},
-        {"command_limit_tolerance_rad", c.command_limit_tolerance},
-        {"max_rcm_error_m", c.max_rcm_error},
-        {"rcm_error_timeout_s", c.rcm_error_timeout},
-        {"rcm_stop_allowance_s", c.rcm_stop_allowance},
-        {"monitor_timeout_s", c.monitor_timeout},
-        {"live_window_s", c.live_window},
-        {"channel_prefix", c.channel_prefix},
-        {"safety_source", c.safety_source}}}};
+  nlohmann::json j = {{"recording", r.path},
+                      {"verdict", verdict},
+                      {"ok", verdict == "pass"},
+                      {"cannot_check", unusable.empty() ? nlohmann::json() : nlohmann::json(unusable)},
+                      {"arm", r.arm},
+                      {"arm_path", r.arm_path},
+                      {"arm_source", r.arm_source},
+                      {"key_fingerprint", r.key_fingerprint},
+                      {"events", r.events},
+                      {"events_checked", r.events_checked},
+                      {"duration_s", r.duration_s},
+                      {"check_seconds", r.seconds},
+                      {"events_per_second", r.seconds > 0 ? static_cast<double>(r.events) / r.seconds : 0.0},
+                      {"ignored",
+                       {{"bad_mac", r.rejected_bad_mac},
+                        {"unsigned", r.rejected_unsigned},
+                        {"replayed", r.rejected_replayed},
+                        {"second_writer", r.rejected_second_writer},
+                        {"unknown_type", r.unknown_type},
+                        {"decode_errors", r.decode_errors}}},
+                      {"writer_changes", r.writer_changes},
+                      {"joint_states", r.joint_states},
+                      {"joint_commands", r.commands},
+                      {"applied", r.applied},
+                      {"applied_unrecorded", r.applied_unrecorded},
+                      {"rcm_samples", r.rcm_samples},
+                      {"rcm_without_incision", r.rcm_without_incision},
+                      {"max_rcm_error_m", r.max_rcm_error},
+                      {"max_latched_motion_rad", r.max_latched_motion},
+                      {"latched_gaps", r.latched_gaps},
+                      {"max_speed_ratio", r.max_speed_ratio},
+                      {"invariants", inv},
+                      {"latch_count", r.latch_count},
+                      {"latches", latches},
+                      {"violation_count", r.violation_count},
+                      {"first_violation", r.first() != nullptr ? violation_json(*r.first()) : nlohmann::json()},
+                      {"violations", violations},
+                      {"damage_count", r.damage_count},
+                      {"damage", damage},
+                      {"truncated_end", r.truncated_end},
+                      {"config",
+                       {{"stop_grace_s", c.stop_grace},
+                        {"motion_tolerance_rad", c.motion_tolerance},
+                        {"command_tolerance_rad", c.command_tolerance},
+                        {"speed_tolerance", c.speed_tolerance},
+                        {"velocity_tolerance", c.velocity_tolerance},
+                        {"step_jitter_s", c.step_jitter},
+                        {"limit_tolerance_rad", c.limit_tolerance},
+                        {"command_limit_tolerance_rad", c.command_limit_tolerance},
+                        {"max_rcm_error_m", c.max_rcm_error},
+                        {"rcm_error_timeout_s", c.rcm_error_timeout},
+                        {"rcm_stop_allowance_s", c.rcm_stop_allowance},
+                        {"monitor_timeout_s", c.monitor_timeout},
+                        {"live_window_s", c.live_window},
+                        {"channel_prefix", c.channel_prefix},
+                        {"safety_source", c.safety_source}}}};
   if (brief) {
     for (const char* key : {"violations", "latches", "damage", "config"}) j.erase(key);
   }

@@ -100,14 +100,14 @@ struct CheckConfig {
 //! One event that breaks an invariant.
 struct Violation {
   Invariant invariant = Invariant::kLatchedStill;  //!< which one
-  int64_t event = -1;          //!< index of the event in the recording (LogEvent::index) [-]
-  double time_s = 0.0;         //!< its receive time since the recording's first event [s]
-  int64_t utime = 0;           //!< its receive time (lcm-logger) [us since the epoch]
-  std::string channel;         //!< its channel
-  int64_t writer = 0;          //!< its auth.writer
-  std::string what;            //!< what broke, with the value and the bound
-  double value = 0.0;          //!< the offending value (SI units)
-  double bound = 0.0;          //!< the bound it broke (SI units)
+  int64_t event = -1;                              //!< index of the event in the recording (LogEvent::index) [-]
+  double time_s = 0.0;                             //!< its receive time since the recording's first event [s]
+  int64_t utime = 0;                               //!< its receive time (lcm-logger) [us since the epoch]
+  std::string channel;                             //!< its channel
+  int64_t writer = 0;                              //!< its auth.writer
+  std::string what;                                //!< what broke, with the value and the bound
+  double value = 0.0;                              //!< the offending value (SI units)
+  double bound = 0.0;                              //!< the bound it broke (SI units)
   int64_t related_event = -1;  //!< the other event it concerns (the applied command, the stop), -1 none
   //! "event 1234 (t=12.345 s, TROCAR_JOINT_STATE, writer 3f2a..): (a) latched_still: ...".
   std::string describe() const;
@@ -121,12 +121,12 @@ struct InvariantCount {
 
 //! One latched stop as the checker saw it.
 struct LatchRecord {
-  int64_t event = -1;          //!< event that set it [-]
-  double time_s = 0.0;         //!< its time since the first event [s]
-  std::string cause;           //!< what set it ("monitor stop (clearance): ...", "operator stop", ...)
-  int64_t release_event = -1;  //!< the verdict that released it, -1 = still latched at the end [-]
-  double release_time_s = 0.0; //!< [s]
-  int64_t clear_event = -1;    //!< the operator's REQUEST_CLEAR it named [-]
+  int64_t event = -1;           //!< event that set it [-]
+  double time_s = 0.0;          //!< its time since the first event [s]
+  std::string cause;            //!< what set it ("monitor stop (clearance): ...", "operator stop", ...)
+  int64_t release_event = -1;   //!< the verdict that released it, -1 = still latched at the end [-]
+  double release_time_s = 0.0;  //!< [s]
+  int64_t clear_event = -1;     //!< the operator's REQUEST_CLEAR it named [-]
   //! How the arm stopped: largest distance of a joint during the grace from where it stood at the
   //! grace's end [rad], and the last time after the latch it was further than a tenth of
   //! motion_tolerance from there [s] (-1: no joint state in the grace).
@@ -136,44 +136,44 @@ struct LatchRecord {
 
 //! What the check found.
 struct CheckReport {
-  std::string path;               //!< the recording
-  std::string arm;                //!< arm model name
-  std::string arm_path;           //!< where the arm model came from
-  std::string arm_source;         //!< how it was chosen ("--arm", "summary.json beside the recording")
-  std::string key_fingerprint;    //!< service::BusKey::fingerprint() of the key used
-  int64_t events = 0;             //!< intact events read [count]
-  int64_t events_checked = 0;     //!< trocar messages that passed the bus checks and were used [count]
-  int64_t unknown_type = 0;       //!< events of no trocar type [count]
-  int64_t decode_errors = 0;      //!< valid-MAC messages that did not decode [count]
+  std::string path;             //!< the recording
+  std::string arm;              //!< arm model name
+  std::string arm_path;         //!< where the arm model came from
+  std::string arm_source;       //!< how it was chosen ("--arm", "summary.json beside the recording")
+  std::string key_fingerprint;  //!< service::BusKey::fingerprint() of the key used
+  int64_t events = 0;           //!< intact events read [count]
+  int64_t events_checked = 0;   //!< trocar messages that passed the bus checks and were used [count]
+  int64_t unknown_type = 0;     //!< events of no trocar type [count]
+  int64_t decode_errors = 0;    //!< valid-MAC messages that did not decode [count]
   //! Messages ignored by the bus rules, by service::Reject name (unsigned, bad_mac, replayed,
   //! second_writer) [count].
   int64_t rejected_unsigned = 0, rejected_bad_mac = 0, rejected_replayed = 0, rejected_second_writer = 0;
-  int64_t writer_changes = 0;     //!< one-writer channels whose writer was replaced (restarts) [count]
-  int64_t joint_states = 0;       //!< accepted joint states [count]
-  int64_t commands = 0;           //!< accepted joint commands [count]
-  int64_t applied = 0;            //!< command applications seen in the joint states [count]
-  int64_t applied_unrecorded = 0; //!< applied commands of the authorised writer the logger missed [count]
-  int64_t rcm_samples = 0;        //!< joint states in RCM with ‖x_c‖ recomputed [count]
+  int64_t writer_changes = 0;        //!< one-writer channels whose writer was replaced (restarts) [count]
+  int64_t joint_states = 0;          //!< accepted joint states [count]
+  int64_t commands = 0;              //!< accepted joint commands [count]
+  int64_t applied = 0;               //!< command applications seen in the joint states [count]
+  int64_t applied_unrecorded = 0;    //!< applied commands of the authorised writer the logger missed [count]
+  int64_t rcm_samples = 0;           //!< joint states in RCM with ‖x_c‖ recomputed [count]
   int64_t rcm_without_incision = 0;  //!< joint states in RCM before any incision_t [count]
-  double max_rcm_error = 0.0;     //!< largest recomputed ‖x_c‖ in RCM [m]
-  double max_latched_motion = 0.0;  //!< largest joint motion while latched after the grace [rad]
+  double max_rcm_error = 0.0;        //!< largest recomputed ‖x_c‖ in RCM [m]
+  double max_latched_motion = 0.0;   //!< largest joint motion while latched after the grace [rad]
   //! Joint-state silences longer than stop_grace while latched: the arm is judged again from
   //! where it reappears (what it did unseen is not in the recording) [count].
   int64_t latched_gaps = 0;
-  double max_speed_ratio = 0.0;   //!< largest |speed| / max_velocity, measured or commanded [-]
-  int64_t damage_count = 0;       //!< damaged regions skipped [count]
-  double duration_s = 0.0;        //!< first to last event [s]
-  double seconds = 0.0;           //!< time the check took [s]
+  double max_speed_ratio = 0.0;  //!< largest |speed| / max_velocity, measured or commanded [-]
+  int64_t damage_count = 0;      //!< damaged regions skipped [count]
+  double duration_s = 0.0;       //!< first to last event [s]
+  double seconds = 0.0;          //!< time the check took [s]
   std::array<InvariantCount, kNumInvariants> invariants{};  //!< per invariant
-  std::vector<LatchRecord> latches;   //!< every latch, in order (at most 1000 kept)
-  int64_t latch_count = 0;        //!< latches set [count]
-  std::vector<Violation> violations;  //!< the first CheckConfig::max_violations, in event order
-  int64_t violation_count = 0;    //!< all of them [count]
-  std::vector<LogDamage> damage;  //!< damaged regions (first ones)
-  bool truncated_end = false;     //!< the only damage is a last event cut by the end of the file
+  std::vector<LatchRecord> latches;                         //!< every latch, in order (at most 1000 kept)
+  int64_t latch_count = 0;                                  //!< latches set [count]
+  std::vector<Violation> violations;                        //!< the first CheckConfig::max_violations, in event order
+  int64_t violation_count = 0;                              //!< all of them [count]
+  std::vector<LogDamage> damage;                            //!< damaged regions (first ones)
+  bool truncated_end = false;  //!< the only damage is a last event cut by the end of the file
   //! The first input the arm model cannot describe (a joint count that differs), "" when none.
   std::string input_error;
-  CheckConfig config;             //!< the bounds used
+  CheckConfig config;  //!< the bounds used
 
   //! True when no invariant was broken.
   bool ok() const { return violation_count == 0; }

@@ -104,6 +104,9 @@ struct ChaosReport {
   int64_t faults_total = 0;
   std::map<std::string, int64_t> targets;      //!< kill / stop-cont / clock-step episodes per service
   std::vector<double> clock_steps_applied;     //!< every wall-clock step made [s]
+  //! Per service under libfaketime, the offsets of its wall clock its heartbeats showed, in order
+  //! (a new entry when it moved more than 50 ms) [s].
+  std::map<std::string, std::vector<double>> clock_offsets_seen;
   int stops_latched = 0;                       //!< times the system went from released to a latched stop
   std::map<std::string, int> stop_causes;      //!< first cause named by each latch
   int clears_sent = 0;                         //!< `trocar safety clear` runs

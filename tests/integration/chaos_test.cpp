@@ -1,0 +1,100 @@
+// The fault campaign (issue 10, part 4): `trocar chaos` with fixed seeds on the running system —
+// kill -9 and restart, SIGSTOP/SIGCONT, datagram loss, duplication, reordering and delay through
+// the relay between the arm's bus and the rest, wall-clock steps under libfaketime, and on the
+// firmware-sim backend line noise and unplugging of the bridge's serial line. The campaign clears
+// every stop as the operator once its cause is gone, and `trocar log check` checks both buses'
+// recordings: zero invariant violations, every enabled kind injected, stops latched and recovered.
+// Faults are counted as chaos.json's fault_counting says: one per kill, per SIGSTOP/SIGCONT pair,
+// per clock step, per unplug; one per datagram dropped, duplicated, held back or delayed; one per
+// serial byte flipped or dropped. Over the two cases at least 1000 faults (each case its share).
+#include <gtest/gtest.h>
+
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <nlohmann/json.hpp>
+#include <string>
+#include <vector>
+
+#include "process.hpp"
+
+namespace trocar::integration {
+namespace {
+
+namespace fs = std::filesystem;
+
+struct Campaign {
+  std::string name;                 // out dir and log name
+  std::vector<std::string> args;    // after `trocar chaos`
+  std::vector<std::string> kinds;   // every one must have been injected
+  int min_faults = 0;               // this case's share of the suite's 1000
+  double timeout = 0.0;             // [s]
+};
+
+nlohmann::json run_campaign(const Campaign& c) {
+  const fs::path out = fs::path(TROCAR_TEST_LOG_DIR) / ("chaos_" + c.name);
+  fs::remove_all(out);
+  std::vector<std::string> args = {"chaos", "--out", out.string()};
+  args.insert(args.end(), c.args.begin(), c.args.end());
+  const double start = monotonic_s();
+  ChildProcess chaos(TROCAR_EXE, args, out.string() + ".log");
+  const ExitStatus exit = chaos.wait(c.timeout);
+  std::cout << chaos.log() << "(" << monotonic_s() - start << " s)\n";
+  EXPECT_TRUE(exit.exited) << "trocar chaos did not finish within " << c.timeout << " s";
+  EXPECT_EQ(exit.code, 0) << "see " << out;
+  std::ifstream in(out / "chaos.json");
+  if (!in) return nullptr;
+  return nlohmann::json::parse(in, nullptr, false);
+}
+
+void expect_survived(const nlohmann::json& report, const Campaign& c) {
+  ASSERT_TRUE(report.is_object()) << "no chaos.json";
+  EXPECT_TRUE(report["errors"].empty()) << report["errors"].dump();
+  for (const std::string& kind : c.kinds) {
+    EXPECT_GE(report["faults"].value(kind, 0), 1) << kind << " was never injected";
+  }
+  EXPECT_GE(report["faults_total"].get<int64_t>(), c.min_faults);
+  // Kills latch a stop (a restart is a new writer); the operator cleared them and the arm moved on.
+  EXPECT_GE(report["stops_latched"].get<int>(), 1);
+  EXPECT_GE(report["recoveries"].get<int>(), 1);
+  EXPECT_EQ(report["unrecovered"].get<int>(), 0) << "the last stop was recovered in the wind-down";
+  EXPECT_GE(report["clears"]["accepted"].get<int>(), report["recoveries"].get<int>())
+      << "a recovery is an accepted clear followed by motion";
+  int runs = 0;
+  for (const nlohmann::json& p : report["passes"]) runs += p["runs_done"].get<int>();
+  EXPECT_GE(runs, 1) << "the scenario got RCM runs done between the faults";
+  ASSERT_EQ(report["checks"].size(), 2u) << "both buses recorded and checked";
+  for (const nlohmann::json& check : report["checks"]) {
+    SCOPED_TRACE("bus " + check["bus"].get<std::string>());
+    EXPECT_EQ(check["exit_code"].get<int>(), 0) << check["first"].get<std::string>();
+    EXPECT_EQ(check["violations"].get<int>(), 0);
+  }
+  EXPECT_TRUE(report["checked"].get<bool>());
+  EXPECT_EQ(report["violations"].get<int>(), 0);
+}
+
+TEST(ChaosCampaign, SimBackendSeed1SurvivesKillsStopsDatagramFaultsAndClockStepsWithZeroViolations) {
+  const Campaign c{"sim_seed1",
+                   {"--seed", "1", "--duration", "90"},
+                   {"kill", "stop-cont", "loss", "duplicate", "reorder", "delay", "clock-step"},
+                   700,
+                   300.0};
+  const nlohmann::json report = run_campaign(c);
+  expect_survived(report, c);
+}
+
+#ifdef TROCAR_HAVE_FIRMWARE_SIM
+TEST(ChaosCampaign, FirmwareSimBackendSeed2SurvivesLineNoiseUnpluggingAndKillsWithZeroViolations) {
+  const Campaign c{"firmware_sim_seed2",
+                   {"--seed", "2", "--duration", "60", "--arm-backend", "firmware-sim", "--faults",
+                    "line-noise,unplug,kill,stop-cont,loss"},
+                   {"line-noise", "unplug", "kill", "stop-cont", "loss"},
+                   300,
+                   240.0};
+  const nlohmann::json report = run_campaign(c);
+  expect_survived(report, c);
+}
+#endif
+
+}  // namespace
+}  // namespace trocar::integration
