@@ -24,11 +24,13 @@
 #include <cerrno>
 #include <cstring>
 #include <filesystem>
+#include <fstream>
 #include <iostream>
 #include <map>
 #include <memory>
 #include <nlohmann/json.hpp>
 #include <optional>
+#include <regex>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -396,6 +398,145 @@ TEST(MultiHost, TheBridgeAndFirmwareOnTheArmsHostRunTheScenarioAndRefuseTheRogue
 #endif
   if (const auto why = NetworkLab::unavailable()) GTEST_SKIP() << "multi-host test skipped: " << *why;
   run_across_namespaces(launch::ArmBackend::kFirmwareSim);
+}
+
+//! The nftables ruleset of docs/multihost.md (its ```nft block), for `robot_if` and `port`.
+std::string documented_ruleset(const std::string& robot_if, int port) {
+  std::ifstream file(kSource + "/docs/multihost.md");
+  std::stringstream text;
+  text << file.rdbuf();
+  const std::string doc = text.str();
+  const auto begin = doc.find("```nft\n");
+  const auto end = doc.find("\n```", begin + 1);
+  if (begin == std::string::npos || end == std::string::npos) return {};
+  std::string rules = doc.substr(begin + 7, end - begin - 7);
+  rules = std::regex_replace(rules, std::regex("define robot_if = \"[^\"]*\""), "define robot_if = \"" + robot_if + "\"");
+  return std::regex_replace(rules, std::regex("define lcm_port = [0-9]+"), "define lcm_port = " + std::to_string(port));
+}
+
+//! Packets dropped by the counters of `chain` in `listing` (`nft list table`).
+int64_t dropped(const std::string& listing, const std::string& chain) {
+  const auto begin = listing.find("chain " + chain);
+  const auto end = listing.find("chain ", begin + 1);
+  const std::string part = listing.substr(begin, end == std::string::npos ? std::string::npos : end - begin);
+  int64_t n = 0;
+  const std::regex counter("counter packets ([0-9]+)");
+  for (auto it = std::sregex_iterator(part.begin(), part.end(), counter); it != std::sregex_iterator(); ++it) {
+    n += std::stoll((*it)[1]);
+  }
+  return n;
+}
+
+// A host with two links: eth0 to the robot network (a machine "robot" there), eth1 to the office
+// (a machine "office"). With the documented ruleset loaded on the host, only eth0 and lo carry
+// trocar's port: the office's datagrams to either of the host's addresses never reach
+// trocar-arm-sim, nor the host's to the office, while the robot network's and lo's do (and are
+// refused for their MAC, as everything a key-less sender sends).
+TEST(MultiHost, TheDocumentedFirewallKeepsTrocarsPortOffEveryInterfaceButTheRobotNetworks) {
+  if (const auto why = NetworkLab::unavailable()) GTEST_SKIP() << "firewall test skipped: " << *why;
+  std::string nft = launch::find_on_path("nft");
+  if (nft.empty()) nft = launch::find_on_path("/usr/sbin/nft");
+  if (nft.empty()) GTEST_SKIP() << "firewall test skipped: nft not installed (package nftables, scripts/setup.sh)";
+  service::init_logging("multihost_test", "error");
+  TempDir dir("firewall");
+  NetworkLab lab;
+  for (const char* host : {"robot", "host", "office"}) lab.add(host);
+  lab.link("host", "eth0", "robot", "eth0");
+  lab.link("host", "eth1", "office", "eth0");
+  lab.configure("host", "eth0", "10.77.0.1", true);  // the group on the robot network
+  lab.configure("host", "eth1", "10.78.0.1", false);
+  lab.configure("robot", "eth0", "10.77.0.2", true);
+  lab.configure("office", "eth0", "10.78.0.2", true);
+  // The office reaches the host's robot-network address too: Linux takes it on eth1.
+  lab.run({"-n", lab.ns("office"), "route", "add", "10.77.0.0/24", "via", "10.78.0.1"});
+  const int port = unique_port();
+  const std::string url = "udpm://239.255.76.67:" + std::to_string(port) + "?ttl=1";
+  const std::string p = ":" + std::to_string(port);
+
+  const fs::path rules = dir.path() / "trocar-lcm.nft";
+  {
+    std::ofstream out(rules);
+    out << documented_ruleset("eth0", port);
+  }
+  {
+    ChildProcess load(ip_path(), {"netns", "exec", lab.ns("host"), nft, "-f", rules.string()}, log_path("nft"));
+    const ExitStatus s = load.wait(10.0);
+    ASSERT_TRUE(s.exited && s.code == 0) << "the documented ruleset does not load:\n" << load.log();
+  }
+  ChildProcess arm(ip_path(),
+                   {"netns", "exec", lab.ns("host"), TROCAR_ARM_SIM_EXE, "--arm", kSource + "/config/arms/lab_arm.yaml",
+                    "--lcm-url", url},
+                   log_path("arm_sim"));
+  service::SystemClock clock;
+  std::unique_ptr<service::LcmNode> robot_node, office_node;
+  std::unique_ptr<BusAudit> robot, office;
+  {
+    InNamespace in(lab.ns("robot"));
+    robot_node = std::make_unique<service::LcmNode>(url, clock, system_key());
+    robot = std::make_unique<BusAudit>(*robot_node);
+  }
+  {
+    InNamespace in(lab.ns("office"));
+    office_node = std::make_unique<service::LcmNode>(url, clock, system_key());
+    office = std::make_unique<BusAudit>(*office_node);
+  }
+  ASSERT_TRUE(robot->fresh_heartbeats({"arm_sim"}, 2, 10.0)) << "the robot network does not hear the arm\n" << arm.log();
+  const auto arm_counts = [&] { return parse_rejections(robot->heartbeat("arm_sim")->rejections); };
+  const auto rogue_from = [&](const std::string& host, const std::vector<std::string>& args) {
+    std::vector<std::string> all = {"netns", "exec", lab.ns(host), TROCAR_TEST_ROGUE_EXE, "--lcm-url", url,
+                                    "--capture", "0", "--duration", "2", "--out", (dir.path() / (host + ".json")).string()};
+    all.insert(all.end(), args.begin(), args.end());
+    ChildProcess rogue(ip_path(), all, log_path("rogue_" + host), {"TROCAR_KEY_FILE="});
+    while (rogue.running()) {
+      robot->pump(0.02);
+      office->pump(0.02);
+    }
+    EXPECT_EQ(rogue.wait(1.0).code, 0) << rogue.log();
+    const RogueReport report = RogueReport::read(dir.path() / (host + ".json"));
+    EXPECT_TRUE(robot->fresh_heartbeats({"arm_sim"}, 2, 5.0));
+    return report;
+  };
+  const std::string jc = channel::kJointCommand;
+
+  // Output: the host's datagrams reach the robot machine, not the office's.
+  const RejectionTable office_before = office->rejections(), robot_before = robot->rejections();
+  const RogueReport out = rogue_from("host", {"--modes", "none", "--unicast", "10.77.0.2/commands,10.78.0.2/commands"});
+  EXPECT_EQ(count_of(robot->rejections(), jc, "unsigned") - count_of(robot_before, jc, "unsigned"),
+            out.unicast(jc, "unsigned", {"10.77.0.2" + p}));
+  EXPECT_GT(out.unicast(jc, "unsigned", {"10.78.0.2" + p}), 0);
+  EXPECT_EQ(office->rejections(), office_before) << "the host's datagrams reached the office";
+  EXPECT_EQ(office->heartbeats().size(), 0u) << "the arm's heartbeats reached the office";
+
+  // Input: nothing from the office reaches the arm, multicast or unicast to either address.
+  RejectionTable before = arm_counts();
+  const RogueReport office_attack =
+      rogue_from("office", {"--modes", "commands", "--unicast", "10.78.0.1/commands,10.77.0.1/commands"});
+  EXPECT_GT(office_attack.total(), 40);
+  EXPECT_EQ(arm_counts(), before) << "the office's datagrams reached trocar-arm-sim";
+
+  // The robot network and lo pass (and their key-less datagrams are refused by the arm).
+  before = arm_counts();
+  const RogueReport robot_attack = rogue_from("robot", {"--modes", "commands", "--unicast", "10.77.0.1/commands"});
+  for (const char* reason : {"unsigned", "bad_mac"}) {
+    EXPECT_EQ(count_of(arm_counts(), jc, reason) - count_of(before, jc, reason),
+              robot_attack.multicast(jc, reason) + robot_attack.unicast(jc, reason))
+        << reason;
+  }
+  before = arm_counts();
+  const RogueReport local = rogue_from("host", {"--modes", "none", "--unicast", "127.0.0.1/commands"});
+  EXPECT_EQ(count_of(arm_counts(), jc, "unsigned") - count_of(before, jc, "unsigned"), local.unicast(jc, "unsigned"));
+
+  std::string listing;
+  {
+    ChildProcess list(ip_path(), {"netns", "exec", lab.ns("host"), nft, "list", "table", "inet", "trocar_lcm"},
+                      log_path("nft_list"));
+    list.wait(10.0);
+    listing = list.log();
+  }
+  std::cout << listing;
+  // (The office's multicast is dropped before the input hook: the host joined the group on eth0 only.)
+  EXPECT_GE(dropped(listing, "input"), office_attack.unicast(jc, "unsigned")) << listing;
+  EXPECT_GE(dropped(listing, "output"), out.unicast(jc, "unsigned", {"10.78.0.2" + p})) << listing;
 }
 
 }  // namespace
