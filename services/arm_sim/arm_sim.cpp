@@ -129,7 +129,8 @@ void ArmSimConfig::validate(const ArmModel& arm) const {
       }
     }
   }
-  for (const std::string* channel : {&command_channel, &state_channel, &heartbeat_channel}) {
+  for (const std::string* channel :
+       {&command_channel, &state_channel, &heartbeat_channel, &safety_channel, &safety_command_channel}) {
     if (channel->empty()) throw ConfigError("arm_sim: a channel name is empty: expected a name");
   }
 }
@@ -246,6 +247,12 @@ int64_t ArmSim::commands_rejected() const {
 
 service::Verdict ArmSim::on_command(const joint_command_t& msg, int64_t now, int64_t /*now_wall*/) {
   service::Verdict verdict = service::check_joint_command(msg, arm_, config_.limit_tolerance);
+  if (verdict.ok() && latch_.latched()) {
+    verdict = service::Verdict::reject(service::Reject::kWrongMode,
+                                       "held after a writer fault (%.100s): released by an operator's clear the "
+                                       "monitor accepts",
+                                       latch_.reason());
+  }
   if (verdict.ok()) verdict = gate_.admit(msg.auth.writer, msg.seq);
   if (!verdict.ok()) {
     ++rejected_[static_cast<std::size_t>(verdict.reason)];
@@ -263,6 +270,33 @@ service::Verdict ArmSim::on_command(const joint_command_t& msg, int64_t now, int
   command_writer_ = msg.auth.writer;
   ++accepted_;
   return verdict;
+}
+
+void ArmSim::on_writer_fault(const char* what, int64_t now) {
+  step(now);
+  if (latch_.latch(safety_t::CAUSE_WRITER, what, now) == service::LatchEvent::kLatched) {
+    // Hold where the arm is now, as a servo whose input was cut.
+    target_ = q_;
+    v_.setZero();
+    motion_ = ArmMotion::kHolding;
+  }
+}
+
+service::Verdict ArmSim::on_safety(const safety_t& msg, int64_t now) {
+  if (!latch_.latched()) return service::Verdict::accept();
+  service::Verdict v = service::check_safety(msg);
+  if (!v.ok()) return v;
+  latch_.follower_verdict(msg, msg.auth.writer, now);
+  return v;
+}
+
+service::Verdict ArmSim::on_safety_command(const safety_command_t& msg, int64_t now) {
+  const service::Verdict v = safety_command_gate_.admit(msg, msg.auth.writer, now);
+  if (!v.ok()) return v;
+  if (latch_.latched() && msg.request == safety_command_t::REQUEST_CLEAR) {
+    latch_.follower_command(msg, msg.auth.writer, now);
+  }
+  return v;
 }
 
 void ArmSim::integrate(double dt) {
@@ -329,6 +363,22 @@ ArmSimNode::ArmSimNode(ArmModel arm, ArmSimConfig config, const service::Service
                                    [this](const joint_command_t& msg, const service::MessageInfo&) {
                                      return sim_.on_command(msg, clock_.now(), clock_.wall_utime());
                                    });
+  node_.subscribe<safety_t>(sim_.config().safety_channel, [this](const safety_t& msg, const service::MessageInfo&) {
+    const bool held = sim_.writer_held();
+    const service::Verdict v = sim_.on_safety(msg, clock_.now());
+    if (held && !sim_.writer_held()) spdlog::info("writer hold released: the monitor accepted an operator's clear");
+    return v;
+  });
+  node_.subscribe<safety_command_t>(sim_.config().safety_command_channel,
+                                    [this](const safety_command_t& msg, const service::MessageInfo&) {
+                                      return sim_.on_safety_command(msg, clock_.now());
+                                    });
+  node_.on_writer_fault([this](const service::WriterFault& f) {
+    if (f.channel != sim_.config().command_channel) return;  // only who commands the arm matters here
+    const bool held = sim_.writer_held();
+    sim_.on_writer_fault(f.describe().c_str(), clock_.now());
+    if (!held) spdlog::error("{}: holding until an operator's clear the monitor accepts", f.describe());
+  });
   const ArmSimConfig& c = sim_.config();
   std::string limits;
   for (int i = 0; i < sim_.arm().dof(); ++i) {

@@ -15,6 +15,7 @@
 #include "trocar/joint_command_t.hpp"
 #include "trocar/joint_state_t.hpp"
 #include "trocar/service/channels.hpp"
+#include "trocar/service/safety_latch.hpp"
 #include "trocar/service/clock.hpp"
 #include "trocar/service/heartbeat.hpp"
 #include "trocar/service/lcm_node.hpp"
@@ -44,6 +45,8 @@ struct ArmSimConfig {
   std::string command_channel = channel::kJointCommand;  //!< joint_command_t input
   std::string state_channel = channel::kJointState;      //!< joint_state_t output
   std::string heartbeat_channel = channel::kHeartbeat;   //!< heartbeat_t output
+  std::string safety_channel = channel::kSafety;                 //!< safety_t input (release of a writer hold)
+  std::string safety_command_channel = channel::kSafetyCommand;  //!< safety_command_t input (the clear)
 
   //! Checks every value against `arm` (sizes = dof, rates > 0, initial inside the limits, ...).
   //! @throw trocar::ConfigError naming the field, the value and what was expected.
@@ -96,6 +99,18 @@ class ArmSim {
   //! Validates and applies a command received at monotonic `now` [us], wall clock `now_wall`
   //! [us]: the arm is first stepped to `now`, then moves toward the command's positions.
   service::Verdict on_command(const joint_command_t& msg, int64_t now, int64_t now_wall);
+  //! A second live writer, or a new one, of joint commands (`what` names both): the arm holds where
+  //! it is and refuses every command until a monitor verdict names an operator's clear that this
+  //! arm received after the fault (the follower rule of service::SafetyLatch).
+  void on_writer_fault(const char* what, int64_t now);
+  //! A monitor verdict received at `now` [us]: read only while a writer hold is latched (release).
+  service::Verdict on_safety(const safety_t& msg, int64_t now);
+  //! An operator's safety command received at `now` [us]: a clear is remembered while held.
+  service::Verdict on_safety_command(const safety_command_t& msg, int64_t now);
+  //! True while a writer fault holds the arm.
+  bool writer_held() const { return latch_.latched(); }
+  //! Reason of the writer hold, "" when none.
+  const char* hold_reason() const { return latch_.reason(); }
   //! Integrates the dynamics up to monotonic time `now` [us]; earlier times are ignored.
   void step(int64_t now);
   //! A joint_state_t sized for the arm, names "joint1".."jointN" (set-up time; allocates).
@@ -150,6 +165,10 @@ class ArmSim {
   int64_t last_command_time_ = 0;
   ArmMotion motion_ = ArmMotion::kIdle;
   service::FreshnessGate gate_;
+  // Only writer faults latch it (the controller obeys the monitor; the arm obeys who may command it).
+  // No watch on the monitor's silence (an hour), no monitor required: the latch is only released.
+  service::SafetyLatch latch_{service::MonitorWatchConfig{3'600'000'000, false}};
+  service::SafetyCommandGate safety_command_gate_;
   int64_t command_seq_ = -1;
   int64_t command_writer_ = 0;  // auth.writer of the command applied last
   int64_t state_seq_ = 0;

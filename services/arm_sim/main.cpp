@@ -49,6 +49,8 @@ int main(int argc, char** argv) {
   channels.add("--command-channel", "joint_command_t input", &config.command_channel)
       .add("--state-channel", "joint_state_t output", &config.state_channel)
       .add("--heartbeat-channel", "heartbeat_t output", &config.heartbeat_channel)
+      .add("--safety-channel", "safety_t input (releases a writer hold)", &config.safety_channel)
+      .add("--safety-command-channel", "safety_command_t input (the operator's clear)", &config.safety_command_channel)
       .add_to(app);
   trocar::service::add_service_options(app, options);
   CLI11_PARSE(app, argc, argv);

@@ -14,6 +14,7 @@ trocar_add_unit_test(safety_latch_test safety_latch_test.cpp NO_LCM LIBS trocar:
 trocar_add_unit_test(incision_guard_test incision_guard_test.cpp NO_LCM LIBS trocar::service_core)
 trocar_add_unit_test(peer_watch_test peer_watch_test.cpp NO_LCM LIBS trocar::service_core)
 trocar_add_unit_test(arm_sim_test arm_sim_test.cpp LIBS trocar::arm_sim)
+trocar_add_unit_test(auth_review_test auth_review_test.cpp LIBS trocar::arm_sim)
 trocar_add_unit_test(clik_test clik_test.cpp LIBS trocar::ik)
 trocar_add_unit_test(pose_ik_test pose_ik_test.cpp LIBS trocar::ik)
 trocar_add_unit_test(rcm_law_test rcm_law_test.cpp LIBS trocar::rcm)

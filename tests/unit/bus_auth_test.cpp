@@ -390,16 +390,23 @@ TEST_F(ChannelAuthSingle, WriterChangedAfterMoreThanOneSecondOfSilenceReplacesTh
   EXPECT_EQ(check(auth, key, signed_command(b), kS + 2).event, WriterEvent::kSame);
 }
 
-TEST_F(ChannelAuthSingle, RetiredWritersLaterMessagesAreRefusedAsReplayed) {
+TEST_F(ChannelAuthSingle, RetiredWritersOldMessagesAreReplayedAndNewerOnesASecondWriter) {
   ChannelAuth auth;
-  ASSERT_TRUE(check(auth, key, signed_command(a), 0).verdict.ok());
-  const std::vector<uint8_t> recorded = signed_command(a);  // a message of A never delivered (or recorded)
+  const std::vector<uint8_t> first_of_a = signed_command(a);
+  ASSERT_TRUE(check(auth, key, first_of_a, 0).verdict.ok());
+  const std::vector<uint8_t> recorded = signed_command(a);  // a message of A delivered late
   ASSERT_EQ(check(auth, key, signed_command(b), 2 * kS).event, WriterEvent::kChanged);
-  const AuthOutcome late = check(auth, key, recorded, 2 * kS + 1);
-  EXPECT_EQ(late.verdict.reason, Reject::kReplayed);
-  EXPECT_TRUE(contains(late.verdict.what(), "was replaced")) << late.verdict.what();
-  // Even after B went silent in turn, A does not come back.
-  EXPECT_EQ(check(auth, key, signed_command(a), 10 * kS).verdict.reason, Reject::kReplayed);
+  // Its last accepted message again is a recording; one newer than that is A still writing.
+  const AuthOutcome replayed = check(auth, key, first_of_a, 2 * kS + 1);
+  EXPECT_EQ(replayed.verdict.reason, Reject::kReplayed);
+  EXPECT_TRUE(contains(replayed.verdict.what(), "was replaced")) << replayed.verdict.what();
+  const AuthOutcome late = check(auth, key, recorded, 2 * kS + 2);
+  EXPECT_EQ(late.verdict.reason, Reject::kSecondWriter) << late.verdict.what();
+  // A writing again with newer counters was only quiet: a second live writer, never authorised again.
+  const AuthOutcome again = check(auth, key, signed_command(a), 10 * kS);
+  EXPECT_EQ(again.verdict.reason, Reject::kSecondWriter);
+  EXPECT_TRUE(contains(again.verdict.what(), "writes again")) << again.verdict.what();
+  EXPECT_EQ(again.other_writer, kWriterB);
   EXPECT_EQ(auth.authorised(), kWriterB);
 }
 
@@ -427,7 +434,7 @@ TEST_F(ChannelAuthMany, EveryWriterIsInItsOwnOrderAndNoneIsASecondWriter) {
   EXPECT_EQ(check(auth, key, a1, 10).verdict.reason, Reject::kReplayed);
 }
 
-TEST_F(ChannelAuthMany, TheLeastRecentlyHeardWriterIsForgottenFirstAndItsMessagesAreRefused) {
+TEST_F(ChannelAuthMany, TheLeastRecentlyHeardWriterIsForgottenFirstAndComesBackInItsOrder) {
   ChannelAuth auth(WriterPolicy::kMany);
   std::vector<BusSigner> signers;
   for (std::size_t i = 0; i <= ChannelAuth::kWriters; ++i)
@@ -441,8 +448,11 @@ TEST_F(ChannelAuthMany, TheLeastRecentlyHeardWriterIsForgottenFirstAndItsMessage
   ASSERT_TRUE(check(auth, key, signed_command(signers[0]), 100).verdict.ok());
   const std::size_t last = ChannelAuth::kWriters;
   ASSERT_TRUE(check(auth, key, signed_command(signers[last]), 101).verdict.ok());  // one writer too many
-  // Writer 1 was forgotten: having lost its order, its messages are refused (it went away).
-  EXPECT_EQ(check(auth, key, signed_command(signers[1]), 102).verdict.reason, Reject::kReplayed);
+  // Writer 1 was pushed out with its last counter: its recorded message stays refused, a newer one
+  // brings it back (a 33rd live heartbeat writer is not locked out).
+  EXPECT_EQ(check(auth, key, first[1], 102).verdict.reason, Reject::kReplayed);
+  EXPECT_TRUE(check(auth, key, signed_command(signers[1]), 102).verdict.ok());
+  EXPECT_EQ(check(auth, key, first[1], 102).verdict.reason, Reject::kReplayed);
   // Everyone else kept their order.
   EXPECT_EQ(check(auth, key, first[0], 103).verdict.reason, Reject::kReplayed);
   EXPECT_EQ(check(auth, key, first[2], 103).verdict.reason, Reject::kReplayed);

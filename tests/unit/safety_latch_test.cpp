@@ -359,7 +359,7 @@ TEST(SafetyCommandGate, ClearIsAppliedOncePerWriterAndSeq) {
   EXPECT_TRUE(gate.admit(clear(1), kOperator, now).ok());
   const Verdict replay = gate.admit(clear(1), kOperator, now + 10 * kMs);
   EXPECT_EQ(replay.reason, Reject::kOutOfOrder);
-  EXPECT_NE(std::string(replay.what()).find("already applied"), std::string::npos) << replay.what();
+  EXPECT_NE(std::string(replay.what()).find("already decided"), std::string::npos) << replay.what();
   EXPECT_TRUE(gate.admit(clear(1), kOtherOperator, now).ok()) << "another writer's seq 1 is no replay";
   EXPECT_TRUE(gate.admit(clear(0), kOperator, now).ok()) << "an earlier seq not applied yet is no replay";
   EXPECT_EQ(gate.admit(clear(-1), kOperator, now).reason, Reject::kOutOfRange);
@@ -371,7 +371,7 @@ TEST(SafetyCommandGate, ClearIsAppliedOncePerWriterAndSeq) {
 TEST(SafetyCommandGate, FloodOfDistinctClearsIsRefusedAndSlotsFreeAsReceiveTimePasses) {
   SafetyCommandGate gate;
   const int64_t now = 1'000'000 * kMs;
-  for (int64_t i = 0; i < static_cast<int64_t>(SafetyCommandGate::kMemory); ++i) {
+  for (int64_t i = 0; i < static_cast<int64_t>(SafetyCommandGate::kFloodLimit); ++i) {
     ASSERT_TRUE(gate.admit(clear(i), kOperator, now).ok()) << i;
   }
   const Verdict flood = gate.admit(clear(1000), kOperator, now);
@@ -380,6 +380,8 @@ TEST(SafetyCommandGate, FloodOfDistinctClearsIsRefusedAndSlotsFreeAsReceiveTimeP
   EXPECT_TRUE(gate.admit(command(safety_command_t::REQUEST_STOP, 0, 1001), kOperator, now).ok())
       << "a flood of clears never blocks a stop";
   EXPECT_TRUE(gate.admit(clear(1000), kOperator, now + 1100 * kMs).ok()) << "the old ones aged out";
+  EXPECT_EQ(gate.admit(clear(3), kOperator, now + 1200 * kMs).reason, Reject::kOutOfOrder)
+      << "a clear decided once is remembered by count, not by age";
 }
 
 TEST(SafetyLatch, CauseNamesCoverEveryCause) {

@@ -11,8 +11,6 @@
 #include <cstdlib>
 #include <cstring>
 #include <filesystem>
-#include <fstream>
-#include <sstream>
 
 #include "trocar/error.hpp"
 
@@ -65,24 +63,37 @@ BusKey BusKey::from_bytes(const std::array<uint8_t, kKeySize>& bytes) {
 
 BusKey BusKey::load(const std::string& path) {
   sodium_ready();
-  struct stat st {};
-  if (::stat(path.c_str(), &st) != 0) {
-    throw ConfigError("bus key '" + path + "': " + std::strerror(errno) +
+  // Opened once, without following a symlink, and judged by the descriptor: what is checked is
+  // what is read.
+  const int fd = ::open(path.c_str(), O_RDONLY | O_NOFOLLOW | O_CLOEXEC);
+  if (fd < 0) {
+    const int error = errno;
+    if (error == ELOOP) throw ConfigError("bus key '" + path + "': is a symbolic link: expected the key file itself");
+    throw ConfigError("bus key '" + path + "': " + std::strerror(error) +
                       ": expected the system key file (make one with `trocar keys init`, or name it with "
                       "--key-file or TROCAR_KEY_FILE)");
   }
-  if (!S_ISREG(st.st_mode)) throw ConfigError("bus key '" + path + "': not a regular file");
-  if ((st.st_mode & 077) != 0) {
-    throw ConfigError("bus key '" + path + "': mode " + mode_text(st.st_mode) +
-                      " lets group or others read it: expected 0600 or 0400 (chmod 600 '" + path + "')");
+  struct stat st {};
+  std::array<char, 2 * kKeySize + 4> text{};
+  ssize_t got = -1;
+  std::string problem;
+  if (::fstat(fd, &st) != 0) {
+    problem = std::string("cannot stat: ") + std::strerror(errno);
+  } else if (!S_ISREG(st.st_mode)) {
+    problem = "not a regular file";
+  } else if ((st.st_mode & 077) != 0) {
+    problem = "mode " + mode_text(st.st_mode) + " lets group or others read it: expected 0600 or 0400 (chmod 600 '" +
+              path + "')";
+  } else if (st.st_uid != ::geteuid()) {
+    problem = "owned by uid " + std::to_string(st.st_uid) + ", not by this process's uid " + std::to_string(::geteuid());
+  } else {
+    got = ::read(fd, text.data(), text.size());
+    if (got < 0) problem = std::string("cannot be read: ") + std::strerror(errno);
   }
-  if (st.st_uid != ::geteuid()) {
-    throw ConfigError("bus key '" + path + "': owned by uid " + std::to_string(st.st_uid) +
-                      ", not by this process's uid " + std::to_string(::geteuid()));
-  }
-  std::ifstream in(path);
-  std::string line;
-  if (!in || !std::getline(in, line)) throw ConfigError("bus key '" + path + "': cannot be read");
+  ::close(fd);
+  if (!problem.empty()) throw ConfigError("bus key '" + path + "': " + problem);
+  std::string line(text.data(), static_cast<std::size_t>(got));
+  if (const auto nl = line.find('\n'); nl != std::string::npos) line.resize(nl);
   while (!line.empty() && (line.back() == '\r' || line.back() == ' ')) line.pop_back();
   BusKey key;
   std::size_t written = 0;
@@ -90,38 +101,64 @@ BusKey BusKey::load(const std::string& path) {
       sodium_hex2bin(key.bytes_.data(), key.bytes_.size(), line.data(), line.size(), nullptr, &written,
                      nullptr) != 0 ||
       written != kKeySize) {
+    sodium_memzero(text.data(), text.size());
     throw ConfigError("bus key '" + path + "': first line has " + std::to_string(line.size()) +
                       " characters: expected " + std::to_string(2 * kKeySize) + " hex digits");
   }
+  sodium_memzero(text.data(), text.size());
+  sodium_memzero(line.data(), line.size());
   return key;
 }
 
 void BusKey::save(const std::string& path, bool overwrite) const {
   namespace fs = std::filesystem;
   std::error_code ec;
-  if (!overwrite && fs::exists(path, ec)) {
-    throw ConfigError("bus key '" + path + "': exists already (--force replaces it; every host and service "
-                      "then needs the new key)");
-  }
   const fs::path parent = fs::path(path).parent_path();
   if (!parent.empty() && !fs::exists(parent, ec)) {
     fs::create_directories(parent, ec);
     if (ec) throw ConfigError("bus key '" + path + "': cannot make its directory: " + ec.message());
     ::chmod(parent.c_str(), 0700);
   }
-  const std::string tmp = path + ".tmp." + std::to_string(::getpid());
-  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0600);
-  if (fd < 0) throw ConfigError("bus key '" + tmp + "': cannot create: " + std::strerror(errno));
   std::array<char, 2 * kKeySize + 1> hex{};
   sodium_bin2hex(hex.data(), hex.size(), bytes_.data(), bytes_.size());
-  std::string text(hex.data());
-  text += '\n';
-  const bool ok = ::fchmod(fd, 0600) == 0 && ::write(fd, text.data(), text.size()) == static_cast<ssize_t>(text.size()) &&
-                  ::fsync(fd) == 0;
+  hex.back() = '\n';
+  // A new file of our own (O_EXCL, no symlink followed), filled and synced, then put in place:
+  // link() refuses an existing key, rename() replaces one (--force). Never a half-written key.
+  std::string tmp;
+  int fd = -1;
+  for (int attempt = 0; attempt < 16 && fd < 0; ++attempt) {
+    uint32_t r = 0;
+    randombytes_buf(&r, sizeof r);
+    tmp = path + ".tmp." + std::to_string(::getpid()) + "." + std::to_string(r);
+    fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_NOFOLLOW | O_CLOEXEC, 0600);
+    if (fd < 0 && errno != EEXIST) break;
+  }
+  if (fd < 0) throw ConfigError("bus key '" + tmp + "': cannot create: " + std::strerror(errno));
+  const bool written = ::fchmod(fd, 0600) == 0 && ::write(fd, hex.data(), hex.size()) == static_cast<ssize_t>(hex.size()) &&
+                       ::fsync(fd) == 0;
+  const int write_error = errno;
   ::close(fd);
-  if (!ok || std::rename(tmp.c_str(), path.c_str()) != 0) {
+  sodium_memzero(hex.data(), hex.size());
+  if (!written) {
+    ::unlink(tmp.c_str());
+    throw ConfigError("bus key '" + path + "': cannot write: " + std::strerror(write_error));
+  }
+  if (!overwrite) {
+    if (::link(tmp.c_str(), path.c_str()) != 0) {
+      const int error = errno;
+      ::unlink(tmp.c_str());
+      if (error == EEXIST) {
+        throw ConfigError("bus key '" + path + "': exists already (--force replaces it; every host and service "
+                          "then needs the new key)");
+      }
+      throw ConfigError("bus key '" + path + "': cannot write: " + std::strerror(error));
+    }
+    ::unlink(tmp.c_str());
+    return;
+  }
+  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
     const std::string why = std::strerror(errno);
-    std::remove(tmp.c_str());
+    ::unlink(tmp.c_str());
     throw ConfigError("bus key '" + path + "': cannot write: " + why);
   }
 }
@@ -206,15 +243,15 @@ int64_t BusSigner::counter(std::string_view channel) const {
 
 ChannelAuth::ChannelAuth(WriterPolicy policy, int64_t live_window) : policy_(policy), live_window_(live_window) {}
 
-bool ChannelAuth::retired(int64_t writer) const {
-  for (int64_t r : retired_) {
-    if (r == writer) return true;
+ChannelAuth::Slot* ChannelAuth::retired(int64_t writer) {
+  for (Slot& r : retired_) {
+    if (r.writer == writer) return &r;
   }
-  return false;
+  return nullptr;
 }
 
-void ChannelAuth::retire(int64_t writer) {
-  retired_[retired_next_] = writer;
+void ChannelAuth::retire(const Slot& slot) {
+  retired_[retired_next_] = slot;
   retired_next_ = (retired_next_ + 1) % kRetired;
 }
 
@@ -238,10 +275,34 @@ AuthOutcome ChannelAuth::check(const BusKey& key, std::string_view channel, cons
     return out;
   }
   out.tail = *tail;
-  if (retired(tail->writer)) {
-    out.verdict = Verdict::reject(Reject::kReplayed,
-                                  "writer %016" PRIx64 " was replaced on this channel: its messages are old",
-                                  static_cast<uint64_t>(tail->writer));
+  if (Slot* old = retired(tail->writer)) {
+    if (tail->counter <= old->counter) {
+      out.verdict = Verdict::reject(Reject::kReplayed,
+                                    "writer %016" PRIx64 " was replaced on this channel: counter %" PRId64
+                                    " is not above its last %" PRId64 " (a recorded message)",
+                                    static_cast<uint64_t>(tail->writer), tail->counter, old->counter);
+      return out;
+    }
+    old->counter = tail->counter;
+    old->last_seen = now;
+    if (policy_ == WriterPolicy::kMany) {
+      // A writer pushed out of a full table is live again: back in, in its order.
+      const Slot back = *old;
+      old->writer = 0;
+      Slot* oldest = &slots_[0];
+      for (Slot& s : slots_) {
+        if (s.writer == 0 || (oldest->writer != 0 && s.last_seen < oldest->last_seen)) oldest = &s;
+      }
+      if (oldest->writer != 0) retire(*oldest);
+      *oldest = back;
+      return out;
+    }
+    // A replaced writer that goes on with newer counters was quiet, not gone: two live writers.
+    out.other_writer = policy_ == WriterPolicy::kSingle ? slots_[0].writer : 0;
+    out.verdict = Verdict::reject(Reject::kSecondWriter,
+                                  "writer %016" PRIx64 " was replaced by %016" PRIx64
+                                  " and writes again: expected one writer on this channel",
+                                  static_cast<uint64_t>(tail->writer), static_cast<uint64_t>(out.other_writer));
     return out;
   }
   if (policy_ == WriterPolicy::kSingle) {
@@ -262,7 +323,7 @@ AuthOutcome ChannelAuth::check(const BusKey& key, std::string_view channel, cons
         return out;
       }
       out.other_writer = cur.writer;
-      retire(cur.writer);
+      retire(cur);
       cur = Slot{tail->writer, tail->counter, now};
       out.event = WriterEvent::kChanged;
       return out;
@@ -294,7 +355,7 @@ AuthOutcome ChannelAuth::check(const BusKey& key, std::string_view channel, cons
     }
     if (s.writer == 0 || (oldest->writer != 0 && s.last_seen < oldest->last_seen)) oldest = &s;
   }
-  if (oldest->writer != 0) retire(oldest->writer);
+  if (oldest->writer != 0) retire(*oldest);
   *oldest = Slot{tail->writer, tail->counter, now};
   out.event = WriterEvent::kFirst;
   return out;

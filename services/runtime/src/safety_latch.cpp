@@ -29,24 +29,37 @@ Verdict SafetyCommandGate::admit(const safety_command_t& cmd, int64_t writer, in
                            static_cast<long long>(cmd.seq));
   }
   const ClearId id{writer, cmd.seq};
-  std::size_t free_slot = kMemory;
-  for (std::size_t i = 0; i < kMemory; ++i) {
-    const Seen& seen = seen_[i];
-    if (seen.id.valid() && seen.id == id) {
-      return Verdict::reject(Reject::kOutOfOrder, "clear seq %lld of writer %016llx from '%.40s' already applied: a replay",
+  std::size_t recent = 0;
+  for (const Seen& seen : seen_) {
+    if (!seen.id.valid()) continue;
+    if (seen.id == id) {
+      return Verdict::reject(Reject::kOutOfOrder, "clear seq %lld of writer %016llx from '%.40s' already decided: a replay",
                              static_cast<long long>(cmd.seq), static_cast<unsigned long long>(writer), cmd.who.c_str());
     }
-    if (free_slot == kMemory && (!seen.id.valid() || now - seen.time > kSafetyCommandMaxAge)) free_slot = i;
+    if (now - seen.time <= kSafetyCommandMaxAge) ++recent;
   }
-  if (free_slot == kMemory) {
+  if (recent >= kFloodLimit) {
     return Verdict::reject(Reject::kOutOfRange, "more than %zu clears within %.1f s: refused (a flood, not an operator)",
-                           kMemory, static_cast<double>(kSafetyCommandMaxAge) * 1e-6);
+                           kFloodLimit, static_cast<double>(kSafetyCommandMaxAge) * 1e-6);
   }
-  seen_[free_slot] = Seen{id, now};
+  // Remembered by count, not by age: a clear decided once (accepted or refused) is never decided
+  // again while 1024 later clears have not pushed it out, whatever the bus tables forgot.
+  seen_[next_] = Seen{id, now};
+  next_ = (next_ + 1) % kMemory;
   return Verdict::accept();
 }
 
 LatchEvent SafetyLatch::latch(int8_t cause, const char* reason, int64_t now) {
+  if (latched_) {
+    // A fault of this service while latched: a clear the operator sent before it did not clear it.
+    clear_count_ = 0;
+    clear_next_ = 0;
+    return LatchEvent::kNone;
+  }
+  return set(cause, reason, now);
+}
+
+LatchEvent SafetyLatch::set(int8_t cause, const char* reason, int64_t now) {
   if (latched_) return LatchEvent::kNone;
   latched_ = true;
   cause_ = cause;
@@ -130,7 +143,7 @@ LatchEvent SafetyLatch::follower_verdict(const safety_t& msg, int64_t writer, in
   if (msg.state == safety_t::STATE_STOP) {
     char text[kReasonSize];
     std::snprintf(text, sizeof text, "monitor stop (%s): %.120s", safety_cause_name(msg.cause), msg.reason.c_str());
-    const LatchEvent event = latch(msg.cause, text, now);
+    const LatchEvent event = set(msg.cause, text, now);  // the monitor's verdict repeats: keep the clears
     return silence == LatchEvent::kLatched ? silence : event;
   }
   if (silence == LatchEvent::kLatched) return silence;

@@ -123,8 +123,9 @@ class ChannelAuth {
  public:
   //! Writers remembered per channel (kMany: least recently heard is forgotten first) [-].
   static constexpr std::size_t kWriters = 32;
-  //! Writers that went away, remembered so that their recorded messages are refused [-].
-  static constexpr std::size_t kRetired = 16;
+  //! Writers that were replaced, with their last counter: older messages of theirs are recorded
+  //! ones (refused, replayed), newer ones mean the writer was only quiet (a second live writer) [-].
+  static constexpr std::size_t kRetired = 64;
   //! Default time after which a silent writer no longer counts as live [us].
   static constexpr int64_t kDefaultLiveWindow = 1'000'000;
 
@@ -147,13 +148,13 @@ class ChannelAuth {
     int64_t counter = 0;
     int64_t last_seen = 0;
   };
-  bool retired(int64_t writer) const;
-  void retire(int64_t writer);
+  Slot* retired(int64_t writer);
+  void retire(const Slot& slot);
 
   WriterPolicy policy_;
   int64_t live_window_;
   std::array<Slot, kWriters> slots_{};  // kSingle: slots_[0] is the authorised writer
-  std::array<int64_t, kRetired> retired_{};
+  std::array<Slot, kRetired> retired_{};  // writer, its last counter, when heard
   std::size_t retired_next_ = 0;
 };
 

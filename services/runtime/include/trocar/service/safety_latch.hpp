@@ -38,12 +38,15 @@ struct ClearId {
 //! used (the bus orders each writer's messages and refuses replays; the monitor refuses a clear
 //! that does not name its current latch). A REQUEST_STOP is checked for shape only: every stop
 //! latches (again). A REQUEST_CLEAR must carry a seq >= 0 (verdicts name it by writer and seq) and
-//! is applied once: the same (writer, seq) again is a replay (kOutOfOrder). More distinct clears
-//! within kSafetyCommandMaxAge of receive time than kMemory are a flood (out_of_range).
+//! is decided once: the same (writer, seq) again is a replay (kOutOfOrder), also after the bus
+//! forgot its writer. kFloodLimit clears within kSafetyCommandMaxAge of receive time are a flood
+//! (out_of_range).
 class SafetyCommandGate {
  public:
-  //! Clears remembered for replay detection; a slot frees kSafetyCommandMaxAge after it arrived [-].
-  static constexpr std::size_t kMemory = 64;
+  //! Clears remembered for replay detection, the oldest forgotten first [-].
+  static constexpr std::size_t kMemory = 1024;
+  //! More clears than this within kSafetyCommandMaxAge of receive time are a flood [-].
+  static constexpr std::size_t kFloodLimit = 64;
   //! Checks `cmd` from `writer` (its auth.writer) received at monotonic `now` [us] and records an
   //! accepted clear.
   Verdict admit(const safety_command_t& cmd, int64_t writer, int64_t now);
@@ -54,6 +57,7 @@ class SafetyCommandGate {
     int64_t time = 0;
   };
   std::array<Seen, kMemory> seen_{};
+  std::size_t next_ = 0;  // ring: the oldest remembered clear is overwritten first
 };
 
 //! What a latch did with an input; for the caller's log line.
@@ -94,7 +98,8 @@ class SafetyLatch {
   // --- both roles ----------------------------------------------------------------------------
 
   //! Sets the latch at monotonic `now` [us] with a safety_t.CAUSE_* and a reason (truncated); a
-  //! latch already set keeps its first cause and time. Returns kLatched or kNone.
+  //! latch already set keeps its first cause and time, and forgets the clears it remembered (a
+  //! clear sent before this fault does not clear it). Returns kLatched or kNone.
   LatchEvent latch(int8_t cause, const char* reason, int64_t now);
   //! True while a stop is latched.
   bool latched() const { return latched_; }
@@ -168,6 +173,8 @@ class SafetyLatch {
 
  private:
   void release();
+  //! latch() without forgetting the remembered clears (a monitor STOP that repeats).
+  LatchEvent set(int8_t cause, const char* reason, int64_t now);
 
   MonitorWatchConfig watch_;
   bool latched_ = false;
