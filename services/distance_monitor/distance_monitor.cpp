@@ -71,7 +71,8 @@ DistanceMonitorNode::DistanceMonitorNode(ArmModel arm, DistanceMonitorConfig con
       a.name, a.dof(), node_.url(), c.state_channel, c.clearance_channel, c.safety_channel, c.clearance_stop,
       c.clearance_warn, c.joint_limit_tolerance, c.stale_timeout, c.command_stale_timeout, c.controller_service,
       c.incision_limits.max_speed, c.incision_limits.max_jump, c.incision_limits.max_drift, c.insertion_tolerance);
-  if (c.replay) spdlog::warn("replay mode: input ages are not checked; this monitor must not guard a live arm");
+  // Nothing is judged by its sender's utime any more: the flag only marks an analysis monitor.
+  if (c.replay) spdlog::warn("replay mode: for recordings only; this monitor must not guard a live arm");
   if (const auto& ring = core_.ring()) {
     spdlog::info("ring centre ({:.4f}, {:.4f}, {:.4f}) m, radius {} m, tube {} m", ring->center.x(), ring->center.y(),
                  ring->center.z(), ring->radius, ring->tube_radius);

@@ -56,8 +56,9 @@ int main(int argc, char** argv) {
                  "the tool is inserted when its tip is past the incision centre by more than this [m]")
       ->capture_default_str();
   app.add_flag("--replay", config.replay,
-               "inputs come from lcm-logplayer: do not reject them for their (recorded) age; analysis only, never "
-               "as the safety monitor of a live arm");
+               "inputs come from lcm-logplayer: marks this monitor as an analysis one (a warning at start); no "
+               "check changes, recorded inputs are ordered by writer and counter like live ones. Never as the "
+               "safety monitor of a live arm");
   trocar::service::ChannelFlags channels;
   channels.add("--state-channel", "joint_state_t input", &config.state_channel)
       .add("--command-channel", "joint_command_t input, watched for liveness", &config.command_channel)

@@ -23,12 +23,14 @@ namespace {
 
 namespace fs = std::filesystem;
 
+constexpr const char* kLibfaketime = "/usr/lib/x86_64-linux-gnu/faketime/libfaketime.so.1";  // `trocar chaos`'s default
+
 struct Campaign {
-  std::string name;                 // out dir and log name
-  std::vector<std::string> args;    // after `trocar chaos`
-  std::vector<std::string> kinds;   // every one must have been injected
-  int min_faults = 0;               // this case's share of the suite's 1000
-  double timeout = 0.0;             // [s]
+  std::string name;                // out dir and log name
+  std::vector<std::string> args;   // after `trocar chaos`
+  std::vector<std::string> kinds;  // every one must have been injected
+  int min_faults = 0;              // this case's share of the suite's 1000
+  double timeout = 0.0;            // [s]
 };
 
 nlohmann::json run_campaign(const Campaign& c) {
@@ -74,6 +76,7 @@ void expect_survived(const nlohmann::json& report, const Campaign& c) {
 }
 
 TEST(ChaosCampaign, SimBackendSeed1SurvivesKillsStopsDatagramFaultsAndClockStepsWithZeroViolations) {
+  if (!std::filesystem::exists(kLibfaketime)) GTEST_SKIP() << kLibfaketime << " not found: install Debian's faketime";
   const Campaign c{"sim_seed1",
                    {"--seed", "1", "--duration", "90"},
                    {"kill", "stop-cont", "loss", "duplicate", "reorder", "delay", "clock-step"},

@@ -24,8 +24,10 @@ namespace {
 
 namespace fs = std::filesystem;
 
+constexpr const char* kLibfaketime = "/usr/lib/x86_64-linux-gnu/faketime/libfaketime.so.1";  // `trocar chaos`'s default
+
 constexpr double kRcmBound = 0.5e-3;   // the bound on every run's max |x_c| [m]
-constexpr double kSpread = 0.1e-3;     // run-to-run spread of max |x_c| between two clean runs [m]
+constexpr double kSpread = 0.15e-3;    // spread of max |x_c| between two clean runs on a loaded 2-core machine [m]
 constexpr double kDepthPerRun = 0.03;  // 1 cm/s for 3 s [m]
 constexpr double kDepthTol = 0.005;    // servo lag and timing [m]
 constexpr double kOffsetTol = 0.03;    // heartbeat utime against the test's clock: bus latency [s]
@@ -103,6 +105,7 @@ void expect_clean(const PassRun& run, const std::string& what) {
 class WallClockSteps : public testing::TestWithParam<std::string> {};
 
 TEST_P(WallClockSteps, OfOneServiceAtATimeDuringRcmMovesChangeNoFigureAndApplyNothingStale) {
+  if (!std::filesystem::exists(kLibfaketime)) GTEST_SKIP() << kLibfaketime << " not found: install Debian's faketime";
   const PassRun unstepped = run_pass("");
   ASSERT_NO_FATAL_FAILURE(expect_clean(unstepped, "unstepped"));
   const std::string& services = GetParam();

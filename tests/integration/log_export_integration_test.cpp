@@ -55,8 +55,13 @@ TEST(LogExportIntegration, ExportsARealLcmLoggerRecordingOfTheArmSim) {
   std::ifstream csv(dir / "csv" / "TROCAR_JOINT_STATE.csv");
   std::string header;
   std::getline(csv, header);
-  EXPECT_EQ(header.rfind("time_s,log_utime,utime,seq,command_seq,num_joints,names_0,", 0), 0u) << header;
+  EXPECT_EQ(header.rfind("time_s,log_utime,utime,seq,command_seq,command_writer,num_joints,names_0,", 0), 0u)
+      << header;
   EXPECT_NE(header.find("positions_5"), std::string::npos) << header;
+  // Who wrote each row: the auth tail's writer and counter (the MAC is not exported).
+  const std::string tail = ",auth_writer,auth_counter";
+  ASSERT_GE(header.size(), tail.size());
+  EXPECT_EQ(header.substr(header.size() - tail.size()), tail) << header;
   int64_t rows = 0;
   for (std::string line; std::getline(csv, line);) ++rows;
   EXPECT_EQ(rows, states->count);

@@ -254,6 +254,7 @@ nlohmann::json summary_from_recording(const launch::SystemDescription& system, c
 //! The whole run on `backend`: the lab, the system across it, the rogue, the checks.
 void run_across_namespaces(launch::ArmBackend backend) {
   service::init_logging("multihost_test", "error");  // not every rogue datagram the test's node refuses
+  const RealtimeThread realtime;  // the auditing node keeps up with the bus
   const double t0 = monotonic_s();
   TempDir dir("multihost");
   NetworkLab lab;
@@ -503,7 +504,10 @@ TEST(MultiHost, TheDocumentedFirewallKeepsTrocarsPortOffEveryInterfaceButTheRobo
   const RogueReport out = rogue_from("host", {"--modes", "none", "--unicast", "10.77.0.2/commands,10.78.0.2/commands"});
   EXPECT_EQ(count_of(robot->rejections(), jc, "unsigned") - count_of(robot_before, jc, "unsigned"),
             out.unicast(jc, "unsigned", {"10.77.0.2" + p}));
-  EXPECT_GT(out.unicast(jc, "unsigned", {"10.78.0.2" + p}), 0);
+  // The output hook refuses the ones to the office at sendto() (EPERM): the sender counts failures.
+  const int64_t refused_at_send = out.json["publish_failures"].get<int64_t>();
+  EXPECT_EQ(out.unicast(jc, "unsigned", {"10.78.0.2" + p}), 0);
+  EXPECT_GT(refused_at_send, 10);
   EXPECT_EQ(office->rejections(), office_before) << "the host's datagrams reached the office";
   EXPECT_EQ(office->heartbeats().size(), 0u) << "the arm's heartbeats reached the office";
 
@@ -536,7 +540,7 @@ TEST(MultiHost, TheDocumentedFirewallKeepsTrocarsPortOffEveryInterfaceButTheRobo
   std::cout << listing;
   // (The office's multicast is dropped before the input hook: the host joined the group on eth0 only.)
   EXPECT_GE(dropped(listing, "input"), office_attack.unicast(jc, "unsigned")) << listing;
-  EXPECT_GE(dropped(listing, "output"), out.unicast(jc, "unsigned", {"10.78.0.2" + p})) << listing;
+  EXPECT_GE(dropped(listing, "output"), refused_at_send) << listing;
 }
 
 }  // namespace

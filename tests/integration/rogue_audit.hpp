@@ -13,6 +13,7 @@
 // unicast only where a subscriber of that channel takes it.
 
 #include <gtest/gtest.h>
+#include <sched.h>
 #include <sys/types.h>
 #include <unistd.h>
 
@@ -158,6 +159,32 @@ inline int64_t udp_drops(pid_t owner, int port, pid_t ns_pid) {
   }
   return drops;
 }
+
+//! The calling thread (and the threads it starts, e.g. LCM's receive thread) under SCHED_FIFO
+//! while this lives: the test's auditing node must keep up with the bus like the services, which
+//! run under SCHED_FIFO 20, or LCM drops what its 30-message subscription queue cannot hold and
+//! the counts come out short on a loaded machine. Children it spawns start at normal priority
+//! (SCHED_RESET_ON_FORK). Without the privilege it changes nothing.
+class RealtimeThread {
+ public:
+  //! Below the services' control loops (20) and the firmware simulator (10) [-].
+  static constexpr int kPriority = 5;
+  RealtimeThread() {
+    sched_param p{};
+    p.sched_priority = kPriority;
+    active_ = sched_setscheduler(0, SCHED_FIFO | SCHED_RESET_ON_FORK, &p) == 0;
+  }
+  ~RealtimeThread() {
+    if (!active_) return;
+    sched_param p{};
+    sched_setscheduler(0, SCHED_OTHER, &p);
+  }
+  RealtimeThread(const RealtimeThread&) = delete;
+  RealtimeThread& operator=(const RealtimeThread&) = delete;
+
+ private:
+  bool active_ = false;
+};
 
 //! The last heartbeat of one service, as a key holder received it.
 struct HeartbeatSeen {

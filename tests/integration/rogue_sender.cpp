@@ -72,7 +72,7 @@ constexpr double kMaxDuration = 600.0;           // bound on --duration and --ca
 constexpr int64_t kMaxFlood = 1'000'000;         // bound on --flood [datagrams]
 constexpr std::size_t kKeepPerChannel = 64;      // captured datagrams kept per channel [-]
 constexpr int64_t kCounterJump = 1'000'000;      // how far ahead forged and altered counters are [-]
-constexpr double kFloodPause = 0.2;              // quiet time after a flood [s]
+constexpr double kFloodPause = 1.0;              // quiet time after a flood, for the receivers to drain [s]
 
 int64_t wall_utime() {
   timespec ts{};

@@ -201,6 +201,7 @@ class TrustedBus : public testing::Test {
     EXPECT_TRUE(audit_->applied_writers().count(controller)) << "the arm applied no command of the controller";
   }
 
+  RealtimeThread realtime_;  // before the node: LCM's receive thread inherits it
   TempDir dir_{"trusted-bus"};
   std::string url_;
   int port_ = 0;

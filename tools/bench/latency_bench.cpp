@@ -16,6 +16,7 @@
 // the end of the window. Before them, the per-message cost of sign and check (auth_cost.hpp).
 // --render and --update-doc turn a run's JSON into the figures of docs/benchmarks.md.
 
+#include <sched.h>
 #include <signal.h>
 #include <unistd.h>
 
@@ -532,9 +533,10 @@ std::string render_markdown(const json& out, const std::string& json_path) {
      << " at the end. " << fixed(settings["rate_hz"], 0) << " Hz states, " << fixed(settings["latency_duration_s"], 0)
      << " s per latency case, " << settings.value("rounds", 1) << " round(s), "
      << fixed(settings["overrun_duration_s"], 0) << " s overrun run, "
-     << (settings.value("fifo_priority", 0) > 0 ? "SCHED_FIFO " + std::to_string(settings.value("fifo_priority", 0))
-                                                : std::string("no real-time priority"))
-     << "; key fingerprint " << out.value("key_fingerprint", std::string("?")) << ".\n\n";
+     << "echo and controller "
+     << (settings.value("fifo_priority", 0) > 0 ? "under SCHED_FIFO " + std::to_string(settings.value("fifo_priority", 0))
+                                                : std::string("at normal priority"))
+     << ", the bench's threads " << machine.value("bench_scheduling", std::string("normal")) << "; key fingerprint " << out.value("key_fingerprint", std::string("?")) << ".\n\n";
 
   md << "### Authentication cost per message\n\n";
   const json& cost = out["auth_cost"];
@@ -666,6 +668,16 @@ json read_json(const std::string& path) {
   }
 }
 
+//! This process's scheduling: "normal", or "SCHED_FIFO <priority>" when started under chrt -f.
+std::string scheduling() {
+  const int policy = sched_getscheduler(0);
+  sched_param param{};
+  sched_getparam(0, &param);
+  if (policy == SCHED_FIFO) return "SCHED_FIFO " + std::to_string(param.sched_priority);
+  if (policy == SCHED_RR) return "SCHED_RR " + std::to_string(param.sched_priority);
+  return "normal";
+}
+
 std::string utc_now() {
   const std::time_t t = std::time(nullptr);
   std::tm tm{};
@@ -790,7 +802,9 @@ int run(int argc, char** argv) {
         {"url", settings.url},
         {"log_dir", settings.log_dir}}},
       {"machine",
-       {{"hardware_concurrency", std::thread::hardware_concurrency()}, {"load_average_at_start", load_average()}}},
+       {{"hardware_concurrency", std::thread::hardware_concurrency()},
+        {"load_average_at_start", load_average()},
+        {"bench_scheduling", scheduling()}}},
       {"auth_cost", json::object()},
       {"latency", json::object()},
       {"ratios", json::object()},

@@ -52,12 +52,13 @@ using service::Verdict;
 
 constexpr const char* kDebianLibfaketime = "/usr/lib/x86_64-linux-gnu/faketime/libfaketime.so.1";
 constexpr const char* kOperator = "chaos-operator";
-constexpr double kReadyTimeout = 20.0;      // each service must be ready within this of its start [s]
-constexpr double kSettle = 1.0;             // after an episode or a restart, before the operator acts [s]
-constexpr double kClearRetry = 1.0;         // between two clears the monitor refused [s]
-constexpr double kClearTimeout = 3.0;       // `trocar safety clear --timeout` [s]
-constexpr double kWriterSilence = 1.2;      // a replaced writer is silent this long first: ChannelAuth's 1 s live window [s]
-constexpr double kRecoveryWindow = 30.0;    // the arm must move within this of an accepted clear [s]
+constexpr double kReadyTimeout = 20.0;  // each service must be ready within this of its start [s]
+constexpr double kSettle = 1.0;         // after an episode or a restart, before the operator acts [s]
+constexpr double kClearRetry = 1.0;     // between two clears the monitor refused [s]
+constexpr double kClearTimeout = 3.0;   // `trocar safety clear --timeout` [s]
+constexpr double kWriterSilence =
+    1.2;  // a replaced writer is silent this long first: ChannelAuth's 1 s live window [s]
+constexpr double kRecoveryWindow = 30.0;  // the arm must move within this of an accepted clear [s]
 constexpr double kMotion = 0.2 * 3.14159265358979323846 / 180.0;  // "moved": a joint this far from where it stood [rad]
 constexpr double kWindDown = 25.0;          // after the duration: time left to recover the last stop [s]
 constexpr double kPassTimeout = 300.0;      // --passes: one pass may take this long at most [s]
@@ -130,7 +131,7 @@ class FaketimeFile {
 //! One fault episode in progress.
 struct Episode {
   FaultKind kind = FaultKind::kKill;
-  std::string target;           // service (kill, stop-cont, clock-step)
+  std::string target;  // service (kill, stop-cont, clock-step)
   Direction direction = Direction::kAtoB;
   bool both = false;            // datagram faults: both directions
   double start = 0.0;           // campaign time [s]
@@ -205,7 +206,7 @@ class Campaign {
   int64_t start_ns_ = 0;
 
   // Set-up.
-  std::vector<FaultKind> kinds_;    // drawn at random
+  std::vector<FaultKind> kinds_;  // drawn at random
   bool fixed_steps_ = false;
   bool split_ = false;
   bool firmware_ = false;
@@ -245,16 +246,22 @@ class Campaign {
   // is still inserted the operator withdraws it under RCM (announcing itself as the writer of the
   // planner's channels, then a clear) and the controller is replaced once more; then a new planner.
   enum class Restart : int8_t {
-    kNone, kStopping, kSilence, kController, kAnnounce, kWithdraw, kPlanner
+    kNone,
+    kStopping,
+    kSilence,
+    kController,
+    kAnnounce,
+    kWithdraw,
+    kPlanner
   } restart_ = Restart::kNone;
   double restart_since_ = 0.0;
-  bool withdrawn_ = false;        // this restart withdrew the tool already
-  bool withdraw_done_ = false;    // the tool is out: HOLD requested
+  bool withdrawn_ = false;      // this restart withdrew the tool already
+  bool withdraw_done_ = false;  // the tool is out: HOLD requested
   double next_operator_publish_ = 0.0;
   double next_rcm_request_ = 0.0;
-  incision_t incision_{};         // the planner's last incision, re-published while no planner runs
+  incision_t incision_{};  // the planner's last incision, re-published while no planner runs
   bool have_incision_ = false;
-  int8_t controller_mode_ = -1;   // rcm_status_t.mode
+  int8_t controller_mode_ = -1;  // rcm_status_t.mode
   int64_t request_seq_ = 0, motion_seq_ = 0, incision_seq_ = 0;
   std::unique_ptr<Kinematics> kinematics_;
   std::optional<Ring> ring_;
@@ -271,13 +278,14 @@ class Campaign {
   double last_clear_end_ = -100.0;
   std::optional<double> recovery_since_;  // an accepted clear waits for motion
   std::vector<double> recovery_positions_;
-  double faults_end_ = 0.0;               // no new episode after this (campaign time) [s]
+  double faults_end_ = 0.0;  // no new episode after this (campaign time) [s]
   bool winding_down_ = false;
 };
 
 void Campaign::note(const std::string& kind, const std::string& text) {
   out_ << "[" << std::setw(7) << fixed(t(), 1) << " s] " << text << "\n" << std::flush;
-  if (events_.size() < kMaxEvents) events_.push_back({{"t", std::round(t() * 1000.0) / 1000.0}, {"kind", kind}, {"what", text}});
+  if (events_.size() < kMaxEvents)
+    events_.push_back({{"t", std::round(t() * 1000.0) / 1000.0}, {"kind", kind}, {"what", text}});
 }
 
 const std::string& Campaign::arm_name() const {
@@ -371,8 +379,8 @@ void Campaign::setup() {
     const std::string path = (run_dir_ / ("faketime-" + name + ".txt")).string();
     faketime_[name] = std::make_unique<FaketimeFile>(path);
     // A real wall-clock step never moves CLOCK_MONOTONIC: libfaketime leaves it alone.
-    config.service_env[name] = {"LD_PRELOAD=" + libfaketime, "FAKETIME_TIMESTAMP_FILE=" + path,
-                                "FAKETIME_NO_CACHE=1", "FAKETIME_DONT_FAKE_MONOTONIC=1"};
+    config.service_env[name] = {"LD_PRELOAD=" + libfaketime, "FAKETIME_TIMESTAMP_FILE=" + path, "FAKETIME_NO_CACHE=1",
+                                "FAKETIME_DONT_FAKE_MONOTONIC=1"};
     r.faketime.push_back(name);
   }
   system_ = launch::describe_system(config);
@@ -430,16 +438,18 @@ void Campaign::subscribe() {
     }
     return v;
   });
-  node_a_->subscribe<bridge_status_t>(channel::kBridgeStatus, [this](const bridge_status_t& m, const MessageInfo& info) {
-    const Verdict v = service::check_bridge_status(m);
-    if (v.ok()) bridge_ = {true, m.stop_latched != 0, m.stop_cause, m.stop_reason, info.recv_time};
-    return v;
-  });
-  node_a_->subscribe<scenario_status_t>(channel::kScenarioStatus, [this](const scenario_status_t& m, const MessageInfo&) {
-    const Verdict v = service::check_scenario_status(m);
-    if (v.ok() && observer_) observer_->add_scenario_status(m);
-    return v;
-  });
+  node_a_->subscribe<bridge_status_t>(
+      channel::kBridgeStatus, [this](const bridge_status_t& m, const MessageInfo& info) {
+        const Verdict v = service::check_bridge_status(m);
+        if (v.ok()) bridge_ = {true, m.stop_latched != 0, m.stop_cause, m.stop_reason, info.recv_time};
+        return v;
+      });
+  node_a_->subscribe<scenario_status_t>(channel::kScenarioStatus,
+                                        [this](const scenario_status_t& m, const MessageInfo&) {
+                                          const Verdict v = service::check_scenario_status(m);
+                                          if (v.ok() && observer_) observer_->add_scenario_status(m);
+                                          return v;
+                                        });
   node_a_->subscribe<incision_t>(channel::kIncision, [this](const incision_t& m, const MessageInfo& info) {
     const Verdict v = service::check_incision(m);
     if (!v.ok() || info.writer == node_a_->writer()) return v;  // the operator's own copy
@@ -449,17 +459,22 @@ void Campaign::subscribe() {
     return v;
   });
   // What the services under libfaketime say the time is: their heartbeats' utime against this
-  // process's wall clock (the steps really reached them).
-  node_a_->subscribe<heartbeat_t>(channel::kHeartbeat, [this](const heartbeat_t& m, const MessageInfo&) {
-    const Verdict v = service::check_heartbeat(m);
-    if (!v.ok() || faketime_.count(m.service) == 0) return v;
-    std::vector<double>& seen = report_->clock_offsets_seen[m.service];
-    const double offset = 1e-6 * static_cast<double>(m.utime - clock_.wall_utime());
-    if (seen.empty() || std::abs(offset - seen.back()) > kOffsetResolution) {
-      seen.push_back(std::round(offset * 1000.0) / 1000.0);
-    }
-    return v;
-  });
+  // process's wall clock (the steps really reached them), each heard on its own bus (the relay's
+  // delays would show as offsets).
+  auto clock_seen = [this](bool arm_bus) {
+    return [this, arm_bus](const heartbeat_t& m, const MessageInfo&) {
+      const Verdict v = service::check_heartbeat(m);
+      if (!v.ok() || faketime_.count(m.service) == 0 || (split_ && (m.service == arm_name()) != arm_bus)) return v;
+      std::vector<double>& seen = report_->clock_offsets_seen[m.service];
+      const double offset = 1e-6 * static_cast<double>(m.utime - clock_.wall_utime());
+      if (seen.empty() || std::abs(offset - seen.back()) > kOffsetResolution) {
+        seen.push_back(std::round(offset * 1000.0) / 1000.0 + 0.0);  // + 0.0: no "-0"
+      }
+      return v;
+    };
+  };
+  node_a_->subscribe<heartbeat_t>(channel::kHeartbeat, clock_seen(false));
+  if (split_) node_b_->subscribe<heartbeat_t>(channel::kHeartbeat, clock_seen(true));
   // The arm as it moved: on its own bus, before the relay.
   service::LcmNode& arm_bus = split_ ? *node_b_ : *node_a_;
   arm_bus.subscribe<joint_state_t>(channel::kJointState, [this](const joint_state_t& m, const MessageInfo& info) {
@@ -563,7 +578,8 @@ void Campaign::track_latch() {
   // Recovery: an accepted clear, then the arm moves again.
   if (recovery_since_ && !latched && !positions_.empty() && positions_.size() == recovery_positions_.size()) {
     double moved = 0.0;
-    for (std::size_t i = 0; i < positions_.size(); ++i) moved = std::max(moved, std::abs(positions_[i] - recovery_positions_[i]));
+    for (std::size_t i = 0; i < positions_.size(); ++i)
+      moved = std::max(moved, std::abs(positions_[i] - recovery_positions_[i]));
     if (moved > kMotion) {
       ++report_->recoveries;
       note("recovery", "motion resumed " + fixed(t() - *recovery_since_, 2) + " s after the accepted clear");
@@ -697,8 +713,9 @@ void Campaign::advance_pass_restart() {
     case Restart::kWithdraw:
       withdraw();
       if (!withdraw_done_ && t() - restart_since_ < kWithdrawTimeout) return;
-      if (!withdraw_done_) report_->errors.push_back("the operator could not withdraw the tool within " +
-                                                     fixed(kWithdrawTimeout, 0) + " s");
+      if (!withdraw_done_)
+        report_->errors.push_back("the operator could not withdraw the tool within " + fixed(kWithdrawTimeout, 0) +
+                                  " s");
       if (t() - restart_since_ < 0.3 && withdraw_done_) return;
       // The new planner needs a controller that never heard the operator on its channels.
       withdrawn_ = true;
@@ -829,16 +846,20 @@ void Campaign::operate() {
     return;
   }
   // While a pass restarts, the operator clears once the new controller runs (before the planner).
-  const bool operator_drives = restart_ == Restart::kAnnounce || restart_ == Restart::kWithdraw ||
-                               (restart_ == Restart::kController && !latched_ && service_ready(launch::kControllerName));
+  const bool operator_drives =
+      restart_ == Restart::kAnnounce || restart_ == Restart::kWithdraw ||
+      (restart_ == Restart::kController && !latched_ && service_ready(launch::kControllerName));
   if (!(latched_ || stop_pending_clear_) || episode_ || (restart_ != Restart::kNone && !operator_drives)) return;
   if (t() - quiet_since_ < kSettle || t() - last_clear_end_ < kClearRetry) return;
   // A service restarting: its cause is not gone yet (no planner while the operator drives).
   if (!everything_ready(operator_drives)) return;
   launch::SpawnOptions spawn;
   spawn.executable = trocar_exe_;
-  spawn.args = {"safety", "clear", "--lcm-url", url_a_, "--timeout", fixed(kClearTimeout, 1), "--who", kOperator,
-                "--reason", "chaos campaign seed " + std::to_string(o_.seed) + ": " + latch_cause()};
+  spawn.args = {"safety",    "clear",
+                "--lcm-url", url_a_,
+                "--timeout", fixed(kClearTimeout, 1),
+                "--who",     kOperator,
+                "--reason",  "chaos campaign seed " + std::to_string(o_.seed) + ": " + latch_cause()};
   spawn.log_path = (run_dir_ / "logs" / ("clear-" + std::to_string(report_->clears_sent + 1) + ".log")).string();
   spawn.group = launch::ProcessGroup::kOwnGroup;
   spawn.die_with_parent = true;
@@ -913,7 +934,10 @@ void Campaign::begin_episode() {
       for (Direction d : {Direction::kAtoB, Direction::kBtoA}) {
         if (e.both || d == e.direction) relay_->set_faults(d, e.datagram);
       }
-      note(to_string(e.kind), what + (e.both ? " both ways" : e.direction == Direction::kAtoB ? " to the arm" : " from the arm") +
+      note(to_string(e.kind), what +
+                                  (e.both                            ? " both ways"
+                                   : e.direction == Direction::kAtoB ? " to the arm"
+                                                                     : " from the arm") +
                                   " for " + fixed(e.end - e.start, 2) + " s");
       break;
     }
@@ -1145,9 +1169,9 @@ int Campaign::run(ChaosReport& report) {
   if (relay_) {
     const DatagramCounts c = relay_->total();
     const std::pair<FaultKind, int64_t> per_kind[] = {{FaultKind::kLoss, c.lost},
-                                                       {FaultKind::kDuplicate, c.duplicated},
-                                                       {FaultKind::kReorder, c.reordered},
-                                                       {FaultKind::kDelay, c.delayed}};
+                                                      {FaultKind::kDuplicate, c.duplicated},
+                                                      {FaultKind::kReorder, c.reordered},
+                                                      {FaultKind::kDelay, c.delayed}};
     for (const auto& [kind, n] : per_kind) {
       if (n > 0) report.faults[to_string(kind)] = n;
     }
@@ -1210,8 +1234,8 @@ int run_chaos(const ChaosOptions& options, std::ostream& out, ChaosReport* repor
   const int code = campaign.run(r);
   out << "\n" << report_markdown(r) << "\nreport: " << r.json_path << "\n";
   if (!options.report_md.empty()) {
-    char label[96];
-    std::snprintf(label, sizeof label, "%s seed %llu", r.arm_backend.c_str(), static_cast<unsigned long long>(r.seed));
+    const std::string label =
+        !options.report_label.empty() ? options.report_label : r.arm_backend + " seed " + std::to_string(r.seed);
     write_markdown_block(options.report_md, label, report_markdown(r));
     out << "figures written into " << options.report_md << "\n";
   }

@@ -36,7 +36,8 @@ ChaosCommand::ChaosCommand(CLI::App& app, const char* source_dir) : impl_(std::m
   CLI::App* c = m.command;
   c->add_option("--seed", o.seed, "seed of every random choice")->required();
   m.duration = c->add_option("--duration", o.duration, "inject faults for this long [s] (default 60, 0 with --passes)");
-  c->add_option("--passes", o.passes, "end once this many scenario passes ended and --duration passed (0 = by --duration only)")
+  c->add_option("--passes", o.passes,
+                "end once this many scenario passes ended and --duration passed (0 = by --duration only)")
       ->capture_default_str();
   c->add_option_function<std::string>(
        "--arm-backend", [&o](const std::string& v) { o.system.backend = launch::parse_arm_backend(v); },
@@ -79,7 +80,8 @@ int ChaosCommand::run(int argc, char** argv, std::ostream& out) {
       o.faults.push_back(parse_fault_kind(f));
     }
   }
-  if (o.no_faults && !o.faults.empty()) throw ConfigError("chaos: --faults none with other kinds: expected one or the other");
+  if (o.no_faults && !o.faults.empty())
+    throw ConfigError("chaos: --faults none with other kinds: expected one or the other");
   std::stringstream services(m.faketime);
   for (std::string s; std::getline(services, s, ',');) {
     if (!s.empty()) o.faketime.push_back(s);
@@ -94,13 +96,23 @@ int ChaosCommand::run(int argc, char** argv, std::ostream& out) {
       throw InvalidArgument("chaos: --clock-steps value '" + s + "': expected a number of seconds");
     }
   }
-  std::ostringstream command;
+  // The report's label: the command without where it writes, so that a rerun replaces its block.
+  std::ostringstream command, label;
   command << "trocar";
+  label << "trocar";
   for (int i = 1; i < argc; ++i) {
     const std::string arg = argv[i];
-    command << " " << (arg.find_first_of(" \t'\"") == std::string::npos ? arg : "'" + arg + "'");
+    const std::string quoted = arg.find_first_of(" \t'\"") == std::string::npos ? arg : "'" + arg + "'";
+    command << " " << quoted;
+    const bool where = arg == "--out" || arg == "--report-md";
+    if (where && i + 1 < argc) {
+      command << " " << argv[++i];
+    } else if (arg.rfind("--out=", 0) != 0 && arg.rfind("--report-md=", 0) != 0) {
+      label << " " << quoted;
+    }
   }
   o.command_line = command.str();
+  o.report_label = label.str();
   return run_chaos(o, out);
 }
 

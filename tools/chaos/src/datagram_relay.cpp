@@ -25,9 +25,7 @@ constexpr int kSocketBuffer = 4 << 20;    // receive buffer: the relay must not 
 
 int64_t now_us() { return service::monotonic_ns() / 1000; }
 
-[[noreturn]] void fail(const std::string& what) {
-  throw Error("chaos relay: " + what + ": " + std::strerror(errno));
-}
+[[noreturn]] void fail(const std::string& what) { throw Error("chaos relay: " + what + ": " + std::strerror(errno)); }
 
 int receive_socket(const UdpmAddress& bus) {
   const int fd = ::socket(AF_INET, SOCK_DGRAM | SOCK_CLOEXEC | SOCK_NONBLOCK, 0);
@@ -97,8 +95,8 @@ struct DatagramRelay::Impl {
   uint16_t send_port = 0;  // network order: datagrams from it are the relay's own
   std::array<sockaddr_in, 2> destination{};
   std::mt19937_64 random;
-  std::deque<Pending> delayed;              // sorted by due time
-  std::array<std::vector<uint8_t>, 2> held; // per direction, empty = none
+  std::deque<Pending> delayed;               // sorted by due time
+  std::array<std::vector<uint8_t>, 2> held;  // per direction, empty = none
   std::array<int64_t, 2> held_since{0, 0};
   std::vector<std::string> spared;
 
@@ -202,8 +200,9 @@ void DatagramRelay::run() {
     if (s.spared.empty() || size < 9 || std::memcmp(data, "LC02", 4) != 0) return false;
     const auto* name = reinterpret_cast<const char*>(data + 8);
     const std::size_t length = strnlen(name, size - 8);
-    return std::any_of(s.spared.begin(), s.spared.end(),
-                       [&](const std::string& c) { return c.size() == length && c.compare(0, length, name, length) == 0; });
+    return std::any_of(s.spared.begin(), s.spared.end(), [&](const std::string& c) {
+      return c.size() == length && c.compare(0, length, name, length) == 0;
+    });
   };
   auto handle = [&](std::size_t from, const uint8_t* data, std::size_t size, int64_t now) {
     count(from, &DatagramCounts::received);
@@ -266,7 +265,7 @@ void DatagramRelay::run() {
           socklen_t length = sizeof source;
           const ssize_t got = ::recvfrom(s.receive[from], buffer.data(), buffer.size(), MSG_DONTWAIT,
                                          reinterpret_cast<sockaddr*>(&source), &length);
-          if (got < 0) break;  // EAGAIN: drained
+          if (got < 0) break;                            // EAGAIN: drained
           if (source.sin_port == s.send_port) continue;  // the relay's own copy on this bus
           handle(from, buffer.data(), static_cast<std::size_t>(got), now_us());
         }

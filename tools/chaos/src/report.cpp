@@ -1,6 +1,8 @@
 // chaos.json and the Markdown figures of a campaign (campaign.hpp).
 #include <nlohmann/json.hpp>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <sstream>
@@ -18,8 +20,8 @@ std::string fixed(double value, int decimals) {
 }
 
 nlohmann::json counts_json(const DatagramCounts& c) {
-  return {{"received", c.received}, {"forwarded", c.forwarded}, {"lost", c.lost},      {"duplicated", c.duplicated},
-          {"reordered", c.reordered}, {"delayed", c.delayed},   {"spared", c.spared}};
+  return {{"received", c.received},   {"forwarded", c.forwarded}, {"lost", c.lost},    {"duplicated", c.duplicated},
+          {"reordered", c.reordered}, {"delayed", c.delayed},     {"spared", c.spared}};
 }
 
 }  // namespace
@@ -47,8 +49,10 @@ std::string report_json(const ChaosReport& r) {
   doc["unrecovered"] = r.unrecovered;
   doc["restarts"] = r.restarts;
   doc["datagrams"] = counts_json(r.datagrams);
-  doc["serial_bytes"] = {{"forwarded", r.serial.forwarded}, {"flipped", r.serial.flipped},
-                         {"dropped", r.serial.dropped},     {"cut", r.serial.cut},
+  doc["serial_bytes"] = {{"forwarded", r.serial.forwarded},
+                         {"flipped", r.serial.flipped},
+                         {"dropped", r.serial.dropped},
+                         {"cut", r.serial.cut},
                          {"unplugs", r.serial.unplugs}};
   nlohmann::json passes = nlohmann::json::array();
   for (const PassResult& p : r.passes) {
@@ -111,6 +115,21 @@ std::string report_markdown(const ChaosReport& r) {
      << "(clear accepted, then the arm moved): " << r.recoveries << "; still stopped at the end: " << r.unrecovered
      << "\n- service restarts: " << r.restarts << "; scenario passes: " << r.passes.size() << " (" << done
      << " done), RCM runs completed: " << runs << "\n";
+  double max_rcm = 0.0;
+  for (const PassResult& p : r.passes) max_rcm = std::max(max_rcm, p.max_rcm_error);
+  if (runs > 0) md << "- largest max|x_c| of the completed RCM runs: " << fixed(1e3 * max_rcm, 3) << " mm\n";
+  for (const auto& [service, offsets] : r.clock_offsets_seen) {
+    md << "- " << service << " under libfaketime; its heartbeats' clock offset went";
+    for (double o : offsets) {
+      md << " ";
+      if (std::abs(o) < 0.005) {
+        md << "0";
+      } else {
+        md << (o > 0.0 ? "+" : "") << fixed(o, 2);
+      }
+    }
+    md << " s\n";
+  }
   if (r.split_buses) {
     md << "- datagrams through the relay: " << r.datagrams.received << " (" << r.datagrams.spared
        << " of the operator's channel spared)\n";

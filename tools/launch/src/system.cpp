@@ -131,7 +131,8 @@ SystemDescription describe_system(const SystemConfig& config) {
     system.services.push_back(std::move(sim));
     // The bridge publishes the joint state from the pulses the firmware reports applying.
     add(kBridgeName, "trocar-bridge",
-        {"--port", config.bridge_port.empty() ? pty : absolute(config.bridge_port), "--transport", "termios", "--auto-arm", "--arm", system.arm_path, "--calibration",
+        {"--port", config.bridge_port.empty() ? pty : absolute(config.bridge_port), "--transport", "termios",
+         "--auto-arm", "--arm", system.arm_path, "--calibration",
          absolute(config.calibration), "--initial-rad", start},
         priority, Readiness::kJointState);
   } else {

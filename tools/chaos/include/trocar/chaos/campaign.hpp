@@ -25,15 +25,15 @@ namespace trocar::chaos {
 
 //! What a fault episode does.
 enum class FaultKind : int8_t {
-  kKill,        //!< kill -9 of a service, then its restart (a new writer)
-  kStopCont,    //!< SIGSTOP of a service, SIGCONT after a while
-  kLoss,        //!< datagrams between the buses dropped
-  kDuplicate,   //!< datagrams sent twice
-  kReorder,     //!< datagrams held back behind the next one
-  kDelay,       //!< datagrams sent late (by unequal delays: reordered too)
-  kClockStep,   //!< a service's wall clock stepped (libfaketime's timestamp file)
-  kLineNoise,   //!< bits flipped and bytes dropped on the bridge's serial line
-  kUnplug,      //!< the bridge's serial line pulled and plugged back in
+  kKill,       //!< kill -9 of a service, then its restart (a new writer)
+  kStopCont,   //!< SIGSTOP of a service, SIGCONT after a while
+  kLoss,       //!< datagrams between the buses dropped
+  kDuplicate,  //!< datagrams sent twice
+  kReorder,    //!< datagrams held back behind the next one
+  kDelay,      //!< datagrams sent late (by unequal delays: reordered too)
+  kClockStep,  //!< a service's wall clock stepped (libfaketime's timestamp file)
+  kLineNoise,  //!< bits flipped and bytes dropped on the bridge's serial line
+  kUnplug,     //!< the bridge's serial line pulled and plugged back in
 };
 //! Number of FaultKind values.
 inline constexpr std::size_t kFaultKinds = 9;
@@ -50,34 +50,35 @@ bool is_serial_fault(FaultKind kind);
 
 //! What `trocar chaos` runs.
 struct ChaosOptions {
-  uint64_t seed = 1;         //!< seeds every random choice (episodes, targets, datagram decisions)
-  double duration = 60.0;    //!< inject faults for this long [s] (0 with passes > 0: until those passes ended)
-  int passes = 0;            //!< > 0: end once this many scenario passes ended (and duration passed)
-  launch::SystemConfig system;           //!< scenario, arm backend, bin dir (the tool sets buses, recording, planner)
-  std::string out_dir = "build/chaos";   //!< chaos.json, recordings, pass summaries, run/ (logs) go here
-  std::string report_md;                 //!< non-empty: write the figures into this Markdown file (a block of its own)
+  uint64_t seed = 1;            //!< seeds every random choice (episodes, targets, datagram decisions)
+  double duration = 60.0;       //!< inject faults for this long [s] (0 with passes > 0: until those passes ended)
+  int passes = 0;               //!< > 0: end once this many scenario passes ended (and duration passed)
+  launch::SystemConfig system;  //!< scenario, arm backend, bin dir (the tool sets buses, recording, planner)
+  std::string out_dir = "build/chaos";  //!< chaos.json, recordings, pass summaries, run/ (logs) go here
+  std::string report_md;                //!< non-empty: write the figures into this Markdown file (a block of its own)
   //! Kinds to inject; empty = every kind the backend supports (line-noise and unplug need firmware-sim).
   std::vector<FaultKind> faults;
-  bool no_faults = false;                //!< a clean run: no fault at all (`--faults none`)
+  bool no_faults = false;  //!< a clean run: no fault at all (`--faults none`)
   //! Services started under libfaketime, each with its own timestamp file; empty = with clock-step
   //! faults every LCM service of the system, else none.
   std::vector<std::string> faketime;
   //! Fixed wall-clock steps [s], one 1 s into each RCM move in turn, on every faketime service,
   //! instead of clock steps drawn from the seed.
   std::vector<double> clock_steps;
-  std::string libfaketime;               //!< libfaketime.so.1, empty = Debian's
-  std::string command_line;              //!< how the tool was called (written into the report)
+  std::string libfaketime;   //!< libfaketime.so.1, empty = Debian's
+  std::string command_line;  //!< how the tool was called (written into the report)
+  std::string report_label;  //!< names its block in report_md, empty = "<backend> seed <N>"
 };
 
 //! One scenario pass (one planner) as observed.
 struct PassResult {
-  int index = 0;                 //!< 1-based
-  std::string outcome;           //!< "done", "aborted", "failed", or "running" when the campaign ended first
-  std::string detail;            //!< the planner's last detail
-  std::string summary_path;      //!< summary.json of this pass (figures from the measured joint states)
-  int runs_done = 0;             //!< RCM runs (moves of scenario runs) that ended "done" [count]
-  double max_rcm_error = 0.0;    //!< largest max|x_c| of those runs [m]
-  int safety_stops = 0;          //!< stops the pass saw [count]
+  int index = 0;               //!< 1-based
+  std::string outcome;         //!< "done", "aborted", "failed", or "running" when the campaign ended first
+  std::string detail;          //!< the planner's last detail
+  std::string summary_path;    //!< summary.json of this pass (figures from the measured joint states)
+  int runs_done = 0;           //!< RCM runs (moves of scenario runs) that ended "done" [count]
+  double max_rcm_error = 0.0;  //!< largest max|x_c| of those runs [m]
+  int safety_stops = 0;        //!< stops the pass saw [count]
 };
 
 //! `trocar log check` on one recording.
@@ -92,36 +93,36 @@ struct RecordingCheck {
 
 //! Everything the campaign did and saw.
 struct ChaosReport {
-  std::string command;                         //!< ChaosOptions::command_line
+  std::string command;  //!< ChaosOptions::command_line
   uint64_t seed = 0;
-  double duration = 0.0;                       //!< asked [s]
-  double elapsed = 0.0;                        //!< from the first service's start to the end of the checks [s]
-  std::string arm_backend;                     //!< "sim" or "firmware-sim"
-  bool split_buses = false;                    //!< the arm on bus B behind the datagram relay
-  std::vector<std::string> faketime;           //!< services under libfaketime
-  std::map<std::string, int64_t> faults;       //!< faults by kind (to_string names), counted as fault_counting says
-  std::map<std::string, int64_t> episodes;     //!< episodes by kind
+  double duration = 0.0;                    //!< asked [s]
+  double elapsed = 0.0;                     //!< from the first service's start to the end of the checks [s]
+  std::string arm_backend;                  //!< "sim" or "firmware-sim"
+  bool split_buses = false;                 //!< the arm on bus B behind the datagram relay
+  std::vector<std::string> faketime;        //!< services under libfaketime
+  std::map<std::string, int64_t> faults;    //!< faults by kind (to_string names), counted as fault_counting says
+  std::map<std::string, int64_t> episodes;  //!< episodes by kind
   int64_t faults_total = 0;
-  std::map<std::string, int64_t> targets;      //!< kill / stop-cont / clock-step episodes per service
-  std::vector<double> clock_steps_applied;     //!< every wall-clock step made [s]
+  std::map<std::string, int64_t> targets;   //!< kill / stop-cont / clock-step episodes per service
+  std::vector<double> clock_steps_applied;  //!< every wall-clock step made [s]
   //! Per service under libfaketime, the offsets of its wall clock its heartbeats showed, in order
   //! (a new entry when it moved more than 50 ms) [s].
   std::map<std::string, std::vector<double>> clock_offsets_seen;
-  int stops_latched = 0;                       //!< times the system went from released to a latched stop
-  std::map<std::string, int> stop_causes;      //!< first cause named by each latch
-  int clears_sent = 0;                         //!< `trocar safety clear` runs
-  int clears_accepted = 0;                     //!< ... that exited 0 (monitor accepted, followers released)
-  int recoveries = 0;                          //!< accepted clears after which the arm moved again
-  int unrecovered = 0;                         //!< stops still latched (or not moving again) at the end
-  int restarts = 0;                            //!< service restarts (after kills, and new passes' planner and controller)
-  DatagramCounts datagrams;                    //!< what the relay did, both directions
-  SerialCounts serial;                         //!< what the serial relay did
+  int stops_latched = 0;                   //!< times the system went from released to a latched stop
+  std::map<std::string, int> stop_causes;  //!< first cause named by each latch
+  int clears_sent = 0;                     //!< `trocar safety clear` runs
+  int clears_accepted = 0;                 //!< ... that exited 0 (monitor accepted, followers released)
+  int recoveries = 0;                      //!< accepted clears after which the arm moved again
+  int unrecovered = 0;                     //!< stops still latched (or not moving again) at the end
+  int restarts = 0;                        //!< service restarts (after kills, and new passes' planner and controller)
+  DatagramCounts datagrams;                //!< what the relay did, both directions
+  SerialCounts serial;                     //!< what the serial relay did
   std::vector<PassResult> passes;
   std::vector<RecordingCheck> checks;
-  int violations = 0;                          //!< invariant violations over every recording (goal 0)
-  bool checked = false;                        //!< every recording was checked (exit 0 or 1)
-  std::vector<std::string> errors;             //!< what went wrong in the campaign itself
-  std::string json_path;                       //!< chaos.json
+  int violations = 0;               //!< invariant violations over every recording (goal 0)
+  bool checked = false;             //!< every recording was checked (exit 0 or 1)
+  std::vector<std::string> errors;  //!< what went wrong in the campaign itself
+  std::string json_path;            //!< chaos.json
 };
 
 //! How faults are counted (written into the report).

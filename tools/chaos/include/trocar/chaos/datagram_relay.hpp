@@ -25,12 +25,12 @@ enum class Direction : int8_t {
 
 //! Per-datagram fault probabilities of one direction, each in [0, 1].
 struct DatagramFaults {
-  double loss = 0.0;             //!< the datagram is dropped [-]
-  double duplicate = 0.0;        //!< it is sent twice [-]
-  double reorder = 0.0;          //!< it is held back and sent after the next datagram [-]
-  double delay = 0.0;            //!< it is sent late [-]
-  double delay_min = 0.005;      //!< shortest delay [s]
-  double delay_max = 0.030;      //!< longest delay (uniform in between; unequal delays reorder) [s]
+  double loss = 0.0;         //!< the datagram is dropped [-]
+  double duplicate = 0.0;    //!< it is sent twice [-]
+  double reorder = 0.0;      //!< it is held back and sent after the next datagram [-]
+  double delay = 0.0;        //!< it is sent late [-]
+  double delay_min = 0.005;  //!< shortest delay [s]
+  double delay_max = 0.030;  //!< longest delay (uniform in between; unequal delays reorder) [s]
 };
 
 //! What the relay did in one direction [datagrams].
