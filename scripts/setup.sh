@@ -8,6 +8,7 @@ packages=(
   libeigen3-dev libnlopt-cxx-dev libyaml-cpp-dev libcli11-dev libspdlog-dev libfmt-dev
   nlohmann-json3-dev liborocos-kdl-dev
   libsodium-dev faketime
+  iproute2 nftables  # multihost_test: network namespaces (ip netns) and the documented firewall rule (nft)
   liblcm-dev liblcm-bin liblcm-java libglib2.0-dev default-jdk-headless libjchart2d-java
   googletest libgtest-dev libgmock-dev libbenchmark-dev
   gcc-avr avr-libc arduino-mk arduino-core-avr simavr libsimavr-dev libelf-dev libserialport-dev

@@ -76,7 +76,8 @@ inline const std::map<std::string, std::vector<std::string>>& service_subscripti
       {"arm_sim", {channel::kJointCommand}},
       {"bridge", {channel::kJointCommand, channel::kSafety, channel::kSafetyCommand}},
       {"distance_monitor",
-       {channel::kJointState, channel::kIncision, channel::kSafetyCommand, channel::kJointCommand, channel::kHeartbeat}},
+       {channel::kJointState, channel::kIncision, channel::kSafetyCommand, channel::kJointCommand,
+        channel::kHeartbeat}},
       {"rcm_controller",
        {channel::kJointState, channel::kIncision, channel::kToolMotion, channel::kPlan, channel::kControllerRequest,
         channel::kSafety, channel::kSafetyCommand}},
@@ -101,11 +102,13 @@ struct RogueReport {
     return m[channel][reason].get<int64_t>();
   }
   //! Unicast datagrams on `channel` for `reason` sent to every destination in `to` (empty = all).
-  int64_t unicast(const std::string& channel, const std::string& reason, const std::vector<std::string>& to = {}) const {
+  int64_t unicast(const std::string& channel, const std::string& reason,
+                  const std::vector<std::string>& to = {}) const {
     int64_t n = 0;
     for (const auto& [dest, channels] : json["unicast"].items()) {
       if (!to.empty() && std::find(to.begin(), to.end(), dest) == to.end()) continue;
-      if (channels.contains(channel) && channels[channel].contains(reason)) n += channels[channel][reason].get<int64_t>();
+      if (channels.contains(channel) && channels[channel].contains(reason))
+        n += channels[channel][reason].get<int64_t>();
     }
     return n;
   }
@@ -200,15 +203,16 @@ struct HeartbeatSeen {
 class BusAudit {
  public:
   explicit BusAudit(service::LcmNode& node, const std::string& prefix = "") : node_(node), prefix_(prefix) {
-    node.subscribe<heartbeat_t>(prefix + channel::kHeartbeat, [this](const heartbeat_t& m, const service::MessageInfo& i) {
-      HeartbeatSeen& h = heartbeats_[m.service];
-      h.pid = m.pid;
-      h.writer = i.writer;
-      h.state = m.state;
-      h.rejections = m.rejections;
-      ++h.count;
-      return service::Verdict::accept();
-    });
+    node.subscribe<heartbeat_t>(prefix + channel::kHeartbeat,
+                                [this](const heartbeat_t& m, const service::MessageInfo& i) {
+                                  HeartbeatSeen& h = heartbeats_[m.service];
+                                  h.pid = m.pid;
+                                  h.writer = i.writer;
+                                  h.state = m.state;
+                                  h.rejections = m.rejections;
+                                  ++h.count;
+                                  return service::Verdict::accept();
+                                });
     node.subscribe<joint_state_t>(prefix + channel::kJointState,
                                   [this](const joint_state_t& m, const service::MessageInfo&) {
                                     on_state(m);
@@ -236,17 +240,19 @@ class BusAudit {
                                       });
   }
 
+  //! `other` is handled whenever this node is (e.g. the node of a ScenarioObserver).
+  void also_handle(service::LcmNode& other) { others_.push_back(&other); }
   //! Handles messages for `seconds` [s].
   void pump(double seconds) {
-    const int64_t until = service::monotonic_ns() + static_cast<int64_t>(seconds * 1e9);
-    while (service::monotonic_ns() < until) node_.handle_until(until);
+    pump_until([] { return false; }, seconds);
   }
   //! Handles messages until `done` holds or `seconds` [s] passed; returns done().
   template <typename F>
   bool pump_until(F done, double seconds) {
     const int64_t until = service::monotonic_ns() + static_cast<int64_t>(seconds * 1e9);
     while (!done() && service::monotonic_ns() < until) {
-      node_.handle_until(std::min(until, service::monotonic_ns() + 20'000'000));
+      node_.handle_until(std::min(until, service::monotonic_ns() + (others_.empty() ? 20'000'000 : 2'000'000)));
+      for (service::LcmNode* other : others_) other->handle_pending();
     }
     return done();
   }
@@ -316,6 +322,7 @@ class BusAudit {
   }
 
   service::LcmNode& node_;
+  std::vector<service::LcmNode*> others_;
   std::string prefix_;
   std::map<std::string, HeartbeatSeen> heartbeats_;
   std::set<int64_t> applied_writers_, command_writers_, safety_writers_;
@@ -338,8 +345,8 @@ class BusAudit {
 //! counter of the receiver's socket over the attack, printed with the figures.
 inline void expect_every_datagram_counted(const std::string& who, const RejectionTable& before,
                                           const RejectionTable& after, const std::vector<std::string>& channels,
-                                          const RogueReport& rogue, int64_t drops,
-                                          const RejectionTable& unicast = {}, const std::string& prefix = "") {
+                                          const RogueReport& rogue, int64_t drops, const RejectionTable& unicast = {},
+                                          const std::string& prefix = "") {
   SCOPED_TRACE(who);
   int64_t counted_total = 0, expected_total = 0, flood_counted = 0;
   const int64_t flood = rogue.kind("flood");
@@ -396,7 +403,8 @@ RecordingAudit audit_recording(const std::string& path, const service::BusKey& k
     auto it = auth.find(channel);
     if (it == auth.end()) {
       const bool many = channel == prefix + channel::kHeartbeat || channel == prefix + channel::kSafetyCommand;
-      it = auth.emplace(channel, service::ChannelAuth(many ? service::WriterPolicy::kMany : service::WriterPolicy::kSingle))
+      it = auth.emplace(channel,
+                        service::ChannelAuth(many ? service::WriterPolicy::kMany : service::WriterPolicy::kSingle))
                .first;
     }
     const service::AuthOutcome outcome = it->second.check(key, channel, event.data, event.size, event.utime);
@@ -408,7 +416,8 @@ RecordingAudit audit_recording(const std::string& path, const service::BusKey& k
     if (channel == prefix + channel::kJointCommand) out.command_writers.insert(outcome.tail.writer);
     if (channel == prefix + channel::kJointState) {
       joint_state_t state;
-      if (state.decode(event.data, 0, static_cast<int>(event.size)) >= 0) out.applied_writers.insert(state.command_writer);
+      if (state.decode(event.data, 0, static_cast<int>(event.size)) >= 0)
+        out.applied_writers.insert(state.command_writer);
     }
     on_accepted(channel, event.data, event.size);
   }

@@ -149,19 +149,19 @@ struct Options {
   std::string url;
   std::string prefix;
   uint64_t seed = 1;
-  double capture = 2.0;          // recording genuine datagrams before the attack [s]
-  double duration = 10.0;        // attack [s]
-  std::string key_file;          // a wrong key to sign with; empty = a random key of its own
-  std::string out;               // JSON here too
+  double capture = 2.0;    // recording genuine datagrams before the attack [s]
+  double duration = 10.0;  // attack [s]
+  std::string key_file;    // a wrong key to sign with; empty = a random key of its own
+  std::string out;         // JSON here too
   std::vector<std::string> modes = {"commands", "oks", "future", "replay"};
-  double command_period = 0.1;   // forged commands (each way) [s]
-  double ok_period = 0.9;        // forged OK verdicts, as in the issue [s]
-  double future_period = 0.5;    // future-dated messages [s]
-  int replays = 40;              // captured datagrams re-sent (each unchanged and altered) [-]
+  double command_period = 0.1;       // forged commands (each way) [s]
+  double ok_period = 0.9;            // forged OK verdicts, as in the issue [s]
+  double future_period = 0.5;        // future-dated messages [s]
+  int replays = 40;                  // captured datagrams re-sent (each unchanged and altered) [-]
   std::vector<std::string> unicast;  // ADDR or ADDR:PORT ("host" = this host's address)
-  double unicast_period = 0.1;   // unicast datagrams (a command and a verdict each) [s]
-  int64_t flood = 0;             // forged commands sent as fast as possible, mid-attack [-]
-  int joints = 6;                // num_joints of forged commands when no joint state was heard [-]
+  double unicast_period = 0.1;       // unicast datagrams (a command and a verdict each) [s]
+  int64_t flood = 0;                 // forged commands sent as fast as possible, mid-attack [-]
+  int joints = 6;                    // num_joints of forged commands when no joint state was heard [-]
 };
 
 //! What was sent, by kind, channel, destination and the refusal it must earn.
@@ -453,7 +453,9 @@ class Rogue {
   int64_t controller_writer() const { return capture_ ? capture_->controller_writer : 0; }
   int64_t monitor_writer() const { return capture_ ? capture_->monitor_writer : 0; }
 
-  void forged_commands() { three_ways(command_channel_, encode(command(wall_utime())), "command", controller_writer()); }
+  void forged_commands() {
+    three_ways(command_channel_, encode(command(wall_utime())), "command", controller_writer());
+  }
 
   void forged_oks() {
     three_ways(safety_channel_, encode(ok_verdict(wall_utime() + 1'000'000)), "ok", monitor_writer());
@@ -548,8 +550,9 @@ class Rogue {
 }  // namespace
 
 int main(int argc, char** argv) {
-  CLI::App app{"trocar_test_rogue: forged, future-dated, replayed, unicast and flooded LCM datagrams, without the "
-               "system key (test tool)"};
+  CLI::App app{
+      "trocar_test_rogue: forged, future-dated, replayed, unicast and flooded LCM datagrams, without the "
+      "system key (test tool)"};
   Options o;
   app.add_option("--lcm-url", o.url, "udpm URL of the bus to attack")->required();
   app.add_option("--channel-prefix", o.prefix, "prefix of the system's channel names");

@@ -142,6 +142,7 @@ class WriterFaults : public BusTest {
   }
   void on_heartbeat(const lcm::ReceiveBuffer*, const std::string&, const heartbeat_t* msg) {
     if (msg->service == "distance_monitor") monitor_heartbeat_ = msg->state;
+    if (msg->service == "arm_sim") arm_heartbeat_ = msg->state;
   }
 
   int64_t start_intruder();
@@ -169,6 +170,7 @@ class WriterFaults : public BusTest {
   int64_t controller_writer_ = 0;  //!< whose rcm_status_t is kept (0: anyone's)
   safety_t safety_{};
   std::string monitor_heartbeat_;
+  std::string arm_heartbeat_;
   std::set<int64_t> command_writers_;
   int64_t last_command_writer_ = 0;
   int64_t first_ = 0;  //!< the first controller's writer id
@@ -303,7 +305,8 @@ TEST_F(WriterFaults, ARestartedControllerIsALatchedStopUntilAnOperatorsClearAndN
   EXPECT_LT(motion_.largest, kStill) << "the arm moved before the TRACK request";
   request_turn("writer_test");
   EXPECT_TRUE(pump_until([this] { return motion_.largest > 2.0 * kDeg; }, 10.0))
-      << "the arm does not follow the restarted controller after the clear (mode " << int(status_.mode) << ")";
+      << "the arm does not follow the restarted controller after the clear (mode " << int(status_.mode)
+      << "); arm_sim: " << arm_heartbeat_;
 }
 
 }  // namespace

@@ -221,6 +221,9 @@ class Campaign {
   // Running.
   std::unique_ptr<launch::Supervisor> supervisor_;
   std::unique_ptr<service::LcmNode> node_a_, node_b_, observer_node_;
+  // The operator's hands on the planner's channels while no planner runs, a new writer each time
+  // (as a new `trocar teleop` would be): receivers never take back a writer that was replaced.
+  std::unique_ptr<service::LcmNode> operator_node_;
   std::unique_ptr<launch::BusWatch> watch_a_;
   std::unique_ptr<DatagramRelay> relay_;
   std::unique_ptr<SerialRelay> serial_;
@@ -452,7 +455,7 @@ void Campaign::subscribe() {
                                         });
   node_a_->subscribe<incision_t>(channel::kIncision, [this](const incision_t& m, const MessageInfo& info) {
     const Verdict v = service::check_incision(m);
-    if (!v.ok() || info.writer == node_a_->writer()) return v;  // the operator's own copy
+    if (!v.ok() || (operator_node_ && info.writer == operator_node_->writer())) return v;  // the operator's copy
     if (observer_) observer_->add_incision(m);
     incision_ = m;
     have_incision_ = true;
@@ -462,11 +465,12 @@ void Campaign::subscribe() {
   // process's wall clock (the steps really reached them), each heard on its own bus (the relay's
   // delays would show as offsets).
   auto clock_seen = [this](bool arm_bus) {
-    return [this, arm_bus](const heartbeat_t& m, const MessageInfo&) {
+    return [this, arm_bus](const heartbeat_t& m, const MessageInfo& info) {
       const Verdict v = service::check_heartbeat(m);
       if (!v.ok() || faketime_.count(m.service) == 0 || (split_ && (m.service == arm_name()) != arm_bus)) return v;
       std::vector<double>& seen = report_->clock_offsets_seen[m.service];
-      const double offset = 1e-6 * static_cast<double>(m.utime - clock_.wall_utime());
+      // Against LCM's receive time (this process's wall clock at the socket): dispatch may lag.
+    const double offset = 1e-6 * static_cast<double>(m.utime - info.recv_utime);
       if (seen.empty() || std::abs(offset - seen.back()) > kOffsetResolution) {
         seen.push_back(std::round(offset * 1000.0) / 1000.0 + 0.0);  // + 0.0: no "-0"
       }
@@ -718,6 +722,7 @@ void Campaign::advance_pass_restart() {
                                   " s");
       if (t() - restart_since_ < 0.3 && withdraw_done_) return;
       // The new planner needs a controller that never heard the operator on its channels.
+      operator_node_.reset();
       withdrawn_ = true;
       begin_pass_restart("tool withdrawn");
       return;
@@ -746,12 +751,14 @@ template <typename T>
 void Campaign::publish(const char* channel, T& msg, int64_t& seq) {
   msg.utime = clock_.wall_utime();
   msg.seq = seq++;
-  node_a_->publish(channel, msg);
+  operator_node_->publish(channel, msg);
 }
 
 // The operator takes the planner's place on its channels: a copy of its last incision, a HOLD
 // request and a still tool motion, so that every receiver meets the new writer now, before the clear.
 void Campaign::announce() {
+  operator_node_ = std::make_unique<service::LcmNode>(url_a_, clock_);
+  request_seq_ = motion_seq_ = incision_seq_ = 0;
   if (have_incision_) publish(channel::kIncision, incision_, incision_seq_);
   controller_request_t request{};
   request.mode = controller_request_t::MODE_HOLD;
@@ -1040,6 +1047,8 @@ void Campaign::schedule() {
   }
   if (kinds_.empty() || winding_down_ || t() >= faults_end_ || t() < next_episode_at_) return;
   if (latched_ || clear_ || restart_ != Restart::kNone || !everything_ready()) return;
+  if (!relay_ && std::any_of(kinds_.begin(), kinds_.end(), is_datagram_fault)) throw Error("chaos: no datagram relay");
+  if (!serial_ && std::any_of(kinds_.begin(), kinds_.end(), is_serial_fault)) throw Error("chaos: no serial relay");
   begin_episode();
 }
 
