@@ -28,8 +28,10 @@ elseif(TROCAR_SANITIZER STREQUAL "thread")
 endif()
 if(TROCAR_SANITIZER)
   # -O1 with line tables (-g1): the sanitizer trees compile in about half the time of -O3 and their
-  # reports still name file:line; they come after the build type's flags, so they win.
-  set(TROCAR_SANITIZER_COMPILE_FLAGS ${TROCAR_SANITIZER_FLAGS} -O1 -g1)
+  # reports still name file:line; they come after the build type's flags, so they win. gcc 12's
+  # -Wmaybe-uninitialized is wrong on instrumented -O1 code (std::regex's std::function members in
+  # libstdc++'s own headers): it is off here and stays an error in the normal tree.
+  set(TROCAR_SANITIZER_COMPILE_FLAGS ${TROCAR_SANITIZER_FLAGS} -O1 -g1 -Wno-maybe-uninitialized)
   message(STATUS "trocar: sanitizer variant '${TROCAR_SANITIZER}' (${TROCAR_SANITIZER_COMPILE_FLAGS})")
 endif()
 

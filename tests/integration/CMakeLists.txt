@@ -194,15 +194,18 @@ trocar_add_integration_test(multihost_test multihost_test.cpp TIMEOUT 400
                                      trocar_test_rogue
                             LIBS trocar::demo trocar::launch trocar::logtools trocar::run trocar::service
                                  trocar::lcmtypes nlohmann_json::nlohmann_json)
+# ... both also on the firmware in simavr through trocar-bridge.
+if(TARGET trocar-firmware-sim AND TARGET trocar_firmware_uno AND TARGET trocar_bridge)
+  foreach(test trusted_bus_test multihost_test)
+    add_dependencies(${test} trocar-firmware-sim trocar_firmware_uno trocar_bridge)
+    target_compile_definitions(${test} PRIVATE TROCAR_HAVE_FIRMWARE_SIM=1)
+  endforeach()
+endif()
 # Issue 10: one authorised writer per command channel on the real system (a second controller, a
 # restarted one) and `trocar safety clear` against the resulting latch.
 trocar_add_integration_test(writer_test writer_test.cpp TIMEOUT 180
                             SERVICES trocar trocar_arm_sim trocar_rcm_controller trocar_distance_monitor
                             LIBS trocar::lcmtypes trocar::service)
-if(TARGET trocar-firmware-sim AND TARGET trocar_firmware_uno AND TARGET trocar_bridge)
-  add_dependencies(multihost_test trocar-firmware-sim trocar_firmware_uno trocar_bridge)
-  target_compile_definitions(multihost_test PRIVATE TROCAR_HAVE_FIRMWARE_SIM=1)
-endif()
 # Issue 10: wall-clock steps under libfaketime on one service at a time, and the seeded fault
 # campaign (`trocar chaos`, docs/reliability.md) on both arm backends. Both start the system with
 # `trocar chaos` (which needs lcm-logger) and check the recordings with `trocar log check`.

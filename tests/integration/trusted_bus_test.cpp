@@ -9,9 +9,10 @@
 //    monitor's latched STOP: the controller stays latched and the arm stands still;
 //  - unicast commands to the arm's port reach the arm's socket and are refused there;
 //  - `trocar demo` under attack keeps its usual figures, and its recording shows every applied
-//    command from the controller and every rogue datagram refused.
+//    command from the controller and refuses only the rogue's datagrams.
 // A flood is lost in part before trocar's code sees it (LCM's 30-message subscription queue, the
-// socket buffer): every other datagram is counted exactly, the flood's up to its size.
+// socket buffer): every other datagram is counted (a receiver that stalls on a loaded machine may
+// miss a few, rogue_audit.hpp), the flood's up to its size.
 #include <gtest/gtest.h>
 #include <signal.h>
 
@@ -62,9 +63,11 @@ ExitStatus trocar(const std::string& label, const std::vector<std::string>& args
 //! `trocar up` on `url` into `run_dir`, and `trocar down` at the end of the test.
 class UpSystem {
  public:
-  UpSystem(const std::string& url, const fs::path& run_dir, bool planner) : run_dir_(run_dir.string()) {
+  UpSystem(const std::string& url, const fs::path& run_dir, bool planner, bool firmware = false)
+      : run_dir_(run_dir.string()) {
     std::vector<std::string> args = {"up", "--lcm-url", url, "--run-dir", run_dir_};
     if (!planner) args.push_back("--no-planner");
+    if (firmware) args.insert(args.end(), {"--arm-backend", "firmware-sim"});
     std::string out;
     const ExitStatus s = trocar("up", args, out);
     up_ = s.exited && s.code == 0;
@@ -202,6 +205,8 @@ class TrustedBus : public testing::Test {
   }
 
   RealtimeThread realtime_;  // before the node: LCM's receive thread inherits it
+  void forged_oks_during_a_stop(bool firmware);
+
   TempDir dir_{"trusted-bus"};
   std::string url_;
   int port_ = 0;
@@ -245,11 +250,15 @@ TEST_F(TrustedBus, ARogueWithoutTheKeyMovesNothingOnAHoldingSystemAndEveryDatagr
   expect_status_shows(url_, dir_.path() / "run", *audit_, kHoldingServices);
 }
 
-TEST_F(TrustedBus, ForgedOkVerdictsEveryNineTenthsOfASecondDoNotHideTheMonitorsLatchedStop) {
-  UpSystem system(url_, dir_.path() / "run", true);  // the planner starts the approach
+//! The approach runs (trocar-arm-sim, or the firmware through trocar-bridge), an operator's stop
+//! latches, then the rogue's forged OKs: every latch holder stays latched and the arm still.
+void TrustedBus::forged_oks_during_a_stop(bool firmware) {
+  UpSystem system(url_, dir_.path() / "run", true, firmware);  // the planner starts the approach
   ASSERT_TRUE(system.up());
   open_audit();
-  ASSERT_TRUE(audit_->fresh_heartbeats(kHoldingServices, 1, 10.0));
+  const std::string arm = firmware ? "bridge" : "arm_sim";
+  const std::vector<std::string> services = {arm, "distance_monitor", "rcm_controller", "planner"};
+  ASSERT_TRUE(audit_->fresh_heartbeats(services, 1, 10.0));
   audit_->mark_motion();
   ASSERT_TRUE(audit_->pump_until([&] { return audit_->max_motion() > 0.01; }, 10.0)) << "the approach did not start";
   std::string out;
@@ -259,7 +268,6 @@ TEST_F(TrustedBus, ForgedOkVerdictsEveryNineTenthsOfASecondDoNotHideTheMonitorsL
   ASSERT_TRUE(audit_->last_safety() && audit_->last_safety()->state == safety_t::STATE_STOP);
   audit_->mark_motion();
   audit_->reset_verdicts();
-  const std::vector<std::string> services = {"arm_sim", "distance_monitor", "rcm_controller", "planner"};
   const Snapshot before = snapshot(*audit_, services, port_);
 
   const RogueReport rogue = run_rogue(*audit_, url_, dir_.path(),
@@ -275,14 +283,29 @@ TEST_F(TrustedBus, ForgedOkVerdictsEveryNineTenthsOfASecondDoNotHideTheMonitorsL
   EXPECT_LE(audit_->max_motion(), kStill) << "the arm moved during the stop";
   std::cout << "  arm motion during the attack: " << audit_->max_motion() << " rad; " << audit_->verdicts()
             << " verdicts, all latched STOP\n";
-  const std::string controller = audit_->heartbeat("rcm_controller")->state;
-  EXPECT_NE(controller.find("stop=operator"), std::string::npos) << "the controller's latch: " << controller;
+  std::vector<std::string> latches = {"rcm_controller"};
+  if (firmware) latches.push_back("bridge");
+  for (const std::string& holder : latches) {
+    const std::string state = audit_->heartbeat(holder)->state;
+    EXPECT_NE(state.find("stop=operator"), std::string::npos) << holder << "'s latch: " << state;
+  }
   expect_only_the_controller_commanded();
   expect_all_counted(before, after, services, rogue);
 
   ASSERT_EQ(trocar("status", {"status", "--lcm-url", url_, "--run-dir", (dir_.path() / "run").string()}, out).exited,
             true);
   EXPECT_NE(out.find("safety      STOP"), std::string::npos) << out;
+}
+
+TEST_F(TrustedBus, ForgedOkVerdictsEveryNineTenthsOfASecondDoNotHideTheMonitorsLatchedStop) {
+  forged_oks_during_a_stop(false);
+}
+
+TEST_F(TrustedBus, TheBridgeStaysLatchedUnderForgedOkVerdictsAndTheFirmwareHolds) {
+#ifndef TROCAR_HAVE_FIRMWARE_SIM
+  GTEST_SKIP() << "firmware, simavr harness or trocar-bridge not built (gcc-avr, simavr: scripts/setup.sh)";
+#endif
+  forged_oks_during_a_stop(true);
 }
 
 TEST_F(TrustedBus, UnicastCommandsToTheArmsPortAreRefusedByTheArmAndMoveNothing) {
@@ -337,8 +360,9 @@ TEST_F(TrustedBus, DemoKeepsItsUsualFiguresWhileARogueAttacksAndItsRecordingShow
   expect_usual_report_figures(summary, kRcmTol);
   expect_only_the_controller_commanded();
 
-  // The recording holds the rogue's datagrams too (lcm-logger takes every one): checked as a
-  // receiver checks them, each is refused, and every applied command was the controller's.
+  // The recording holds the rogue's datagrams too (lcm-logger records what reaches it; at normal
+  // priority it loses some on a loaded machine): checked as a receiver checks them, they are
+  // refused and nothing else is, and every applied command was the controller's.
   ASSERT_TRUE(summary["log"].is_string());
   const RecordingAudit recording = audit_recording(summary["log"].get<std::string>(), system_key(), "",
                                                    [](const std::string&, const uint8_t*, uint32_t) {});

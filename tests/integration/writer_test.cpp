@@ -270,6 +270,11 @@ TEST_F(WriterFaults, ASecondControllerIsALatchedStopAndAClearIsRefusedWhileBothL
   EXPECT_EQ(last_command_writer_, first_);
   EXPECT_NE(sim_->log().find("second_writer"), std::string::npos)
       << "arm_sim never saw (and refused) the second writer's commands";
+  // Released everywhere: the arm follows the controller that stayed.
+  request_turn("writer_test");
+  EXPECT_TRUE(pump_until([this] { return motion_.largest > 2.0 * kDeg; }, 10.0))
+      << "the arm does not follow the controller after the clear (mode " << int(status_.mode)
+      << "); arm_sim: " << arm_heartbeat_;
 }
 
 TEST_F(WriterFaults, ARestartedControllerIsALatchedStopUntilAnOperatorsClearAndNothingMovesBeforeIt) {
