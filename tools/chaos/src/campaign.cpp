@@ -216,6 +216,7 @@ class Campaign {
   launch::SystemDescription system_;
   std::map<std::string, launch::ServiceSpec> specs_;
   std::map<std::string, std::unique_ptr<FaketimeFile>> faketime_;
+  std::map<std::string, double> offset_candidate_;  // each faketime service's last heartbeat offset [s]
   std::string trocar_exe_;
 
   // Running.
@@ -469,9 +470,15 @@ void Campaign::subscribe() {
       const Verdict v = service::check_heartbeat(m);
       if (!v.ok() || faketime_.count(m.service) == 0 || (split_ && (m.service == arm_name()) != arm_bus)) return v;
       std::vector<double>& seen = report_->clock_offsets_seen[m.service];
-      // Against LCM's receive time (this process's wall clock at the socket): dispatch may lag.
-    const double offset = 1e-6 * static_cast<double>(m.utime - info.recv_utime);
-      if (seen.empty() || std::abs(offset - seen.back()) > kOffsetResolution) {
+      // Against LCM's receive time (this process's wall clock at the socket: dispatch may lag). A
+      // level counts once two heartbeats in a row show it: one held up by the scheduler is no
+      // clock step, nor is libfaketime's rare true time for one call (FAKETIME_NO_CACHE re-reads
+      // the file on every call, unguarded against the process's other threads, LCM's receive thread).
+      const double offset = 1e-6 * static_cast<double>(m.utime - info.recv_utime);
+      double& candidate = offset_candidate_[m.service];
+      const bool confirmed = std::abs(offset - candidate) <= kOffsetResolution;
+      candidate = offset;
+      if (confirmed && (seen.empty() || std::abs(offset - seen.back()) > kOffsetResolution)) {
         seen.push_back(std::round(offset * 1000.0) / 1000.0 + 0.0);  // + 0.0: no "-0"
       }
       return v;
