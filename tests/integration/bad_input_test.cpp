@@ -13,7 +13,8 @@
 // Every rejection must show in the receiver's heartbeat details (`rejected=` and
 // `<CHANNEL>.<reason>=`) and, for the controller, in rcm_status_t's rejected_* counters; nothing
 // may be applied and no process may die. The test remembers the seq of every message it injects,
-// so one that was applied shows up in the seqs the services report. No timing assertions.
+// so one that was applied shows up in the seqs the services report. No timing assertions; a
+// datagram a loaded receiver's LCM queue dropped (its 500 Hz inputs fill it) is sent again.
 #include <gtest/gtest.h>
 #include <signal.h>
 
@@ -27,6 +28,8 @@
 #include <memory>
 #include <optional>
 #include <random>
+#include <functional>
+#include <iostream>
 #include <set>
 #include <sstream>
 #include <string>
@@ -58,6 +61,7 @@ constexpr double kStopTimeout = 2.0;              // SIGTERM to exit [s]
 constexpr int64_t kFirstSeq = 1'000'000'000'000;  // seq of the test's first message on any channel [-]
 constexpr int64_t kHour = 3'600'000'000;          // [us]
 constexpr double kHoldTol = 0.02;                 // arm_sim drift allowed while holding (quantum 0.18 deg) [rad]
+constexpr int kResends = 2;                       // rounds of sending again what a receiver's queue dropped
 constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
@@ -68,7 +72,7 @@ const char* const kMonitor = "distance_monitor";
 //! Channels each service subscribes to (services/*/README.md).
 const std::map<std::string, std::vector<std::string>>& subscriptions() {
   static const std::map<std::string, std::vector<std::string>> table = {
-      {kArmSim, {"TROCAR_JOINT_COMMAND"}},
+      {kArmSim, {"TROCAR_JOINT_COMMAND", "TROCAR_SAFETY", "TROCAR_SAFETY_COMMAND"}},  // the last two: its writer hold
       {kController,
        {"TROCAR_JOINT_STATE", "TROCAR_INCISION", "TROCAR_TOOL_MOTION", "TROCAR_PLAN", "TROCAR_CONTROLLER_REQUEST",
         "TROCAR_SAFETY", "TROCAR_SAFETY_COMMAND"}},
@@ -387,11 +391,8 @@ class BadInput : public BusTest {
   void send(const std::string& channel, std::vector<uint8_t> bytes, const std::vector<std::string>& reasons,
             const std::map<std::string, std::vector<std::string>>& overrides = {},
             Signed how = Signed::kByTheWriter) {
-    if (how == Signed::kByTheWriter) {
-      EXPECT_TRUE(writer_->publish_bytes(channel, bytes)) << channel << ": " << bytes.size() << " bytes";
-    } else {
-      lcm_->publish(channel, bytes.data(), static_cast<unsigned>(bytes.size()));
-    }
+    transmit(channel, bytes, how);
+    sent_[channel].push_back({bytes, how});
     for (const auto& [service, channels] : subscriptions()) {
       if (pid_of(service) < 0) continue;
       if (std::find(channels.begin(), channels.end(), channel) == channels.end()) continue;
@@ -416,6 +417,14 @@ class BadInput : public BusTest {
   void send(const std::string& channel, const T& msg, const std::string& reason,
             const std::map<std::string, std::vector<std::string>>& overrides = {}) {
     send(channel, encode(msg), reason, overrides);
+  }
+
+  void transmit(const std::string& channel, const std::vector<uint8_t>& bytes, Signed how) {
+    if (how == Signed::kByTheWriter) {
+      EXPECT_TRUE(writer_->publish_bytes(channel, bytes)) << channel << ": " << bytes.size() << " bytes";
+    } else {
+      lcm_->publish(channel, bytes.data(), static_cast<unsigned>(bytes.size()));
+    }
   }
 
   void expect(const std::string& service, const std::vector<std::string>& keys, int64_t n) {
@@ -454,14 +463,30 @@ class BadInput : public BusTest {
       }
       return true;
     };
-    pump_until(
-        [&] {
-          for (const Expectation& e : expectations_) {
-            if (!met(e)) return false;
-          }
-          return totals_met();
-        },
-        kCountTimeout);
+    auto all_met = [&] {
+      for (const Expectation& e : expectations_) {
+        if (!met(e)) return false;
+      }
+      return totals_met();
+    };
+    // A receiver stalled on a loaded machine loses datagrams in LCM's queue (30 per subscription,
+    // filled by its 500 Hz inputs): the channels still short are sent again, a bounded number of
+    // times. Counts are lower bounds, so a copy counted twice changes nothing.
+    for (int round = 0; round < kResends && !pump_until(all_met, kCountTimeout / (kResends + 1)); ++round) {
+      std::set<std::string> short_channels;
+      for (const Expectation& e : expectations_) {
+        if (!met(e)) short_channels.insert(e.keys.front().substr(0, e.keys.front().find('.')));
+      }
+      for (const std::string& channel : short_channels) {
+        std::cout << "[ info ] " << channel << ": " << sent_[channel].size()
+                  << " datagrams sent again (a receiver's queue dropped some)\n";
+        for (const Sent& d : sent_[channel]) {
+          transmit(channel, d.bytes, d.how);
+          pump_for(0.002);
+        }
+      }
+    }
+    pump_until(all_met, kCountTimeout / (kResends + 1));
     for (const Expectation& e : expectations_) {
       std::string keys;
       for (const std::string& k : e.keys) keys += (keys.empty() ? "" : " + ") + k;
@@ -729,6 +754,11 @@ class BadInput : public BusTest {
   int64_t seq_ = kFirstSeq;
   std::set<int64_t> injected_;
   std::vector<Expectation> expectations_;
+  struct Sent {
+    std::vector<uint8_t> bytes;
+    Signed how;
+  };
+  std::map<std::string, std::vector<Sent>> sent_;  // every injected datagram, by channel
   std::map<std::string, int64_t> total_;
   std::map<std::string, int64_t> controller_reasons_;
   std::map<std::string, std::string> baseline_heartbeat_;
@@ -970,12 +1000,14 @@ TEST_F(BadInput, EveryMalformedVerdictFromTheMonitorsPlaceIsRejectedCountedAndNo
   const int32_t reason_length = static_cast<int32_t>(std::strlen("bad_input_test")) + 1;
   send(ch, with_i32(safety(), kSafetyReason, reason_length, -1), "decode_exception");
   send(ch, with_i32(safety(), kSafetyReason, reason_length, std::numeric_limits<int32_t>::max()), "undecodable");
-  send_changed(ch, safety(), "out_of_range", [](auto& m) { m.state = 7; });
-  send_changed(ch, safety(), "out_of_range", [](auto& m) { m.cause = safety_t::CAUSE_WRITER + 1; });
-  send_changed(ch, safety(), "out_of_range", [](auto& m) { m.source = "someone_else"; });
+  // arm_sim reads verdicts only while it holds after a writer fault: it takes these unread.
+  const std::map<std::string, std::vector<std::string>> unread = {{kArmSim, {}}};
+  send(ch, [&] { auto m = safety(); m.state = 7; return m; }(), "out_of_range", unread);
+  send(ch, [&] { auto m = safety(); m.cause = safety_t::CAUSE_WRITER + 1; return m; }(), "out_of_range", unread);
+  send(ch, [&] { auto m = safety(); m.source = "someone_else"; return m; }(), "out_of_range", unread);
   safety_t older = safety(safety_.seq);  // a STOP under the seq of the last OK played
   injected_.insert(older.seq);            // (its copy coming back here is not the monitor's verdict)
-  send(ch, older, "out_of_order");
+  send(ch, older, "out_of_order", unread);
   await_counts();
   expect_status_counters();
   expect_nothing_applied_and_stop();

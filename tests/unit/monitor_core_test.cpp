@@ -665,7 +665,7 @@ TEST_F(MonitorCoreTest, ClearsBeyondTheMemoryWithinOneSecondAreRefusedAndTheirSl
   run(start_pose(), 5);
   const safety_command_t first = safety_command(safety_command_t::REQUEST_CLEAR);
   EXPECT_TRUE(send(first).ok());
-  for (std::size_t k = 1; k < service::SafetyCommandGate::kMemory; ++k) {
+  for (std::size_t k = 1; k < service::SafetyCommandGate::kFloodLimit; ++k) {
     EXPECT_TRUE(send(safety_command(safety_command_t::REQUEST_CLEAR)).ok());
   }
   const safety_command_t flood = safety_command(safety_command_t::REQUEST_CLEAR);

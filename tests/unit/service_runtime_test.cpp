@@ -487,10 +487,10 @@ TEST_F(MemqNode, WriterChangedAfterASilenceIsPassedOnAsAChangeAndTheOldOneRetire
   EXPECT_EQ(faults_[0].writer, new_controller.writer());
   EXPECT_EQ(faults_[0].other, old_controller.writer());
   EXPECT_TRUE(contains(fault_texts_[0], "changed from 0000000000000a01 to 0000000000000b02")) << fault_texts_[0];
-  // The old writer's later messages (a recording of them, or a zombie) are old.
+  // The old writer writing again with a newer counter was only quiet: a second live writer.
   send_as(old_controller, valid_command(lab_arm()));
   EXPECT_EQ(sink_.received, 2);
-  EXPECT_EQ(node_.rejected(kChannel, Reject::kReplayed), 1);
+  EXPECT_EQ(node_.rejected(kChannel, Reject::kSecondWriter), 1);
 }
 
 TEST_F(MemqNode, HeartbeatAndSafetyCommandChannelsAcceptManyWriters) {
