@@ -13,9 +13,7 @@
 set -uo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 cd "$root"
-# Default: the normal phase only. The asan and tsan phases are built and run by
-# TROCAR_CI_PHASES="normal asan tsan"; they were not yet run from a fresh clone inside CI's time.
-phases="${TROCAR_CI_PHASES:-normal}"
+phases="${TROCAR_CI_PHASES:-normal asan tsan}"
 phases="${phases//,/ }"
 
 # ctest -j2 runs the unit tests two at a time; the integration tests are RUN_SERIAL (real-time
@@ -31,6 +29,12 @@ tsan_sources=(
   services/planner/plan_worker.hpp         # PlanWorker: planner_test, trocar-planner processes
   tools/bench/latency_bench.cpp            # the joint-state publisher thread
   tests/integration/firmware_sim_test.cpp  # pty reader threads beside the simavr harness
+)
+# Listed, but no test in the suite runs their threads (the tsan phase says so at each run): the
+# chaos relays run only in chaos_test, which is off by default (TROCAR_CHAOS_TEST).
+tsan_uncovered=(
+  tools/chaos/include/trocar/chaos/datagram_relay.hpp tools/chaos/src/datagram_relay.cpp
+  tools/chaos/include/trocar/chaos/serial_relay.hpp tools/chaos/src/serial_relay.cpp
 )
 tsan_targets=(planner_test planner_integration_test trocar_latency_bench firmware_sim_test)
 tsan_tests='^(planner_test|planner_integration_test|firmware_sim_test)\.|^trocar_latency_bench_quick$'
@@ -55,8 +59,11 @@ print_summary() {
 # environment): stop at the first report, write it to the tree's report directory.
 sanitizer_env() {  # reports
   local reports=$1
-  echo "ASAN_OPTIONS=halt_on_error=1:detect_leaks=1:check_initialization_order=1:strict_init_order=1:log_path=$reports/asan"
+  # verify_asan_link_order=0: the faketime tests preload libfaketime ahead of the ASan runtime;
+  # its clock functions call on to ASan's through dlsym(RTLD_NEXT), so the order is harmless.
+  echo "ASAN_OPTIONS=halt_on_error=1:detect_leaks=1:check_initialization_order=1:strict_init_order=1:verify_asan_link_order=0:log_path=$reports/asan"
   echo "UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1:log_path=$reports/ubsan"
+  echo "LSAN_OPTIONS=suppressions=$root/cmake/lsan.supp:print_suppressions=0"
   local supp=""
   [ -f "$root/cmake/tsan.supp" ] && supp=":suppressions=$root/cmake/tsan.supp"
   echo "TSAN_OPTIONS=halt_on_error=1:second_deadlock_stack=1:log_path=$reports/tsan$supp"
@@ -77,12 +84,18 @@ check_reports() {  # phase reports
 }
 
 check_thread_sources() {
-  local found listed f missing=0
+  local found listed f s missing=0
   found=$(grep -rlE 'std::j?thread([^:a-zA-Z_]|$)|pthread_create|std::async' --include='*.cpp' --include='*.hpp' \
             --include='*.c' --include='*.h' --exclude-dir='build*' --exclude-dir=.git . | sed 's|^\./||' | sort)
   for f in $found; do
     listed=0
     for s in "${tsan_sources[@]}"; do [ "$f" = "$s" ] && listed=1; done
+    for s in "${tsan_uncovered[@]}"; do
+      if [ "$f" = "$s" ]; then
+        listed=1
+        echo "test.sh: tsan: warning: $f starts a thread that no test here runs (tsan_uncovered)" >&2
+      fi
+    done
     if [ $listed = 0 ]; then
       echo "test.sh: tsan: $f starts a thread that no ThreadSanitizer test runs: add it, its targets and" \
            "tests to tsan_sources in scripts/test.sh" >&2

@@ -45,6 +45,9 @@ Bridge::Bridge(ArmModel arm, Calibration calibration, BridgeConfig config, std::
     core_.on_writer_fault(f.describe().c_str(), clock_.now());
     drain();
   });
+  // One operator's clear accepts a restarted process on all its channels.
+  node_.watch_heartbeats(c.heartbeat_channel);
+  node_.watch_latch(core_.latch());
   node_.subscribe<joint_command_t>(c.command_channel, into_core(&BridgeCore::on_command));
   node_.subscribe<safety_t>(c.safety_channel, into_core(&BridgeCore::on_safety));
   node_.subscribe<safety_command_t>(c.safety_command_channel, into_core(&BridgeCore::on_safety_command));

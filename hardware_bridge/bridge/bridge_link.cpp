@@ -16,6 +16,8 @@ using config::to_us;
 
 constexpr int64_t kPingPeriod = 100'000;   // ping while connecting [us]
 constexpr int64_t kDisarmRetry = 100'000;  // the firmware still reports ARMED: disarm again [us]
+// The firmware steps its applied pulses once per servo frame (servo_driver.h, kServoFramePeriodUs) [ms].
+constexpr std::uint32_t kServoFrameMs = 20;
 
 // Accumulates a firmware counter that counts from power-up and wraps at 2^32: adds the increase
 // since `last` (a smaller value means a new power-up: the whole value is new).
@@ -272,19 +274,32 @@ void BridgeCore::record_state(const wire::StatusBody& s) {
   if (!fw_outputs_active_) return;
   std::copy(std::begin(s.applied_us), std::end(s.applied_us), applied_.begin());
   have_applied_ = true;
+  // The firmware moves its pulses only at servo frames (one slew step every 20 ms) and reports them
+  // every 10 ms (and with every acknowledgement): a difference over one status interval is 0 or a
+  // whole frame's step in 10 ms, or in 2 ms (twice, five times the speed). So the velocity is the
+  // change since the reference status over the frames it spans: the reference moves on at a change
+  // (a frame passed) or after a frame with none (the pulses stand); in between the estimate holds.
+  // Statuses between the reference and this one showed no change, so a change here is one frame
+  // step unless statuses were lost: round(dt / frame) frames, at least one.
   const std::uint32_t dt_ms = s.uptime_ms - prev_uptime_ms_;
-  const bool update_velocity = have_prev_q_ && dt_ms > 0 && dt_ms < 1000;
+  bool changed = false;
+  for (std::size_t i = 0; i < wire::kChannelCount; ++i) {
+    changed = changed || calibration_.to_angle(static_cast<int>(i), s.applied_us[i]) != prev_q_[i];
+  }
+  const bool in_range = have_prev_q_ && dt_ms < 1000;
+  const bool advance = !have_prev_q_ || !in_range || changed || dt_ms >= kServoFrameMs;
+  const std::uint32_t frames = std::max<std::uint32_t>(1, (dt_ms + kServoFrameMs / 2) / kServoFrameMs);
   for (std::size_t i = 0; i < wire::kChannelCount; ++i) {
     const double q = calibration_.to_angle(static_cast<int>(i), s.applied_us[i]);
-    if (update_velocity) {
-      qd_[i] = (q - prev_q_[i]) / (static_cast<double>(dt_ms) * 1e-3);
-    } else if (!have_prev_q_) {
-      qd_[i] = 0.0;
+    if (!have_prev_q_ || !in_range) {
+      qd_[i] = 0.0;  // no reference (a new connection) or one too old to difference against
+    } else if (advance) {
+      qd_[i] = (q - prev_q_[i]) / (static_cast<double>(frames * kServoFrameMs) * 1e-3);
     }
     q_[i] = q;
-    if (update_velocity || !have_prev_q_) prev_q_[i] = q;
+    if (advance) prev_q_[i] = q;
   }
-  if (update_velocity || !have_prev_q_) prev_uptime_ms_ = s.uptime_ms;
+  if (advance) prev_uptime_ms_ = s.uptime_ms;
   have_prev_q_ = true;
   out_.publish_state = true;
 }

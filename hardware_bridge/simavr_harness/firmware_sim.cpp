@@ -39,6 +39,12 @@ std::uint64_t cycles_per_byte(std::uint32_t frequency_hz, std::uint32_t baud) {
 }
 
 constexpr std::size_t kMaxQueued = 1 << 16;  // bytes buffered either way before dropping
+// Bytes the ATmega's UART keeps while its CPU does not read them: the two-level receive FIFO; the
+// next ones overrun (DOR) and are lost.
+constexpr std::size_t kUartFifoBytes = 2;
+// Wall time without simulated time beyond this: the simulator did not run (SIGSTOP, a starved
+// host) and pacing restarts from there instead of running unpaced to catch up [s].
+constexpr double kHaltedLag = 0.2;
 
 // UCSR0B and its RXEN0 bit, at the same data address on the ATmega328P and the ATmega2560.
 constexpr std::uint16_t kUcsr0bAddress = 0xC1;
@@ -165,12 +171,23 @@ void FirmwareSim::on_pin(avr_irq_t* /*irq*/, std::uint32_t value, void* param) {
   ++s.count;
 }
 
-void FirmwareSim::service_pty() {
+void FirmwareSim::service_pty(bool halted) {
   std::array<std::uint8_t, 512> buf{};
+  // A real line delivers the host's bytes at the baud rate whatever the MCU does: what arrived while
+  // the simulated MCU was halted reached a UART nobody read. The pty kept them instead; replaying
+  // them would run the host's stale commands (all sent before it noticed the silence and disarmed)
+  // at line speed after the halt. The UART's FIFO keeps its first bytes; the rest overran.
+  std::size_t kept = 0;
   while (to_firmware_.size() < kMaxQueued) {
     const std::size_t n = pty_.read(buf);
     if (n == 0) break;
-    to_firmware_.insert(to_firmware_.end(), buf.begin(), buf.begin() + static_cast<std::ptrdiff_t>(n));
+    std::size_t take = n;
+    if (halted) {
+      take = std::min(n, kUartFifoBytes - std::min(kept, kUartFifoBytes));
+      kept += take;
+      bytes_lost_halted_ += n - take;
+    }
+    to_firmware_.insert(to_firmware_.end(), buf.begin(), buf.begin() + static_cast<std::ptrdiff_t>(take));
   }
   if (!from_firmware_.empty()) {
     const std::size_t n = pty_.write(from_firmware_);
@@ -206,6 +223,7 @@ void FirmwareSim::report(std::FILE* out, double wall_s) {
       {"uart_bytes_in", bytes_in_},
       {"uart_bytes_out", bytes_out_},
       {"lag_events", lag_events_},
+      {"uart_bytes_lost_halted", bytes_lost_halted_},
   };
   std::fputs((line.dump() + "\n").c_str(), out);
   std::fflush(out);
@@ -263,20 +281,23 @@ int FirmwareSim::run(const std::atomic<bool>& stop, std::FILE* out) {
     }
     if (avr_->cycle >= next_io) {
       next_io += io_period;
-      service_pty();
+      bool halted = false;
       if (options_.speed > 0.0) {
         const double wall_s = std::chrono::duration<double>(Clock::now() - wall0).count();
         const double sim_s = static_cast<double>(avr_->cycle - cycle0) / static_cast<double>(f) / options_.speed;
         if (sim_s > wall_s + 0.0005) {
           std::this_thread::sleep_for(std::chrono::duration<double>(sim_s - wall_s));
-        } else if (wall_s - sim_s > 0.2) {
-          // The host could not keep up (loaded machine): restart pacing from here rather than run
-          // unpaced to catch up, and count the event so tests can tell.
+        } else if (wall_s - sim_s > kHaltedLag) {
+          // The simulator did not run (SIGSTOP, a loaded machine): restart pacing from here rather
+          // than run unpaced to catch up, and count the event so tests can tell. The MCU was halted
+          // meanwhile: the bytes the host wrote in that time overran its UART.
           ++lag_events_;
           wall0 = Clock::now();
           cycle0 = avr_->cycle;
+          halted = true;
         }
       }
+      service_pty(halted);
     }
     if (avr_->cycle >= next_report) {
       next_report += report_cycles;
@@ -294,7 +315,8 @@ int FirmwareSim::run(const std::atomic<bool>& stop, std::FILE* out) {
                               {"uart_bytes_in", bytes_in_},
                               {"uart_bytes_out", bytes_out_},
                               {"uart_bytes_dropped", bytes_dropped_},
-                              {"lag_events", lag_events_}};
+                              {"lag_events", lag_events_},
+                              {"uart_bytes_lost_halted", bytes_lost_halted_}};
   std::fputs((bye.dump() + "\n").c_str(), out);
   std::fflush(out);
   return rc;

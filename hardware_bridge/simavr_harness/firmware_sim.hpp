@@ -89,7 +89,9 @@ class FirmwareSim {
   static void on_uart_xoff(avr_irq_t* irq, std::uint32_t value, void* param);
   static void on_pin(avr_irq_t* irq, std::uint32_t value, void* param);
 
-  void service_pty();
+  //! Moves the host's bytes from the pty into the UART queue; `halted`: they arrived while the
+  //! simulated MCU did not run (the process was stopped or starved), see run().
+  void service_pty(bool halted = false);
   void report(std::FILE* out, double wall_s);
   double cycles_to_us(std::uint64_t cycles) const;
 
@@ -105,6 +107,7 @@ class FirmwareSim {
   std::uint64_t bytes_out_ = 0;
   std::uint64_t bytes_dropped_ = 0;
   std::uint64_t lag_events_ = 0;
+  std::uint64_t bytes_lost_halted_ = 0;  // host bytes that reached a halted MCU's UART: overrun
 };
 
 }  // namespace trocar::sim

@@ -379,6 +379,9 @@ ArmSimNode::ArmSimNode(ArmModel arm, ArmSimConfig config, const service::Service
     sim_.on_writer_fault(f.describe().c_str(), clock_.now());
     if (!held) spdlog::error("{}: holding until an operator's clear the monitor accepts", f.describe());
   });
+  // One operator's clear accepts a restarted process on all its channels.
+  node_.watch_heartbeats(sim_.config().heartbeat_channel);
+  node_.watch_latch(sim_.latch());
   const ArmSimConfig& c = sim_.config();
   std::string limits;
   for (int i = 0; i < sim_.arm().dof(); ++i) {

@@ -109,6 +109,8 @@ class ArmSim {
   service::Verdict on_safety_command(const safety_command_t& msg, int64_t now);
   //! True while a writer fault holds the arm.
   bool writer_held() const { return latch_.latched(); }
+  //! The writer-fault latch (released by an operator's clear the monitor accepted).
+  const service::SafetyLatch& latch() const { return latch_; }
   //! Reason of the writer hold, "" when none.
   const char* hold_reason() const { return latch_.reason(); }
   //! Integrates the dynamics up to monotonic time `now` [us]; earlier times are ignored.

@@ -55,8 +55,14 @@ DistanceMonitorNode::DistanceMonitorNode(ArmModel arm, DistanceMonitorConfig con
   const DistanceMonitorConfig& c = core_.config();
   core_.set_writer(node_.writer());
   node_.on_writer_fault([this](const service::WriterFault& f) {
+    // Every fault latches and is counted; an intruder's stream is logged once a second.
+    quiet_writer_fault_ = !f.log;
     emit(core_.on_writer_fault(f.describe().c_str(), f.second_live, clock_.now(), clock_.wall_utime()));
+    quiet_writer_fault_ = false;
   });
+  // One accepted clear accepts a restarted process on all its channels (the heartbeat channel is
+  // subscribed below, so every live process is heard).
+  node_.watch_latch(core_.latch());
   wire(c.state_channel, &MonitorCore::on_joint_state);
   wire(c.incision_channel, &MonitorCore::on_incision);
   wire(c.safety_command_channel, &MonitorCore::on_safety_command);
@@ -99,6 +105,7 @@ service::Verdict DistanceMonitorNode::emit(const MonitorOutput& out) {
 
 void DistanceMonitorNode::log_events() {
   for (const MonitorEvent& e : core_.events()) {
+    if (quiet_writer_fault_ && e.kind == MonitorEventKind::kWriterFault) continue;
     const EventLog& log = kEventLogs[static_cast<std::size_t>(e.kind)];
     spdlog::log(log.level, "{} ({}): {}", log.what, service::safety_cause_name(e.cause), e.what());
   }

@@ -57,6 +57,7 @@ class DistanceMonitorNode {
   MonitorCore core_;
   service::LcmNode node_;
   service::HeartbeatPublisher heartbeat_;
+  bool quiet_writer_fault_ = false;  // the writer fault being handled is not logged (one per second)
 };
 
 }  // namespace trocar

@@ -242,21 +242,29 @@ MonitorOutput MonitorCore::on_heartbeat(const heartbeat_t& msg, int64_t now, int
   out.verdict = controller_hb_gate_.admit(msg.auth.writer, msg.seq);
   if (!out.verdict.ok()) return out;
   const int32_t previous_pid = peers_.peers().empty() ? -1 : peers_.peers().back().pid;
+  const auto previous_writer = static_cast<unsigned long long>(peers_.peers().empty() ? 0 : peers_.peers().back().writer);
+  const auto writer = static_cast<unsigned long long>(msg.auth.writer);
   const service::PeerEvent seen = peers_.observe(msg, now);
   controller_seen_ = true;
+  // A restarted or second controller is a new writer of joint commands: a writer fault, named by
+  // both writer ids (those `trocar status` shows), whichever of its heartbeat or its first command
+  // arrives first.
+  char reason[service::SafetyLatch::kReasonSize];
   if (seen == service::PeerEvent::kRestarted) {
-    // A new controller knows nothing of the old one's state: a new writer of joint commands.
-    char reason[service::SafetyLatch::kReasonSize];
-    std::snprintf(reason, sizeof reason, "controller restarted: %.40s pid %d after pid %d", msg.service.c_str(),
-                  msg.pid, previous_pid);
-    event(MonitorEventKind::kControllerRestarted, safety_t::CAUSE_STALE_INPUT, "%s", reason);
-    if (latch_.latch(safety_t::CAUSE_STALE_INPUT, reason, now) == service::LatchEvent::kLatched) {
-      note_latched(now_wall);
-    }
+    // A new controller knows nothing of the old one's state.
+    std::snprintf(reason, sizeof reason, "controller restarted: %.40s pid %d writer %016llx after pid %d writer %016llx",
+                  msg.service.c_str(), msg.pid, writer, previous_pid, previous_writer);
+    event(MonitorEventKind::kControllerRestarted, safety_t::CAUSE_WRITER, "%s", reason);
   } else if (seen == service::PeerEvent::kDuplicate) {
-    event(MonitorEventKind::kControllerDuplicate, safety_t::CAUSE_STALE_INPUT,
-          "a second %.40s (pid %d) while pid %d is alive: two writers of joint commands", msg.service.c_str(), msg.pid,
-          previous_pid);
+    std::snprintf(reason, sizeof reason, "a second %.40s pid %d writer %016llx while pid %d writer %016llx is alive",
+                  msg.service.c_str(), msg.pid, writer, previous_pid, previous_writer);
+    event(MonitorEventKind::kControllerDuplicate, safety_t::CAUSE_WRITER, "%s: two writers of joint commands",
+          reason);
+  }
+  // (A duplicate latches through controller_condition() while both are alive.)
+  if (seen == service::PeerEvent::kRestarted &&
+      latch_.latch(safety_t::CAUSE_WRITER, reason, now) == service::LatchEvent::kLatched) {
+    note_latched(now_wall);
   }
   publish(out, now, now_wall, seen != service::PeerEvent::kKnown);
   return out;
@@ -273,13 +281,15 @@ bool MonitorCore::controller_condition(int64_t now, Condition& out) const {
   const std::string& name = config_.controller_service;
   const int live = peers_.live_count(name, now);
   if (live > 1) {
-    int32_t pids[2] = {-1, -1};
+    const service::Peer* two[2] = {nullptr, nullptr};
     int n = 0;
     for (const service::Peer& p : peers_.peers()) {
-      if (p.service == name && p.alive(now) && n < 2) pids[n++] = p.pid;
+      if (p.service == name && p.alive(now) && n < 2) two[n++] = &p;
     }
-    out.set(safety_t::STATE_STOP, safety_t::CAUSE_STALE_INPUT,
-            "two %.40s alive (pids %d and %d): two writers of joint commands", name.c_str(), pids[0], pids[1]);
+    out.set(safety_t::STATE_STOP, safety_t::CAUSE_WRITER,
+            "two %.40s alive (pids %d and %d, writers %016llx and %016llx): two writers of joint commands",
+            name.c_str(), two[0]->pid, two[1]->pid, static_cast<unsigned long long>(two[0]->writer),
+            static_cast<unsigned long long>(two[1]->writer));
     return true;
   }
   if (live == 1) return false;

@@ -67,10 +67,14 @@ RcmControllerNode::RcmControllerNode(ArmModel arm, const IncisionSpec& incision,
   node_.on_writer_fault([this](const service::WriterFault& f) {
     // A restarted monitor is the latch's own business (CAUSE_MONITOR_LOST); two live ones are not.
     if (!f.second_live && f.channel == config_.safety_channel) return;
-    spdlog::error("{}", f.describe());
-    core_.on_writer_fault(f.describe().c_str(), clock_.now());
+    const std::string what = f.describe();
+    if (f.log) spdlog::error("{}", what);
+    core_.on_writer_fault(what.c_str(), clock_.now());
     log_events();
   });
+  // One operator's clear accepts a restarted planner (or any live process) on all its channels.
+  node_.watch_heartbeats(config_.heartbeat_channel);
+  node_.watch_latch(core_.latch());
   node_.subscribe<joint_state_t>(config_.state_channel, [this](const joint_state_t& m, const service::MessageInfo&) {
     const int64_t start_ns = config_.trigger == ControlTrigger::kState ? service::monotonic_ns() : 0;
     const Verdict v = core_.on_state(m, clock_.now(), clock_.wall_utime());

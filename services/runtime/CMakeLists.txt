@@ -7,6 +7,7 @@ add_library(trocar_service_core
   src/incision_guard.cpp
   src/peer_watch.cpp
   src/safety_latch.cpp
+  src/session_key.cpp
   src/validation.cpp)
 add_library(trocar::service_core ALIAS trocar_service_core)
 target_include_directories(trocar_service_core PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)

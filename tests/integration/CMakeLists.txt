@@ -189,6 +189,14 @@ trocar_add_integration_test(trusted_bus_test trusted_bus_test.cpp TIMEOUT 300
                             SERVICES trocar trocar_arm_sim trocar_rcm_controller trocar_distance_monitor trocar_planner
                                      trocar_test_rogue
                             LIBS trocar::lcmtypes trocar::service trocar::logtools nlohmann_json::nlohmann_json)
+# Issue 10: per-run session keys: a recording of one `trocar up` run replayed with lcm-logplayer
+# into another run on the same URL is refused as bad_mac (real lcm-logger and lcm-logplayer).
+if(TROCAR_LCM_LOGGER AND TROCAR_LCM_LOGPLAYER)
+  trocar_add_integration_test(session_test session_test.cpp TIMEOUT 240
+                              SERVICES trocar trocar_arm_sim trocar_rcm_controller trocar_distance_monitor
+                              LIBS trocar::lcmtypes trocar::service trocar::logtools nlohmann_json::nlohmann_json)
+  target_compile_definitions(session_test PRIVATE TROCAR_LCM_LOGPLAYER="${TROCAR_LCM_LOGPLAYER}")
+endif()
 trocar_add_integration_test(multihost_test multihost_test.cpp TIMEOUT 400
                             SERVICES trocar_arm_sim trocar_rcm_controller trocar_distance_monitor trocar_planner
                                      trocar_test_rogue
@@ -202,9 +210,9 @@ if(TARGET trocar-firmware-sim AND TARGET trocar_firmware_uno AND TARGET trocar_b
   endforeach()
 endif()
 # Issue 10: one authorised writer per command channel on the real system (a second controller, a
-# restarted one) and `trocar safety clear` against the resulting latch.
-trocar_add_integration_test(writer_test writer_test.cpp TIMEOUT 180
-                            SERVICES trocar trocar_arm_sim trocar_rcm_controller trocar_distance_monitor
+# restarted one, a restarted planner) and `trocar safety clear` against the resulting latch.
+trocar_add_integration_test(writer_test writer_test.cpp TIMEOUT 300
+                            SERVICES trocar trocar_arm_sim trocar_rcm_controller trocar_distance_monitor trocar_planner
                             LIBS trocar::lcmtypes trocar::service)
 # Issue 10: wall-clock steps under libfaketime on one service at a time, and the seeded fault
 # campaign (`trocar chaos`, docs/reliability.md) on both arm backends. Both start the system with
@@ -213,15 +221,9 @@ if(TROCAR_LCM_LOGGER)
   trocar_add_integration_test(faketime_test faketime_test.cpp TIMEOUT 420
                               SERVICES trocar trocar_arm_sim trocar_rcm_controller trocar_distance_monitor trocar_planner
                               LIBS nlohmann_json::nlohmann_json)
-  # OFF by default: the campaign runs, but `trocar log check` still reports violations on its
-  # recordings (it models a restarted controller's inputs wrongly; see docs/reliability.md), so
-  # its zero-violation assertion fails. -DTROCAR_CHAOS_TEST=ON runs it.
-  option(TROCAR_CHAOS_TEST "Run the chaos campaign test (its zero-violation goal is not met yet)" OFF)
-  if(TROCAR_CHAOS_TEST)
-    trocar_add_integration_test(chaos_test chaos_test.cpp TIMEOUT 360
-                                SERVICES trocar trocar_arm_sim trocar_rcm_controller trocar_distance_monitor trocar_planner
-                                LIBS nlohmann_json::nlohmann_json)
-  endif()
+  trocar_add_integration_test(chaos_test chaos_test.cpp TIMEOUT 360
+                              SERVICES trocar trocar_arm_sim trocar_rcm_controller trocar_distance_monitor trocar_planner
+                              LIBS nlohmann_json::nlohmann_json)
   if(TARGET chaos_test AND TARGET trocar-firmware-sim AND TARGET trocar_firmware_uno AND TARGET trocar_bridge)
     add_dependencies(chaos_test trocar-firmware-sim trocar_firmware_uno trocar_bridge)
     target_compile_definitions(chaos_test PRIVATE TROCAR_HAVE_FIRMWARE_SIM=1)

@@ -201,8 +201,10 @@ class BadInput : public BusTest {
     }
     // --require-safety=false: the controller's safety state then changes only on a safety_t it
     // accepts, so an injected STOP that got through would show, and a late monitor would not.
+    // The largest timeouts it accepts: a stalled machine must not make a stop of its own.
     if (cast.controller) {
-      controller_ = start(TROCAR_RCM_CONTROLLER_EXE, kController, {"--require-safety=false", "--state-timeout", "0.5"});
+      controller_ = start(TROCAR_RCM_CONTROLLER_EXE, kController,
+                          {"--require-safety=false", "--state-timeout", "0.5", "--safety-timeout", "1"});
     }
     ASSERT_TRUE(pump_until(
         [this] {
@@ -213,17 +215,22 @@ class BadInput : public BusTest {
         },
         kStartTimeout))
         << "services did not come up";
-    // A slow start can latch a stale-input stop: clear it, then the verdict must be OK.
+    // A slow start can latch a stale-input stop (the monitor's, or the controller's own for a
+    // silent monitor): clear it, then the verdict must be OK and the controller released.
     if (cast.monitor) {
+      auto ok = [this] {
+        return safety_.state == safety_t::STATE_OK &&
+               (!cast_.controller || (!status_.stop_latched && status_.safety_state == safety_t::STATE_OK));
+      };
       ASSERT_TRUE(pump_until(
-          [this] {
-            if (safety_.state == safety_t::STATE_OK) return true;
+          [&] {
+            if (ok()) return true;
             publish("TROCAR_SAFETY_COMMAND", clear_request(safety_, next_seq(), "bad_input_test"));
-            pump_for(0.2);
-            return safety_.state == safety_t::STATE_OK;
+            pump_for(0.3);
+            return ok();
           },
           kStartTimeout))
-          << "safety " << int(safety_.state) << ": " << safety_.reason;
+          << "safety " << int(safety_.state) << ": " << safety_.reason << "; controller: " << status_.stop_reason;
     }
     if (cast.controller) {
       ASSERT_TRUE(
@@ -936,8 +943,8 @@ TEST_F(BadInput, EveryMalformedJointCommandFromTheControllersPlaceIsRejectedCoun
   send_garbage(ch, command());
   send(ch, with_i32(command(), kCommandNumJoints, dof, -1), "bad_length");
   send(ch, with_i32(command(), kCommandNumJoints, dof, std::numeric_limits<int32_t>::max()), "bad_length");
-  // Claims more than sent: the arrays still fit in the datagram, the auth tail after them does not.
-  send(ch, with_i32(command(), kCommandNumJoints, dof, dof + 1), "undecodable");
+  // Claims more than sent: the arrays would fit in the datagram only by eating the auth tail.
+  send(ch, with_i32(command(), kCommandNumJoints, dof, dof + 1), "bad_length");
   send(ch, truncated(command(), encode(command()).size() - 12), "bad_length");   // cut inside an array
   send_changed(ch, command(), "non_finite", [](auto& m) { m.positions[2] = kNaN; });
   send_changed(ch, command(), "non_finite", [](auto& m) { m.velocities[0] = kInf; });

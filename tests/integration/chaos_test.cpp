@@ -6,9 +6,13 @@
 // recordings: zero invariant violations, every enabled kind injected, stops latched and recovered.
 // Faults are counted as chaos.json's fault_counting says: one per kill, per SIGSTOP/SIGCONT pair,
 // per clock step, per unplug; one per datagram dropped, duplicated, held back or delayed; one per
-// serial byte flipped or dropped. Over the two cases at least 1000 faults (each case its share).
+// serial byte flipped or dropped. Over the two cases at least 1000 faults (each case its share:
+// 800 + 200; the sim case alone makes about 8800, the firmware-sim one about 320). The kinds of the
+// issue are all there: the sim case has every kind but the serial ones, the firmware-sim case those.
+// Each case prints the command that reproduces it (seeds fixed).
 #include <gtest/gtest.h>
 
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
@@ -38,6 +42,11 @@ nlohmann::json run_campaign(const Campaign& c) {
   fs::remove_all(out);
   std::vector<std::string> args = {"chaos", "--out", out.string()};
   args.insert(args.end(), c.args.begin(), c.args.end());
+  const char* key = std::getenv("TROCAR_KEY_FILE");
+  std::string again = "TROCAR_KEY_FILE=" + std::string(key != nullptr ? key : "~/.config/trocar/bus.key") + " " +
+                      TROCAR_EXE;
+  for (const std::string& a : args) again += " " + a;
+  std::cout << "reproduce: " << again << "\n" << std::flush;
   const double start = monotonic_s();
   ChildProcess chaos(TROCAR_EXE, args, out.string() + ".log");
   const ExitStatus exit = chaos.wait(c.timeout);
@@ -59,6 +68,9 @@ void expect_survived(const nlohmann::json& report, const Campaign& c) {
   // Kills latch a stop (a restart is a new writer); the operator cleared them and the arm moved on.
   EXPECT_GE(report["stops_latched"].get<int>(), 1);
   EXPECT_GE(report["recoveries"].get<int>(), 1);
+  // Every stop recovered: each stop waits for an accepted clear (the campaign's stop_pending_clear,
+  // even when every participant that latched restarted since) and the arm moved after the last
+  // one; unrecovered counts a stop still latched or not cleared, or a clear not followed by motion.
   EXPECT_EQ(report["unrecovered"].get<int>(), 0) << "the last stop was recovered in the wind-down";
   EXPECT_GE(report["clears"]["accepted"].get<int>(), report["recoveries"].get<int>())
       << "a recovery is an accepted clear followed by motion";
@@ -80,7 +92,7 @@ TEST(ChaosCampaign, SimBackendSeed1SurvivesKillsStopsDatagramFaultsAndClockSteps
   const Campaign c{"sim_seed1",
                    {"--seed", "1", "--duration", "90"},
                    {"kill", "stop-cont", "loss", "duplicate", "reorder", "delay", "clock-step"},
-                   700,
+                   800,
                    300.0};
   const nlohmann::json report = run_campaign(c);
   expect_survived(report, c);
@@ -92,7 +104,7 @@ TEST(ChaosCampaign, FirmwareSimBackendSeed2SurvivesLineNoiseUnpluggingAndKillsWi
                    {"--seed", "2", "--duration", "60", "--arm-backend", "firmware-sim", "--faults",
                     "line-noise,unplug,kill,stop-cont,loss"},
                    {"line-noise", "unplug", "kill", "stop-cont", "loss"},
-                   300,
+                   200,
                    240.0};
   const nlohmann::json report = run_campaign(c);
   expect_survived(report, c);

@@ -13,6 +13,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iostream>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
@@ -24,6 +25,7 @@
 #include "trocar/log_types.hpp"
 #include "trocar/safety_command_t.hpp"
 #include "trocar/service/bus_auth.hpp"
+#include "trocar/service/session_key.hpp"
 
 namespace fs = std::filesystem;
 using namespace trocar;
@@ -150,7 +152,10 @@ TEST(LogCheckOnDemo, RealStopPassesAndTheRecordingDoctoredToApplyAMovingCommandD
   }
   ASSERT_NE(demo.log().find("step 2/9"), std::string::npos) << demo.log();
   std::this_thread::sleep_for(std::chrono::seconds(1));
-  ChildProcess stop(TROCAR_EXE, {"safety", "--lcm-url", url, "stop", "--reason", "log_check_integration_test"},
+  // --run-dir: the demo's bus session, without which the stop is a bad MAC to its services.
+  ChildProcess stop(TROCAR_EXE,
+                    {"safety", "--lcm-url", url, "--run-dir", (out / "run").string(), "stop", "--reason",
+                     "log_check_integration_test"},
                     log_path("stop"));
   EXPECT_EQ(stop.wait(30.0).code, 0) << stop.log();
   const ExitStatus exit = demo.wait(kDemoTimeout);
@@ -171,7 +176,12 @@ TEST(LogCheckOnDemo, RealStopPassesAndTheRecordingDoctoredToApplyAMovingCommandD
   // Doctor a copy: the controller's first HOLD command 0.3 s after the stop (past the 0.25 s grace)
   // becomes a TRACK command moving joint 1 by 0.5 deg, signed again with the bus key (same writer
   // and counter, so receivers would take it); the arm's next state already names it as applied.
-  const service::BusKey key = service::BusKey::load(service::resolve_key_path(""));
+  // The demo's services signed with its session's key (the nonce beside the recording); the
+  // doctored copy, without that file, is checked with --session.
+  const std::optional<service::SessionNonce> session =
+      service::read_session_file(service::session_file_for(recording));
+  ASSERT_TRUE(session) << "no " << service::session_file_for(recording) << " beside the demo's recording";
+  const service::BusKey key = service::load_bus_key("", session);
   std::vector<Event> events = read_events(recording);
   int64_t stop_utime = -1;
   safety_command_t sc{};
@@ -213,7 +223,8 @@ TEST(LogCheckOnDemo, RealStopPassesAndTheRecordingDoctoredToApplyAMovingCommandD
   const fs::path doctored = dir.path() / "doctored.lcm";
   write_events(doctored.string(), events);
 
-  const CheckRun bad = run_check({"--json", "--arm", kArm, doctored.string()}, "check_doctored");
+  const std::string hex = service::session_hex(*session);
+  const CheckRun bad = run_check({"--json", "--arm", kArm, "--session", hex, doctored.string()}, "check_doctored");
   EXPECT_EQ(bad.code, 1) << bad.output;
   const nlohmann::json& first = bad.report["first_violation"];
   ASSERT_TRUE(first.is_object()) << bad.output;
@@ -223,7 +234,7 @@ TEST(LogCheckOnDemo, RealStopPassesAndTheRecordingDoctoredToApplyAMovingCommandD
   EXPECT_EQ(first["channel"], "TROCAR_JOINT_STATE");
   EXPECT_NE(first["what"].get<std::string>().find("not HOLD"), std::string::npos) << first["what"];
   // The text report names it too.
-  const CheckRun text = run_check({"--arm", kArm, doctored.string()}, "check_doctored_text");
+  const CheckRun text = run_check({"--arm", kArm, "--session", hex, doctored.string()}, "check_doctored_text");
   EXPECT_EQ(text.code, 1);
   EXPECT_NE(text.output.find("FIRST VIOLATION: event " + std::to_string(state_index)), std::string::npos)
       << text.output;

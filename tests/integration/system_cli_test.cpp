@@ -203,7 +203,7 @@ TEST_F(SystemCliTest, UpStatusSafetyTeleopDown) {
   EXPECT_NE(out.find("all expected services alive"), std::string::npos) << out;
   EXPECT_NE(out.find("controller  mode HOLD"), std::string::npos) << out;
 
-  s = trocar("safety-stop", {"safety", "stop", "--lcm-url", url_, "--reason", "system_cli_test"}, out);
+  s = trocar("safety-stop", {"safety", "stop", "--lcm-url", url_, "--run-dir", run_dir_, "--reason", "system_cli_test"}, out);
   EXPECT_TRUE(s.exited && s.code == 0) << out;
   EXPECT_NE(out.find("stop latched"), std::string::npos) << out;
   EXPECT_NE(out.find("system_cli_test"), std::string::npos) << out;
@@ -211,7 +211,7 @@ TEST_F(SystemCliTest, UpStatusSafetyTeleopDown) {
       << "the controller shows its own latch\n"
       << out;
 
-  s = trocar("safety-clear", {"safety", "clear", "--lcm-url", url_, "--who", "system_cli_test"}, out);
+  s = trocar("safety-clear", {"safety", "clear", "--lcm-url", url_, "--run-dir", run_dir_, "--who", "system_cli_test"}, out);
   EXPECT_TRUE(s.exited && s.code == 0) << out;
   EXPECT_NE(out.find("cleared"), std::string::npos) << out;
   EXPECT_NE(out.find("distance_monitor (pid " + std::to_string(records[1].pid) + ") accepted the clear"),
@@ -221,14 +221,14 @@ TEST_F(SystemCliTest, UpStatusSafetyTeleopDown) {
   {
     // Listen to the tool motion channel while teleop gets keys through a pipe.
     service::SystemClock clock;
-    service::LcmNode node(url_, clock);
+    service::LcmNode node(url_, clock, run_key(run_dir_));  // the run's session: teleop signs with it
     std::vector<tool_motion_t> motions;
     node.subscribe<tool_motion_t>("TROCAR_TOOL_MOTION", [&](const tool_motion_t& msg, const service::MessageInfo&) {
       motions.push_back(msg);
       return service::Verdict::accept();
     });
     const std::string command = "(echo w; sleep 1; echo i; sleep 1; echo q) | '" + std::string(TROCAR_EXE) +
-                                "' teleop --lcm-url '" + url_ + "'";
+                                "' teleop --lcm-url '" + url_ + "' --run-dir '" + run_dir_ + "'";
     ChildProcess teleop("/bin/sh", {"-c", command}, (base_.path() / "teleop.log").string());
     const double end = monotonic_s() + kCommandTimeout;
     while (teleop.running() && monotonic_s() < end) node.handle_timeout(50);

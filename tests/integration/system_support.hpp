@@ -11,7 +11,9 @@
 #include <cmath>
 #include <cstddef>
 #include <cstdint>
+#include <fstream>
 #include <functional>
+#include <iterator>
 #include <lcm/lcm-cpp.hpp>
 #include <memory>
 #include <string>
@@ -24,12 +26,37 @@
 #include "trocar/safety_t.hpp"
 #include "trocar/service/bus_auth.hpp"
 #include "trocar/service/lcm_node.hpp"
+#include "trocar/service/session_key.hpp"
 
 namespace trocar::integration {
 
 //! The system key of the services a test starts: ctest sets TROCAR_KEY_FILE for every test (by
 //! hand: export TROCAR_KEY_FILE=<build>/tests/bus.key). @throw trocar::ConfigError when missing.
 inline service::BusKey system_key() { return service::BusKey::load(service::resolve_key_path("")); }
+
+//! The bus session `trocar up` / `trocar demo` recorded in `run_dir`/services.json
+//! ("bus_session"), "" when there is none.
+inline std::string run_session(const std::string& run_dir) {
+  std::ifstream in(run_dir + "/services.json");
+  const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  const std::string field = "\"bus_session\": \"";
+  const std::size_t at = text.find(field);
+  return at == std::string::npos ? std::string() : text.substr(at + field.size(), 2 * service::kSessionNonceSize);
+}
+
+//! The key the services of the run in `run_dir` sign with: its session's key (the system key when
+//! it records no session).
+inline service::BusKey run_key(const std::string& run_dir) {
+  const std::string session = run_session(run_dir);
+  if (session.empty()) return system_key();
+  return service::load_bus_key("", service::parse_session(session, run_dir + "/services.json"));
+}
+
+//! The key the MACs of `recording` verify under: the session in `<recording>.session` (what
+//! `trocar up|demo` write), the system key when there is no such file.
+inline service::BusKey recording_key(const std::string& recording) {
+  return service::load_bus_key("", service::read_session_file(service::session_file_for(recording)));
+}
 
 //! The test process as one key holder on its bus: what it publishes is signed as a service's
 //! LcmNode signs (a writer id of its own, a counter per channel), so the services accept it.

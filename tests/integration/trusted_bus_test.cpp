@@ -182,8 +182,9 @@ class TrustedBus : public testing::Test {
     url_ = udpm_url(unique_port());
     port_ = port_of(url_);
   }
-  void open_audit() {
-    node_ = std::make_unique<service::LcmNode>(url_, clock_, system_key());
+  //! The test's node with the key of the run in `run_dir` (its bus session).
+  void open_audit(const fs::path& run_dir) {
+    node_ = std::make_unique<service::LcmNode>(url_, clock_, run_key(run_dir.string()));
     audit_ = std::make_unique<BusAudit>(*node_);
   }
   //! The controller's writer id (its heartbeats'), 0 when not heard.
@@ -218,7 +219,7 @@ class TrustedBus : public testing::Test {
 TEST_F(TrustedBus, ARogueWithoutTheKeyMovesNothingOnAHoldingSystemAndEveryDatagramIsCounted) {
   UpSystem system(url_, dir_.path() / "run", false);
   ASSERT_TRUE(system.up());
-  open_audit();  // after the services: the newest socket on the port takes the unicast datagrams
+  open_audit(dir_.path() / "run");  // after the services: the newest socket on the port takes the unicast datagrams
   ASSERT_TRUE(audit_->fresh_heartbeats(kHoldingServices, 2, 10.0));
   audit_->pump(0.5);
   audit_->mark_motion();
@@ -255,14 +256,14 @@ TEST_F(TrustedBus, ARogueWithoutTheKeyMovesNothingOnAHoldingSystemAndEveryDatagr
 void TrustedBus::forged_oks_during_a_stop(bool firmware) {
   UpSystem system(url_, dir_.path() / "run", true, firmware);  // the planner starts the approach
   ASSERT_TRUE(system.up());
-  open_audit();
+  open_audit(dir_.path() / "run");
   const std::string arm = firmware ? "bridge" : "arm_sim";
   const std::vector<std::string> services = {arm, "distance_monitor", "rcm_controller", "planner"};
   ASSERT_TRUE(audit_->fresh_heartbeats(services, 1, 10.0));
   audit_->mark_motion();
   ASSERT_TRUE(audit_->pump_until([&] { return audit_->max_motion() > 0.01; }, 10.0)) << "the approach did not start";
   std::string out;
-  const ExitStatus stop = trocar("safety-stop", {"safety", "stop", "--lcm-url", url_, "--reason", "trusted_bus"}, out);
+  const ExitStatus stop = trocar("safety-stop", {"safety", "stop", "--lcm-url", url_, "--run-dir", (dir_.path() / "run").string(), "--reason", "trusted_bus"}, out);
   ASSERT_TRUE(stop.exited && stop.code == 0) << out;
   audit_->pump(1.0);  // the arm settles on the held position
   ASSERT_TRUE(audit_->last_safety() && audit_->last_safety()->state == safety_t::STATE_STOP);
@@ -309,7 +310,8 @@ TEST_F(TrustedBus, TheBridgeStaysLatchedUnderForgedOkVerdictsAndTheFirmwareHolds
 }
 
 TEST_F(TrustedBus, UnicastCommandsToTheArmsPortAreRefusedByTheArmAndMoveNothing) {
-  open_audit();  // before the arm: the arm's socket is the newest on the port
+  open_audit(dir_.path() / "no-run");  // no run, no session: the arm started by hand uses the system key
+                                       // (before the arm: the arm's socket is the newest on the port)
   ChildProcess arm(TROCAR_ARM_SIM_EXE, {"--arm", kSource + "/config/arms/lab_arm.yaml", "--lcm-url", url_},
                    log_path("arm_sim"));
   ASSERT_TRUE(audit_->fresh_heartbeats({"arm_sim"}, 2, 10.0)) << arm.log();
@@ -340,7 +342,7 @@ TEST_F(TrustedBus, DemoKeepsItsUsualFiguresWhileARogueAttacksAndItsRecordingShow
     usleep(20'000);
   }
   ASSERT_NE(demo.log().find("planner running"), std::string::npos) << demo.log();
-  open_audit();  // the newest socket: it takes the unicast datagrams
+  open_audit(out / "run");  // the newest socket: it takes the unicast datagrams
   const std::vector<std::string> services = {"arm_sim", "distance_monitor", "rcm_controller", "planner"};
   ASSERT_TRUE(audit_->fresh_heartbeats(services, 1, 5.0));
   const Snapshot before = snapshot(*audit_, services, port_);
@@ -364,7 +366,7 @@ TEST_F(TrustedBus, DemoKeepsItsUsualFiguresWhileARogueAttacksAndItsRecordingShow
   // priority it loses some on a loaded machine): checked as a receiver checks them, they are
   // refused and nothing else is, and every applied command was the controller's.
   ASSERT_TRUE(summary["log"].is_string());
-  const RecordingAudit recording = audit_recording(summary["log"].get<std::string>(), system_key(), "",
+  const RecordingAudit recording = audit_recording(summary["log"].get<std::string>(), recording_key(summary["log"].get<std::string>()), "",
                                                    [](const std::string&, const uint8_t*, uint32_t) {});
   EXPECT_EQ(recording.command_writers, std::set<int64_t>{controller_writer()});
   for (int64_t w : recording.applied_writers)

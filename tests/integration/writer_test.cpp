@@ -5,13 +5,19 @@
 //    arm never follows the intruder;
 //  - a controller killed with SIGKILL and started again is a new writer: a latched stop until an
 //    operator's clear, and nothing moves before it (a TRACK request to the new one is refused);
-//  - in both cases the stop is a writer fault (CAUSE_WRITER) whose reason names both writer ids.
+//  - in both cases the stop is a writer fault (CAUSE_WRITER) whose reason names both writer ids,
+//    whichever the monitor hears first: the other controller's heartbeat or its first command;
+//  - a planner killed with SIGKILL mid-scenario and started again is a new writer on each of its
+//    channels: one operator's clear accepts it on all of them, and its scenario runs to the end
+//    without a second latch.
 // Nothing asserts how long anything took.
 #include <gtest/gtest.h>
 #include <signal.h>
 
 #include <algorithm>
 #include <cmath>
+#include <filesystem>
+#include <fstream>
 #include <lcm/lcm-cpp.hpp>
 #include <memory>
 #include <numbers>
@@ -27,6 +33,7 @@
 #include "trocar/plan_t.hpp"
 #include "trocar/rcm_status_t.hpp"
 #include "trocar/safety_t.hpp"
+#include "trocar/scenario_status_t.hpp"
 #include "trocar/service/bus_auth.hpp"
 
 namespace trocar::integration {
@@ -49,6 +56,7 @@ class WriterFaults : public BusTest {
     lcm_->subscribe("TROCAR_RCM_STATUS", &WriterFaults::on_status, this);
     lcm_->subscribe("TROCAR_SAFETY", &WriterFaults::on_safety, this);
     lcm_->subscribe("TROCAR_HEARTBEAT", &WriterFaults::on_heartbeat, this);
+    lcm_->subscribe("TROCAR_SCENARIO_STATUS", &WriterFaults::on_scenario, this);
     const std::string arm = kSource + "/config/arms/lab_arm.yaml";
     sim_ = std::make_unique<ChildProcess>(
         TROCAR_ARM_SIM_EXE, std::vector<std::string>{"--lcm-url", url_, "--arm", arm, "--initial-deg", kStart},
@@ -69,7 +77,30 @@ class WriterFaults : public BusTest {
   }
 
   void TearDown() override {
-    if (HasFailure()) print_logs({sim_.get(), monitor_.get(), controller_.get(), second_.get()});
+    if (HasFailure()) print_logs({sim_.get(), monitor_.get(), controller_.get(), second_.get(), planner_.get()});
+    if (!scenario_path_.empty()) std::filesystem::remove(scenario_path_);
+  }
+
+  //! The report's scenario (kScenario) cut to its first run: approach, 3 s of insertion, return.
+  std::string write_short_scenario() {
+    scenario_path_ = (std::filesystem::temp_directory_path() / ("trocar_writer_it_" + std::to_string(::getpid()) + ".yaml")).string();
+    std::ifstream report(kScenario);
+    std::ofstream out(scenario_path_);
+    for (std::string line; std::getline(report, line);) {
+      if (line.rfind("arm:", 0) == 0) line = "arm: " + kSource + "/config/arms/lab_arm.yaml";  // was relative
+      out << line << "\n";
+      if (line.rfind("runs:", 0) == 0) break;
+    }
+    out << "  - {v_u: [1, 0, 0, 0], duration: 3}\n"
+           "steps: [approach, {run: 0}, return]\n";
+    return scenario_path_;
+  }
+
+  std::unique_ptr<ChildProcess> start_planner(const std::string& tag, const std::string& scenario) {
+    return std::make_unique<ChildProcess>(
+        TROCAR_PLANNER_EXE,
+        std::vector<std::string>{"--lcm-url", url_, "--scenario", scenario, "--exit-when-done", "--start-timeout", "60"},
+        log_path("planner_" + tag));
   }
 
   std::string log_path(const std::string& what) const {
@@ -136,9 +167,14 @@ class WriterFaults : public BusTest {
   void on_status(const lcm::ReceiveBuffer*, const std::string&, const rcm_status_t* msg) {
     ++statuses_;
     if (msg->auth.writer == controller_writer_ || controller_writer_ == 0) status_ = *msg;
+    if (watch_relatch_ && msg->stop_latched) relatched_ = "controller: " + msg->stop_reason;
+  }
+  void on_scenario(const lcm::ReceiveBuffer*, const std::string&, const scenario_status_t* msg) {
+    scenario_ = *msg;
   }
   void on_safety(const lcm::ReceiveBuffer*, const std::string&, const safety_t* msg) {
     if (msg->source == "distance_monitor") safety_ = *msg;
+    if (watch_relatch_ && msg->source == "distance_monitor" && msg->latched) relatched_ = "monitor: " + msg->reason;
   }
   void on_heartbeat(const lcm::ReceiveBuffer*, const std::string&, const heartbeat_t* msg) {
     if (msg->service == "distance_monitor") monitor_heartbeat_ = msg->state;
@@ -162,7 +198,11 @@ class WriterFaults : public BusTest {
   static constexpr const char* kStart = "5,75,20,45,-30,45";  // the report's start [deg]
   const std::string kScenario = kSource + "/config/scenarios/report.yaml";
 
-  std::unique_ptr<ChildProcess> sim_, monitor_, controller_, second_;
+  std::unique_ptr<ChildProcess> sim_, monitor_, controller_, second_, planner_;
+  std::string scenario_path_;
+  scenario_status_t scenario_{};
+  bool watch_relatch_ = false;  //!< from the clear on: any latched stop is recorded in relatched_
+  std::string relatched_;
   joint_state_t state_{};
   int64_t states_ = 0;
   rcm_status_t status_{};
@@ -211,21 +251,11 @@ void WriterFaults::expect_writer_stop_naming(int64_t first, int64_t second) {
   const std::string a = service::writer_name(first);
   const std::string b = service::writer_name(second);
   ASSERT_EQ(a.size(), 16u);
-  if (safety_.cause == safety_t::CAUSE_WRITER) {
-    EXPECT_NE(safety_.reason.find(a), std::string::npos) << "writer " << a << " not in: " << safety_.reason;
-    EXPECT_NE(safety_.reason.find(b), std::string::npos) << "writer " << b << " not in: " << safety_.reason;
-  } else {
-    // The other controller's first heartbeat can reach the monitor before its first command: the
-    // latch then keeps that first cause (a restarted or second controller, by pid), and the writer
-    // fault that follows is logged with both writer ids.
-    EXPECT_EQ(safety_.cause, safety_t::CAUSE_STALE_INPUT) << safety_.reason;
-    EXPECT_NE(safety_.reason.find("rcm_controller"), std::string::npos) << safety_.reason;
-    EXPECT_TRUE(pump_until([&] {
-      const std::string log = monitor_->log();
-      return log.find("writer fault") != std::string::npos && log.find(a) != std::string::npos &&
-             log.find(b) != std::string::npos;
-    }, kFaultTimeout)) << "the monitor's log names no writer fault with " << a << " and " << b;
-  }
+  // Whichever the monitor hears first (the other controller's heartbeat, by pid, or its first
+  // command), the stop is a writer fault naming both ids.
+  EXPECT_EQ(safety_.cause, safety_t::CAUSE_WRITER) << safety_.reason;
+  EXPECT_NE(safety_.reason.find(a), std::string::npos) << "writer " << a << " not in: " << safety_.reason;
+  EXPECT_NE(safety_.reason.find(b), std::string::npos) << "writer " << b << " not in: " << safety_.reason;
   ASSERT_TRUE(pump_until([this] { return status_.stop_latched; }, kFaultTimeout)) << status_.stop_reason;
 }
 
@@ -323,6 +353,46 @@ TEST_F(WriterFaults, ARestartedControllerIsALatchedStopUntilAnOperatorsClearAndN
   EXPECT_TRUE(pump_until([this] { return motion_.largest > 2.0 * kDeg; }, 10.0))
       << "the arm does not follow the restarted controller after the clear (mode " << int(status_.mode)
       << "); arm_sim: " << arm_heartbeat_;
+}
+
+// Issue 10, "restarted planner": a planner is a new writer on the incision, plan, request and tool
+// motion channels; the operator's one clear accepts it on every one of them.
+TEST_F(WriterFaults, ARestartedPlannerIsAcceptedOnAllItsChannelsByOneClearAndItsScenarioRunsToTheEnd) {
+  const std::string scenario = write_short_scenario();
+  planner_ = start_planner("first", scenario);
+  ASSERT_TRUE(pump_until([this] { return scenario_.state == scenario_status_t::STATE_RUNNING && scenario_.step_index >= 1; },
+                         45.0))
+      << "the first planner's scenario never reached its run step: state " << int(scenario_.state) << " "
+      << scenario_.detail;
+  const int64_t first_planner = scenario_.auth.writer;
+  const ExitStatus killed = planner_->stop(SIGKILL, 5.0);
+  EXPECT_EQ(killed.signal, SIGKILL);
+  pump_for(1.5);  // past the live window: the next planner is a restart, not a second writer
+  planner_ = start_planner("restarted", scenario);
+  // The new planner's first message on a controller input (its incision) is a writer change: latched.
+  ASSERT_TRUE(pump_until([this] { return status_.stop_latched; }, kStartTimeout)) << "no latch for the new planner";
+  EXPECT_EQ(status_.stop_cause, safety_t::CAUSE_WRITER) << status_.stop_reason;
+  EXPECT_NE(status_.stop_reason.find(service::writer_name(first_planner)), std::string::npos) << status_.stop_reason;
+  pump_for(0.5);
+
+  // One operator's clear: `trocar safety clear`, once.
+  std::string out;
+  const ExitStatus cleared = safety_clear("one", out);
+  ASSERT_TRUE(cleared.exited && cleared.code == 0) << out;
+  ASSERT_TRUE(pump_until([this] { return safety_.state == safety_t::STATE_OK && !status_.stop_latched; }, 3.0))
+      << safety_.reason << " / " << status_.stop_reason;
+  watch_relatch_ = true;
+  // The new planner writes its plans, requests and tool motions (channels it had not written
+  // before the clear) and its scenario runs to the end: no second latch anywhere.
+  const double deadline = monotonic_s() + 60.0;
+  while (planner_->running() && monotonic_s() < deadline) lcm_->handleTimeout(10);
+  pump_for(0.2);
+  const ExitStatus done = planner_->wait(1.0);
+  EXPECT_TRUE(done.exited && done.code == 0) << "planner: " << planner_->log();
+  EXPECT_EQ(scenario_.state, scenario_status_t::STATE_DONE) << scenario_.detail;
+  EXPECT_NE(scenario_.auth.writer, first_planner);
+  EXPECT_EQ(relatched_, "") << "a second latch after the operator's clear";
+  EXPECT_TRUE(controller_->running() && monitor_->running() && sim_->running());
 }
 
 }  // namespace

@@ -10,6 +10,7 @@ trocar_add_unit_test(report_distance_test report_distance_test.cpp LIBS trocar::
 trocar_add_unit_test(bridge_protocol_test bridge_protocol_test.cpp LIBS trocar::bridge_protocol)
 trocar_add_unit_test(service_runtime_test service_runtime_test.cpp LIBS trocar::service CLI11::CLI11)
 trocar_add_unit_test(bus_auth_test bus_auth_test.cpp NO_LCM LIBS trocar::service_core)
+trocar_add_unit_test(session_key_test session_key_test.cpp NO_LCM LIBS trocar::service_core)
 trocar_add_unit_test(safety_latch_test safety_latch_test.cpp NO_LCM LIBS trocar::service_core)
 trocar_add_unit_test(incision_guard_test incision_guard_test.cpp NO_LCM LIBS trocar::service_core)
 trocar_add_unit_test(peer_watch_test peer_watch_test.cpp NO_LCM LIBS trocar::service_core)

@@ -5,6 +5,8 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <array>
 #include <cmath>
 #include <cstdlib>
 #include <memory>
@@ -648,6 +650,56 @@ TEST(BridgeCore, EachJointIsRampedAtItsOwnSpeedLimitAndTheFirmwareSlewIsTheFaste
     const double limit = speeds[j] * 318.3098862 * 0.02;  // [µs per period]
     EXPECT_LE(worst[j], limit + kRoundingUs) << "joint " << j + 1;
     EXPECT_GE(worst[j], limit - kRoundingUs) << "joint " << j + 1 << " moves at its limit";
+  }
+}
+
+// Chaos campaign, firmware-sim (invariant c of `trocar log check`): the firmware steps its pulses
+// once per 20 ms servo frame and reports them every 10 ms, and with an acknowledgement 2 ms after a
+// frame now and then. The velocity differenced over one status interval alternated 0 and twice the
+// speed (1.9 rad/s at lab_arm's 1.05 rad/s), and five times it over a 2 ms pair (-6.28 rad/s). It is
+// the change over the frames it spans: within the firmware's slew speed.
+TEST(BridgeCore, VelocityFromStatusesTwiceAFrameAndTwoMsAfterAFrameStaysWithinTheSlewSpeed) {
+  const ArmModel arm = lab_arm();
+  Rig rig(auto_arm(), arm);
+  rig.run(kPoseA, 60);
+  ASSERT_EQ(rig.applied(), rig.expected(kPoseA));
+  firmware::ServoSupervisor& fw = rig.fw();
+  const std::uint32_t ms0 = 60 * 20 + 300;  // the firmware's clock: the rig's 60 frames, then 0.3 s
+  std::uint16_t seq = 900;
+  joint_state_t js = rig.core().make_state_message();
+  std::array<double, 6> worst{};
+  auto status_at = [&](std::uint32_t ms, const wire::Packet& ask) {
+    wire::Packet reply{};
+    if (!fw.handle(ask, ms, &reply)) return;  // a command is not answered at once
+    rig.core().on_frame(wire::Status::kOk, reply, rig.now());
+    (void)rig.core().take_output();
+    rig.core().fill_state(js, kWall + rig.now());
+    for (std::size_t j = 0; j < 6; ++j) worst[j] = std::max(worst[j], std::abs(js.velocities[j]));
+  };
+  status_at(ms0, make_command(seq++, rig.expected(kPoseB)));  // the target: pose B, slewed to
+  const Pulses start = rig.applied();
+  for (int k = 1; k <= 40; ++k) {  // 0.4 s: every joint still slewing
+    const std::uint32_t ms = ms0 + 10 * static_cast<std::uint32_t>(k);
+    if (k % 2 == 0) fw.step_frames(1);
+    status_at(ms, make_get_status(seq++));
+    if (k % 4 == 0) status_at(ms + 2, make_get_status(seq++));  // an acknowledgement 2 ms later
+    if (k % 4 == 2) {  // ... or 2 ms before the next frame, and the frame's status 2 ms after it
+      status_at(ms + 8, make_get_status(seq++));
+      fw.step_frames(1);
+      ++k;
+      status_at(ms + 10, make_get_status(seq++));
+    }
+  }
+  const Pulses end = rig.applied();
+  const double slew_speed_us = std::ceil(rig.core().firmware_slew() / 50.0) * 50.0;  // whole µs per frame [µs/s]
+  for (std::size_t j = 0; j < 6; ++j) {
+    SCOPED_TRACE("joint " + std::to_string(j + 1));
+    const double pulses = std::abs(static_cast<double>(rig.expected(kPoseB)[j]) - rig.expected(kPoseA)[j]);
+    // The calibration is linear; the pulses of the poses are rounded to whole µs.
+    const double rad_per_us = std::abs(kPoseB[j] - kPoseA[j]) / (pulses - kRoundingUs);
+    EXPECT_LE(worst[j], slew_speed_us * rad_per_us) << "above the firmware's slew speed";
+    EXPECT_LE(worst[j], arm.joints[j].max_velocity * 1.25) << "above what `trocar log check` allows";
+    ASSERT_NE(end[j], start[j]) << "not slewing";
   }
 }
 

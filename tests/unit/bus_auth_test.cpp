@@ -501,6 +501,59 @@ void expect_auth_is_the_last_field_of(std::tuple<Ts...>*) {
   (expect_auth_is_the_last_field<Ts>(), ...);
 }
 
+// --- WriterRoster: one clear accepts a restarted process on all its channels -----------------
+
+//! What ChannelAuth says of a message: `event` (accepted) or a second live writer.
+AuthOutcome outcome(int64_t writer, WriterEvent event, bool second_live = false) {
+  AuthOutcome out;
+  out.tail.writer = writer;
+  out.event = event;
+  if (second_live) out.verdict = Verdict::reject(Reject::kSecondWriter, "second");
+  return out;
+}
+
+TEST(WriterRoster, AClearAcceptsTheWritersLiveThenAndNoneHeardLaterOrSilent) {
+  WriterRoster roster;  // live window 1 s
+  roster.heard(0xA, 0);          // silent for 2 s at the clear: gone
+  roster.heard(0xB, 1'200'000);  // heard 0.8 s before the clear (a heartbeat)
+  roster.heard(0xC, 2'000'000);
+  EXPECT_TRUE(roster.is_fault(outcome(0xB, WriterEvent::kChanged))) << "no clear yet";
+  EXPECT_EQ(roster.accept_live(2'000'000), 2u);
+  EXPECT_FALSE(roster.accepted(0xA));
+  EXPECT_TRUE(roster.accepted(0xB));
+  EXPECT_TRUE(roster.accepted(0xC));
+  roster.heard(0xD, 2'100'000);  // a writer first heard after the clear needs a clear of its own
+  EXPECT_FALSE(roster.accepted(0xD));
+  EXPECT_FALSE(roster.is_fault(outcome(0xB, WriterEvent::kChanged)));
+  EXPECT_TRUE(roster.is_fault(outcome(0xD, WriterEvent::kChanged)));
+  EXPECT_TRUE(roster.is_fault(outcome(0xA, WriterEvent::kChanged)));
+  // A second live writer is a fault whoever it is; first writers and known ones never are.
+  EXPECT_TRUE(roster.is_fault(outcome(0xB, WriterEvent::kSame, true)));
+  EXPECT_FALSE(roster.is_fault(outcome(0xD, WriterEvent::kFirst)));
+  EXPECT_FALSE(roster.is_fault(outcome(0xD, WriterEvent::kSame)));
+}
+
+TEST(WriterRoster, TheNextClearReplacesTheAcceptedWritersByThoseLiveThen) {
+  WriterRoster roster;
+  roster.heard(0xB, 0);
+  roster.accept_live(0);
+  ASSERT_TRUE(roster.accepted(0xB));
+  roster.heard(0xC, 5'000'000);  // 0xB went away meanwhile
+  EXPECT_EQ(roster.accept_live(5'000'000), 1u);
+  EXPECT_FALSE(roster.accepted(0xB));
+  EXPECT_TRUE(roster.accepted(0xC));
+}
+
+TEST(WriterRoster, IsBoundedTheLeastRecentlyHeardWriterForgottenFirst) {
+  WriterRoster roster;
+  const auto n = static_cast<int64_t>(WriterRoster::kHeard);
+  for (int64_t w = 1; w <= n + 1; ++w) roster.heard(w, w);  // one more than it holds
+  EXPECT_EQ(roster.accept_live(n + 1), WriterRoster::kHeard);
+  EXPECT_FALSE(roster.accepted(1)) << "the least recently heard was forgotten";
+  EXPECT_TRUE(roster.accepted(2));
+  EXPECT_TRUE(roster.accepted(n + 1));
+}
+
 TEST(BusLayout, TheLast48BytesOfEveryMessageTypeAreItsAuthWriterCounterAndMac) {
   expect_auth_is_the_last_field_of(static_cast<AllTypes*>(nullptr));
   static_assert(kAuthTailSize == 48);

@@ -368,6 +368,186 @@ TEST(LogCheck, CommandRampedTowardsAnArmThatDidNotFollowDuringALatchPasses) {
   expect_pass(run.check());
 }
 
+// Chaos campaign, SIGSTOPped or unplugged arm: the command was recorded before the stop, the arm
+// went silent and its first state after the silence names it (it handled its queue in order: the
+// command, then the stop). Applied at an unknown time in the silence, maybe before the stop: not
+// judged. The same command named after states that still named the older one after the grace was
+// applied after the grace: a violation.
+TEST(LogCheck, CommandSentBeforeTheStopFirstNamedAfterTheArmsSilenceIsNotJudgedAsAppliedWhileLatched) {
+  for (const bool arm_reported : {false, true}) {
+    SCOPED_TRACE(arm_reported ? "the arm reported the older command through the grace" : "the arm was silent");
+    SimRun run(arm_reported ? "a_queue_reported" : "a_queue_silent");
+    run.steps(50, kTrack, kSlow);
+    std::vector<double> q = run.q_cmd_;
+    q[0] += kSlow;
+    std::vector<double> qd(6, 0.0);
+    qd[0] = kSlow / (1e-6 * kTick);
+    run.wait(kTick);
+    run.command(run.controller(), kTrack, q, qd);
+    const int64_t queued = run.command_seq_ - 1;
+    run.operator_stop();
+    const std::vector<double> zero(6, 0.0);
+    for (int k = 0; k < 40; ++k) {  // 0.4 s, past the 0.25 s grace
+      run.wait(kTick);
+      if (arm_reported) run.state(zero);
+      if (k % 5 == 0) run.verdict();
+    }
+    run.wait(kTick);
+    run.applied_seq_ = queued;
+    const int64_t named = run.state(zero);
+    const log::CheckReport r = run.check();
+    if (arm_reported) {
+      expect_first(r, Invariant::kLatchedStill, named);
+    } else {
+      expect_pass(r);
+    }
+  }
+}
+
+// Chaos campaign, firmware-sim: SIGSTOP of the simulator while latched. The firmware, frozen
+// mid-slew, completes its step when it runs again, before it handles the disarm: the arm's stop
+// reaction starts when it reappears, and it is judged from where it stands one stop grace later.
+// The same step later than that is motion while latched.
+TEST(LogCheck, ArmThatReappearsFromASilenceWhileLatchedGetsOneStopGraceAndIsJudgedAfterIt) {
+  for (const bool late : {false, true}) {
+    SCOPED_TRACE(late ? "the step 0.4 s after it reappeared" : "the step 0.1 s after it reappeared");
+    SimRun run(late ? "a_frozen_late" : "a_frozen_reaction");
+    run.steps(50, kTrack, kSlow);
+    run.operator_stop();
+    run.steps(40, kHold);  // held through the grace
+    const std::vector<double> zero(6, 0.0);
+    for (int k = 0; k < 100; ++k) {  // 1 s: the arm frozen, no joint state
+      run.wait(kTick);
+      if (k % 5 == 0) run.verdict();
+    }
+    int64_t stepped = -1;
+    for (int k = 0; k < 60; ++k) {
+      run.wait(kTick);
+      if (k == (late ? 40 : 10)) run.q_arm_[1] -= 0.01257;  // one 4 us pulse step of joint 2
+      const int64_t e = run.state(zero);
+      if (k == (late ? 40 : 10)) stepped = e;
+      if (k % 5 == 0) run.verdict();
+    }
+    const log::CheckReport r = run.check();
+    EXPECT_EQ(r.latched_gaps, 1);
+    if (late) {
+      expect_first(r, Invariant::kLatchedStill, stepped);
+    } else {
+      expect_pass(r);
+    }
+  }
+}
+
+// Chaos campaign, a controller restarted while latched: its first HOLD is where it measured the
+// arm, a few ms before the state the checker has, neither the old controller's held position nor
+// the arm's latest. Any position the arm was measured at since the stop passes; a HOLD elsewhere
+// does not.
+TEST(LogCheck, RestartedControllersHoldWhereTheArmWasMeasuredSinceTheStopPassesAndElsewhereIsNamed) {
+  for (const bool elsewhere : {false, true}) {
+    SCOPED_TRACE(elsewhere ? "held 0.5 mrad from any measured position" : "held at a measured position");
+    SimRun run(elsewhere ? "a_new_hold_elsewhere" : "a_new_hold_measured");
+    run.steps(50, kTrack, kSlow);
+    run.operator_stop();
+    std::vector<double> short_of = run.q_cmd_;
+    short_of[0] -= 3e-5;  // the arm stands short of the held position ...
+    for (int k = 0; k < 30; ++k) run.step(kHold, {}, short_of);
+    std::vector<double> creep = run.q_cmd_;
+    creep[0] -= 1e-5;  // ... and creeps towards it, within the motion tolerance
+    for (int k = 0; k < 10; ++k) run.step(kHold, {}, creep);
+    const std::vector<double> zero(6, 0.0);
+    run.q_arm_ = creep;
+    for (int k = 0; k < 120; ++k) {  // the controller dies; a new one starts after the live window
+      run.wait(kTick);
+      run.state(zero);
+      if (k % 5 == 0) run.verdict();
+    }
+    service::BusSigner restarted(run.key(), 0x0C0C0C0C0C0C0C02);
+    std::vector<double> hold = short_of;
+    if (elsewhere) hold[0] -= 5e-4;
+    run.wait(kTick);
+    run.command(restarted, kHold, hold, zero, 0);
+    run.applied_seq_ = 0;
+    run.applied_writer_ = 0x0C0C0C0C0C0C0C02;
+    run.wait(kTick);
+    const int64_t named = run.state(zero);
+    const log::CheckReport r = run.check();
+    if (elsewhere) {
+      expect_first(r, Invariant::kLatchedStill, named);
+    } else {
+      expect_pass(r);
+    }
+  }
+}
+
+// Chaos campaign, a new pass: planner and controller stopped, 1.2 s of silence, a new controller,
+// then a new planner. The new controller never heard the old planner: the new planner's plan is its
+// first writer, no latch, and the arm moves after the clear of the controller's own restart. When
+// the controller that heard the old planner is still there, the new planner is a change: a latch.
+TEST(LogCheck, NewPlannerIsAChangeOnlyForAControllerThatHeardTheOldOne) {
+  for (const bool same_controller : {false, true}) {
+    SCOPED_TRACE(same_controller ? "the controller that heard the old planner" : "a restarted controller");
+    SimRun run(same_controller ? "d_planner_same_controller" : "d_planner_new_controller");
+    service::BusSigner old_planner(run.key(), 0x0F0F0F0F0F0F0F02);
+    service::BusSigner new_planner(run.key(), 0x0F0F0F0F0F0F0F03);
+    service::BusSigner new_controller(run.key(), 0x0C0C0C0C0C0C0C02);
+    auto plan = [&run](service::BusSigner& planner, int64_t seq) {
+      controller_request_t m{};
+      m.utime = kT0 + run.now();
+      m.seq = seq;
+      m.mode = controller_request_t::MODE_TRACK;
+      m.plan_seq = -1;
+      m.who = "planner";
+      run.write(planner, "TROCAR_CONTROLLER_REQUEST", m);
+    };
+    plan(old_planner, 0);
+    run.steps(20, kTrack, kSlow);
+    const std::vector<double> zero(6, 0.0);
+    service::BusSigner& controller = same_controller ? run.controller() : new_controller;
+    int64_t seq = same_controller ? run.command_seq_ : 0;
+    for (int k = 0; k < 130; ++k) {  // 1.3 s: planner (and controller) silent
+      run.wait(kTick);
+      if (same_controller) {
+        run.command(controller, kHold, run.q_cmd_, zero, seq);
+        run.applied_seq_ = seq++;
+      }
+      run.state(zero);
+      if (k % 5 == 0) run.verdict();
+    }
+    if (!same_controller) {  // the new controller holds: its own restart latches; the operator clears
+      for (int k = 0; k < 40; ++k) {
+        run.wait(kTick);
+        run.command(controller, kHold, run.q_cmd_, zero, seq);
+        run.applied_seq_ = seq++;
+        run.applied_writer_ = 0x0C0C0C0C0C0C0C02;
+        run.state(zero);
+        if (k % 5 == 0) run.verdict();
+      }
+      run.operator_clear();
+    }
+    run.wait(kTick);
+    plan(new_planner, 0);
+    int64_t moved = -1;
+    for (int k = 0; k < 40; ++k) {
+      run.wait(kTick);
+      run.q_cmd_[0] += kSlow;
+      run.command(controller, kTrack, run.q_cmd_, zero, seq);
+      run.applied_seq_ = seq++;
+      run.q_arm_ = run.q_cmd_;
+      const int64_t e = run.state(zero);
+      if (moved < 0 && k * kTick > 250'000) moved = e;  // the first motion judged after the grace
+      if (k % 5 == 0) run.verdict();
+    }
+    const log::CheckReport r = run.check();
+    if (same_controller) {
+      ASSERT_NE(r.first(), nullptr);
+      EXPECT_EQ(r.first()->invariant, Invariant::kClearBeforeMotion) << r.first()->describe();
+    } else {
+      expect_pass(r);
+      EXPECT_EQ(r.latch_count, 1) << "the controller's restart only";
+    }
+  }
+}
+
 // ---- (b) no motion before an accepted clear -------------------------------------------------------
 
 TEST(LogCheck, MonitorReleaseNamingAClearAbsentFromTheRecordingReleasesNothing) {

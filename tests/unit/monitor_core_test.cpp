@@ -826,7 +826,12 @@ TEST_F(MonitorCoreTest, ARestartedControllerIsANewWriterAndLatchesAStop) {
   EXPECT_TRUE(send(controller_heartbeat(202, 0.01)).ok());
   EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
   EXPECT_TRUE(safety_.latched);
-  EXPECT_TRUE(contains(safety_.reason, "controller restarted: rcm_controller pid 202 after pid 101")) << safety_.reason;
+  // A writer fault naming both writer ids (the heartbeat's auth.writer), as `trocar status` shows them.
+  EXPECT_EQ(safety_.cause, safety_t::CAUSE_WRITER) << safety_.reason;
+  EXPECT_TRUE(contains(safety_.reason, "controller restarted: rcm_controller pid 202 writer " +
+                                           service::writer_name(kControllerWriter + 202) + " after pid 101 writer " +
+                                           service::writer_name(kControllerWriter + 101)))
+      << safety_.reason;
   send(controller_heartbeat(202, 0.01));
   run(start_pose(), 1);
   EXPECT_TRUE(safety_.latched);
@@ -842,7 +847,10 @@ TEST_F(MonitorCoreTest, TwoLiveControllersAreAStopThatHoldsWhileBothAreAlive) {
   ASSERT_EQ(safety_.state, safety_t::STATE_OK) << safety_.reason;
   send(controller_heartbeat(202, 0.5));
   EXPECT_EQ(safety_.state, safety_t::STATE_STOP);
+  EXPECT_EQ(safety_.cause, safety_t::CAUSE_WRITER) << safety_.reason;
   EXPECT_TRUE(contains(safety_.reason, "two rcm_controller alive")) << safety_.reason;
+  EXPECT_TRUE(contains(safety_.reason, service::writer_name(kControllerWriter + 101))) << safety_.reason;
+  EXPECT_TRUE(contains(safety_.reason, service::writer_name(kControllerWriter + 202))) << safety_.reason;
   send(safety_command(safety_command_t::REQUEST_CLEAR));
   EXPECT_EQ(core_->clears_refused(), 1);
   // pid 101 stops sending; 202 goes on: after 101's deadline, one writer again.

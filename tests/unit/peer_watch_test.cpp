@@ -44,6 +44,19 @@ TEST(PeerWatch, SecondLivePidUnderOneNameIsADuplicate) {
   EXPECT_EQ(watch.live_count(200 * kMs), 2);
 }
 
+TEST(PeerWatch, EachPeerKeepsTheWriterIdOfItsLastHeartbeat) {
+  PeerWatch watch;
+  heartbeat_t first = beat("rcm_controller", 10, 0);
+  first.auth.writer = 0x0a01;
+  heartbeat_t second = beat("rcm_controller", 20, 0);
+  second.auth.writer = 0x0b02;
+  watch.observe(first, 0);
+  ASSERT_EQ(watch.observe(second, 100 * kMs), PeerEvent::kDuplicate);
+  ASSERT_EQ(watch.peers().size(), 2u);
+  EXPECT_EQ(watch.peers()[0].writer, 0x0a01);  // the ids a writer fault names
+  EXPECT_EQ(watch.peers()[1].writer, 0x0b02);
+}
+
 TEST(PeerWatch, StoppingPeerIsNotAlive) {
   PeerWatch watch;
   watch.observe(beat("planner", 10, 0), 0);

@@ -33,7 +33,9 @@
 #include "trocar/service/logging.hpp"
 #include "trocar/service/channels.hpp"
 #include "trocar/service/options.hpp"
+#include "trocar/safety_t.hpp"
 #include "trocar/service/rate_loop.hpp"
+#include "trocar/service/safety_latch.hpp"
 #include "trocar/service/stop_signal.hpp"
 #include "trocar/service/validation.hpp"
 
@@ -311,6 +313,18 @@ TEST(DecodeGuard, NegativeOrHugeLengthFieldIsRejectedBeforeDecode) {
             Reject::kBadLength);
 }
 
+TEST(DecodeGuard, ALengthThatWouldReachIntoTheAuthTailIsABadLength) {
+  std::vector<uint8_t> bytes = encode(valid_command(lab_arm()));
+  // Six joints: 96 bytes of positions and velocities, then the 48 of auth_t. Nine joints (144
+  // bytes) fit the datagram only by eating the tail.
+  put_i32(bytes, kCommandNumJointsOffset, 9);
+  const Verdict v = DecodeGuard<joint_command_t>::check(bytes.data(), bytes.size());
+  EXPECT_EQ(v.reason, Reject::kBadLength);
+  EXPECT_TRUE(contains(v.what(), "num_joints = 9: expected 0..6")) << v.what();
+  put_i32(bytes, kCommandNumJointsOffset, 6);
+  EXPECT_TRUE(DecodeGuard<joint_command_t>::check(bytes.data(), bytes.size()).ok());
+}
+
 TEST(DecodeGuard, JointStateNameLengthsAreChecked) {
   joint_state_t msg{};
   msg.num_joints = 2;
@@ -518,6 +532,170 @@ TEST_F(MemqNode, HeartbeatAndSafetyCommandChannelsAcceptManyWriters) {
   EXPECT_EQ(commands, 9);
   EXPECT_EQ(node_.rejected_total(), 0) << node_.rejection_summary();
   EXPECT_TRUE(faults_.empty());
+}
+
+// --- One operator's clear accepts a restarted process on all its channels -------------------
+
+//! A follower's latch in a MemqNode that watches heartbeats (not subscribed by the "service") and
+//! releases on a monitor verdict naming an operator's clear, as the controller does.
+class RestartedWriter : public MemqNode {
+ protected:
+  static constexpr const char* kChannelB = "TROCAR_JOINT_COMMAND_B";
+  static constexpr const char* kChannelC = "TROCAR_JOINT_COMMAND_C";
+
+  RestartedWriter() {
+    for (const char* ch : {kChannelB, kChannelC}) {
+      node_.subscribe<joint_command_t>(ch, [this](const joint_command_t&, const MessageInfo&) {
+        ++other_received_;
+        return Verdict::accept();
+      });
+    }
+    node_.subscribe<safety_t>(channel::kSafety, [this](const safety_t& msg, const MessageInfo& info) {
+      latch_.follower_verdict(msg, info.writer, info.recv_time);
+      return Verdict::accept();
+    });
+    node_.subscribe<safety_command_t>(channel::kSafetyCommand,
+                                      [this](const safety_command_t& msg, const MessageInfo& info) {
+                                        latch_.follower_command(msg, info.writer, info.recv_time);
+                                        return Verdict::accept();
+                                      });
+    node_.watch_heartbeats(channel::kHeartbeat);
+    node_.watch_latch(latch_);
+    node_.on_writer_fault([this](const WriterFault& fault) {
+      faults_.push_back(fault);
+      fault_texts_.push_back(fault.describe());
+      latch_.latch(safety_t::CAUSE_WRITER, "writer fault", fault.now);
+    });
+  }
+  //! A heartbeat of `signer`'s process; returns its bytes.
+  std::vector<uint8_t> heartbeat(BusSigner& signer) { return send_as(signer, heartbeat_t{}, channel::kHeartbeat); }
+  //! The operator's clear, then the monitor's verdict naming it: released.
+  void operator_clear() {
+    safety_command_t cmd{};
+    cmd.request = safety_command_t::REQUEST_CLEAR;
+    cmd.seq = clear_seq_++;
+    send_as(operator_, cmd, channel::kSafetyCommand);
+    safety_t ok{};
+    ok.state = safety_t::STATE_OK;
+    ok.clear_writer = operator_.writer();
+    ok.clear_seq = cmd.seq;
+    send_as(monitor_, ok, channel::kSafety);
+  }
+
+  SafetyLatch latch_{MonitorWatchConfig{3'600'000'000, false}};
+  BusSigner operator_{node_.key(), 0x0000000000000c11};
+  BusSigner monitor_{node_.key(), 0x0000000000000e00};
+  int other_received_ = 0;
+  int64_t clear_seq_ = 1;
+};
+
+TEST_F(RestartedWriter, OneClearAcceptsARestartedPlannerOnEveryChannelButNoOtherNewWriter) {
+  BusSigner old_planner(node_.key(), 0x0000000000000a01);
+  BusSigner new_planner(node_.key(), 0x0000000000000b02);
+  BusSigner stranger(node_.key(), 0x0000000000000d03);
+  const std::vector<uint8_t> old_heartbeat = heartbeat(old_planner);
+  for (const char* ch : {kChannel, kChannelB, kChannelC}) send_as(old_planner, valid_command(lab_arm()), ch);
+  ASSERT_TRUE(faults_.empty());
+  // kill -9, and a new planner 1.5 s later: heartbeat first, then its first message on A.
+  clock_.advance(1'500'000);
+  heartbeat(new_planner);
+  send_as(new_planner, valid_command(lab_arm()), kChannel);
+  ASSERT_EQ(faults_.size(), 1u);
+  EXPECT_FALSE(faults_[0].second_live);
+  ASSERT_TRUE(latch_.latched());
+  // A replay of the old planner's heartbeat before the clear does not make it live (counted).
+  ASSERT_TRUE(node_.publish_raw(channel::kHeartbeat, old_heartbeat.data(), old_heartbeat.size()));
+  node_.handle_pending();
+  EXPECT_EQ(node_.rejected(channel::kHeartbeat, Reject::kReplayed), 1);
+
+  clock_.advance(300'000);
+  operator_clear();
+  ASSERT_FALSE(latch_.latched());
+  EXPECT_TRUE(node_.writers().accepted(new_planner.writer()));
+  EXPECT_FALSE(node_.writers().accepted(old_planner.writer()));
+  EXPECT_FALSE(node_.writers().accepted(stranger.writer()));
+
+  // The new planner's first message on B: no fault, no latch, passed on.
+  clock_.advance(100'000);
+  send_as(new_planner, valid_command(lab_arm()), kChannelB);
+  EXPECT_EQ(faults_.size(), 1u) << fault_texts_.back();
+  EXPECT_FALSE(latch_.latched());
+  EXPECT_EQ(other_received_, 3);
+  // A different new writer (never accepted) on C still latches.
+  heartbeat(stranger);
+  send_as(stranger, valid_command(lab_arm()), kChannelC);
+  ASSERT_EQ(faults_.size(), 2u);
+  EXPECT_FALSE(faults_[1].second_live);
+  EXPECT_EQ(faults_[1].writer, stranger.writer());
+  EXPECT_TRUE(latch_.latched());
+}
+
+TEST_F(RestartedWriter, ASecondLiveWriterAfterTheClearStillLatches) {
+  BusSigner old_planner(node_.key(), 0x0000000000000a01);
+  BusSigner new_planner(node_.key(), 0x0000000000000b02);
+  BusSigner teleop(node_.key(), 0x0000000000000f04);
+  send_as(old_planner, valid_command(lab_arm()), kChannel);
+  send_as(old_planner, valid_command(lab_arm()), kChannelB);
+  clock_.advance(1'500'000);
+  heartbeat(new_planner);
+  heartbeat(teleop);  // a live process beside the planner: accepted by the clear too
+  send_as(new_planner, valid_command(lab_arm()), kChannel);
+  operator_clear();
+  ASSERT_FALSE(latch_.latched());
+  ASSERT_TRUE(node_.writers().accepted(teleop.writer()));
+  ASSERT_EQ(faults_.size(), 1u);
+  // The accepted teleop writes A while the new planner is live there: two live writers.
+  clock_.advance(100'000);
+  send_as(teleop, valid_command(lab_arm()), kChannel);
+  ASSERT_EQ(faults_.size(), 2u);
+  EXPECT_TRUE(faults_[1].second_live);
+  EXPECT_TRUE(latch_.latched());
+  // The old planner's channel B (silent) taken by the new one: accepted, no third fault.
+  send_as(new_planner, valid_command(lab_arm()), kChannelB);
+  EXPECT_EQ(faults_.size(), 2u);
+  // The old planner, only quiet after all, writes A again: a second live writer (retired rule).
+  clock_.advance(200'000);
+  send_as(old_planner, valid_command(lab_arm()), kChannel);
+  ASSERT_EQ(faults_.size(), 3u);
+  EXPECT_TRUE(faults_[2].second_live);
+}
+
+TEST_F(RestartedWriter, TheHeartbeatWatchIsCountedLikeAnyChannelAndGivesWayToASubscription) {
+  BusSigner planner(node_.key());
+  heartbeat(planner);
+  heartbeat(planner);
+  ASSERT_TRUE(node_.publish_raw(channel::kHeartbeat, "x", 1));
+  node_.handle_pending();
+  EXPECT_EQ(node_.accepted(channel::kHeartbeat), 2);
+  EXPECT_EQ(node_.rejected(channel::kHeartbeat, Reject::kUnsigned), 1);
+  // A service's own heartbeat subscription replaces the watch: each datagram is checked once.
+  int heartbeats = 0;
+  count_heartbeats(channel::kHeartbeat, heartbeats);
+  heartbeat(planner);
+  EXPECT_EQ(heartbeats, 1);
+  EXPECT_EQ(node_.accepted(channel::kHeartbeat), 3);
+}
+
+TEST_F(MemqNode, WriterFaultsAreMarkedForLoggingOncePerSecondPerChannelWithTheCountLeftOut) {
+  BusSigner controller(node_.key(), 0x00c0ffee00000001);
+  BusSigner intruder(node_.key(), 0x00bad00000000002);
+  // Both live at 100 ms steps for 2.5 s: a fault reported every 100 ms, one logged per second.
+  for (int k = 0; k < 25; ++k) {
+    send_as(controller, valid_command(lab_arm()));
+    send_as(intruder, valid_command(lab_arm()));
+    clock_.advance(100'000);
+  }
+  EXPECT_EQ(node_.rejected(kChannel, Reject::kSecondWriter), 25);
+  ASSERT_EQ(faults_.size(), 25u);
+  std::vector<std::size_t> logged;
+  for (std::size_t i = 0; i < faults_.size(); ++i) {
+    if (faults_[i].log) logged.push_back(i);
+  }
+  ASSERT_EQ(logged, (std::vector<std::size_t>{0, 10, 20}));
+  EXPECT_EQ(faults_[0].unlogged, 0);
+  EXPECT_EQ(faults_[10].unlogged, 9);
+  EXPECT_TRUE(contains(fault_texts_[10], "[+9 more writer faults on this channel not logged]")) << fault_texts_[10];
+  EXPECT_FALSE(contains(fault_texts_[0], "more writer faults")) << fault_texts_[0];
 }
 
 TEST_F(MemqNode, SignedGarbageIsCountedUndecodable) {

@@ -224,12 +224,13 @@ TEST_F(SupervisorTest, RunDirRoundTripAndCorruptFiles) {
 TEST_F(SupervisorTest, RecordsTheBusItsServicesWereStartedOnForOtherTrocarProcesses) {
   EXPECT_FALSE(Supervisor::read_run_bus(run_dir_).has_value()) << "no services.json: no bus";
   Supervisor supervisor(run_dir_);
-  supervisor.set_bus({"udpm://239.255.76.67:23999?ttl=0", "ARM2_"});
+  supervisor.set_bus({"udpm://239.255.76.67:23999?ttl=0", "ARM2_", "00112233445566778899aabbccddeeff"});
   supervisor.start(spec("sleeper", "/bin/sleep", {"60"}));
   const std::optional<RunBus> bus = Supervisor::read_run_bus(run_dir_);
   ASSERT_TRUE(bus.has_value());
   EXPECT_EQ(bus->lcm_url, "udpm://239.255.76.67:23999?ttl=0");
   EXPECT_EQ(bus->channel_prefix, "ARM2_");
+  EXPECT_EQ(bus->session, "00112233445566778899aabbccddeeff") << "the run's bus session, for status and safety";
   supervisor.stop_all(kWaitTimeout);
   EXPECT_FALSE(Supervisor::read_run_bus(run_dir_).has_value()) << "stopped: services.json is gone";
 }

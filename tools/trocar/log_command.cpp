@@ -29,6 +29,7 @@ struct LogCommand::Impl {
   bool json = false;
   bool quiet = false;
   std::string out_dir;
+  std::string session;  //!< --session of info/check: the recording's bus session
   LogPlotOptions plot_options;
   ReanalyzeOptions reanalyze_options;
 };
@@ -42,6 +43,9 @@ LogCommand::LogCommand(CLI::App& app) : impl_(std::make_unique<Impl>()) {
                                          "damaged regions of a log");
   m.info->add_option("file", m.file, "lcm-logger file")->required()->check(CLI::ExistingFile);
   m.info->add_flag("--json", m.json, "print the figures as JSON");
+  m.info->add_option("--session", m.session,
+                     "bus session the recording was made in (32 hex digits); default: the <file>.session file beside it, else "
+      "$TROCAR_BUS_SESSION, else none (the system key)");
 
   m.export_ = m.log->add_subcommand("export", "One CSV per channel, flattened fields, time_s column; streams");
   m.export_->add_option("file", m.file, "lcm-logger file")->required()->check(CLI::ExistingFile);
@@ -82,6 +86,9 @@ void LogCommand::add_check(Impl& m) {
   m.check->add_option("--arm", m.arm, "arm YAML (default: arm_path of summary.json beside the recording)")
       ->check(CLI::ExistingFile);
   m.check->add_flag("--json", m.json, "print the report as JSON");
+  m.check->add_option("--session", m.session,
+                      "bus session the recording was made in (32 hex digits); default: the <file>.session file beside it, else "
+      "$TROCAR_BUS_SESSION, else none (the system key)");
   log::CheckConfig& c = m.check_config;
   constexpr double kDeg = 3.14159265358979323846 / 180.0;
   auto degrees = [&m](const char* name, double& value, const char* help) {
@@ -136,8 +143,7 @@ int LogCommand::run_check(Impl& m, std::ostream& out, std::ostream& err) {
   // Setup problems (no arm, no key, bad flags) throw trocar::Error: main prints them, exit 2.
   const log::ArmChoice arm = log::choose_arm(m.file, m.arm);
   const ArmModel model = load_arm_model(arm.path);
-  const std::string key_path = service::resolve_key_path("");
-  const service::BusKey key = service::BusKey::load(key_path);
+  const service::BusKey key = log::recording_key(m.file, m.session);  // the session it was made in
   log::ProgressPrinter progress("check", err);
   log::CheckReport report = log::check_log(m.file, model, key, m.check_config, progress.callback());
   progress.finish();
@@ -157,7 +163,7 @@ int check_demo_recording(const std::string& log, const std::string& arm_path, st
   int code = 2;
   try {
     const ArmModel model = load_arm_model(arm_path);
-    const service::BusKey key = service::BusKey::load(service::resolve_key_path(""));
+    const service::BusKey key = log::recording_key(log, "");  // the demo's session, beside the recording
     log::CheckReport report = log::check_log(log, model, key, log::CheckConfig{});
     report.arm_path = arm_path;
     report.arm_source = "the demo's arm";
@@ -185,8 +191,9 @@ int LogCommand::run(std::ostream& out, std::ostream& err) {
   Impl& m = *impl_;
   if (m.info->parsed()) {
     log::ProgressPrinter progress("info", err);
-    // MACs are checked with the system key when there is one (--key-file sets TROCAR_KEY_FILE).
-    const log::LogInfo info = log::analyze_log(m.file, progress.callback(), log::find_info_key());
+    // MACs are checked with the system key when there is one (--key-file sets TROCAR_KEY_FILE), as
+    // the recording's session makes it (--session, <file>.session, $TROCAR_BUS_SESSION).
+    const log::LogInfo info = log::analyze_log(m.file, progress.callback(), log::find_info_key("", m.file, m.session));
     progress.finish();
     if (m.json) {
       out << log::info_json(info);

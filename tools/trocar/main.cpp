@@ -21,6 +21,7 @@
 #include "teleop.hpp"
 #include "trocar/chaos/chaos_command.hpp"
 #include "trocar/error.hpp"
+#include "trocar/service/session_key.hpp"
 
 namespace {
 
@@ -59,6 +60,25 @@ int main(int argc, char** argv) {
   app.add_option_function<std::string>(
       "--key-file", [](const std::string& path) { ::setenv("TROCAR_KEY_FILE", path.c_str(), 1); },
       "system bus key (`trocar keys init`); default: $TROCAR_KEY_FILE if set, else ~/.config/trocar/bus.key");
+  // The session the same way: it sets TROCAR_BUS_SESSION, which every LcmNode of this process reads;
+  // `status|safety --run-dir` use the session recorded there, `log` commands the recording's.
+  std::string session_flag;  // status, safety and teleop: it wins over the run dir's session
+  app.add_option_function<std::string>(
+      "--session",
+      [&session_flag](const std::string& hex) {
+        session_flag = hex;
+        ::setenv("TROCAR_BUS_SESSION", hex.c_str(), 1);
+      },
+      "bus session of the running system (32 hex digits, as `trocar up` prints it and services.json records "
+      "it): sign and check with that session's key; default: $TROCAR_BUS_SESSION if set, else the system key")
+      ->check([](const std::string& hex) {
+        try {
+          (void)trocar::service::parse_session(hex, "--session");
+          return std::string();
+        } catch (const trocar::Error& e) {
+          return std::string(e.what());
+        }
+      });
 
   trocar::KeysOptions keys_options;
   auto* keys = app.add_subcommand("keys", "The system bus key every trocar process signs its messages with");
@@ -158,6 +178,10 @@ int main(int argc, char** argv) {
   teleop->add_option("--release", teleop_options.release, "a motion stops this long after its last key [s]")
       ->capture_default_str();
   teleop->add_option("--publish-rate", teleop_options.publish_rate, "tool_motion_t rate [Hz]")->capture_default_str();
+  teleop
+      ->add_option("--run-dir", teleop_options.run_dir,
+                   "run dir of `trocar up`: sign with its bus session when it runs on the same URL")
+      ->capture_default_str();
 
   // Issue 4: record a running system, lcm-spy with the project's types (record.hpp, spy.hpp).
   trocar::RecordOptions record_options;
@@ -204,6 +228,7 @@ int main(int argc, char** argv) {
     }
     if (up->parsed()) return trocar::run_up(up_options, std::cout);
     if (down->parsed()) return trocar::run_down(down_options, std::cout);
+    status_options.session = safety_options.session = teleop_options.session = session_flag;
     if (status->parsed()) return trocar::run_status(status_options, std::cout);
     if (safety->parsed()) {
       safety_options.stop = safety_stop->parsed();

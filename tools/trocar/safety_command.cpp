@@ -11,6 +11,7 @@
 
 #include "status.hpp"
 #include "trocar/error.hpp"
+#include "trocar/launch/launcher.hpp"
 #include "trocar/launch/supervisor.hpp"
 #include "trocar/launch/system.hpp"
 #include "trocar/safety_command_t.hpp"
@@ -164,9 +165,14 @@ struct Session {
   std::string who;
   int64_t sent = 0;  // commands published [count]
 
-  Session(const SafetyCommandOptions& o, std::ostream& os, const std::string& url, const SystemChannels& c,
-          std::string requester)
-      : options(o), out(os), node(url, clock), channels(c), seen(node, channels, clock), who(std::move(requester)) {}
+  Session(const SafetyCommandOptions& o, std::ostream& os, const std::string& url, const service::BusKey& key,
+          const SystemChannels& c, std::string requester)
+      : options(o),
+        out(os),
+        node(url, clock, key),
+        channels(c),
+        seen(node, channels, clock),
+        who(std::move(requester)) {}
 
   int64_t now() const { return clock.now(); }
   double elapsed(int64_t since) const { return static_cast<double>(now() - since) * 1e-6; }
@@ -341,7 +347,11 @@ int run_safety_command(const SafetyCommandOptions& options, std::ostream& out) {
   const std::string prefix = !options.channel_prefix.empty() ? options.channel_prefix
                              : bus                           ? bus->channel_prefix
                                                              : std::string();
-  Session session(options, out, url, SystemChannels::with_prefix(prefix), who);
+  // The run's session key when its bus is the one used: a clear signed with another key is refused.
+  // Without --run-dir, `trocar up`'s default one: its session if it runs on this URL.
+  const service::BusKey key =
+      launch::run_bus_key(options.session, url, options.run_dir.empty() ? launch::kDefaultRunDir : options.run_dir);
+  Session session(options, out, url, key, SystemChannels::with_prefix(prefix), who);
   return options.stop ? run_stop(session) : run_clear(session);
 }
 

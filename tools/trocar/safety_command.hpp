@@ -14,6 +14,7 @@ struct SafetyCommandOptions {
   std::string lcm_url;         //!< empty = the run dir's recorded URL, else $LCM_DEFAULT_URL or the default
   std::string channel_prefix;  //!< prefix of every channel name, empty = the run dir's recorded one
   std::string run_dir;         //!< `trocar up`'s run dir whose bus to use, empty = none
+  std::string session;         //!< the global --session; empty = the run dir's, else $TROCAR_BUS_SESSION
   bool stop = false;           //!< true: REQUEST_STOP (latch an operator stop), false: REQUEST_CLEAR
   std::string who;             //!< requester, empty = "trocar-cli:<$USER>"
   std::string reason;          //!< free text logged by the monitor

@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 
 #include "trocar/error.hpp"
+#include "trocar/launch/launcher.hpp"
 #include "trocar/service/options.hpp"
 #include "trocar/service/safety_latch.hpp"
 #include "trocar/service/validation.hpp"
@@ -446,19 +447,26 @@ int run_status(const StatusOptions& options, std::ostream& out) {
                                                              : std::string();
   const SystemChannels channels = SystemChannels::with_prefix(prefix);
   service::SystemClock clock;
-  service::LcmNode node(url, clock);
+  // The run's session key when its bus is the one listened to: else every heartbeat is a bad MAC.
+  service::LcmNode node(url, clock, launch::run_bus_key(options.session, url, options.run_dir));
   SystemMonitor monitor(node, channels, clock);
   const int64_t deadline = service::monotonic_ns() + static_cast<int64_t>(options.listen * 1e9);
   while (service::monotonic_ns() < deadline) {
     if (node.handle_until(deadline) < 0) throw Error("status: LCM error while listening on " + node.url());
   }
   const StatusReport report = build_status_report(monitor, run_dir);
+  // Heartbeats this node refused as bad MACs: another run's (another bus session) or a stranger's.
+  std::string key_source;
+  (void)launch::run_bus_key(options.session, url, options.run_dir, &key_source);
+  const int64_t bad_beats = node.rejected(channels.heartbeat, service::Reject::kBadMac);
   if (options.json) {
     nlohmann::json j = status_object(report);
     j["listened_s"] = options.listen;
     j["url"] = node.url();
     j["channel_prefix"] = prefix;
     j["run_dir"] = run_dir.empty() ? nlohmann::json(nullptr) : nlohmann::json(options.run_dir);
+    j["bus_session_from"] = key_source;
+    j["heartbeats_bad_mac"] = bad_beats;
     out << j.dump(2) << "\n";
     return report.all_alive ? 0 : 1;
   }
@@ -466,7 +474,13 @@ int run_status(const StatusOptions& options, std::ostream& out) {
   if (!prefix.empty()) out << " (channel prefix " << prefix << ")";
   if (!run_dir.empty()) out << ", run dir " << options.run_dir;
   if (bus && options.lcm_url.empty()) out << " (its recorded bus)";
+  out << ", bus session from " << key_source;
   out << "\n\n" << format_status(report);
+  if (bad_beats > 0) {
+    out << "note: " << bad_beats << " heartbeat(s) on " << channels.heartbeat
+        << " refused as bad MACs: another run (bus session) or key on this URL; name its run with "
+           "--run-dir or --session\n";
+  }
   out << (report.all_alive ? "all expected services alive\n" : "NOT all expected services alive\n");
   return report.all_alive ? 0 : 1;
 }

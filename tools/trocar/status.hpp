@@ -196,6 +196,7 @@ struct StatusOptions {
   std::string lcm_url;             //!< empty = the run dir's recorded URL, else $LCM_DEFAULT_URL or the default
   std::string channel_prefix;      //!< prefix of every channel name, empty = the run dir's recorded one
   std::string run_dir = "build/run";  //!< services.json of `trocar up`; missing = heartbeats only
+  std::string session;  //!< the global --session; empty = the run dir's, else $TROCAR_BUS_SESSION (run_bus_key)
   double listen = 1.5;             //!< how long to listen [s]
   bool json = false;               //!< print status_json() instead of the table
 };

@@ -46,7 +46,10 @@ int run_up(const UpOptions& options, std::ostream& out) {
   if (!std::isfinite(options.timeout) || options.timeout <= 0.0) {
     throw InvalidArgument("up: --timeout " + std::to_string(options.timeout) + " s: expected a positive value");
   }
-  const launch::SystemDescription system = up_system(options);
+  // A session of its own: a recording of another run replayed onto this bus is refused (bad_mac).
+  UpOptions run = options;
+  run.system.session = launch::begin_run_session();
+  const launch::SystemDescription system = up_system(run);
   for (const std::string& note : system.notes) out << "note: " << note << "\n";
   const std::string& url = system.lcm_url;
   const std::string& prefix = options.system.channel_prefix;
@@ -56,9 +59,9 @@ int run_up(const UpOptions& options, std::ostream& out) {
   launch::BusWatch watch(node, prefix, clock);
   Supervisor supervisor(options.run_dir);     // refuses a run dir whose services are alive
   launch::refuse_other_systems(node, watch);  // two controllers must never drive one arm
-  supervisor.set_bus({url, prefix});
+  supervisor.set_bus({url, prefix, system.session});
   out << "starting in " << options.run_dir << " on " << node.url()
-      << (prefix.empty() ? "" : " with channel prefix " + prefix) << "\n";
+      << (prefix.empty() ? "" : " with channel prefix " + prefix) << ", bus session " << system.session << "\n";
 
   // One at a time, each once the one before is ready (its heartbeat from the PID started here
   // says "running"); lcm-logger sends no heartbeat: started first, not waited for.

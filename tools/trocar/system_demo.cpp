@@ -135,6 +135,7 @@ int run_system_demo(const SystemDemoOptions& options, std::ostream& out) {
   config.planner_exits_when_done = true;
   config.die_with_parent = true;  // no service outlives the demo, even a killed one
   config.channel_prefix.clear();   // the observer listens to the standard channel names
+  config.session = launch::begin_run_session();  // a key of its own: no other run's recording is taken
   const launch::SystemDescription system = launch::describe_system(config);
   const Scenario& scenario = system.scenario;
   const ArmModel& arm = system.arm;
@@ -154,11 +155,11 @@ int run_system_demo(const SystemDemoOptions& options, std::ostream& out) {
 
   out << "trocar demo: scenario " << options.system.scenario << "\n  arm " << arm.name << " (" << arm_path
       << "), LCM " << url << (own_bus ? " (a bus of its own)" : "") << "\n  service logs in " << run_dir.string()
-      << "\n";
+      << "\n  bus session " << system.session << "\n";
   if (!key_note.empty()) out << "  note: " << key_note << "\n";
   launch::Supervisor supervisor(run_dir.string());
   if (!own_bus) launch::refuse_other_systems(node, watch);
-  supervisor.set_bus({url, ""});
+  supervisor.set_bus({url, "", system.session});
   if (options.record) out << "  recording to " << log_path << "\n";
   launch::LaunchSettings settings;
   settings.ready_timeout = kDemoReadyTimeout;
@@ -233,6 +234,10 @@ int run_system_demo(const SystemDemoOptions& options, std::ostream& out) {
   summary.arm_backend = launch::to_string(options.system.backend);
   // The run's own recording checked independently (`trocar log check`); the verdict goes into the summary.
   std::string summary_text = summary_json(summary);
+  if (nlohmann::json doc = nlohmann::json::parse(summary_text, nullptr, false); doc.is_object()) {
+    doc["bus_session"] = system.session;  // `trocar log check --session` of this run's recording
+    summary_text = doc.dump(2) + "\n";
+  }
   const int check = log_path.empty() ? 0 : check_demo_recording(log_path, arm_path, summary_text, out);
   file << summary_text;
   out << "\nsummary: " << summary_path << "\n";

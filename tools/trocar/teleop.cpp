@@ -16,6 +16,7 @@
 #include "status.hpp"
 #include "trocar/controller_request_t.hpp"
 #include "trocar/error.hpp"
+#include "trocar/launch/launcher.hpp"
 #include "trocar/service/clock.hpp"
 #include "trocar/service/lcm_node.hpp"
 #include "trocar/service/stop_signal.hpp"
@@ -160,7 +161,10 @@ int run_teleop(const TeleopOptions& options, std::ostream& out) {
   }
   const SystemChannels channels = SystemChannels::with_prefix(options.channel_prefix);
   service::SystemClock clock;
-  service::LcmNode node(options.lcm_url, clock, options.key_file);
+  // The session of `trocar up`'s run on this URL (or --session, $TROCAR_BUS_SESSION): its motions
+  // would be bad MACs under any other key.
+  if (!options.key_file.empty()) ::setenv("TROCAR_KEY_FILE", options.key_file.c_str(), 1);
+  service::LcmNode node(options.lcm_url, clock, launch::run_bus_key(options.session, options.lcm_url, options.run_dir));
   SystemMonitor monitor(node, channels, clock);
 
   const bool tty = isatty(STDIN_FILENO) == 1;

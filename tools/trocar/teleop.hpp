@@ -51,6 +51,8 @@ class TeleopKeys {
 struct TeleopOptions {
   std::string lcm_url;          //!< empty = $LCM_DEFAULT_URL or the default
   std::string key_file;         //!< empty = service::resolve_key_path("")
+  std::string session;          //!< the global --session; empty = the run dir's, else $TROCAR_BUS_SESSION
+  std::string run_dir = "build/run";  //!< `trocar up`'s run dir: its session when it runs on the same URL
   std::string channel_prefix;   //!< prefix of every channel name
   double speed = 0.005;         //!< insertion speed of w/s [m/s]
   double rate = 0.1;            //!< angular rate of the rotation keys [rad/s]

@@ -361,4 +361,47 @@ AuthOutcome ChannelAuth::check(const BusKey& key, std::string_view channel, cons
   return out;
 }
 
+void WriterRoster::heard(int64_t writer, int64_t now) {
+  // Most messages come from the writer of the message before (a 500 Hz state stream).
+  if (heard_[last_].writer == writer) {
+    heard_[last_].last_seen = now;
+    return;
+  }
+  std::size_t oldest = 0;
+  for (std::size_t i = 0; i < kHeard; ++i) {
+    Heard& h = heard_[i];
+    if (h.writer == writer) {
+      h.last_seen = now;
+      last_ = i;
+      return;
+    }
+    const Heard& o = heard_[oldest];
+    if (h.writer == 0 || (o.writer != 0 && h.last_seen < o.last_seen)) oldest = i;
+  }
+  heard_[oldest] = Heard{writer, now};
+  last_ = oldest;
+}
+
+std::size_t WriterRoster::accept_live(int64_t now) {
+  accepted_count_ = 0;
+  for (const Heard& h : heard_) {
+    if (h.writer != 0 && now - h.last_seen <= live_window_ && accepted_count_ < kAccepted) {
+      accepted_[accepted_count_++] = h.writer;
+    }
+  }
+  return accepted_count_;
+}
+
+bool WriterRoster::accepted(int64_t writer) const {
+  for (std::size_t i = 0; i < accepted_count_; ++i) {
+    if (accepted_[i] == writer) return true;
+  }
+  return false;
+}
+
+bool WriterRoster::is_fault(const AuthOutcome& outcome) const {
+  if (outcome.verdict.reason == Reject::kSecondWriter) return true;
+  return outcome.event == WriterEvent::kChanged && !accepted(outcome.tail.writer);
+}
+
 }  // namespace trocar::service

@@ -2,14 +2,19 @@
 
 #include <cinttypes>
 
+#include "trocar/service/bus_auth.hpp"
+
 namespace trocar::service {
 namespace {
 
 // Walks an LCM encoding (big-endian, 8-byte fingerprint first). Running out of bytes is not a
-// length-field error: decode() reports truncation itself, so the walker then accepts.
+// length-field error: decode() reports truncation itself, so the walker then accepts. Every type
+// ends with auth_t, so a length field may claim only the bytes before those last kAuthTailSize:
+// a count that would eat into the tail is a bad length, not a message that fails to decode later.
 class Walker {
  public:
-  Walker(const uint8_t* data, std::size_t size) : data_(data), size_(size) {}
+  Walker(const uint8_t* data, std::size_t size)
+      : data_(data), size_(size >= 8 + kAuthTailSize ? size - kAuthTailSize : size), datagram_(size) {}
 
   //! True when the first 8 bytes are `hash`, i.e. decode() would go on to read length fields.
   bool fingerprint_is(int64_t hash) {
@@ -33,16 +38,15 @@ class Walker {
     return true;
   }
   std::size_t remaining() const { return size_ - pos_; }
-  std::size_t size() const { return size_; }
 
   //! kBadLength unless 0 <= count and count * bytes_each fits in the rest of the datagram.
   Verdict count_fits(const char* field, int32_t count, std::size_t bytes_each) const {
     if (count < 0 || static_cast<std::size_t>(count) * bytes_each > remaining()) {
       return Verdict::reject(Reject::kBadLength,
                              "%s = %" PRId32
-                             ": expected 0..%zu for the %zu bytes left in a "
+                             ": expected 0..%zu for the %zu bytes left before the auth tail in a "
                              "%zu-byte datagram",
-                             field, count, remaining() / bytes_each, remaining(), size_);
+                             field, count, remaining() / bytes_each, remaining(), datagram_);
     }
     return Verdict::accept();
   }
@@ -55,8 +59,9 @@ class Walker {
     }
     if (length < 1 || static_cast<std::size_t>(length) > remaining()) {
       return Verdict::reject(Reject::kBadLength,
-                             "%s length = %" PRId32 ": expected 1..%zu in a %zu-byte datagram",
-                             field, length, remaining(), size_);
+                             "%s length = %" PRId32
+                             ": expected 1..%zu before the auth tail in a %zu-byte datagram",
+                             field, length, remaining(), datagram_);
     }
     skip(static_cast<std::size_t>(length));
     return Verdict::accept();
@@ -64,7 +69,8 @@ class Walker {
 
  private:
   const uint8_t* data_;
-  std::size_t size_;
+  std::size_t size_;      // the bytes before the auth tail
+  std::size_t datagram_;  // the whole datagram, for messages
   std::size_t pos_ = 0;
 };
 

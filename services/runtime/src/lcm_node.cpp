@@ -10,6 +10,7 @@
 #include <new>
 
 #include "trocar/error.hpp"
+#include "trocar/service/session_key.hpp"
 
 namespace trocar::service {
 namespace {
@@ -44,7 +45,7 @@ int64_t ChannelStats::rejected_total() const {
 }
 
 LcmNode::LcmNode(const std::string& url_flag, const Clock& clock, const std::string& key_flag)
-    : LcmNode(url_flag, clock, BusKey::load(resolve_key_path(key_flag))) {}
+    : LcmNode(url_flag, clock, load_bus_key(key_flag, std::string())) {}  // session: $TROCAR_BUS_SESSION
 
 LcmNode::LcmNode(const std::string& url_flag, const Clock& clock, const BusKey& key)
     : clock_(clock), key_(key), signer_(key) {
@@ -74,6 +75,45 @@ void LcmNode::attach(const std::string& channel, std::unique_ptr<Subscription> s
       lcm_->getUnderlyingLCM(), escape_regex(channel).c_str(), &LcmNode::on_message, sub.get());
   if (handle == nullptr) throw Error("lcm: cannot subscribe to channel '" + channel + "'");
   subscriptions_.push_back(std::move(sub));
+  channels_.push_back(channel);
+  if (watch_handle_ != nullptr && channel == watch_channel_) {
+    // The service's own subscription feeds the roster now; one check per datagram is enough.
+    lcm_unsubscribe(lcm_->getUnderlyingLCM(), watch_handle_);
+    watch_handle_ = nullptr;
+  }
+}
+
+void LcmNode::watch_heartbeats(const std::string& channel) {
+  if (watch_handle_ != nullptr) {
+    if (channel == watch_channel_) return;
+    throw Error("lcm: watch_heartbeats('" + channel + "') after watch_heartbeats('" + watch_channel_ +
+                "'): expected one heartbeat channel per node");
+  }
+  for (const std::string& c : channels_) {
+    if (c == channel) return;
+  }
+  // Owned by subscriptions_ (kept until the node closes), but not listed in channels_.
+  subscriptions_.push_back(std::make_unique<WatchSubscription>(*this, stats_for(channel), WriterPolicy::kMany));
+  watch_handle_ = lcm_subscribe(lcm_->getUnderlyingLCM(), escape_regex(channel).c_str(), &LcmNode::on_message,
+                                subscriptions_.back().get());
+  if (watch_handle_ == nullptr) throw Error("lcm: cannot subscribe to channel '" + channel + "'");
+  watch_channel_ = channel;
+}
+
+std::size_t LcmNode::accept_live_writers() { return roster_.accept_live(clock_.now()); }
+
+void LcmNode::watch_latch(const SafetyLatch& latch) {
+  latch_ = &latch;
+  latch_releases_ = latch.releases();
+  latch_clear_ = latch.accepted_clear();
+}
+
+void LcmNode::check_latch() {
+  if (latch_ == nullptr) return;
+  if (latch_->releases() == latch_releases_ && latch_->accepted_clear() == latch_clear_) return;
+  latch_releases_ = latch_->releases();
+  latch_clear_ = latch_->accepted_clear();
+  accept_live_writers();
 }
 
 void LcmNode::on_message(const lcm_recv_buf_t* rbuf, const char* channel, void* user) {
@@ -82,12 +122,15 @@ void LcmNode::on_message(const lcm_recv_buf_t* rbuf, const char* channel, void* 
 }
 
 std::string WriterFault::describe() const {
+  std::string out = std::string(channel);
   if (second_live) {
-    return std::string(channel) + ": second live writer " + writer_name(writer) + " besides the authorised " +
-           writer_name(other);
+    out += ": second live writer " + writer_name(writer) + " besides the authorised " + writer_name(other);
+  } else {
+    out += ": writer changed from " + writer_name(other) + " to " + writer_name(writer) +
+           " (a restart; accepted only after an operator's clear)";
   }
-  return std::string(channel) + ": writer changed from " + writer_name(other) + " to " + writer_name(writer) +
-         " (a restart; accepted only after an operator's clear)";
+  if (unlogged > 0) out += " [+" + std::to_string(unlogged) + " more writer faults on this channel not logged]";
+  return out;
 }
 
 void LcmNode::Subscription::dispatch(const lcm_recv_buf_t& rbuf, const char* channel) noexcept {
@@ -97,20 +140,31 @@ void LcmNode::Subscription::dispatch(const lcm_recv_buf_t& rbuf, const char* cha
     const int64_t now = node_.clock_.now();
     const AuthOutcome auth = auth_.check(node_.key_, channel, data, rbuf.data_size, now);
     // A second writer at 500 Hz is one fault, reported at most every kFaultInterval (its messages
-    // are all counted); a change of writer is reported every time.
+    // are all counted); a change of writer is reported every time, unless an operator's clear
+    // accepted the new writer (a restarted process, accepted once for all its channels).
     const bool second = auth.verdict.reason == Reject::kSecondWriter;
-    const bool fault = auth.event == WriterEvent::kChanged ||
-                       (second && (last_fault_ < 0 || now - last_fault_ >= kFaultInterval));
-    if (fault) last_fault_ = now;
-    if (fault && node_.fault_handler_) {
-      node_.fault_handler_(WriterFault{channel, auth.verdict.reason == Reject::kSecondWriter, auth.tail.writer,
-                                       auth.other_writer, now});
+    const bool fault = node_.roster_.is_fault(auth) &&
+                       (!second || last_fault_ < 0 || now - last_fault_ >= kFaultInterval);
+    if (fault) {
+      last_fault_ = now;
+      WriterFault f{channel, second, auth.tail.writer, auth.other_writer, now};
+      f.log = last_fault_log_ < 0 || now - last_fault_log_ >= kFaultLogInterval;
+      if (f.log) {
+        f.unlogged = unlogged_faults_;
+        unlogged_faults_ = 0;
+        last_fault_log_ = now;
+      } else {
+        ++unlogged_faults_;
+      }
+      if (node_.fault_handler_) node_.fault_handler_(f);
     }
     if (!auth.verdict.ok()) {
       verdict = auth.verdict;
     } else {
+      node_.roster_.heard(auth.tail.writer, now);
       MessageInfo info{channel, rbuf.recv_utime, rbuf.data_size, now, auth.tail.writer, auth.tail.counter, auth.event};
       verdict = process(data, rbuf.data_size, info);
+      node_.check_latch();
     }
   } catch (const std::bad_alloc&) {
     verdict = Verdict::reject(Reject::kDecodeException, "decode ran out of memory (%u bytes in)",

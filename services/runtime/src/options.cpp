@@ -3,10 +3,12 @@
 #include <CLI/CLI.hpp>
 #include <cctype>
 #include <cmath>
+#include <cstdlib>
 
 #include "trocar/error.hpp"
 #include "trocar/service/lcm_node.hpp"
 #include "trocar/service/logging.hpp"
+#include "trocar/service/session_key.hpp"
 
 namespace trocar::service {
 
@@ -34,6 +36,12 @@ void ServiceOptions::validate() const {
   if (!known) {
     throw InvalidArgument("--log-level '" + log_level + "': expected one of " + kLogLevels);
   }
+  // The node is made from options.key_file alone: the session reaches it through the environment,
+  // the one place $TROCAR_BUS_SESSION (from `trocar up`) is read as well.
+  if (!session.empty()) {
+    (void)parse_session(session, "--session");
+    ::setenv(kSessionEnv, session.c_str(), 1);
+  }
 }
 
 void add_service_options(CLI::App& app, ServiceOptions& options) {
@@ -42,6 +50,9 @@ void add_service_options(CLI::App& app, ServiceOptions& options) {
   app.add_option("--key-file", options.key_file,
                  "system bus key (`trocar keys init`); default: $TROCAR_KEY_FILE if set, else "
                  "~/.config/trocar/bus.key");
+  app.add_option("--session", options.session,
+                 "the run's bus session (32 hex digits; `trocar up` passes it): sign and check with that "
+                 "session's key; default: $TROCAR_BUS_SESSION if set, else the system key itself");
   app.add_option("--channel-prefix", options.channel_prefix,
                  "prefix for every default channel name, e.g. ARM2_ (several arms on one network)");
   app.add_option("--log-level", options.log_level, std::string("stderr log level: ") + kLogLevels)

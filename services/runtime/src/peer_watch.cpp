@@ -25,6 +25,7 @@ PeerEvent PeerWatch::observe(const heartbeat_t& msg, int64_t now) {
       p.last_seen = now;
       p.deadline_us = deadline;
       p.stopping = stopping;
+      p.writer = msg.auth.writer;
       return PeerEvent::kKnown;
     }
   }
@@ -35,7 +36,7 @@ PeerEvent PeerWatch::observe(const heartbeat_t& msg, int64_t now) {
   const bool other_alive = live_count(msg.service, now) > 0;
   const bool seen_before = std::any_of(peers_.begin(), peers_.end(),
                                        [&](const Peer& p) { return p.service == msg.service; });
-  peers_.push_back(Peer{msg.service, msg.pid, msg.state, msg.seq, now, now, deadline, stopping});
+  peers_.push_back(Peer{msg.service, msg.pid, msg.state, msg.seq, now, now, deadline, stopping, msg.auth.writer});
   if (other_alive) return PeerEvent::kDuplicate;
   return seen_before ? PeerEvent::kRestarted : PeerEvent::kNew;
 }

@@ -370,6 +370,7 @@ void Campaign::setup() {
   config.lcm_url = url_a_;
   config.channel_prefix.clear();
   config.run_dir = run_dir_.string();
+  config.session = launch::begin_run_session();  // a key of its own: no other run's recording is taken
   recording_a_ = (out_dir_ / "chaos-A.lcm").string();
   config.recording = recording_a_;
   config.planner = true;
@@ -521,7 +522,7 @@ void Campaign::start() {
     relay_->set_faults(Direction::kBtoA, background_);
   }
   supervisor_ = std::make_unique<launch::Supervisor>(run_dir_.string());
-  supervisor_->set_bus({url_a_, ""});
+  supervisor_->set_bus({url_a_, "", system_.session});
   launch::LaunchSettings settings;
   settings.ready_timeout = kReadyTimeout;
   settings.on_ready = [this](const launch::ServiceLaunch& s, const launch::ServiceRecord& record, double) {
@@ -1114,7 +1115,7 @@ void Campaign::loop() {
       wind_down_since = t();
       note("end", "faults over; the operator recovers the last stop");
     }
-    const bool recovered = !latched_ && !recovery_since_ && !clear_ && restart_ == Restart::kNone;
+    const bool recovered = !latched_ && !stop_pending_clear_ && !recovery_since_ && !clear_ && restart_ == Restart::kNone;
     if (recovered || t() - wind_down_since > kWindDown) break;
   }
   if (service::stop_requested()) report_->errors.push_back("interrupted");
@@ -1200,7 +1201,8 @@ int Campaign::run(ChaosReport& report) {
   }
   relay_.reset();
   serial_.reset();
-  report.unrecovered = (latched_ ? 1 : 0) + (recovery_since_ ? 1 : 0);
+  // A stop not cleared yet counts even when every participant that latched restarted since.
+  report.unrecovered = (latched_ || stop_pending_clear_ ? 1 : 0) + (recovery_since_ ? 1 : 0);
   for (const auto& [kind, n] : report.faults) report.faults_total += n;
   check_recordings();
   report.elapsed = t();

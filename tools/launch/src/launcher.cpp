@@ -11,9 +11,12 @@
 #include <cstring>
 #include <filesystem>
 
+#include "trocar/heartbeat_t.hpp"
 #include "trocar/joint_state_t.hpp"
 #include "trocar/service/bus_auth.hpp"
 #include "trocar/service/channels.hpp"
+#include "trocar/service/decode_guard.hpp"
+#include "trocar/service/session_key.hpp"
 #include "trocar/service/stop_signal.hpp"
 #include "trocar/service/validation.hpp"
 
@@ -110,22 +113,74 @@ std::string describe_peers(const std::vector<service::Peer>& peers) {
   return out;
 }
 
+namespace {
+
+//! Heartbeats on the bus that do not verify under this run's key: another run's session (or
+//! another key, or a stranger). Decoded unchecked only to name them; never acted on otherwise.
+struct ForeignHeartbeats {
+  const service::BusKey* key = nullptr;
+  std::vector<std::string> names;  // "distance_monitor (pid 5000)", each once
+
+  static void on_datagram(const lcm::ReceiveBuffer* rbuf, const std::string& channel, ForeignHeartbeats* self) {
+    const auto* data = static_cast<const uint8_t*>(rbuf->data);
+    const std::size_t size = rbuf->data_size;
+    if (service::mac_valid(*self->key, channel, data, size)) return;  // ours: BusWatch judges it
+    if (!service::DecodeGuard<heartbeat_t>::check(data, size).ok()) return;
+    heartbeat_t msg;
+    try {
+      if (msg.decode(rbuf->data, 0, static_cast<int>(size)) < 0) return;
+    } catch (const std::exception&) {
+      return;
+    }
+    const std::string name = msg.service + " (pid " + std::to_string(msg.pid) + ")";
+    if (self->names.size() < 16 && std::find(self->names.begin(), self->names.end(), name) == self->names.end()) {
+      self->names.push_back(name);
+    }
+  }
+};
+
+}  // namespace
+
 void refuse_other_systems(service::LcmNode& node, const BusWatch& watch, double seconds) {
+  // Another run signs with its own session's key, so its heartbeats fail this run's MAC check and
+  // BusWatch never hears them: they are watched for here too. Fail safe: a stranger's heartbeats
+  // (no key) block the start as well; two controllers must never drive one arm.
+  ForeignHeartbeats foreign;
+  foreign.key = &node.key();
+  lcm::Subscription* raw =
+      node.lcm().subscribeFunction(watch.heartbeat_channel(), &ForeignHeartbeats::on_datagram, &foreign);
   const int64_t until = service::monotonic_ns() + static_cast<int64_t>(seconds * 1e9);
   while (service::monotonic_ns() < until && !service::stop_requested()) {
-    if (node.handle_until(until) < 0) throw Error("launch: LCM error while listening on " + node.url());
+    if (node.handle_until(until) < 0) {
+      node.lcm().unsubscribe(raw);
+      throw Error("launch: LCM error while listening on " + node.url());
+    }
   }
+  node.lcm().unsubscribe(raw);
   const std::vector<service::Peer> others = watch.strangers({});
+  const char* hint =
+      "; expected a bus of its own (stop that system, e.g. `trocar down --run-dir DIR`, or give another --lcm-url "
+      "or --channel-prefix)";
   if (!others.empty()) {
     throw Error("launch: another trocar system is on " + node.url() + ": " + describe_peers(others) + " send " +
-                watch.heartbeat_channel() +
-                "; expected a bus of its own (stop that system, e.g. `trocar down --run-dir DIR`, or give "
-                "another --lcm-url or --channel-prefix)");
+                watch.heartbeat_channel() + hint);
+  }
+  if (!foreign.names.empty()) {
+    std::string names;
+    for (const std::string& n : foreign.names) names += (names.empty() ? "" : ", ") + n;
+    throw Error("launch: another trocar system is on " + node.url() + ": " + names + " send " +
+                watch.heartbeat_channel() + " signed with another key or bus session (another run)" + hint);
   }
 }
 
 void start_system(const SystemDescription& system, Supervisor& supervisor, service::LcmNode& node,
                   const BusWatch& watch, const LaunchSettings& settings) {
+  // The recording names its session beside it, so that `trocar log check` verifies its MACs
+  // under that session's key (a forged file only makes every MAC fail).
+  if (!system.recording.empty() && !system.session.empty()) {
+    service::write_session_file(service::session_file_for(system.recording),
+                                service::parse_session(system.session, "launch: the run's session"));
+  }
   for (const ServiceLaunch& service : system.services) {
     if (!service.ready_file.empty()) {
       std::error_code ec;
@@ -175,6 +230,33 @@ std::string ensure_bus_key(const std::string& fallback, std::string* note) {
             " (make the system key with `trocar keys init`)";
   }
   return fallback;
+}
+
+std::string begin_run_session() {
+  const std::string hex = service::session_hex(service::new_session_nonce());
+  ::setenv(service::kSessionEnv, hex.c_str(), 1);
+  return hex;
+}
+
+service::BusKey run_bus_key(const std::string& session_flag, const std::string& url, const std::string& run_dir,
+                            std::string* source) {
+  auto said = [&](const std::string& what) {
+    if (source != nullptr) *source = what;
+  };
+  if (!session_flag.empty()) {
+    said("--session");
+    return service::load_bus_key("", service::parse_session(session_flag, "--session"));
+  }
+  // The run's session only for the run's bus: another URL is another system.
+  const std::optional<RunBus> bus = run_dir.empty() ? std::nullopt : Supervisor::read_run_bus(run_dir);
+  if (bus && !bus->session.empty() && bus->lcm_url == service::resolve_lcm_url(url).url) {
+    said("run dir " + run_dir);
+    return service::load_bus_key(
+        "", service::parse_session(bus->session, "run dir " + run_dir + "/services.json (bus_session)"));
+  }
+  const std::optional<service::SessionNonce> session = service::resolve_session("");
+  said(session ? std::string("$") + service::kSessionEnv : std::string("none"));
+  return service::load_bus_key("", session);
 }
 
 std::string free_lcm_url() {

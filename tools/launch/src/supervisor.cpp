@@ -376,6 +376,7 @@ void Supervisor::write_services() const {
   if (bus_) {
     doc["lcm_url"] = bus_->lcm_url;
     doc["channel_prefix"] = bus_->channel_prefix;
+    if (!bus_->session.empty()) doc["bus_session"] = bus_->session;
   }
   doc["services"] = nlohmann::json::array();
   for (const Child& c : children_) doc["services"].push_back(to_json(c.record));
@@ -429,6 +430,7 @@ std::optional<RunBus> Supervisor::read_run_bus(const std::string& run_dir) {
     RunBus bus;
     bus.lcm_url = doc.at("lcm_url").get<std::string>();
     bus.channel_prefix = doc.value("channel_prefix", std::string());
+    bus.session = doc.value("bus_session", std::string());
     if (bus.lcm_url.empty()) throw Error("lcm_url is empty: expected the URL the services were started with");
     return bus;
   } catch (const nlohmann::json::exception& e) {

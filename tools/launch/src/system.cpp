@@ -6,6 +6,7 @@
 #include "trocar/error.hpp"
 #include "trocar/service/lcm_node.hpp"
 #include "trocar/service/options.hpp"
+#include "trocar/service/session_key.hpp"
 
 namespace trocar::launch {
 namespace {
@@ -158,6 +159,16 @@ SystemDescription describe_system(const SystemConfig& config) {
                       "', which this system does not start: expected one of its services");
   };
   for (const auto& [name, url] : config.service_lcm_url) (void)require_service(name, "service_lcm_url");
+  if (!config.session.empty()) {
+    // Every process, lcm-logger and the simulator included: whatever signs on this bus signs with
+    // the run's key (a restart by the supervisor reuses the spec, and with it the session).
+    (void)service::parse_session(config.session, "launch: the run's session");
+    system.session = config.session;
+    for (ServiceLaunch& s : system.services) {
+      s.spec.env.push_back(std::string(service::kSessionEnv) + "=" + config.session);
+    }
+  }
+  if (!config.recording.empty()) system.recording = absolute(config.recording);
   for (const auto& [name, env] : config.service_env) {
     std::vector<std::string>& to = require_service(name, "service_env").spec.env;
     to.insert(to.end(), env.begin(), env.end());

@@ -45,6 +45,13 @@ constexpr std::size_t kMaxLatchRecords = 1000;
 constexpr std::size_t kMaxDamageRecords = 20;
 // Channels tracked (a crafted file with millions of names costs neither time nor memory).
 constexpr std::size_t kMaxChannels = 4096;
+// Processes of one role remembered at a time (a restart is a new one; older ones are dropped once
+// a newer one writes the role's output channel).
+constexpr std::size_t kMaxIncarnations = 16;
+// A service subscribes when its LcmNode is constructed, before its first recorded message (a
+// heartbeat or an output): it may have heard a writer this long before it first showed [us].
+// The campaign's restarts leave 1.2 s of silence; a start-up takes tens of ms.
+constexpr int64_t kListenMargin = 500'000;
 
 std::string format(const char* fmt, ...) __attribute__((format(printf, 1, 2)));
 std::string format(const char* fmt, ...) {
@@ -106,10 +113,20 @@ std::string Violation::describe() const {
 // ---- The checker ---------------------------------------------------------------------------------
 
 struct LogChecker::Impl {
+  // The processes that receive the latching channels and latch on a writer fault there.
+  enum Role : int { kRoleMonitor = 0, kRoleController = 1, kRoleArm = 2, kRoles = 3 };
+  // One process of a role: its writer id and when it first showed in the recording.
+  struct Incarnation {
+    int64_t writer = 0;
+    int64_t since = 0;
+  };
   // One channel as the receivers see it.
   struct Channel {
     service::ChannelAuth auth;
     bool latching = false;  // a writer fault here latches a stop in the monitor or the controller
+    std::array<bool, kRoles> receivers{};  // the roles that subscribe to it (latching channels)
+    int64_t last_writer = 0;   // the writer of its last accepted message
+    int64_t last_heard = 0;    // ... and when [us]
   };
   // A joint command with a valid MAC, as recorded.
   struct Command {
@@ -154,6 +171,14 @@ struct LogChecker::Impl {
                 p + channel::kToolMotion,
                 p + channel::kPlan,
                 p + channel::kControllerRequest};
+    // Who subscribes to each (the services' nodes): a writer change latches in a receiver only.
+    receivers = {{{true, true, false},    // joint state: monitor, controller
+                  {true, false, true},    // joint command: monitor (liveness), arm
+                  {false, true, true},    // safety: controller, arm (arm_sim or the bridge)
+                  {true, true, false},    // incision: monitor, controller
+                  {false, true, false},   // tool motion: controller
+                  {false, true, false},   // plan: controller
+                  {false, true, false}}};  // controller request: controller
     vmax = model.velocity_limits();
     held.fill(std::nan(""));
     q_ref = JointVector::Zero(dof);
@@ -171,6 +196,8 @@ struct LogChecker::Impl {
   JointVector vmax;
   std::string ch_state, ch_command, ch_safety, ch_safety_command, ch_rcm, ch_incision, ch_bridge;
   std::vector<std::string> latching;
+  std::vector<std::array<bool, kRoles>> receivers;  // per latching channel
+  std::array<std::vector<Incarnation>, kRoles> roles;  // the processes of each role, oldest first
   ChannelTable<Channel> channels{kMaxChannels};
   CheckReport report;
 
@@ -190,6 +217,7 @@ struct LogChecker::Impl {
   rcm_status_t rs{};
   incision_t inc{};
   bridge_status_t bs{};
+  heartbeat_t hb{};
 
   // The checker's latch.
   bool latched = false;
@@ -199,6 +227,9 @@ struct LogChecker::Impl {
   int64_t last_release = kNever;
   bool ref_set = false;
   JointVector q_ref;
+  int64_t regrace_until = kNever;  // a stop grace again, after the arm reappeared from a silence [us]
+  // Every position the arm was measured at since the latch, per joint (NaN: none yet) [rad].
+  std::array<double, kMaxJoints> seen_min{}, seen_max{};
   // Joint states during the grace (how the arm stopped, for the latch record).
   struct GraceSample {
     int64_t time = 0;
@@ -258,9 +289,42 @@ struct LogChecker::Impl {
       const bool many = type == type_id_of<heartbeat_t>() || type == type_id_of<safety_command_t>();
       c.auth = service::ChannelAuth(many ? service::WriterPolicy::kMany : service::WriterPolicy::kSingle,
                                     static_cast<int64_t>(std::llround(cfg.live_window * 1e6)));
-      c.latching = std::find(latching.begin(), latching.end(), name) != latching.end();
+      const auto it = std::find(latching.begin(), latching.end(), name);
+      c.latching = it != latching.end();
+      if (c.latching) c.receivers = receivers[static_cast<std::size_t>(it - latching.begin())];
     }
     return &c;
+  }
+
+  // `writer` showed as a process of `role` (a heartbeat, an output); `output`: on the role's own
+  // output channel as its authorised writer, so every process of the role that showed before it
+  // was replaced (a receiver refuses the old one from now on).
+  void saw_role(Role role, int64_t writer, bool output) {
+    std::vector<Incarnation>& list = roles[role];
+    auto it = std::find_if(list.begin(), list.end(), [writer](const Incarnation& i) { return i.writer == writer; });
+    if (it == list.end()) {
+      if (list.size() >= kMaxIncarnations) list.erase(list.begin());
+      list.push_back(Incarnation{writer, now});
+      it = list.end() - 1;
+    }
+    if (output) list.erase(list.begin(), it);
+  }
+
+  // A writer change on `ch` latches only in a receiver that heard the old writer: a process of a
+  // receiving role that was there (listening from kListenMargin before it first showed) when the
+  // old writer's last message was recorded. A restarted controller never heard the planner before
+  // it, so a new planner is its first writer, not a change. With no process of a receiving role
+  // in the recording the checker cannot tell, and assumes the latch.
+  bool change_latches(const Channel& ch) const {
+    bool any = false;
+    for (int r = 0; r < kRoles; ++r) {
+      if (!ch.receivers[static_cast<std::size_t>(r)]) continue;
+      for (const Incarnation& i : roles[static_cast<std::size_t>(r)]) {
+        any = true;
+        if (i.since - kListenMargin <= ch.last_heard) return true;
+      }
+    }
+    return !any;
   }
 
   void violate(Invariant inv, std::string what, double value, double bound, int64_t related = -1) {
@@ -289,7 +353,10 @@ struct LogChecker::Impl {
     latch_time = now;
     latch_cause = cause;
     ref_set = false;
+    regrace_until = kNever;
     grace_count = 0;
+    seen_min.fill(std::nan(""));
+    seen_max.fill(std::nan(""));
     release_refusal.clear();
     rcm_since = -1;
     ++report.latch_count;
@@ -384,12 +451,15 @@ struct LogChecker::Impl {
     }
     if (out.event == service::WriterEvent::kChanged) {
       ++report.writer_changes;
-      if (ch.latching) {
+      if (ch.latching && change_latches(ch)) {
         set_latch(format("writer of %.60s changed from %s to %s (a restart)", std::string(name).c_str(),
                          service::writer_name(out.other_writer).c_str(),
                          service::writer_name(out.tail.writer).c_str()));
       }
     }
+    ch.last_writer = out.tail.writer;
+    ch.last_heard = now;
+    note_role(type, name, ev, out);
     if (type == type_id_of<joint_state_t>() && name == ch_state) {
       if (decode(ev, js)) on_state();
     } else if (type == type_id_of<joint_command_t>() && name == ch_command) {
@@ -406,6 +476,29 @@ struct LogChecker::Impl {
       if (decode(ev, bs)) on_bridge_status();
     } else {
       ++report.events_checked;  // authenticated, nothing to judge
+    }
+  }
+
+  // Which process of which role an accepted message shows: heartbeats by service name, outputs by
+  // channel (the monitor's verdicts, the controller's commands and status, the arm's states).
+  void note_role(TypeId type, std::string_view name, const LogEvent& ev, const service::AuthOutcome& out) {
+    const int64_t w = out.tail.writer;
+    const bool takes_over = out.event == service::WriterEvent::kFirst || out.event == service::WriterEvent::kChanged;
+    if (type == type_id_of<heartbeat_t>()) {
+      if (decode_checked(ev.data, ev.size, hb) != DecodeError::kNone) return;
+      if (hb.service == cfg.safety_source) saw_role(kRoleMonitor, w, false);
+      if (hb.service == "rcm_controller") saw_role(kRoleController, w, false);
+      if (hb.service == "arm_sim" || hb.service == "bridge") saw_role(kRoleArm, w, false);
+    } else if (name == ch_command) {
+      saw_role(kRoleController, w, takes_over);
+    } else if (name == ch_rcm) {
+      saw_role(kRoleController, w, false);
+    } else if (name == ch_state) {
+      saw_role(kRoleArm, w, takes_over);
+    } else if (name == ch_bridge) {
+      saw_role(kRoleArm, w, false);
+    } else if (name == ch_safety) {
+      saw_role(kRoleMonitor, w, takes_over);
     }
   }
 
@@ -622,7 +715,14 @@ struct LogChecker::Impl {
       applied_seq = -1;
     }
     check_state_limits(same_writer);
-    check_application();
+    if (latched) {
+      for (int i = 0; i < dof; ++i) {
+        const auto k = static_cast<std::size_t>(i);
+        seen_min[k] = std::isnan(seen_min[k]) ? q_now[i] : std::min(seen_min[k], q_now[i]);
+        seen_max[k] = std::isnan(seen_max[k]) ? q_now[i] : std::max(seen_max[k], q_now[i]);
+      }
+    }
+    check_application(same_writer);
     check_latched_motion(same_writer);
     check_rcm();
     q_prev = q_now;
@@ -677,7 +777,7 @@ struct LogChecker::Impl {
     }
   }
 
-  void check_application() {
+  void check_application(bool same_writer) {
     if (js.command_seq < 0 || js.command_writer == 0) return;
     if (js.command_writer == applied_writer && js.command_seq == applied_seq) return;  // still the same one
     applied_writer = js.command_writer;
@@ -709,7 +809,12 @@ struct LogChecker::Impl {
                      service::writer_name(c->writer).c_str(), c->seq, c->event, ch_command.c_str()),
               static_cast<double>(c->seq), 0.0, c->event);
     }
-    if (latched && now - latch_time > grace_us()) check_latched_command(*c);
+    // The arm applied it after its previous state (which named another command) and after it was
+    // recorded: judged as applied while latched only when both are after the grace. A command sent
+    // before the stop and named by the first state after a silence (a frozen or unplugged arm that
+    // handles its queue in order, the stop after the command) may have been applied before it.
+    const int64_t applied_after = std::max(c->time, same_writer ? state_time : c->time);
+    if (latched && applied_after - latch_time > grace_us()) check_latched_command(*c);
     applied_mode = c->mode;
     for (int i = 0; i < kMaxJoints; ++i) {
       held[static_cast<std::size_t>(i)] = i < c->dof ? c->q[static_cast<std::size_t>(i)] : std::nan("");
@@ -717,7 +822,9 @@ struct LogChecker::Impl {
   }
 
   // A command applied while latched: HOLD, and every joint at the held position or between it and
-  // the measured arm (the controller re-syncing a command to an arm that did not follow).
+  // the measured arm (the controller re-syncing a command to an arm that did not follow), or at a
+  // position the arm was measured at since the latch (a restarted controller holds where it first
+  // measured the arm, a few ms before the state the checker has now).
   void check_latched_command(const Command& c) {
     const Invariant inv = motion_invariant();
     ++report.invariants[static_cast<std::size_t>(inv)].checked;
@@ -732,8 +839,15 @@ struct LogChecker::Impl {
       const double h = held[static_cast<std::size_t>(i)];
       if (std::isnan(h)) continue;
       const double q = c.q[static_cast<std::size_t>(i)];
-      const double lo = std::min(h, q_now[i]) - cfg.command_tolerance;
-      const double hi = std::max(h, q_now[i]) + cfg.command_tolerance;
+      const auto k = static_cast<std::size_t>(i);
+      double lo = std::min(h, q_now[i]);
+      double hi = std::max(h, q_now[i]);
+      if (!std::isnan(seen_min[k])) {
+        lo = std::min(lo, seen_min[k]);
+        hi = std::max(hi, seen_max[k]);
+      }
+      lo -= cfg.command_tolerance;
+      hi += cfg.command_tolerance;
       if (q < lo || q > hi) {
         const double off = std::abs(q - h);
         violate(inv,
@@ -763,10 +877,16 @@ struct LogChecker::Impl {
       record_stop();
     }
     if (same_writer && now - state_time > grace_us()) {
-      // The arm was unseen for longer than the grace (a frozen process, a link down): a simulated
-      // arm may report the end of its last motion at once; from here it must stand still.
+      // The arm was unseen for longer than the grace (a frozen process, a link down): its stop
+      // reaction starts when it runs again. A simulated arm may report the end of its last motion
+      // at once; a firmware frozen mid-slew completes its step and then handles the disarm. It is
+      // judged from where it stands one grace after it reappeared.
       ++report.latched_gaps;
+      regrace_until = now + grace_us();
+    }
+    if (now <= regrace_until) {
       q_ref = q_now;
+      return;
     }
     const Invariant inv = motion_invariant();
     ++report.invariants[static_cast<std::size_t>(inv)].checked;

@@ -154,7 +154,41 @@ std::vector<const WriterInfo*> LogInfo::writers_of(const std::string& name) cons
   return out;
 }
 
-InfoKey find_info_key(const std::string& flag) {
+std::optional<service::SessionNonce> recording_session(const std::string& recording, const std::string& session_flag,
+                                                       std::string* source) {
+  auto said = [&](const std::string& what) {
+    if (source != nullptr) *source = what;
+  };
+  said("");
+  if (!session_flag.empty()) {
+    said("--session");
+    return service::parse_session(session_flag, "--session");
+  }
+  if (!recording.empty()) {
+    const std::string file = service::session_file_for(recording);
+    if (auto session = service::read_session_file(file)) {
+      said(file);
+      return session;
+    }
+  }
+  auto session = service::resolve_session("");
+  if (session) said(std::string("$") + service::kSessionEnv);
+  return session;
+}
+
+service::BusKey recording_key(const std::string& recording, const std::string& session_flag, std::string* note) {
+  std::string source;
+  const std::optional<service::SessionNonce> session = recording_session(recording, session_flag, &source);
+  const std::string path = service::resolve_key_path("");
+  const service::BusKey key = service::load_bus_key("", session);
+  if (note != nullptr) {
+    *note = path + " (fingerprint " + service::key_fingerprint(key, session) + ")" +
+            (source.empty() ? std::string(", no session") : ", session from " + source);
+  }
+  return key;
+}
+
+InfoKey find_info_key(const std::string& flag, const std::string& recording, const std::string& session_flag) {
   const std::string path = service::resolve_key_path(flag);
   const char* env = std::getenv("TROCAR_KEY_FILE");
   const bool named = !flag.empty() || (env != nullptr && env[0] != '\0');
@@ -163,8 +197,11 @@ InfoKey find_info_key(const std::string& flag) {
     return {nullptr, "no key at " + path + " (name one with --key-file or TROCAR_KEY_FILE)"};
   }
   try {
-    auto key = std::make_shared<const service::BusKey>(service::BusKey::load(path));
-    return {key, path + " (fingerprint " + key->fingerprint() + ")"};
+    std::string source;
+    const std::optional<service::SessionNonce> session = recording_session(recording, session_flag, &source);
+    auto key = std::make_shared<const service::BusKey>(service::load_bus_key(flag, session));
+    return {key, path + " (fingerprint " + service::key_fingerprint(*key, session) + ")" +
+                     (source.empty() ? std::string() : ", session from " + source)};
   } catch (const Error& e) {
     return {nullptr, e.what()};
   }

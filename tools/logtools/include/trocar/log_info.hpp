@@ -11,11 +11,13 @@
 #include <functional>
 #include <iosfwd>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
 #include "trocar/log_reader.hpp"
 #include "trocar/log_types.hpp"
+#include "trocar/service/session_key.hpp"
 
 namespace trocar::service {
 class BusKey;
@@ -108,9 +110,26 @@ struct InfoKey {
   std::string note;                            //!< "<path> (fingerprint 1a2b3c4d)", or why there is no key
 };
 
-//! The key at service::resolve_key_path(flag) (--key-file, $TROCAR_KEY_FILE, the default place);
-//! no key, with the reason in `note`, when none exists or it cannot be used (mode, owner, content).
-InfoKey find_info_key(const std::string& flag = "");
+//! Where a recording's bus session comes from: `session_flag` (--session) when not empty, else
+//! the `<recording>.session` file beside it (what `trocar up|demo|chaos` write), else
+//! $TROCAR_BUS_SESSION, else none (the system key: recordings made before sessions, or by hand).
+//! `source` names the one used ("" when none).
+//! @throw trocar::ConfigError when the one used is not 32 lowercase hex digits.
+std::optional<service::SessionNonce> recording_session(const std::string& recording, const std::string& session_flag,
+                                                       std::string* source = nullptr);
+
+//! The key at service::resolve_key_path(flag) (--key-file, $TROCAR_KEY_FILE, the default place),
+//! as the session of `recording` (recording_session) makes it: no key, with the reason in `note`,
+//! when none exists or it cannot be used (mode, owner, content, a bad session).
+InfoKey find_info_key(const std::string& flag = "", const std::string& recording = "",
+                      const std::string& session_flag = "");
+
+//! The key the MACs of `recording` are checked with (`trocar log check`): the system key at
+//! service::resolve_key_path(""), as recording_session() makes it; `note` says which
+//! ("<key path> (fingerprint ..., session ...) from <source>").
+//! @throw trocar::ConfigError when the key or the session is unusable.
+service::BusKey recording_key(const std::string& recording, const std::string& session_flag,
+                              std::string* note = nullptr);
 
 //! Reads `path` once; checks every signed message's MAC when `key.key` is set (a message whose
 //! MAC fails is counted as bad_mac and left out of its claimed writer's order).

@@ -158,4 +158,44 @@ class ChannelAuth {
   std::size_t retired_next_ = 0;
 };
 
+//! The writers one process heard on every channel (heartbeats included) and those an operator's
+//! clear accepted. A restarted process is a new writer on each channel it writes; one clear
+//! accepts it on all of them: the writers live when a latch is released (accept_live()) may
+//! later replace a silent writer (WriterEvent::kChanged) without a fault. A second live writer is
+//! always a fault. A process that restarts again is a new id, so it needs a new clear.
+//! Fixed size, no allocation.
+class WriterRoster {
+ public:
+  //! Writers heard, the least recently heard forgotten first [-].
+  static constexpr std::size_t kHeard = 64;
+  //! Writers accepted by the last clear at most [-].
+  static constexpr std::size_t kAccepted = 64;
+
+  //! A roster in which a writer heard within `live_window` [us] is live.
+  explicit WriterRoster(int64_t live_window = ChannelAuth::kDefaultLiveWindow) : live_window_(live_window) {}
+  //! An authenticated message of `writer` (any channel) arrived at monotonic `now` [us].
+  void heard(int64_t writer, int64_t now);
+  //! An operator's clear was accepted at `now` [us]: the accepted writers become those live now
+  //! (replacing the ones the previous clear accepted). Returns how many [count].
+  std::size_t accept_live(int64_t now);
+  //! True when the last clear accepted `writer`.
+  bool accepted(int64_t writer) const;
+  //! Writers the last clear accepted [count].
+  std::size_t accepted_count() const { return accepted_count_; }
+  //! True when `outcome` is a writer fault: a second live writer, or a changed writer that no
+  //! clear accepted.
+  bool is_fault(const AuthOutcome& outcome) const;
+
+ private:
+  struct Heard {
+    int64_t writer = 0;
+    int64_t last_seen = 0;
+  };
+  int64_t live_window_;
+  std::array<Heard, kHeard> heard_{};
+  std::size_t last_ = 0;  // slot of the writer heard last
+  std::array<int64_t, kAccepted> accepted_{};
+  std::size_t accepted_count_ = 0;
+};
+
 }  // namespace trocar::service

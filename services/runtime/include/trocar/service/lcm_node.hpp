@@ -16,6 +16,7 @@
 #include "trocar/service/bus_auth.hpp"
 #include "trocar/service/clock.hpp"
 #include "trocar/service/decode_guard.hpp"
+#include "trocar/service/safety_latch.hpp"
 #include "trocar/service/validation.hpp"
 
 namespace trocar::service {
@@ -52,7 +53,12 @@ struct WriterFault {
   int64_t writer = 0;        //!< the new or second writer
   int64_t other = 0;         //!< the authorised (or previous) writer
   int64_t now = 0;           //!< monotonic receive time [us]
-  //! "TROCAR_JOINT_COMMAND: second live writer 3f2a.. besides 9b1c.." (names both writers).
+  //! True when this fault should be logged: at most one per channel per second (kFaultLogInterval),
+  //! every fault still latches and is counted.
+  bool log = true;
+  int64_t unlogged = 0;      //!< faults on this channel reported but not logged since the last logged one [count]
+  //! "TROCAR_JOINT_COMMAND: second live writer 3f2a.. besides 9b1c.." (names both writers), with
+  //! " [+N more writer faults on this channel not logged]" when unlogged > 0.
   std::string describe() const;
 };
 
@@ -123,6 +129,23 @@ class LcmNode {
 
   //! Who hears about writer faults (one handler per node; replaces the previous one).
   void on_writer_fault(WriterFaultHandler handler) { fault_handler_ = std::move(handler); }
+
+  //! Hears every writer on `channel` (the heartbeat channel, WriterPolicy::kMany) even when the
+  //! service does not subscribe to it, so that accept_live_writers() knows each live process
+  //! before it writes anything else; its messages are checked and counted under `channel` like
+  //! any other. A no-op when something already subscribed to `channel`. Set-up time only.
+  void watch_heartbeats(const std::string& channel);
+  //! Every writer heard within the live window (on any channel, heartbeats included) becomes
+  //! accepted: its first message after replacing a silent writer (WriterEvent::kChanged) is no
+  //! writer fault. Call when an operator's clear is accepted (or use watch_latch()). Returns how
+  //! many writers were accepted [count].
+  std::size_t accept_live_writers();
+  //! accept_live_writers() whenever `latch` (which must outlive this node) is released or, as the
+  //! authority, accepts a clear: checked after each message's handler, so the writers live at
+  //! that moment are the accepted ones.
+  void watch_latch(const SafetyLatch& latch);
+  //! The writers heard and accepted.
+  const WriterRoster& writers() const { return roster_; }
 
   //! Encodes `msg` into a reused buffer, signs it (auth tail) and publishes it; false (counted,
   //! logged) on failure. msg.auth is ignored: the tail is written over the encoding.
@@ -195,10 +218,23 @@ class LcmNode {
    private:
     //! A continuing second writer is reported to on_writer_fault at most this often [us].
     static constexpr int64_t kFaultInterval = 100'000;
+    //! Writer faults on one channel are marked for logging (WriterFault::log) at most this often [us].
+    static constexpr int64_t kFaultLogInterval = 1'000'000;
     LcmNode& node_;
     ChannelStats& stats_;
     ChannelAuth auth_;
     int64_t last_fault_ = -1;
+    int64_t last_fault_log_ = -1;
+    int64_t unlogged_faults_ = 0;
+  };
+
+  //! watch_heartbeats(): checks, counts and feeds the roster; nothing to decode.
+  class WatchSubscription final : public Subscription {
+   public:
+    using Subscription::Subscription;
+
+   protected:
+    Verdict process(const uint8_t*, std::size_t, const MessageInfo&) override { return Verdict::accept(); }
   };
 
   template <typename T>
@@ -234,6 +270,8 @@ class LcmNode {
   static void on_message(const lcm_recv_buf_t* rbuf, const char* channel, void* user);
   ChannelStats& stats_for(const std::string& channel);
   void attach(const std::string& channel, std::unique_ptr<Subscription> sub);
+  //! After a handler: accept_live_writers() when the watched latch released or accepted a clear.
+  void check_latch();
   void record(ChannelStats& stats, const Verdict& verdict);
   bool publish_failed(const std::string& channel, const char* what);
 
@@ -241,6 +279,13 @@ class LcmNode {
   BusKey key_;
   BusSigner signer_;
   WriterFaultHandler fault_handler_;
+  WriterRoster roster_;
+  const SafetyLatch* latch_ = nullptr;
+  int64_t latch_releases_ = 0;
+  ClearId latch_clear_{};
+  std::vector<std::string> channels_;  // channels subscribed by the service
+  std::string watch_channel_;           // watch_heartbeats(), while nothing else subscribes to it
+  lcm_subscription_t* watch_handle_ = nullptr;
   std::string url_;
   std::unique_ptr<lcm::LCM> lcm_;
   std::vector<std::unique_ptr<ChannelStats>> stats_;

@@ -16,18 +16,24 @@ namespace trocar::service {
 struct ServiceOptions {
   std::string lcm_url;             //!< --lcm-url; empty = $LCM_DEFAULT_URL or default
   std::string key_file;            //!< --key-file; empty = resolve_key_path("")
+  //! --session: the run's nonce (32 hex digits); empty = $TROCAR_BUS_SESSION, else none (the
+  //! system key). validate() checks it and sets $TROCAR_BUS_SESSION, which LcmNode reads.
+  std::string session;
   std::string channel_prefix;      //!< --channel-prefix, prepended to default channels
   std::string log_level = "info";  //!< --log-level, one of kLogLevels
   double heartbeat_rate = kDefaultHeartbeatRate;  //!< --heartbeat-rate [Hz]
 
   //! Default channel name for `base` (e.g. "TROCAR_JOINT_STATE"): channel_prefix + base.
   std::string channel(std::string_view base) const;
-  //! Checks the values (prefix characters, log level, heartbeat rate in (0, 1000] Hz).
-  //! @throw trocar::InvalidArgument naming the flag, the value and what was expected.
+  //! Checks the values (prefix characters, log level, heartbeat rate in (0, 1000] Hz, session)
+  //! and, with --session, sets $TROCAR_BUS_SESSION for this process (the key LcmNode loads).
+  //! @throw trocar::InvalidArgument naming the flag, the value and what was expected, or
+  //! trocar::ConfigError for a session that is not 32 lowercase hex digits.
   void validate() const;
 };
 
-//! Adds --lcm-url, --channel-prefix, --log-level and --heartbeat-rate to `app`, bound to `options`.
+//! Adds --lcm-url, --key-file, --session, --channel-prefix, --log-level and --heartbeat-rate to
+//! `app`, bound to `options`.
 void add_service_options(CLI::App& app, ServiceOptions& options);
 
 //! The channel flags of one service, the same scheme everywhere: each channel has a flag

@@ -25,6 +25,7 @@ struct Peer {
   int64_t last_seen = 0;     //!< monotonic receive time of its last heartbeat [us]
   int64_t deadline_us = 0;   //!< silent for longer than this = dead (missed periods x period) [us]
   bool stopping = false;     //!< its last state began with "stopping"
+  int64_t writer = 0;        //!< auth.writer of its last heartbeat (the id writer faults name) [-]
 
   //! Alive at monotonic `now` [us]: heard within its deadline and not stopping.
   bool alive(int64_t now) const { return !stopping && now - last_seen <= deadline_us; }

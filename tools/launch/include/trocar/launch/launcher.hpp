@@ -9,6 +9,7 @@
 
 #include <cstdint>
 #include <functional>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -93,5 +94,23 @@ std::string free_lcm_url();
 //! this process and its children, and `note` says so. Returns the path in use.
 //! @throw trocar::ConfigError when the key is unusable, or missing and no fallback is given.
 std::string ensure_bus_key(const std::string& fallback, std::string* note = nullptr);
+
+//! Draws this run's bus session (a fresh random nonce), sets $TROCAR_BUS_SESSION to it for this
+//! process (its nodes, and the `trocar log check` it may run) and its children, and returns its
+//! 32 hex digits for SystemConfig::session and the run folder. Each run has a key of its own, so a
+//! recording of another run replayed onto its bus is refused (bad_mac).
+std::string begin_run_session();
+
+//! Default run dir of `trocar up`, `status`, `down`, `safety` and `teleop`.
+inline constexpr const char* kDefaultRunDir = "build/run";
+
+//! The key a `trocar` command that talks to a running system on `url` (resolved as
+//! service::resolve_lcm_url) signs and checks with: the session `session_flag` (the global
+//! --session) when not empty; else the one `run_dir`'s services.json records ("bus_session") when
+//! that run is on the same URL; else $TROCAR_BUS_SESSION; else the system key itself. `source`,
+//! when given, says which ("--session", "run dir <dir>", "$TROCAR_BUS_SESSION", "none").
+//! @throw trocar::ConfigError when the key or the session used is unusable.
+service::BusKey run_bus_key(const std::string& session_flag, const std::string& url, const std::string& run_dir,
+                            std::string* source = nullptr);
 
 }  // namespace trocar::launch

@@ -35,6 +35,9 @@ struct ServiceSpec {
 struct RunBus {
   std::string lcm_url;         //!< the URL every service got
   std::string channel_prefix;  //!< the --channel-prefix every service got ("" = none)
+  //! The run's bus session every service got (32 hex digits, "bus_session"; "" = none: the
+  //! system key). `trocar status|safety --run-dir` sign and check with its key.
+  std::string session;
 };
 
 //! A started process as services.json records it.

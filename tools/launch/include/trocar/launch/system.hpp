@@ -86,6 +86,10 @@ struct SystemConfig {
   //! kFirmwareSim: the serial port the bridge opens instead of the simulator's pty link (a relay
   //! in between, `trocar chaos`); empty = the link itself.
   std::string bridge_port;
+  //! The run's bus session (32 hex digits, begin_run_session()): every process started gets it as
+  //! $TROCAR_BUS_SESSION, and the recording a `<recording>.session` file; empty = none (the
+  //! system key).
+  std::string session;
 };
 
 //! The system to start, with what it was derived from.
@@ -97,6 +101,8 @@ struct SystemDescription {
   std::string lcm_url;                  //!< the (resolved) URL every service gets
   std::vector<ServiceLaunch> services;  //!< in start order
   std::vector<std::string> notes;       //!< e.g. "trocar-planner is not built in ...: skipped"
+  std::string session;                  //!< SystemConfig::session (checked)
+  std::string recording;                //!< absolute SystemConfig::recording, "" = none
 };
 
 //! Everything `config` starts, in order: lcm-logger (when recording), the arm backend
