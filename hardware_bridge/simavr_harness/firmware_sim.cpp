@@ -283,11 +283,14 @@ int FirmwareSim::run(const std::atomic<bool>& stop, std::FILE* out) {
       next_io += io_period;
       bool halted = false;
       if (options_.speed > 0.0) {
-        const double wall_s = std::chrono::duration<double>(Clock::now() - wall0).count();
+        double wall_s = std::chrono::duration<double>(Clock::now() - wall0).count();
         const double sim_s = static_cast<double>(avr_->cycle - cycle0) / static_cast<double>(f) / options_.speed;
         if (sim_s > wall_s + 0.0005) {
           std::this_thread::sleep_for(std::chrono::duration<double>(sim_s - wall_s));
-        } else if (wall_s - sim_s > kHaltedLag) {
+          // A SIGSTOP mostly lands in this sleep: the halt shows once it returns.
+          wall_s = std::chrono::duration<double>(Clock::now() - wall0).count();
+        }
+        if (wall_s - sim_s > kHaltedLag) {
           // The simulator did not run (SIGSTOP, a loaded machine): restart pacing from here rather
           // than run unpaced to catch up, and count the event so tests can tell. The MCU was halted
           // meanwhile: the bytes the host wrote in that time overran its UART.

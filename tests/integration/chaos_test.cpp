@@ -12,12 +12,20 @@
 // Each case prints the command that reproduces it (seeds fixed).
 #include <gtest/gtest.h>
 
+#include <fcntl.h>
+#include <signal.h>
+#include <termios.h>
+#include <unistd.h>
+
+#include <chrono>
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <iostream>
 #include <nlohmann/json.hpp>
+#include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "process.hpp"
@@ -99,9 +107,57 @@ TEST(ChaosCampaign, SimBackendSeed1SurvivesKillsStopsDatagramFaultsAndClockSteps
 }
 
 #ifdef TROCAR_HAVE_FIRMWARE_SIM
+// Issue 10, chaos seed 2: after SIGCONT of a SIGSTOPped firmware_sim, the firmware ran the bridge's
+// commands written while it was stopped (0.2 s of them, sent before the bridge disarmed) at line
+// speed, and joint 2 moved while a stop was latched. A real line delivers bytes whatever the MCU
+// does: those that reach a halted MCU's UART overrun it (two stay in its FIFO). The simulator now
+// drops them and says so (uart_bytes_lost_halted).
+TEST(ChaosCampaign, BytesWrittenWhileTheFirmwareSimulatorIsStoppedOverrunItsUartAndAreNotReplayed) {
+  const fs::path log = fs::path(TROCAR_TEST_LOG_DIR) / "chaos_halted_uart.log";
+  ChildProcess sim(TROCAR_FIRMWARE_SIM, {TROCAR_FIRMWARE_UNO_ELF, "--report-period", "0.1"}, log.string());
+  std::string pty;
+  for (int k = 0; k < 200 && pty.empty(); ++k) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    std::istringstream lines(sim.log());
+    for (std::string line; std::getline(lines, line);) {
+      const nlohmann::json j = nlohmann::json::parse(line, nullptr, false);
+      if (j.is_object() && j.value("event", "") == "ready") pty = j.value("pty", "");
+    }
+  }
+  ASSERT_FALSE(pty.empty()) << sim.log();
+  const int fd = ::open(pty.c_str(), O_RDWR | O_NOCTTY | O_NONBLOCK);
+  ASSERT_GE(fd, 0) << pty;
+  termios tio{};
+  ASSERT_EQ(::tcgetattr(fd, &tio), 0);
+  ::cfmakeraw(&tio);
+  ASSERT_EQ(::tcsetattr(fd, TCSANOW, &tio), 0);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));  // running, its UART enabled
+  ASSERT_EQ(::kill(sim.pid(), SIGSTOP), 0);
+  std::this_thread::sleep_for(std::chrono::milliseconds(50));  // stopped for sure
+  const std::vector<uint8_t> bytes(1000, 0x55);  // what a host sends meanwhile (framing garbage)
+  const ssize_t written = ::write(fd, bytes.data(), bytes.size());
+  ASSERT_EQ(written, static_cast<ssize_t>(bytes.size()));
+  std::this_thread::sleep_for(std::chrono::milliseconds(500));
+  ASSERT_EQ(::kill(sim.pid(), SIGCONT), 0);
+  std::this_thread::sleep_for(std::chrono::milliseconds(300));
+  const ExitStatus exit = sim.stop(SIGTERM, 10.0);
+  ::close(fd);
+  EXPECT_TRUE(exit.exited) << sim.log();
+  nlohmann::json bye;
+  std::istringstream lines(sim.log());
+  for (std::string line; std::getline(lines, line);) {
+    const nlohmann::json j = nlohmann::json::parse(line, nullptr, false);
+    if (j.is_object() && j.value("event", "") == "exit") bye = j;
+  }
+  ASSERT_TRUE(bye.is_object()) << sim.log();
+  EXPECT_GE(bye.value("lag_events", 0), 1) << "the stop was seen as a halt";
+  EXPECT_EQ(bye.value("uart_bytes_lost_halted", 0), 998) << "all but the UART FIFO's two bytes overran";
+  EXPECT_LE(bye.value("uart_bytes_in", 0), 2) << "the firmware was given the bytes written while it was stopped";
+}
+
 TEST(ChaosCampaign, FirmwareSimBackendSeed2SurvivesLineNoiseUnpluggingAndKillsWithZeroViolations) {
   const Campaign c{"firmware_sim_seed2",
-                   {"--seed", "2", "--duration", "60", "--arm-backend", "firmware-sim", "--faults",
+                   {"--seed", "2", "--duration", "90", "--arm-backend", "firmware-sim", "--faults",
                     "line-noise,unplug,kill,stop-cont,loss"},
                    {"line-noise", "unplug", "kill", "stop-cont", "loss"},
                    200,

@@ -121,8 +121,14 @@ TEST(LogCheckOnDemo, DemoRecordingPassesTheCheckTheDemoRanAndTheCommandReportsIt
   EXPECT_EQ(summary["log_check"]["verdict"], "pass") << summary["log_check"].dump(1);
   EXPECT_EQ(summary["log_check"]["exit_code"], 0);
   const std::string recording = summary["log"].get<std::string>();
+  // The run's bus session, in the summary and beside the recording (the check derives its key).
+  ASSERT_TRUE(summary.contains("bus_session")) << summary.dump(1);
+  const std::optional<service::SessionNonce> beside =
+      service::read_session_file(service::session_file_for(recording));
+  ASSERT_TRUE(beside) << "no session file beside " << recording;
+  EXPECT_EQ(summary["bus_session"].get<std::string>(), service::session_hex(*beside));
 
-  // The arm comes from summary.json beside the recording; the key from TROCAR_KEY_FILE.
+  // The arm comes from summary.json beside the recording; the key from TROCAR_KEY_FILE and that session.
   const CheckRun check = run_check({"--json", recording}, "check");
   ASSERT_EQ(check.code, 0) << check.output;
   const nlohmann::json& r = check.report;

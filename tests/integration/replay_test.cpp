@@ -3,9 +3,10 @@
 // TROCAR_JOINT_STATE and TROCAR_INCISION are then replayed with lcm-logplayer onto another port
 // into a fresh trocar-distance-monitor, whose clearance for each joint_state_seq must equal the
 // recorded TROCAR_CLEARANCE (the monitor is deterministic: same arm, same ring, same state).
-// The recorded messages keep their auth tails (same key, same channel names), so a fresh monitor
-// takes the recorded writers as new ones; played a second time into the same monitor, every one
-// is a replay. The recording is read back with lcm::LogFile. Nothing asserts how long anything took.
+// The run is one bus session (every service started with --session S, as `trocar up` does); the
+// recorded messages keep their auth tails (same key, same channel names), so a fresh monitor
+// started with the recording's --session S takes the recorded writers as new ones; played a second
+// time into the same monitor, every one is a replay. The recording is read back with lcm::LogFile. Nothing asserts how long anything took.
 #include <gtest/gtest.h>
 #include <signal.h>
 
@@ -29,6 +30,7 @@
 #include "trocar/plan_t.hpp"
 #include "trocar/rcm_status_t.hpp"
 #include "trocar/service/decode_guard.hpp"
+#include "trocar/service/session_key.hpp"
 
 namespace trocar::integration {
 namespace {
@@ -104,7 +106,7 @@ class Replay : public testing::Test {
 
 //! Listens on a URL for heartbeats, joint states, controller status and clearance.
 struct Listener {
-  explicit Listener(const std::string& url) : lcm(url) {
+  Listener(const std::string& url, const service::BusKey& key) : lcm(url), writer(lcm, key) {
     lcm.subscribe("TROCAR_HEARTBEAT", &Listener::on_heartbeat, this);
     lcm.subscribe("TROCAR_JOINT_STATE", &Listener::on_state, this);
     lcm.subscribe("TROCAR_RCM_STATUS", &Listener::on_status, this);
@@ -127,7 +129,7 @@ struct Listener {
   }
 
   lcm::LCM lcm;
-  TestWriter writer{lcm};  // the operator's plan and request, signed with the system key
+  TestWriter writer;  // the operator's plan and request, signed with the run's session key
   std::vector<std::string> running;
   std::string monitor_heartbeat;
   joint_state_t state{};
@@ -140,27 +142,32 @@ TEST_F(Replay, AFreshMonitorFedTheRecordedJointStatesPublishesTheRecordedClearan
   const std::string arm_path = kSource + "/config/arms/lab_arm.yaml";
   const std::string scenario = kSource + "/config/scenarios/report.yaml";
   const std::string recording = (dir_.path() / "run.lcm").string();
+  const service::SessionNonce nonce = service::new_session_nonce();
+  const std::string session = service::session_hex(nonce);
+  const service::BusKey key = service::load_bus_key("", nonce);
 
   // --- record a short run on record_url_ ---------------------------------------------------------
   {
-    Listener live(record_url_);
+    Listener live(record_url_, key);
     ASSERT_TRUE(live.lcm.good()) << record_url_;
     logger_ = std::make_unique<ChildProcess>(TROCAR_LCM_LOGGER,
                                              std::vector<std::string>{"--lcm-url=" + record_url_, recording},
                                              log_path("lcm_logger"));
     sim_ = std::make_unique<ChildProcess>(TROCAR_ARM_SIM_EXE,
-                                          std::vector<std::string>{"--lcm-url", record_url_, "--arm", arm_path,
-                                                                   "--initial-deg", "5,75,20,45,-30,45"},
+                                          std::vector<std::string>{"--lcm-url", record_url_, "--session", session, "--arm",
+                                                                   arm_path, "--initial-deg", "5,75,20,45,-30,45"},
                                           log_path("arm_sim"));
     ASSERT_TRUE(pump_until(live.lcm, [&] { return live.is_running("arm_sim"); }, 10.0));
     monitor_ = std::make_unique<ChildProcess>(
         TROCAR_DISTANCE_MONITOR_EXE,
-        std::vector<std::string>{"--lcm-url", record_url_, "--arm", arm_path, "--scenario", scenario},
+        std::vector<std::string>{"--lcm-url", record_url_, "--session", session, "--arm", arm_path, "--scenario",
+                                 scenario},
         log_path("monitor"));
     ASSERT_TRUE(pump_until(live.lcm, [&] { return live.is_running("distance_monitor"); }, 10.0));
     controller_ = std::make_unique<ChildProcess>(
         TROCAR_RCM_CONTROLLER_EXE,
-        std::vector<std::string>{"--lcm-url", record_url_, "--arm", arm_path, "--scenario", scenario},
+        std::vector<std::string>{"--lcm-url", record_url_, "--session", session, "--arm", arm_path, "--scenario",
+                                 scenario},
         log_path("controller"));
     ASSERT_TRUE(pump_until(live.lcm, [&] { return live.is_running("rcm_controller"); }, 10.0));
     ASSERT_TRUE(pump_until(live.lcm, [&] { return live.states > 0; }, 5.0));
@@ -200,12 +207,14 @@ TEST_F(Replay, AFreshMonitorFedTheRecordedJointStatesPublishesTheRecordedClearan
   ASSERT_GT(highest - lowest, kMinClearanceChange) << "the recorded clearance did not change: the arm did not move";
 
   // --- replay into a fresh monitor on replay_url_ -----------------------------------------------
-  Listener replayed(replay_url_);
+  Listener replayed(replay_url_, key);
   ASSERT_TRUE(replayed.lcm.good()) << replay_url_;
-  // No replay flag: nothing judges a message by its (recorded) utime any more.
+  // No replay flag: nothing judges a message by its (recorded) utime any more. --session: the
+  // recording's session, without which every replayed datagram is a bad MAC (session_test).
   fresh_ = std::make_unique<ChildProcess>(
       TROCAR_DISTANCE_MONITOR_EXE,
-      std::vector<std::string>{"--lcm-url", replay_url_, "--arm", arm_path, "--scenario", scenario},
+      std::vector<std::string>{"--lcm-url", replay_url_, "--session", session, "--arm", arm_path, "--scenario",
+                               scenario},
       log_path("fresh_monitor"));
   ASSERT_TRUE(pump_until(replayed.lcm, [&] { return replayed.is_running("distance_monitor"); }, 10.0));
   auto play = [&](const std::string& tag) {

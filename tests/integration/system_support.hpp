@@ -65,6 +65,8 @@ class TestWriter {
  public:
   //! A writer on `lcm` with the system key and a random id, or `writer` when nonzero.
   explicit TestWriter(lcm::LCM& lcm, int64_t writer = 0) : lcm_(lcm), signer_(system_key(), writer) {}
+  //! A writer signing with `key` (e.g. a run's session key, run_key()).
+  TestWriter(lcm::LCM& lcm, const service::BusKey& key, int64_t writer = 0) : lcm_(lcm), signer_(key, writer) {}
 
   //! Encodes, signs and publishes `msg` (its auth field is overwritten); false on failure.
   template <typename T>

@@ -28,6 +28,7 @@
 #include "trocar/launch/system.hpp"
 #include "trocar/service/clock.hpp"
 #include "trocar/service/lcm_node.hpp"
+#include "trocar/service/session_key.hpp"
 
 namespace trocar::launch::test {
 namespace {
@@ -346,6 +347,36 @@ TEST_F(LaunchTest, HeartbeatsOfAnotherSystemOnTheBusAreRefusedNamingServiceAndPi
   EXPECT_TRUE(watch.running("rcm_controller", 4242));
   EXPECT_FALSE(watch.running("rcm_controller", 4243)) << "readiness is the pid started, not any of that name";
   EXPECT_TRUE(watch.strangers({4242, 4243}).empty());
+}
+
+TEST_F(LaunchTest, HeartbeatsOfAnotherRunsSessionAreRefusedTooThoughTheyFailThisRunsMac) {
+  // Two runs with one system key and two sessions: each is bad_mac to the other, so BusWatch never
+  // hears the other run; refuse_other_systems still names it.
+  service::SystemClock clock;
+  const service::BusKey system = service::BusKey::generate();
+  service::LcmNode node("memq://", clock, service::session_key(system, service::new_session_nonce()));
+  const BusWatch watch(node, "", clock);
+  service::BusSigner other_run(service::session_key(system, service::new_session_nonce()));
+  auto publish_other = [&](const std::string& name, int pid, const std::string& state) {
+    heartbeat_t hb{};
+    hb.service = name;
+    hb.pid = pid;
+    hb.state = state;
+    hb.period = 0.5;
+    std::vector<uint8_t> bytes(static_cast<std::size_t>(hb.getEncodedSize()));
+    ASSERT_EQ(hb.encode(bytes.data(), 0, static_cast<int>(bytes.size())), static_cast<int>(bytes.size()));
+    ASSERT_TRUE(other_run.sign("TROCAR_HEARTBEAT", bytes.data(), bytes.size()));
+    node.lcm().publish("TROCAR_HEARTBEAT", bytes.data(), static_cast<unsigned>(bytes.size()));
+  };
+  publish_other("planner", 5150, "stopping");
+  EXPECT_NO_THROW(refuse_other_systems(node, watch, 0.05)) << "a run going down is not in the way";
+  publish_other("rcm_controller", 5151, "running; mode=HOLD");
+  const std::string what = thrown_message<Error>([&] { refuse_other_systems(node, watch, 0.05); },
+                                                 "another session's heartbeats were not noticed");
+  EXPECT_NE(what.find("rcm_controller (pid 5151)"), std::string::npos) << what;
+  EXPECT_NE(what.find("another key or bus session"), std::string::npos) << what;
+  EXPECT_TRUE(watch.strangers({}).empty()) << "BusWatch itself takes no heartbeat of another session";
+  EXPECT_EQ(node.rejected("TROCAR_HEARTBEAT", service::Reject::kBadMac), 2);
 }
 
 TEST(FreeLcmUrl, IsTrocarsHostLocalGroupOnAPortNoSocketIsBoundTo) {

@@ -9,12 +9,14 @@ namespace {
 
 // Walks an LCM encoding (big-endian, 8-byte fingerprint first). Running out of bytes is not a
 // length-field error: decode() reports truncation itself, so the walker then accepts. Every type
-// ends with auth_t, so a length field may claim only the bytes before those last kAuthTailSize:
-// a count that would eat into the tail is a bad length, not a message that fails to decode later.
+// ends with auth_t, so a length field may claim only the bytes before those last kAuthTailSize
+// (a count that would eat into the tail is a bad length, not a message that fails to decode
+// later); fields are still read up to the datagram's end, so a length that lies inside the tail
+// is checked too, never left to decode().
 class Walker {
  public:
   Walker(const uint8_t* data, std::size_t size)
-      : data_(data), size_(size >= 8 + kAuthTailSize ? size - kAuthTailSize : size), datagram_(size) {}
+      : data_(data), size_(size), body_(size >= 8 + kAuthTailSize ? size - kAuthTailSize : size) {}
 
   //! True when the first 8 bytes are `hash`, i.e. decode() would go on to read length fields.
   bool fingerprint_is(int64_t hash) {
@@ -37,16 +39,17 @@ class Walker {
     pos_ += 4;
     return true;
   }
-  std::size_t remaining() const { return size_ - pos_; }
+  //! Bytes left before the auth tail (0 once the walk is inside it).
+  std::size_t body_left() const { return pos_ < body_ ? body_ - pos_ : 0; }
 
-  //! kBadLength unless 0 <= count and count * bytes_each fits in the rest of the datagram.
+  //! kBadLength unless 0 <= count and count * bytes_each fits before the auth tail.
   Verdict count_fits(const char* field, int32_t count, std::size_t bytes_each) const {
-    if (count < 0 || static_cast<std::size_t>(count) * bytes_each > remaining()) {
+    if (count < 0 || static_cast<std::size_t>(count) * bytes_each > body_left()) {
       return Verdict::reject(Reject::kBadLength,
                              "%s = %" PRId32
                              ": expected 0..%zu for the %zu bytes left before the auth tail in a "
                              "%zu-byte datagram",
-                             field, count, remaining() / bytes_each, remaining(), datagram_);
+                             field, count, body_left() / bytes_each, body_left(), size_);
     }
     return Verdict::accept();
   }
@@ -57,11 +60,11 @@ class Walker {
       truncated = true;
       return Verdict::accept();
     }
-    if (length < 1 || static_cast<std::size_t>(length) > remaining()) {
+    if (length < 1 || static_cast<std::size_t>(length) > body_left()) {
       return Verdict::reject(Reject::kBadLength,
                              "%s length = %" PRId32
                              ": expected 1..%zu before the auth tail in a %zu-byte datagram",
-                             field, length, remaining(), datagram_);
+                             field, length, body_left(), size_);
     }
     skip(static_cast<std::size_t>(length));
     return Verdict::accept();
@@ -69,8 +72,8 @@ class Walker {
 
  private:
   const uint8_t* data_;
-  std::size_t size_;      // the bytes before the auth tail
-  std::size_t datagram_;  // the whole datagram, for messages
+  std::size_t size_;  // the whole datagram
+  std::size_t body_;  // the bytes before the auth tail
   std::size_t pos_ = 0;
 };
 

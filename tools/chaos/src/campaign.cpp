@@ -40,6 +40,7 @@
 #include "trocar/service/clock.hpp"
 #include "trocar/service/lcm_node.hpp"
 #include "trocar/service/safety_latch.hpp"
+#include "trocar/service/session_key.hpp"
 #include "trocar/service/stop_signal.hpp"
 #include "trocar/service/validation.hpp"
 #include "trocar/tool_motion_t.hpp"
@@ -396,6 +397,11 @@ void Campaign::setup() {
     logger.spec.name = std::string(launch::kLoggerName) + "_b";
     logger.spec.args = {"-q", "--lcm-url=" + url_b_, recording_b_};
     system_.services.insert(system_.services.begin() + 1, logger);
+    // Its session beside it too, as launch writes bus A's: `trocar log check` finds the run's key.
+    if (!system_.session.empty()) {
+      service::write_session_file(service::session_file_for(recording_b_),
+                                  service::parse_session(system_.session, "chaos: the run's session"));
+    }
   }
   for (const launch::ServiceLaunch& s : system_.services) specs_[s.spec.name] = s.spec;
   r.split_buses = split_;

@@ -132,6 +132,7 @@ struct ForeignHeartbeats {
     } catch (const std::exception&) {
       return;
     }
+    if (msg.state.rfind("stopping", 0) == 0) return;  // a system going down is not in the way
     const std::string name = msg.service + " (pid " + std::to_string(msg.pid) + ")";
     if (self->names.size() < 16 && std::find(self->names.begin(), self->names.end(), name) == self->names.end()) {
       self->names.push_back(name);
