@@ -202,7 +202,7 @@ class SimRun {
   int64_t raw(const std::string& channel, const std::vector<uint8_t>& bytes) {
     lcm::LogEvent ev;
     ev.eventnum = index_;
-    ev.timestamp = kT0 + t_;
+    ev.timestamp = kT0 + t_ - stall_;
     ev.channel = channel;
     ev.datalen = static_cast<int32_t>(bytes.size());
     ev.data = const_cast<uint8_t*>(bytes.data());
@@ -220,6 +220,15 @@ class SimRun {
   }
   //! Time passes without any message [us].
   void wait(int64_t us) { t_ += us; }
+  //! lcm-logger stalled for `us`: its receive times stay `us` behind the writers' stamps [us].
+  void stall(int64_t us) { stall_ += us; }
+  //! The arm's joint states, the controller's commands and the monitor's verdicts of `n` steps were
+  //! sent and not recorded.
+  void skip(int64_t n) {
+    state_seq_ += n;
+    command_seq_ += n;
+    verdict_seq_ += n / 5;
+  }
 
   //! Closes the file and checks it.
   log::CheckReport check(const log::CheckConfig& config = {}) {
@@ -244,6 +253,7 @@ class SimRun {
   service::BusSigner arm_, controller_, monitor_, operator_, planner_;
   int64_t index_ = 0;
   int64_t t_ = 0;
+  int64_t stall_ = 0;
   int64_t ticks_ = 0;
   int64_t state_seq_ = 0, verdict_seq_ = 0, op_seq_ = 0, status_seq_ = 0, incision_seq_ = 0;
   bool stop_ = false;
@@ -563,6 +573,23 @@ TEST(LogCheck, MonitorReleaseNamingAClearAbsentFromTheRecordingReleasesNothing) 
   EXPECT_NE(r.first()->what.find("not in the recording"), std::string::npos) << r.first()->what;
 }
 
+// Chaos campaign on a loaded machine: lcm-logger stalled 1.2 s while latched and lost the
+// operator's clear with everything else of that time; the monitor's next recorded verdict names
+// it. The counters show the hole, so the release is taken and counted as not verified. Without a
+// hole (the test above) a release naming an absent clear releases nothing.
+TEST(LogCheck, ReleaseNamingAClearLostInAHoleOfTheRecordingIsTakenAndCountedNotVerified) {
+  SimRun run("b_hole");
+  run.steps(50, kTrack, kSlow);
+  run.operator_stop();
+  run.steps(40, kHold);
+  run.skip(60);                          // the logger missed 0.6 s of states and commands ...
+  run.release(SimRun::kOperator, 77);    // ... and the clear; the verdict naming it is recorded
+  run.steps(20, kTrack, kSlow);
+  const log::CheckReport r = run.check();
+  expect_pass(r);
+  EXPECT_EQ(r.releases_unverified, 1);
+}
+
 TEST(LogCheck, ClearSentBeforeTheStopReleasesNothing) {
   SimRun run("b_before");
   run.steps(20, kTrack, kSlow);
@@ -625,6 +652,41 @@ TEST(LogCheck, ArmStepFasterThanTheModelAllowsIsNamedAtTheState) {
   EXPECT_EQ(r.first()->invariant, Invariant::kLimits);
   EXPECT_EQ(r.first()->channel, "TROCAR_JOINT_STATE");
   EXPECT_NE(r.first()->what.find("joint 3"), std::string::npos) << r.first()->what;
+}
+
+// Chaos campaign on a loaded machine: lcm-logger stalled 1.2 s, lost what came meanwhile and stamped
+// the next messages at once, so the arm's motion over the 1.2 s showed as a step in 10 ms of
+// receive time. The writers' counters show what was missed and their stamps how long it took: the
+// step is judged over that. The same step with consecutive counters (a writer whose wall clock
+// jumped 1.2 s) is judged over the receive time: a violation.
+TEST(LogCheck, StepOverMessagesAStalledLoggerMissedIsJudgedOnTheWritersCountersAndStamps) {
+  for (const bool missed : {true, false}) {
+    SCOPED_TRACE(missed ? "120 states and commands missed" : "consecutive counters, stamps 1.2 s apart");
+    SimRun run(missed ? "c_logger_stall" : "c_stamp_jump");
+    run.steps(50, kTrack, kSlow);
+    run.wait(1'200'000);
+    run.stall(1'200'000);
+    if (missed) run.skip(120);
+    std::vector<double> q = run.q_cmd_;
+    q[0] += 0.5;  // 0.41 rad/s over the 1.21 s, inside lab_arm's 1.05 rad/s
+    std::vector<double> qd(6, 0.0);
+    qd[0] = 0.5 / 1.21;
+    run.wait(kTick);
+    run.command(run.controller(), kTrack, q, qd);
+    run.applied_seq_ = run.command_seq_ - 1;
+    run.q_cmd_ = q;
+    run.q_arm_ = q;
+    const int64_t e = run.state(qd);
+    run.steps(10, kTrack, kSlow);
+    const log::CheckReport r = run.check();
+    if (missed) {
+      expect_pass(r);
+    } else {
+      ASSERT_NE(r.first(), nullptr);
+      EXPECT_EQ(r.first()->invariant, Invariant::kLimits) << r.first()->describe();
+      EXPECT_GE(r.first()->event, e - 1) << r.first()->describe();
+    }
+  }
 }
 
 TEST(LogCheck, CommandBeyondAJointLimitIsNamed) {
@@ -716,6 +778,59 @@ TEST(LogCheck, NewControllerWriterLatchesAndMovesOnlyAfterAnAcceptedClear) {
       expect_pass(r);
     } else {
       expect_first(r, Invariant::kClearBeforeMotion, moved);
+    }
+  }
+}
+
+// One accepted clear accepts a restarted process on all its channels (service::WriterRoster): a
+// planner restarted while latched, heard (its heartbeats) when the operator's clear released the
+// latch, is no writer change for the controller that heard the old planner. One first heard after
+// the clear is: a latch, and the motion that follows breaks (b).
+TEST(LogCheck, RestartedPlannerLiveAtTheAcceptedClearIsAcceptedOnItsChannelsAndOneHeardLaterIsNot) {
+  for (const bool live_at_clear : {true, false}) {
+    SCOPED_TRACE(live_at_clear ? "the new planner live at the clear" : "the new planner heard after the clear");
+    SimRun run(live_at_clear ? "d_roster_accepted" : "d_roster_later");
+    service::BusSigner old_planner(run.key(), 0x0F0F0F0F0F0F0F02);
+    service::BusSigner new_planner(run.key(), 0x0F0F0F0F0F0F0F03);
+    int64_t hb_seq = 0;
+    auto request = [&run](service::BusSigner& planner, int64_t seq) {
+      controller_request_t m{};
+      m.utime = kT0 + run.now();
+      m.seq = seq;
+      m.mode = controller_request_t::MODE_TRACK;
+      m.plan_seq = -1;
+      m.who = "planner";
+      run.write(planner, "TROCAR_CONTROLLER_REQUEST", m);
+    };
+    auto heartbeat = [&run, &hb_seq](service::BusSigner& planner) {
+      heartbeat_t m{};
+      m.utime = kT0 + run.now();
+      m.seq = hb_seq++;
+      m.service = "planner";
+      m.state = "running";
+      m.period = 0.1;
+      run.write(planner, "TROCAR_HEARTBEAT", m);
+    };
+    request(old_planner, 0);
+    run.steps(20, kTrack, kSlow);
+    run.operator_stop();  // the planner was killed: the operator stops, a new planner starts
+    for (int k = 0; k < 130; ++k) {  // 1.3 s, past the live window of the old planner
+      if (live_at_clear && k % 10 == 0) heartbeat(new_planner);
+      run.step(kHold);
+    }
+    run.operator_clear();
+    if (!live_at_clear) heartbeat(new_planner);
+    run.steps(5, kHold);
+    request(new_planner, 0);
+    const int64_t moved = run.steps(40, kTrack, kSlow);
+    const log::CheckReport r = run.check();
+    if (live_at_clear) {
+      expect_pass(r);
+      EXPECT_EQ(r.latch_count, 1) << "the operator's stop only";
+    } else {
+      ASSERT_NE(r.first(), nullptr);
+      EXPECT_EQ(r.first()->invariant, Invariant::kClearBeforeMotion) << r.first()->describe();
+      EXPECT_LE(r.first()->event, moved);
     }
   }
 }

@@ -17,6 +17,7 @@
 #include "trocar/launch/process.hpp"
 #include "trocar/service/clock.hpp"
 #include "trocar/service/lcm_node.hpp"
+#include "trocar/service/session_key.hpp"
 #include "trocar/service/stop_signal.hpp"
 
 namespace trocar {
@@ -99,6 +100,10 @@ int run_record(const RecordOptions& options, std::ostream& out) {
   const std::string path = recording_path(dir, std::time(nullptr));
   check_writable(options.out_dir, path);
   const std::string url = service::resolve_lcm_url(options.lcm_url).url;
+  // The run's session (global --session or $TROCAR_BUS_SESSION) beside the recording, so that
+  // `trocar log info|check` verify its MACs with the key it was signed with.
+  const std::optional<service::SessionNonce> session = service::resolve_session("");
+  if (session) service::write_session_file(service::session_file_for(path), *session);
 
   service::install_stop_handlers();
   // lcm-logger 1.3.1: -l is rejected (only --lcm-url= works); -q keeps its stdout quiet, errors
@@ -111,9 +116,11 @@ int run_record(const RecordOptions& options, std::ostream& out) {
   spawn.die_with_parent = true;
   launch::Process process(spawn);
   out << "recording " << url << " into " << path << " ("
-      << (options.duration > 0.0 ? "for " + fixed(options.duration, 1) + " s, " : std::string())
-      << "Ctrl-C to stop)\n"
-      << std::flush;
+      << (options.duration > 0.0 ? "for " + fixed(options.duration, 1) + " s, " : std::string()) << "Ctrl-C to stop)\n";
+  if (session)
+    out << "bus session " << service::session_hex(*session) << " written to " << service::session_file_for(path)
+        << "\n";
+  out << std::flush;
 
   const double start = now_s();
   bool ended = false;
@@ -141,8 +148,7 @@ int run_record(const RecordOptions& options, std::ostream& out) {
   }
   const LogSummary summary = summarize_log(path);
   out << "recorded " << summary.events << " events on " << summary.channels.size() << " channels in "
-      << fixed(elapsed, 1) << " s (" << fixed(static_cast<double>(summary.bytes) / 1e6, 2) << " MB): " << path
-      << "\n";
+      << fixed(elapsed, 1) << " s (" << fixed(static_cast<double>(summary.bytes) / 1e6, 2) << " MB): " << path << "\n";
   for (const auto& [channel, count] : summary.channels) {
     char line[160];
     std::snprintf(line, sizeof line, "  %-28s %10lld\n", channel.c_str(), static_cast<long long>(count));

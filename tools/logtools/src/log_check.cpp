@@ -134,6 +134,7 @@ struct LogChecker::Impl {
     int64_t seq = -1;
     int64_t event = -1;
     int64_t time = 0;
+    int64_t utime = 0;  // the writer's own stamp
     int8_t mode = 0;
     bool accepted = false;  // false: rejected as a second live writer
     int dof = 0;
@@ -180,6 +181,7 @@ struct LogChecker::Impl {
                   {false, true, false},   // plan: controller
                   {false, true, false}}};  // controller request: controller
     vmax = model.velocity_limits();
+    roster = service::WriterRoster(static_cast<int64_t>(std::llround(cfg.live_window * 1e6)));
     held.fill(std::nan(""));
     q_ref = JointVector::Zero(dof);
     q_prev = JointVector::Zero(dof);
@@ -198,6 +200,9 @@ struct LogChecker::Impl {
   std::vector<std::string> latching;
   std::vector<std::array<bool, kRoles>> receivers;  // per latching channel
   std::array<std::vector<Incarnation>, kRoles> roles;  // the processes of each role, oldest first
+  // The writers heard, and those live when the last latch was released: one accepted clear accepts
+  // a restarted process on all its channels (service::WriterRoster, as every receiver keeps it).
+  service::WriterRoster roster;
   ChannelTable<Channel> channels{kMaxChannels};
   CheckReport report;
 
@@ -227,7 +232,9 @@ struct LogChecker::Impl {
   int64_t last_release = kNever;
   bool ref_set = false;
   JointVector q_ref;
-  int64_t regrace_until = kNever;  // a stop grace again, after the arm reappeared from a silence [us]
+  int64_t regrace_until = kNever;
+  bool hole_since_latch = false;  // since the latch the logger missed a joint state, command or verdict
+  int64_t verdict_seq = -1;       // of the monitor's last verdict  // a stop grace again, after the arm reappeared from a silence [us]
   // Every position the arm was measured at since the latch, per joint (NaN: none yet) [rad].
   std::array<double, kMaxJoints> seen_min{}, seen_max{};
   // Joint states during the grace (how the arm stopped, for the latch record).
@@ -260,6 +267,8 @@ struct LogChecker::Impl {
   bool has_state = false;
   int64_t state_writer = 0;
   int64_t state_time = 0;
+  int64_t state_seq = -1, state_utime = 0;  // of the previous joint state
+  double state_period = 0.0, command_period = 0.0;  // the writers' periods, from their stamps [s]
   JointVector q_prev;
   JointVector q_now;
   int64_t applied_writer = 0;
@@ -353,6 +362,7 @@ struct LogChecker::Impl {
     latch_time = now;
     latch_cause = cause;
     ref_set = false;
+    hole_since_latch = false;
     regrace_until = kNever;
     grace_count = 0;
     seen_min.fill(std::nan(""));
@@ -372,6 +382,7 @@ struct LogChecker::Impl {
   void release(int64_t clear_event) {
     latched = false;
     last_release = now;
+    roster.accept_live(now);
     if (!report.latches.empty() && report.latches.back().event == latch_event) {
       report.latches.back().release_event = event_index;
       report.latches.back().release_time_s = t_s(now);
@@ -451,7 +462,7 @@ struct LogChecker::Impl {
     }
     if (out.event == service::WriterEvent::kChanged) {
       ++report.writer_changes;
-      if (ch.latching && change_latches(ch)) {
+      if (ch.latching && change_latches(ch) && !roster.accepted(out.tail.writer)) {
         set_latch(format("writer of %.60s changed from %s to %s (a restart)", std::string(name).c_str(),
                          service::writer_name(out.other_writer).c_str(),
                          service::writer_name(out.tail.writer).c_str()));
@@ -459,6 +470,7 @@ struct LogChecker::Impl {
     }
     ch.last_writer = out.tail.writer;
     ch.last_heard = now;
+    roster.heard(out.tail.writer, now);
     note_role(type, name, ev, out);
     if (type == type_id_of<joint_state_t>() && name == ch_state) {
       if (decode(ev, js)) on_state();
@@ -523,6 +535,8 @@ struct LogChecker::Impl {
 
   void on_safety() {
     if (sf.source != cfg.safety_source) return;  // the followers obey safety_source only
+    if (latched && sf.auth.writer == monitor_writer && sf.seq - verdict_seq > 1) hole_since_latch = true;
+    verdict_seq = sf.seq;
     monitor_writer = sf.auth.writer;
     last_verdict = now;
     const bool stop = sf.state == safety_t::STATE_STOP || sf.latched;
@@ -544,6 +558,14 @@ struct LogChecker::Impl {
         found = &*it;
         break;
       }
+    }
+    if (found == nullptr && hole_since_latch) {
+      // The clear may be in a hole of the recording: since the stop the logger missed messages (a
+      // writer's counter jumped), and this verdict, signed by the monitor, names a clear. Released,
+      // and counted as not verified (never silently).
+      ++report.releases_unverified;
+      release(-1);
+      return;
     }
     if (found == nullptr) {
       release_refusal = format("the verdict names clear %s/%" PRId64 ", which is not in the recording",
@@ -617,6 +639,7 @@ struct LogChecker::Impl {
     c.seq = jc.seq;
     c.event = event_index;
     c.time = now;
+    c.utime = jc.utime;
     c.mode = jc.mode;
     c.accepted = accepted;
     c.dof = std::min<int>(static_cast<int>(jc.positions.size()), kMaxJoints);
@@ -648,13 +671,29 @@ struct LogChecker::Impl {
     return std::any_of(ranges.begin(), ranges.end(), [writer](const WriterRange& r) { return r.writer == writer; });
   }
 
+  // The time a step between two messages of one writer took [s]: the logger's receive times, unless
+  // they were squeezed (a stalled lcm-logger stamps a backlog at once, the relay delays some
+  // datagrams more than others): then the writer's own stamps, trusted only as far as its counter
+  // allows (at most twice its period per counter step, so a wall-clock step of the writer buys
+  // nothing). `period` is the writer's period, learnt from its stamps between consecutive counters.
+  static double step_time(int64_t received_us, int64_t seq_gap, int64_t stamp_us, double& period) {
+    const double received = 1e-6 * static_cast<double>(received_us);
+    const double stamped = 1e-6 * static_cast<double>(stamp_us);
+    if (seq_gap == 1 && stamped > 0.0 && stamped < 0.1) period = period > 0.0 ? 0.95 * period + 0.05 * stamped : stamped;
+    if (seq_gap < 1 || period <= 0.0 || stamped <= received) return received;
+    return std::max(received, std::min(stamped, 2.0 * static_cast<double>(seq_gap) * period));
+  }
+
   void on_command() {
     ++report.commands;
     if (!size_ok(jc.num_joints, jc.positions.size(), jc.velocities.size(), "joint_command_t")) return;
     InvariantCount& limits = report.invariants[static_cast<std::size_t>(Invariant::kLimits)];
     ++limits.checked;
     const bool same_writer = has_prev_cmd && prev_cmd.writer == jc.auth.writer;
-    const double dt = same_writer ? 1e-6 * static_cast<double>(now - prev_cmd.time) : 0.0;
+    const double dt =
+        same_writer ? step_time(now - prev_cmd.time, jc.seq - prev_cmd.seq, jc.utime - prev_cmd.utime, command_period)
+                    : 0.0;
+    if (latched && same_writer && jc.seq - prev_cmd.seq > 1) hole_since_latch = true;
     for (int i = 0; i < dof; ++i) {
       const auto k = static_cast<std::size_t>(i);
       const JointModel& j = arm.joints[k];
@@ -727,6 +766,8 @@ struct LogChecker::Impl {
     check_rcm();
     q_prev = q_now;
     state_time = now;
+    state_seq = js.seq;
+    state_utime = js.utime;
     state_writer = js.auth.writer;
     has_state = true;
   }
@@ -734,7 +775,9 @@ struct LogChecker::Impl {
   void check_state_limits(bool same_writer) {
     InvariantCount& limits = report.invariants[static_cast<std::size_t>(Invariant::kLimits)];
     ++limits.checked;
-    const double dt = same_writer ? 1e-6 * static_cast<double>(now - state_time) : 0.0;
+    const double dt =
+        same_writer ? step_time(now - state_time, js.seq - state_seq, js.utime - state_utime, state_period) : 0.0;
+    if (latched && same_writer && js.seq - state_seq > 1) hole_since_latch = true;
     for (int i = 0; i < dof; ++i) {
       const JointModel& j = arm.joints[static_cast<std::size_t>(i)];
       const double q = q_now[i];
@@ -1067,6 +1110,10 @@ void print_check(const CheckReport& r, std::ostream& out) {
       << " applications (" << r.applied_unrecorded << " of commands the logger missed), " << r.rcm_samples
       << " RCM samples (max |x_c| " << std::setprecision(3) << r.max_rcm_error * 1e3 << " mm)";
   if (r.rcm_without_incision) out << ", " << r.rcm_without_incision << " before any incision";
+  if (r.releases_unverified) {
+    out << "\n  " << r.releases_unverified
+        << " release(s) naming a clear the recording lacks, after messages the logger missed (not verified)";
+  }
   out << "\n  latches: " << r.latch_count << "; max motion while latched " << r.max_latched_motion << " rad; max speed "
       << r.max_speed_ratio << " x max_velocity\n";
   for (const LatchRecord& l : r.latches) {
@@ -1179,6 +1226,7 @@ std::string check_json(const CheckReport& r, bool brief) {
                       {"max_rcm_error_m", r.max_rcm_error},
                       {"max_latched_motion_rad", r.max_latched_motion},
                       {"latched_gaps", r.latched_gaps},
+                      {"releases_unverified", r.releases_unverified},
                       {"max_speed_ratio", r.max_speed_ratio},
                       {"invariants", inv},
                       {"latch_count", r.latch_count},

@@ -160,6 +160,10 @@ struct CheckReport {
   //! Joint-state silences longer than stop_grace while latched: the arm is judged again from
   //! where it reappears (what it did unseen is not in the recording) [count].
   int64_t latched_gaps = 0;
+  //! Monitor releases naming a clear that is not in the recording, after the logger missed
+  //! messages since the stop (a writer's counter jumped): the clear may be in that hole, so the
+  //! release is taken, and counted here as not verified [count].
+  int64_t releases_unverified = 0;
   double max_speed_ratio = 0.0;  //!< largest |speed| / max_velocity, measured or commanded [-]
   int64_t damage_count = 0;      //!< damaged regions skipped [count]
   double duration_s = 0.0;       //!< first to last event [s]

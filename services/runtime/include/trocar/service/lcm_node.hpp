@@ -98,7 +98,8 @@ class LcmNode {
   //! Called for every WriterFault, before the message's handler (if it is passed on).
   using WriterFaultHandler = std::function<void(const WriterFault&)>;
 
-  //! Opens LCM on resolve_lcm_url(url_flag) with the system key at resolve_key_path(key_flag);
+  //! Opens LCM on resolve_lcm_url(url_flag) with load_bus_key(key_flag, ""): the system key at
+  //! resolve_key_path(key_flag), or the key of the session in $TROCAR_BUS_SESSION;
   //! `clock` gives receive times and times the rejection-log throttle.
   //! @throw trocar::Error naming the URL and its source when LCM cannot be opened, or
   //! trocar::ConfigError when the key file is missing or readable by others.
@@ -171,7 +172,7 @@ class LcmNode {
 
   //! This process's writer id on the bus.
   int64_t writer() const { return signer_.writer(); }
-  //! The system key in use.
+  //! The key in use (the system key, or the run's session key).
   const BusKey& key() const { return key_; }
 
   //! Waits up to `timeout_ms` [ms] for one message and dispatches it: > 0 handled, 0 timed out
