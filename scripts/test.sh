@@ -1,14 +1,18 @@
 #!/usr/bin/env bash
 # The whole test suite: installs what is missing, builds, runs the tests, in three phases:
-#   normal  build/       warnings as errors, every test
-#   asan    build-asan/  AddressSanitizer + UndefinedBehaviorSanitizer + LeakSanitizer, every test
-#   tsan    build-tsan/  ThreadSanitizer on the code that starts threads, the tests that run it
+#   normal  build/       -O3, warnings as errors: builds everything, runs every ctest case.
+#   asan    build-asan/  ASan + UBSan + LeakSanitizer, -O1: builds everything but the benchmarks and
+#                        the Java jar, runs every ctest case but those in asan_excluded below (the
+#                        fuzzer, two long demos that others repeat, the chaos campaign).
+#   tsan    build-tsan/  ThreadSanitizer, -O1: builds only tsan_targets below and runs tsan_tests,
+#                        the tests that run every thread trocar starts itself (tsan_sources).
 # TROCAR_CI_PHASES picks phases (default "normal asan tsan"; TROCAR_CI_PHASES=normal for a quick
 # run). Extra arguments go to ctest in the normal and asan phases (e.g. -R planner); the tsan
 # phase runs its own list. Incremental: nothing is rebuilt or reconfigured when nothing changed.
 # A sanitizer report fails its phase even when the test around it passed (a service that died of
 # one in a test that never looked at its exit code): reports go to <tree>/sanitizer-reports/.
-# Every phase runs even when an earlier one failed; the last lines are each phase's wall times.
+# Every phase prints what it leaves out and why; every phase runs even when an earlier one failed;
+# the last lines are each phase's build and test wall times.
 # TROCAR_NORMAL_DIR, TROCAR_ASAN_DIR, TROCAR_TSAN_DIR: other trees (absolute paths).
 set -uo pipefail
 root="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -19,9 +23,18 @@ phases="${phases//,/ }"
 # ctest -j2 runs the unit tests two at a time; the integration tests are RUN_SERIAL (real-time
 # checks), so they run alone whatever -j says.
 ctest_args=(--output-on-failure -j2 --timeout 300)
-# bridge_protocol_fuzz is one clang++ libFuzzer binary with its own ASan and UBSan, the same in
-# every tree: the normal phase runs it.
-sanitizer_excluded='^bridge_protocol_fuzz$'
+# What the asan phase leaves out, each with why (printed at each run). Never a unit test: what is
+# cut is a real-time scenario whose code paths shorter tests already run under ASan. The tests are
+# named by regex here, not by ctest label: a label is per executable (gtest_discover_tests), and
+# system_test keeps its shorter cases in the asan phase.
+asan_excluded=(
+  '^bridge_protocol_fuzz$'
+  'bridge_protocol_fuzz: one clang++ libFuzzer binary with its own ASan and UBSan, the same in every tree (the normal phase runs it)'
+  '^system_test\.SystemDemo\.(ReportScenarioOnLabArmMeetsTheBounds|TwoDemosStartedAtOnce)'
+  'two 30 s demos: the same demo runs under ASan in log_check_integration_test (DemoRecording...) and trusted_bus_test (Demo...), two systems at once in system_test.RunsOnABusOfItsOwn...'
+  '^chaos_test\.'
+  'chaos_test: 150 s of wall-clock faults judged by real-time invariants (the normal phase runs it); its kills, restarts, clock steps and log checks run under ASan in writer_test, faketime_test, bridge_firmware_test and log_check_integration_test. Its relays (tools/chaos) run in the normal phase only'
+)
 
 # Sources that start threads (found by the grep in check_thread_sources), with the targets and
 # tests that run their threads under TSan. A new one fails the tsan phase until it is listed.
@@ -30,8 +43,9 @@ tsan_sources=(
   tools/bench/latency_bench.cpp            # the joint-state publisher thread
   tests/integration/firmware_sim_test.cpp  # pty reader threads beside the simavr harness
 )
-# Listed, but no test in the suite runs their threads (the tsan phase says so at each run): the
-# chaos relays run only in chaos_test, which is off by default (TROCAR_CHAOS_TEST).
+# Listed, but not run under TSan (the tsan phase says so at each run): the chaos relays run only in
+# chaos_test, a 150 s real-time campaign whose invariants the 5-15x slower TSan services would
+# break; the normal phase runs it.
 tsan_uncovered=(
   tools/chaos/include/trocar/chaos/datagram_relay.hpp tools/chaos/src/datagram_relay.cpp
   tools/chaos/include/trocar/chaos/serial_relay.hpp tools/chaos/src/serial_relay.cpp
@@ -93,7 +107,7 @@ check_thread_sources() {
     for s in "${tsan_uncovered[@]}"; do
       if [ "$f" = "$s" ]; then
         listed=1
-        echo "test.sh: tsan: warning: $f starts a thread that no test here runs (tsan_uncovered)" >&2
+        echo "test.sh: tsan: not run here: the threads of $f (tsan_uncovered: chaos_test only)" >&2
       fi
     done
     if [ $listed = 0 ]; then
@@ -113,14 +127,20 @@ run_phase() {  # phase sanitize tree
   case "$phase" in
     normal) test_args+=("${user_args[@]}") ;;
     asan)
-      test_args+=(-E "$sanitizer_excluded" "${user_args[@]}")
-      echo "test.sh: asan: not run here: bridge_protocol_fuzz (sanitized by itself, run by the normal phase)," \
-           "the benchmarks and spy_test (no benchmarks or Java in sanitizer trees)"
+      local i regex=""
+      echo "test.sh: asan: not built here: the benchmarks (trocar_bench_quick) and the Java jar (spy_test)"
+      for ((i = 0; i < ${#asan_excluded[@]}; i += 2)); do
+        regex+="${regex:+|}${asan_excluded[i]}"
+        echo "test.sh: asan: not run here: ${asan_excluded[i + 1]}"
+      done
+      test_args+=(-E "$regex" "${user_args[@]}")
       ;;
     tsan)
       local t
       for t in "${tsan_targets[@]}"; do build_args+=(--target "$t"); done
       test_args+=(-R "$tsan_tests")
+      echo "test.sh: tsan: runs only $tsan_tests: the other tests start no thread of trocar's own" \
+           "(liblcm's receive thread hands messages over under its mutex; see cmake/tsan.supp)"
       ;;
   esac
   t0=$(now)

@@ -7,7 +7,7 @@
 // Faults are counted as chaos.json's fault_counting says: one per kill, per SIGSTOP/SIGCONT pair,
 // per clock step, per unplug; one per datagram dropped, duplicated, held back or delayed; one per
 // serial byte flipped or dropped. Over the two cases at least 1000 faults (each case its share:
-// 800 + 200; the sim case alone makes about 8800, the firmware-sim one about 320). The kinds of the
+// 800 + 200; the sim case alone makes about 8900, the firmware-sim one about 450). The kinds of the
 // issue are all there: the sim case has every kind but the serial ones, the firmware-sim case those.
 // Each case prints the command that reproduces it (seeds fixed).
 #include <gtest/gtest.h>
@@ -51,8 +51,8 @@ nlohmann::json run_campaign(const Campaign& c) {
   std::vector<std::string> args = {"chaos", "--out", out.string()};
   args.insert(args.end(), c.args.begin(), c.args.end());
   const char* key = std::getenv("TROCAR_KEY_FILE");
-  std::string again = "TROCAR_KEY_FILE=" + std::string(key != nullptr ? key : "~/.config/trocar/bus.key") + " " +
-                      TROCAR_EXE;
+  std::string again =
+      "TROCAR_KEY_FILE=" + std::string(key != nullptr ? key : "~/.config/trocar/bus.key") + " " + TROCAR_EXE;
   for (const std::string& a : args) again += " " + a;
   std::cout << "reproduce: " << again << "\n" << std::flush;
   const double start = monotonic_s();
@@ -134,7 +134,7 @@ TEST(ChaosCampaign, BytesWrittenWhileTheFirmwareSimulatorIsStoppedOverrunItsUart
   std::this_thread::sleep_for(std::chrono::milliseconds(300));  // running, its UART enabled
   ASSERT_EQ(::kill(sim.pid(), SIGSTOP), 0);
   std::this_thread::sleep_for(std::chrono::milliseconds(50));  // stopped for sure
-  const std::vector<uint8_t> bytes(1000, 0x55);  // what a host sends meanwhile (framing garbage)
+  const std::vector<uint8_t> bytes(1000, 0x55);                // what a host sends meanwhile (framing garbage)
   const ssize_t written = ::write(fd, bytes.data(), bytes.size());
   ASSERT_EQ(written, static_cast<ssize_t>(bytes.size()));
   std::this_thread::sleep_for(std::chrono::milliseconds(500));

@@ -582,8 +582,8 @@ TEST(LogCheck, ReleaseNamingAClearLostInAHoleOfTheRecordingIsTakenAndCountedNotV
   run.steps(50, kTrack, kSlow);
   run.operator_stop();
   run.steps(40, kHold);
-  run.skip(60);                          // the logger missed 0.6 s of states and commands ...
-  run.release(SimRun::kOperator, 77);    // ... and the clear; the verdict naming it is recorded
+  run.skip(60);                        // the logger missed 0.6 s of states and commands ...
+  run.release(SimRun::kOperator, 77);  // ... and the clear; the verdict naming it is recorded
   run.steps(20, kTrack, kSlow);
   const log::CheckReport r = run.check();
   expect_pass(r);
@@ -813,7 +813,7 @@ TEST(LogCheck, RestartedPlannerLiveAtTheAcceptedClearIsAcceptedOnItsChannelsAndO
     };
     request(old_planner, 0);
     run.steps(20, kTrack, kSlow);
-    run.operator_stop();  // the planner was killed: the operator stops, a new planner starts
+    run.operator_stop();             // the planner was killed: the operator stops, a new planner starts
     for (int k = 0; k < 130; ++k) {  // 1.3 s, past the live window of the old planner
       if (live_at_clear && k % 10 == 0) heartbeat(new_planner);
       run.step(kHold);

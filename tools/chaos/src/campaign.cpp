@@ -1121,7 +1121,8 @@ void Campaign::loop() {
       wind_down_since = t();
       note("end", "faults over; the operator recovers the last stop");
     }
-    const bool recovered = !latched_ && !stop_pending_clear_ && !recovery_since_ && !clear_ && restart_ == Restart::kNone;
+    const bool recovered =
+        !latched_ && !stop_pending_clear_ && !recovery_since_ && !clear_ && restart_ == Restart::kNone;
     if (recovered || t() - wind_down_since > kWindDown) break;
   }
   if (service::stop_requested()) report_->errors.push_back("interrupted");

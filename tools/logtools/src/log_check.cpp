@@ -123,10 +123,10 @@ struct LogChecker::Impl {
   // One channel as the receivers see it.
   struct Channel {
     service::ChannelAuth auth;
-    bool latching = false;  // a writer fault here latches a stop in the monitor or the controller
+    bool latching = false;                 // a writer fault here latches a stop in the monitor or the controller
     std::array<bool, kRoles> receivers{};  // the roles that subscribe to it (latching channels)
-    int64_t last_writer = 0;   // the writer of its last accepted message
-    int64_t last_heard = 0;    // ... and when [us]
+    int64_t last_writer = 0;               // the writer of its last accepted message
+    int64_t last_heard = 0;                // ... and when [us]
   };
   // A joint command with a valid MAC, as recorded.
   struct Command {
@@ -173,12 +173,12 @@ struct LogChecker::Impl {
                 p + channel::kPlan,
                 p + channel::kControllerRequest};
     // Who subscribes to each (the services' nodes): a writer change latches in a receiver only.
-    receivers = {{{true, true, false},    // joint state: monitor, controller
-                  {true, false, true},    // joint command: monitor (liveness), arm
-                  {false, true, true},    // safety: controller, arm (arm_sim or the bridge)
-                  {true, true, false},    // incision: monitor, controller
-                  {false, true, false},   // tool motion: controller
-                  {false, true, false},   // plan: controller
+    receivers = {{{true, true, false},     // joint state: monitor, controller
+                  {true, false, true},     // joint command: monitor (liveness), arm
+                  {false, true, true},     // safety: controller, arm (arm_sim or the bridge)
+                  {true, true, false},     // incision: monitor, controller
+                  {false, true, false},    // tool motion: controller
+                  {false, true, false},    // plan: controller
                   {false, true, false}}};  // controller request: controller
     vmax = model.velocity_limits();
     roster = service::WriterRoster(static_cast<int64_t>(std::llround(cfg.live_window * 1e6)));
@@ -198,7 +198,7 @@ struct LogChecker::Impl {
   JointVector vmax;
   std::string ch_state, ch_command, ch_safety, ch_safety_command, ch_rcm, ch_incision, ch_bridge;
   std::vector<std::string> latching;
-  std::vector<std::array<bool, kRoles>> receivers;  // per latching channel
+  std::vector<std::array<bool, kRoles>> receivers;     // per latching channel
   std::array<std::vector<Incarnation>, kRoles> roles;  // the processes of each role, oldest first
   // The writers heard, and those live when the last latch was released: one accepted clear accepts
   // a restarted process on all its channels (service::WriterRoster, as every receiver keeps it).
@@ -234,7 +234,8 @@ struct LogChecker::Impl {
   JointVector q_ref;
   int64_t regrace_until = kNever;
   bool hole_since_latch = false;  // since the latch the logger missed a joint state, command or verdict
-  int64_t verdict_seq = -1;       // of the monitor's last verdict  // a stop grace again, after the arm reappeared from a silence [us]
+  int64_t verdict_seq =
+      -1;  // of the monitor's last verdict  // a stop grace again, after the arm reappeared from a silence [us]
   // Every position the arm was measured at since the latch, per joint (NaN: none yet) [rad].
   std::array<double, kMaxJoints> seen_min{}, seen_max{};
   // Joint states during the grace (how the arm stopped, for the latch record).
@@ -267,7 +268,7 @@ struct LogChecker::Impl {
   bool has_state = false;
   int64_t state_writer = 0;
   int64_t state_time = 0;
-  int64_t state_seq = -1, state_utime = 0;  // of the previous joint state
+  int64_t state_seq = -1, state_utime = 0;          // of the previous joint state
   double state_period = 0.0, command_period = 0.0;  // the writers' periods, from their stamps [s]
   JointVector q_prev;
   JointVector q_now;
@@ -679,7 +680,8 @@ struct LogChecker::Impl {
   static double step_time(int64_t received_us, int64_t seq_gap, int64_t stamp_us, double& period) {
     const double received = 1e-6 * static_cast<double>(received_us);
     const double stamped = 1e-6 * static_cast<double>(stamp_us);
-    if (seq_gap == 1 && stamped > 0.0 && stamped < 0.1) period = period > 0.0 ? 0.95 * period + 0.05 * stamped : stamped;
+    if (seq_gap == 1 && stamped > 0.0 && stamped < 0.1)
+      period = period > 0.0 ? 0.95 * period + 0.05 * stamped : stamped;
     if (seq_gap < 1 || period <= 0.0 || stamped <= received) return received;
     return std::max(received, std::min(stamped, 2.0 * static_cast<double>(seq_gap) * period));
   }
