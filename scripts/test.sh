@@ -3,7 +3,7 @@
 #   normal  build/       -O3, warnings as errors: builds everything, runs every ctest case.
 #   asan    build-asan/  ASan + UBSan + LeakSanitizer, -O1: builds everything but the benchmarks and
 #                        the Java jar, runs every ctest case but those in asan_excluded below (the
-#                        fuzzer, two long demos that others repeat, the chaos campaign).
+#                        fuzzer, long real-time scenarios that shorter cases repeat).
 #   tsan    build-tsan/  ThreadSanitizer, -O1: builds only tsan_targets below and runs tsan_tests,
 #                        the tests that run every thread trocar starts itself (tsan_sources).
 # TROCAR_CI_PHASES picks phases (default "normal asan tsan"; TROCAR_CI_PHASES=normal for a quick
@@ -30,10 +30,12 @@ ctest_args=(--output-on-failure -j2 --timeout 300)
 asan_excluded=(
   '^bridge_protocol_fuzz$'
   'bridge_protocol_fuzz: one clang++ libFuzzer binary with its own ASan and UBSan, the same in every tree (the normal phase runs it)'
-  '^system_test\.SystemDemo\.(ReportScenarioOnLabArmMeetsTheBounds|TwoDemosStartedAtOnce)'
-  'two 30 s demos: the same demo runs under ASan in log_check_integration_test (DemoRecording...) and trusted_bus_test (Demo...), two systems at once in system_test.RunsOnABusOfItsOwn...'
+  '^system_test\.SystemDemo\.(ReportScenarioOnLabArmMeetsTheBounds|TwoDemosStartedAtOnce)|^trusted_bus_test\.TrustedBus\.DemoKeeps|^multihost_test\.MultiHost\.ReportScenarioRunsAcross'
+  'four 35 s runs of the report scenario (system_test ReportScenarioOnLabArm and TwoDemosStartedAtOnce, trusted_bus_test DemoKeeps..., multihost_test ReportScenarioRunsAcross...): under ASan it runs whole in log_check_integration_test DemoRecording..., on the firmware in system_test and multihost_test, rogues in the other trusted_bus_test cases, two systems on one host in system_test RunsOnABusOfItsOwn...'
+  '^faketime_test\.'
+  'faketime_test: two 100 s runs with the wall clock stepped under libfaketime, a real-time property (the normal phase runs it); the same service code on messages dated an hour away runs under ASan in bad_input_test'
   '^chaos_test\.'
-  'chaos_test: 150 s of wall-clock faults judged by real-time invariants (the normal phase runs it); its kills, restarts, clock steps and log checks run under ASan in writer_test, faketime_test, bridge_firmware_test and log_check_integration_test. Its relays (tools/chaos) run in the normal phase only'
+  'chaos_test: 150 s of wall-clock faults judged by real-time invariants (the normal phase runs it); its kills, restarts and log checks run under ASan in writer_test, bridge_firmware_test and log_check_integration_test. Its relays (tools/chaos) run in the normal phase only'
 )
 
 # Sources that start threads (found by the grep in check_thread_sources), with the targets and
