@@ -30,14 +30,14 @@ ctest_args=(--output-on-failure -j2 --timeout 300)
 asan_excluded=(
   '^bridge_protocol_fuzz$'
   'bridge_protocol_fuzz: one clang++ libFuzzer binary with its own ASan and UBSan, the same in every tree (the normal phase runs it)'
-  '^system_test\.SystemDemo\.(ReportScenarioOnLabArmMeetsTheBounds|TwoDemosStartedAtOnce)|^trusted_bus_test\.TrustedBus\.DemoKeeps|^multihost_test\.MultiHost\.ReportScenarioRunsAcross'
-  'four 35 s runs of the report scenario (system_test ReportScenarioOnLabArm and TwoDemosStartedAtOnce, trusted_bus_test DemoKeeps..., multihost_test ReportScenarioRunsAcross...): under ASan it runs whole in log_check_integration_test DemoRecording..., on the firmware in system_test and multihost_test, rogues in the other trusted_bus_test cases, two systems on one host in system_test RunsOnABusOfItsOwn...'
+  '^system_test\.SystemDemo\.TwoDemosStartedAtOnce|^trusted_bus_test\.TrustedBus\.DemoKeeps|^multihost_test\.MultiHost\.ReportScenarioRunsAcross'
+  'three 35 s runs of the report scenario (system_test TwoDemosStartedAtOnce, trusted_bus_test DemoKeeps..., multihost_test ReportScenarioRunsAcross...): under ASan it runs whole in log_check_integration_test DemoRecording..., on the firmware in system_test and multihost_test, rogues in the other trusted_bus_test cases, two systems on one host in system_test RunsOnABusOfItsOwn...'
   '^faketime_test\.'
-  'faketime_test: two 100 s runs with the wall clock stepped under libfaketime, a real-time property (the normal phase runs it); the same service code on messages dated an hour away runs under ASan in bad_input_test'
+  'faketime_test: five 31 s passes, four with one service's wall clock stepped under libfaketime, a real-time property (the normal phase runs it); the same service code on messages dated an hour away runs under ASan in bad_input_test'
   '^hands_on_system_test\.'
   'hands_on_system_test: 70 s of a real-time hands-on scenario on the whole system (the normal phase runs it); its services run under ASan in ft_sensor_test and arm_sim_tissue_test, its decisions in controller_hands_on_test, hands_on_test, scenario_runner_test and planner_test'
   '^chaos_test\.'
-  'chaos_test: 150 s of wall-clock faults judged by real-time invariants (the normal phase runs it); its kills, restarts and log checks run under ASan in writer_test, bridge_firmware_test and log_check_integration_test. Its relays (tools/chaos) run in the normal phase only'
+  'chaos_test: 135 s of wall-clock faults judged by real-time invariants (the normal phase runs it); its kills, restarts and log checks run under ASan in writer_test, bridge_firmware_test and log_check_integration_test. Its relays (tools/chaos) run in the normal phase only'
 )
 
 # Sources that start threads (found by the grep in check_thread_sources), with the targets and
@@ -49,7 +49,7 @@ tsan_sources=(
   common/netft/src/simulated_netft.cpp     # SimulatedNetFt's server: netft_simulated_test, trocar-arm-sim in arm_sim_tissue_test
 )
 # Listed, but not run under TSan (the tsan phase says so at each run): the chaos relays run only in
-# chaos_test, a 150 s real-time campaign whose invariants the 5-15x slower TSan services would
+# chaos_test, a 135 s real-time campaign whose invariants the 5-15x slower TSan services would
 # break; the normal phase runs it.
 tsan_uncovered=(
   tools/chaos/include/trocar/chaos/datagram_relay.hpp tools/chaos/src/datagram_relay.cpp

@@ -14,6 +14,17 @@ if(NOT EXISTS ${TROCAR_TEST_KEY})
 endif()
 set(TROCAR_TEST_ENV "TROCAR_KEY_FILE=${TROCAR_TEST_KEY}")
 
+# trocar_test_compile_options(<target>): test code compiles at -O1 in the normal tree too. A test
+# TU is mostly gtest and template instantiation, whose -O3 pass costs about 30 % of its compile time
+# (16.5 s -> 11.8 s for planner_test on these cores) and buys nothing: the code under test is in
+# the libraries and services, which stay at -O3. gcc 12's -Wmaybe-uninitialized is wrong on -O1
+# code inside libstdc++ (see cmake/sanitizers.cmake), so it is off here as in the sanitizer trees.
+function(trocar_test_compile_options target)
+  if(NOT TROCAR_SANITIZER)
+    target_compile_options(${target} PRIVATE -O1 -Wno-maybe-uninitialized)
+  endif()
+endfunction()
+
 # trocar_add_unit_test(<name> <source> [NO_LCM] LIBS <targets...>): one executable per unit,
 # registered with ctest. NO_LCM (the pure service cores) adds the test <name>.links_no_lcm, which
 # fails when the executable needs liblcm: a core is tested without the bus.
@@ -25,6 +36,7 @@ function(trocar_add_unit_test name source)
   target_compile_definitions(${name} PRIVATE TROCAR_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/tests)
   trocar_set_warnings(${name})
+  trocar_test_compile_options(${name})
   gtest_discover_tests(${name} TEST_PREFIX "${name}." WORKING_DIRECTORY ${PROJECT_SOURCE_DIR} DISCOVERY_TIMEOUT 30
                        PROPERTIES ENVIRONMENT "${TROCAR_TEST_ENV}")
   if(ARG_NO_LCM)

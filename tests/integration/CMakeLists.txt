@@ -11,6 +11,7 @@ target_link_libraries(trocar_integration_support PUBLIC trocar::launch_process  
                                                         trocar::service  # tests sign what they publish
                                                         GTest::gtest)  # TempDir keeps a failed test's files
 trocar_set_warnings(trocar_integration_support)
+trocar_test_compile_options(trocar_integration_support)
 
 set(TROCAR_TEST_LOG_DIR ${CMAKE_CURRENT_BINARY_DIR}/logs)
 file(MAKE_DIRECTORY ${TROCAR_TEST_LOG_DIR})
@@ -36,6 +37,7 @@ function(trocar_add_integration_test name source)
   endforeach()
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/tests)
   trocar_set_warnings(${name})
+  trocar_test_compile_options(${name})
   gtest_discover_tests(${name} TEST_PREFIX "${name}." WORKING_DIRECTORY ${PROJECT_SOURCE_DIR}
                        DISCOVERY_TIMEOUT 30 PROPERTIES LABELS integration TIMEOUT ${ARG_TIMEOUT} RUN_SERIAL TRUE
                        ENVIRONMENT "${TROCAR_TEST_ENV}")
@@ -63,6 +65,7 @@ if(TARGET trocar-firmware-sim AND TARGET trocar_firmware_uno AND TARGET trocar_f
   add_dependencies(firmware_sim_test trocar-firmware-sim trocar_firmware_uno trocar_firmware_mega)
   set_target_properties(firmware_sim_test PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${PROJECT_BINARY_DIR}/tests)
   trocar_set_warnings(firmware_sim_test)
+  trocar_test_compile_options(firmware_sim_test)
   gtest_discover_tests(firmware_sim_test TEST_PREFIX "firmware_sim_test." DISCOVERY_TIMEOUT 30
                        PROPERTIES LABELS integration RUN_SERIAL TRUE TIMEOUT 120)
 endif()

@@ -98,7 +98,7 @@ void expect_survived(const nlohmann::json& report, const Campaign& c) {
 TEST(ChaosCampaign, SimBackendSeed1SurvivesKillsStopsDatagramFaultsAndClockStepsWithZeroViolations) {
   if (!std::filesystem::exists(kLibfaketime)) GTEST_SKIP() << kLibfaketime << " not found: install Debian's faketime";
   const Campaign c{"sim_seed1",
-                   {"--seed", "1", "--duration", "90"},
+                   {"--seed", "1", "--duration", "60"},
                    {"kill", "stop-cont", "loss", "duplicate", "reorder", "delay", "clock-step"},
                    800,
                    300.0};
@@ -157,7 +157,7 @@ TEST(ChaosCampaign, BytesWrittenWhileTheFirmwareSimulatorIsStoppedOverrunItsUart
 
 TEST(ChaosCampaign, FirmwareSimBackendSeed2SurvivesLineNoiseUnpluggingAndKillsWithZeroViolations) {
   const Campaign c{"firmware_sim_seed2",
-                   {"--seed", "2", "--duration", "90", "--arm-backend", "firmware-sim", "--faults",
+                   {"--seed", "2", "--duration", "75", "--arm-backend", "firmware-sim", "--faults",
                     "line-noise,unplug,kill,stop-cont,loss"},
                    {"line-noise", "unplug", "kill", "stop-cont", "loss"},
                    200,

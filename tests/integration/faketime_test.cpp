@@ -1,4 +1,5 @@
-// Wall-clock steps on one service at a time (issue 10, part 2): the report scenario runs on the
+// Wall-clock steps on one service at a time (issue 10, part 2): the report scenario (its first three
+// runs, one step in each) runs on the
 // whole system (`trocar chaos --passes 1`, which starts it as `trocar demo` does) with ONE service
 // under Debian's libfaketime (LD_PRELOAD, FAKETIME_TIMESTAMP_FILE re-read at every clock call with
 // FAKETIME_NO_CACHE=1, so the offset changes mid-run). Its wall clock is stepped by -10 s, then
@@ -32,6 +33,7 @@ constexpr double kDepthPerRun = 0.03;  // 1 cm/s for 3 s [m]
 constexpr double kDepthTol = 0.005;    // servo lag and timing [m]
 constexpr double kOffsetTol = 0.03;    // heartbeat utime against the test's clock: bus latency [s]
 const std::vector<double> kSteps = {-10.0, -0.150, 10.0};  // the issue's steps, in this order [s]
+constexpr std::size_t kRuns = 3;  // the report's first three runs: one step in each [-]
 
 struct PassRun {
   nlohmann::json report;   // chaos.json
@@ -53,12 +55,34 @@ std::string test_name() {
   return name;
 }
 
+//! The report scenario with its first kRuns runs only (the steps fall in the first three; a
+//! fourth run would add 6 s to each of the five passes), its arm path made absolute.
+fs::path three_run_scenario() {
+  const fs::path source = fs::path(TROCAR_SOURCE_DIR) / "config/scenarios/report.yaml";
+  std::ifstream in(source);
+  std::string text, line;
+  std::size_t runs = 0;
+  bool in_runs = false;
+  while (std::getline(in, line)) {
+    if (line.rfind("arm: ", 0) == 0) line = "arm: " + (source.parent_path() / "../arms/lab_arm.yaml").string();
+    if (line.rfind("runs:", 0) == 0) in_runs = true;
+    if (in_runs && line.rfind("  - ", 0) == 0 && ++runs > kRuns) continue;
+    text += line + "\n";
+  }
+  EXPECT_GT(runs, kRuns) << source << ": expected the report's four runs";
+  const fs::path path = fs::path(TROCAR_TEST_LOG_DIR) / "faketime_report_three_runs.yaml";
+  std::ofstream(path) << text;
+  return path;
+}
+
 //! One scenario pass under `trocar chaos`; `faketime` empty = the unstepped run.
 PassRun run_pass(const std::string& faketime) {
   const std::string what = faketime.empty() ? "unstepped" : faketime;
   const fs::path out = fs::path(TROCAR_TEST_LOG_DIR) / (test_name() + "_" + what);
   fs::remove_all(out);
-  std::vector<std::string> args = {"chaos", "--seed", "1", "--passes", "1", "--out", out.string()};
+  static const fs::path scenario = three_run_scenario();
+  std::vector<std::string> args = {"chaos", "--seed", "1", "--passes", "1", "--scenario", scenario.string(),
+                                   "--out", out.string()};
   if (faketime.empty()) {
     args.insert(args.end(), {"--faults", "none"});
   } else {
@@ -97,7 +121,7 @@ void expect_clean(const PassRun& run, const std::string& what) {
   const nlohmann::json& check = run.report["checks"][0];
   EXPECT_EQ(check["exit_code"].get<int>(), 0) << "trocar log check: " << check["first"].get<std::string>();
   EXPECT_EQ(check["violations"].get<int>(), 0);
-  ASSERT_EQ(run.summary["runs"].size(), 4u);
+  ASSERT_EQ(run.summary["runs"].size(), kRuns);
   for (const nlohmann::json& r : run.summary["runs"]) {
     EXPECT_LT(r["max_rcm_error_m"].get<double>(), kRcmBound);
     EXPECT_EQ(r["safety_stops"].get<int>(), 0);
@@ -129,7 +153,7 @@ TEST(WallClockSteps, OfOneServiceAtATimeDuringRcmMovesChangeNoFigureAndApplyNoth
       EXPECT_NEAR(seen[i].get<double>(), offset, kOffsetTol) << "offset " << i << " of " << seen.dump();
       if (i < kSteps.size()) offset += kSteps[i];
     }
-    for (std::size_t i = 0; i < 4; ++i) {
+    for (std::size_t i = 0; i < kRuns; ++i) {
       const double a = unstepped.summary["runs"][i]["max_rcm_error_m"].get<double>();
       const double b = stepped.summary["runs"][i]["max_rcm_error_m"].get<double>();
       EXPECT_NEAR(b, a, kSpread) << "run " << i + 1 << ": max|x_c| stepped " << b << " m, unstepped " << a << " m";

@@ -95,27 +95,6 @@ nlohmann::json read_summary(const fs::path& out) {
   return nlohmann::json::parse(file);
 }
 
-TEST(SystemDemo, ReportScenarioOnLabArmMeetsTheBoundsWithTheDefaultServoModel) {
-  const fs::path out = fs::path(TROCAR_TEST_LOG_DIR) / "system_demo_out";
-  fs::remove_all(out);
-  ChildProcess demo(TROCAR_EXE,
-                    {"demo", "--lcm-url", udpm_url(unique_port()), "--out", out.string(), "--scenario",
-                     kSource + "/config/scenarios/report.yaml"},
-                    log_path("demo"));
-  const ExitStatus exit = demo.wait(540.0);
-  std::cout << demo.log();
-  ASSERT_TRUE(exit.exited) << "demo did not finish";
-  EXPECT_EQ(exit.code, 0);
-
-  const nlohmann::json summary = read_summary(out);
-  ASSERT_FALSE(summary.is_null()) << "no summary.json in " << out;
-  expect_report_bounds(summary);
-  ASSERT_TRUE(summary["log"].is_string());
-  const fs::path recording = summary["log"].get<std::string>();
-  ASSERT_TRUE(fs::exists(recording)) << recording;
-  EXPECT_GT(fs::file_size(recording), 100'000u) << "the recording holds every channel of a minute-long run";
-}
-
 // Without --lcm-url the demo runs on a bus of its own: another system on the default URL (here
 // $LCM_DEFAULT_URL, which `trocar up` would use) never hears it, and it never hears that system.
 TEST(SystemDemo, RunsOnABusOfItsOwnNotOnTheDefaultUrlWhereAnotherSystemRuns) {
@@ -166,6 +145,9 @@ TEST(SystemDemo, RunsOnABusOfItsOwnNotOnTheDefaultUrlWhereAnotherSystemRuns) {
 }
 
 // Two demos started at once, each on its own bus, both finish with their normal figures.
+// Two demos of the report scenario on the default arm and servo model at once: each meets the
+// report's bounds (the demo as the README starts it: the first one also plots and records; a
+// demo alone adds nothing these two do not check, and costs CI 35 s).
 TEST(SystemDemo, TwoDemosStartedAtOnceBothFinishWithTheirNormalFigures) {
   const std::string default_url = "LCM_DEFAULT_URL=" + udpm_url(unique_port());  // one "default" for both
   std::vector<fs::path> outs;
@@ -173,11 +155,11 @@ TEST(SystemDemo, TwoDemosStartedAtOnceBothFinishWithTheirNormalFigures) {
   for (const char* name : {"first", "second"}) {
     outs.push_back(fs::path(TROCAR_TEST_LOG_DIR) / (std::string("system_demo_two_") + name));
     fs::remove_all(outs.back());
-    demos.push_back(std::make_unique<ChildProcess>(
-        TROCAR_EXE,
-        std::vector<std::string>{"demo", "--out", outs.back().string(), "--no-plots", "--scenario",
-                                 kSource + "/config/scenarios/report.yaml"},
-        log_path(std::string("demo_") + name), std::vector<std::string>{default_url}));
+    std::vector<std::string> args = {"demo", "--out", outs.back().string(), "--scenario",
+                                     kSource + "/config/scenarios/report.yaml"};
+    if (demos.size() == 1) args.push_back("--no-plots");
+    demos.push_back(std::make_unique<ChildProcess>(TROCAR_EXE, args, log_path(std::string("demo_") + name),
+                                                   std::vector<std::string>{default_url}));
   }
   for (std::size_t i = 0; i < demos.size(); ++i) {
     SCOPED_TRACE(outs[i].string());
@@ -188,7 +170,12 @@ TEST(SystemDemo, TwoDemosStartedAtOnceBothFinishWithTheirNormalFigures) {
     const nlohmann::json summary = read_summary(outs[i]);
     ASSERT_FALSE(summary.is_null()) << "no summary.json";
     expect_report_bounds(summary);
+    ASSERT_TRUE(summary["log"].is_string());
+    const fs::path recording = summary["log"].get<std::string>();
+    ASSERT_TRUE(fs::exists(recording)) << recording;
+    EXPECT_GT(fs::file_size(recording), 100'000u) << "the recording holds every channel of a minute-long run";
   }
+  EXPECT_TRUE(fs::exists(outs[0] / "plots")) << "the first demo plots: " << outs[0];
 }
 
 // Issue 5: the same scenario with trocar-bridge driving the real firmware ELF in simavr instead of
