@@ -1,4 +1,4 @@
-add_library(trocar_model src/arm_model.cpp src/config_value.cpp src/scenario.cpp src/types.cpp)
+add_library(trocar_model src/arm_model.cpp src/config_value.cpp src/scenario.cpp src/decompositions.cpp src/types.cpp)
 add_library(trocar::model ALIAS trocar_model)
 target_include_directories(trocar_model PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
 target_compile_features(trocar_model PUBLIC cxx_std_20)

@@ -4,7 +4,7 @@
 
 #include "test_support.hpp"
 
-#include <Eigen/SVD>
+#include "trocar/decompositions.hpp"  // instantiated once
 #include <algorithm>
 #include <atomic>
 #include <cstdlib>

@@ -3,6 +3,7 @@
 #include <gtest/gtest.h>
 
 #include "test_support.hpp"
+#include "trocar/decompositions.hpp"  // instantiated once
 
 #include <cstdlib>
 #include <numbers>

@@ -17,8 +17,8 @@
 #include <string>
 #include <vector>
 
-#include <Eigen/QR>
-#include <Eigen/SVD>
+#include <Eigen/Cholesky>
+#include "trocar/decompositions.hpp"  // instantiated once
 
 #include "trocar/error.hpp"
 #include "trocar/kinematics.hpp"
@@ -603,12 +603,20 @@ RcmOptions self_motion_gains(double null_space_gain, double manipulability_gain)
   return options;
 }
 
+//! det(J Jᵀ) from the Cholesky factor, the law's own formula aside (J Jᵀ is positive definite off singularities).
+double gram_determinant(const Jacobian& jacobian) {
+  const Eigen::Matrix<double, 6, 6> gram = jacobian * jacobian.transpose();
+  const Eigen::LLT<Eigen::Matrix<double, 6, 6>> llt(gram);
+  const double diagonal = Eigen::Matrix<double, 6, 6>(llt.matrixL()).diagonal().prod();
+  return diagonal * diagonal;
+}
+
 double log_manipulability(const Kinematics& kin, const JointVector& q) {
   ArmFrames frames;
   Jacobian jacobian;
   kin.forward(q, frames);
   kin.jacobian(frames, jacobian);
-  return 0.5 * std::log((jacobian * jacobian.transpose()).determinant());
+  return 0.5 * std::log(gram_determinant(jacobian));
 }
 
 TEST(RcmLaw, ManipulabilityIsTheProductOfTheJacobiansSingularValuesOnEveryArm) {
@@ -694,11 +702,13 @@ PivotResult pivot_and_insert(const Kinematics& kin, const RcmLaw& law, JointVect
     result.min_task_scale = std::min(result.min_task_scale, output.task_scale);
     const Eigen::Matrix<double, 6, 4> z_x = rcm_zx(frames, incision);
     const Eigen::Matrix<double, 6, 1> twist = jacobian * output.joint_velocity;
-    result.achieved.emplace_back(z_x.completeOrthogonalDecomposition().solve(twist));
+    // Least squares through the normal equations: Z_x has full column rank and the twist lies in
+    // its range but for x_c (a decomposition with pivoting would cost this file seconds of compile).
+    result.achieved.emplace_back((z_x.transpose() * z_x).ldlt().solve(z_x.transpose() * twist));
     q += output.joint_velocity / kRate;
   }
   evaluate(kin, q, frames, jacobian);
-  result.w_end = std::sqrt((jacobian * jacobian.transpose()).determinant());
+  result.w_end = std::sqrt(gram_determinant(jacobian));
   result.q_end = q;
   return result;
 }

@@ -1,6 +1,6 @@
 #include "trocar/clik.hpp"
 
-#include <Eigen/SVD>
+#include "trocar/decompositions.hpp"  // instantiated once
 #include <array>
 #include <cmath>
 #include <limits>

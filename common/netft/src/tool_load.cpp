@@ -4,7 +4,7 @@
 
 #include <unistd.h>
 #include <Eigen/Geometry>
-#include <Eigen/SVD>
+#include "trocar/decompositions.hpp"  // instantiated once
 #include <cmath>
 #include <cstdio>
 #include <filesystem>

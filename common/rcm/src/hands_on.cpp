@@ -1,7 +1,7 @@
 #include "trocar/hands_on.hpp"
 
 #include <Eigen/Cholesky>
-#include <Eigen/Eigenvalues>
+#include "trocar/decompositions.hpp"  // instantiated once
 
 #include <algorithm>
 #include <cmath>

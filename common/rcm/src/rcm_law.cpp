@@ -1,7 +1,6 @@
 #include "trocar/rcm_law.hpp"
 
-#include <Eigen/Eigenvalues>
-#include <Eigen/SVD>
+#include "trocar/decompositions.hpp"  // instantiated once
 
 #include <algorithm>
 #include <cmath>
