@@ -5,6 +5,7 @@
 # One type per file; keep sorted. Adding a type means adding its file here (no glob, so a stray
 # .lcm file never changes the build).
 set(TROCAR_LCM_TYPES
+  arm_model_t
   auth_t
   bridge_status_t
   clearance_t

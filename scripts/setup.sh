@@ -15,7 +15,22 @@ packages=(
   clang libclang-rt-14-dev
   gnuplot-nox
   default-jre xvfb xauth x11-apps netpbm  # lcm-spy needs a JRE with its X toolkit; its test: Xvfb, xwd, netpbm
+  libcpp-httplib-dev chromium  # trocar view (docs/view.md): its HTTP server; its tests' headless browser
 )
+
+# trocar view's page: three.js (embedded at build time) and playwright-core (drives chromium in
+# view_test), pinned by tools/view/web/package-lock.json. Runs before the apt check's early exit.
+view_web="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)/tools/view/web"
+stamp="$view_web/node_modules/.package-lock.json"  # npm ci writes it: up to date unless the lock is newer
+if [ ! -f "$stamp" ] || [ "$view_web/package-lock.json" -nt "$stamp" ]; then
+  if command -v npm > /dev/null 2>&1; then
+    echo "setup: npm ci in tools/view/web (three.js, playwright-core)" >&2
+    (cd "$view_web" && npm ci --no-audit --no-fund --loglevel=error > /dev/null) ||
+      echo "setup: npm ci in tools/view/web failed: trocar view's page will lack three.js, view_test skips" >&2
+  else
+    echo "setup: npm not found: trocar view's page will lack three.js, view_test skips" >&2
+  fi
+fi
 
 missing=()
 for p in "${packages[@]}"; do

@@ -33,9 +33,11 @@ asan_excluded=(
   '^system_test\.SystemDemo\.TwoDemosStartedAtOnce|^trusted_bus_test\.TrustedBus\.DemoKeeps|^multihost_test\.MultiHost\.ReportScenarioRunsAcross'
   'three 35 s runs of the report scenario (system_test TwoDemosStartedAtOnce, trusted_bus_test DemoKeeps..., multihost_test ReportScenarioRunsAcross...): under ASan it runs whole in log_check_integration_test DemoRecording..., on the firmware in system_test and multihost_test, rogues in the other trusted_bus_test cases, two systems on one host in system_test RunsOnABusOfItsOwn...'
   '^faketime_test\.'
-  'faketime_test: five 31 s passes, four with one service's wall clock stepped under libfaketime, a real-time property (the normal phase runs it); the same service code on messages dated an hour away runs under ASan in bad_input_test'
+  'faketime_test: five 31 s passes, four with the wall clock of one service stepped under libfaketime, a real-time property (the normal phase runs it); the same service code on messages dated an hour away runs under ASan in bad_input_test'
   '^hands_on_system_test\.'
   'hands_on_system_test: 70 s of a real-time hands-on scenario on the whole system (the normal phase runs it); its services run under ASan in ft_sensor_test and arm_sim_tissue_test, its decisions in controller_hands_on_test, hands_on_test, scenario_runner_test and planner_test'
+  '^view_test\.'
+  'view_test: headless Chromium against trocar view and a replay file (the normal phase runs it); the threads and HTTP side of the view server run under ASan in view_server_test, its state in view_state_test'
   '^chaos_test\.'
   'chaos_test: 135 s of wall-clock faults judged by real-time invariants (the normal phase runs it); its kills, restarts and log checks run under ASan in writer_test, bridge_firmware_test and log_check_integration_test. Its relays (tools/chaos) run in the normal phase only'
 )
@@ -47,6 +49,7 @@ tsan_sources=(
   tools/bench/latency_bench.cpp            # the joint-state publisher thread
   tests/integration/firmware_sim_test.cpp  # pty reader threads beside the simavr harness
   common/netft/src/simulated_netft.cpp     # SimulatedNetFt's server: netft_simulated_test, trocar-arm-sim in arm_sim_tissue_test
+  tools/view/src/view_server.cpp           # trocar view's LCM, frame and HTTP threads: view_server_test
 )
 # Listed, but not run under TSan (the tsan phase says so at each run): the chaos relays run only in
 # chaos_test, a 135 s real-time campaign whose invariants the 5-15x slower TSan services would
@@ -56,8 +59,8 @@ tsan_uncovered=(
   tools/chaos/include/trocar/chaos/serial_relay.hpp tools/chaos/src/serial_relay.cpp
 )
 tsan_targets=(planner_test planner_integration_test trocar_latency_bench firmware_sim_test netft_simulated_test
-              arm_sim_tissue_test)
-tsan_tests='^(planner_test|planner_integration_test|firmware_sim_test|netft_simulated_test|arm_sim_tissue_test)\.|^trocar_latency_bench_quick$'
+              arm_sim_tissue_test view_server_test)
+tsan_tests='^(planner_test|planner_integration_test|firmware_sim_test|netft_simulated_test|arm_sim_tissue_test|view_server_test)\.|^trocar_latency_bench_quick$'
 
 summary=()
 failed=0

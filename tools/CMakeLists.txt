@@ -1,4 +1,5 @@
 add_subdirectory(launch)
+add_subdirectory(view)  # trocar view, trocar log view (docs/view.md)
 add_subdirectory(trocar)
 if(TROCAR_BUILD_BENCHMARKS)
   add_subdirectory(bench)

@@ -29,7 +29,8 @@ Bridge::Bridge(ArmModel arm, Calibration calibration, BridgeConfig config, std::
       transport_(std::move(transport)),
       node_(options.lcm_url, clock, options.key_file),
       heartbeat_(node_, core_.config().heartbeat_channel, kBridgeService, options.heartbeat_rate, clock),
-      state_msg_(core_.make_state_message()) {
+      state_msg_(core_.make_state_message()),
+      arm_model_msg_(service::arm_model_message(core_.arm())) {
   const BridgeConfig& c = core_.config();
   // Every input goes to the core with the receive time; what it asks for is done at once.
   auto into_core = [this](auto on_message) {
@@ -125,6 +126,12 @@ void Bridge::service_link() {
 void Bridge::tick() {
   core_.tick(clock_.now());
   drain();
+  if (clock_.now() >= next_arm_model_) {
+    arm_model_msg_.utime = clock_.wall_utime();
+    ++arm_model_msg_.seq;
+    node_.publish(core_.config().arm_model_channel, arm_model_msg_);
+    next_arm_model_ = clock_.now() + static_cast<int64_t>(service::kArmModelPeriod * 1e6);
+  }
   heartbeat_.tick([this] { return describe(); });
 }
 

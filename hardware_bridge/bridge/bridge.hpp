@@ -15,6 +15,8 @@
 #include "calibration.hpp"
 #include "transport.hpp"
 #include "trocar/arm_model.hpp"
+#include "trocar/arm_model_t.hpp"
+#include "trocar/service/arm_announcement.hpp"
 #include "trocar/bridge/protocol.hpp"
 #include "trocar/bridge_status_t.hpp"
 #include "trocar/joint_state_t.hpp"
@@ -89,6 +91,8 @@ class Bridge {
   std::array<std::uint8_t, 512> rx_{};
   joint_state_t state_msg_{};
   bridge_status_t status_msg_{};
+  arm_model_t arm_model_msg_{};  // announced at start and every service::kArmModelPeriod
+  int64_t next_arm_model_ = 0;   // monotonic time of the next announcement [us]
   int64_t overruns_ = 0;
 };
 

@@ -62,6 +62,7 @@ struct BridgeConfig {
   std::string safety_command_channel = channel::kSafetyCommand;  //!< safety_command_t input
   std::string state_channel = channel::kJointState;              //!< joint_state_t output
   std::string status_channel = channel::kBridgeStatus;           //!< bridge_status_t output
+  std::string arm_model_channel = channel::kArmModel;             //!< arm_model_t output, at start and 1 Hz
   std::string heartbeat_channel = channel::kHeartbeat;           //!< heartbeat_t output
 
   //! Checks every value (and `initial` against `arm` and the calibration).

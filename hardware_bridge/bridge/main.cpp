@@ -31,6 +31,7 @@ int main(int argc, char** argv) {
       .add("--safety-command-channel", "safety_command_t input", &config.safety_command_channel)
       .add("--state-channel", "joint_state_t output", &config.state_channel)
       .add("--status-channel", "bridge_status_t output", &config.status_channel)
+      .add("--arm-model-channel", "arm_model_t output (the model, for trocar view)", &config.arm_model_channel)
       .add("--heartbeat-channel", "heartbeat_t output", &config.heartbeat_channel);
 
   app.add_option("--arm", arm_path, "arm model YAML")->check(CLI::ExistingFile)->capture_default_str();

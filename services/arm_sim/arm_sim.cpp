@@ -557,6 +557,7 @@ ArmSimNode::ArmSimNode(ArmModel arm, ArmSimConfig config, const service::Service
       tissue_(sim_.config().tissue),
       sensor_(sim_.config().sensor, sim_.arm().tool_handle) {
   state_msg_ = sim_.make_state_message();
+  arm_model_msg_ = service::arm_model_message(sim_.arm());
   const ArmSimConfig& cfg = sim_.config();
   if (cfg.incision) tissue_.set_incision(*cfg.incision, clock.now());
   if (cfg.netft_port != 0) {
@@ -652,6 +653,12 @@ void ArmSimNode::tick() {
       logged_contact_ = wall_state.in_contact;
     }
     if (netft_) netft_->set_wrench(sensor_.measure(tool, wall_state, now).array());
+  }
+  if (now >= next_arm_model_) {
+    arm_model_msg_.utime = wall;
+    ++arm_model_msg_.seq;
+    node_.publish(sim_.config().arm_model_channel, arm_model_msg_);
+    next_arm_model_ = now + static_cast<int64_t>(service::kArmModelPeriod * 1e6);
   }
   heartbeat_.tick([this] { return status(); });
 }

@@ -19,6 +19,8 @@
 #include "trocar/netft/simulated_netft.hpp"
 #include "trocar/joint_command_t.hpp"
 #include "trocar/joint_state_t.hpp"
+#include "trocar/arm_model_t.hpp"
+#include "trocar/service/arm_announcement.hpp"
 #include "trocar/service/channels.hpp"
 #include "trocar/service/safety_latch.hpp"
 #include "trocar/service/clock.hpp"
@@ -63,6 +65,7 @@ struct ArmSimConfig {
   std::string incision_channel = channel::kIncision;  //!< incision_t input (the wall's tissue point)
   std::string hand_channel = channel::kSimHand;       //!< wrench_t input (the simulated hand)
   std::string tissue_channel = channel::kTissue;      //!< tissue_t output, with every joint state
+  std::string arm_model_channel = channel::kArmModel;  //!< arm_model_t output, at start and 1 Hz
 
   TissueConfig tissue;        //!< the incision wall
   ForceSensorConfig sensor;   //!< the tool load and the hand input of the wrist F/T sensor
@@ -270,6 +273,8 @@ class ArmSimNode {
   ForceSensorModel sensor_;
   std::unique_ptr<netft::SimulatedNetFt> netft_;
   tissue_t tissue_msg_{};
+  arm_model_t arm_model_msg_{};  // announced at start and every service::kArmModelPeriod
+  int64_t next_arm_model_ = 0;   // monotonic time of the next announcement [us]
   bool logged_contact_ = false;
   ArmMotion logged_motion_ = ArmMotion::kIdle;
   int64_t overruns_ = 0;

@@ -77,6 +77,7 @@ int main(int argc, char** argv) {
       .add("--incision-channel", "incision_t input (the wall's tissue point)", &config.incision_channel)
       .add("--hand-channel", "wrench_t input (the simulated hand)", &config.hand_channel)
       .add("--tissue-channel", "tissue_t output", &config.tissue_channel)
+      .add("--arm-model-channel", "arm_model_t output (the model, for trocar view)", &config.arm_model_channel)
       .add_to(app);
   trocar::service::add_service_options(app, options);
   CLI11_PARSE(app, argc, argv);

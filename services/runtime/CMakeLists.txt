@@ -2,6 +2,7 @@
 # validation, the stop latch, heartbeat liveness, the incision guard and the channel names. A
 # core's unit test links this and no liblcm (the generated types are header-only).
 add_library(trocar_service_core
+  src/arm_announcement.cpp
   src/bus_auth.cpp
   src/clock.cpp
   src/incision_guard.cpp

@@ -98,6 +98,15 @@ trocar_add_integration_test(planner_integration_test planner_integration_test.cp
 trocar_add_integration_test(system_test system_test.cpp TIMEOUT 600
                             SERVICES trocar trocar_arm_sim trocar_rcm_controller trocar_distance_monitor trocar_planner
                             LIBS trocar::kinematics trocar::model trocar::lcmtypes nlohmann_json::nlohmann_json)
+# trocar view / trocar log view in headless Chromium (docs/view.md); skips when chromium or the npm packages are missing.
+trocar_add_integration_test(view_test view_test.cpp TIMEOUT 120
+                            SERVICES trocar trocar_arm_sim trocar_rcm_controller trocar_distance_monitor trocar_planner
+                            LIBS trocar::view trocar::kinematics trocar::model trocar::lcmtypes nlohmann_json::nlohmann_json
+                                 PkgConfig::CPP_HTTPLIB)
+# trocar view's server in the test process with plain HTTP clients: the view's threads under TSan.
+trocar_add_integration_test(view_server_test view_server_test.cpp
+                            LIBS trocar::view trocar::model trocar::lcmtypes nlohmann_json::nlohmann_json
+                                 PkgConfig::CPP_HTTPLIB)
 # Hands-on RCM on the whole system (issue 11): the simulated hand through arm_sim's Net F/T and trocar-ft-sensor.
 trocar_add_integration_test(hands_on_system_test hands_on_system_test.cpp TIMEOUT 420
                             SERVICES trocar trocar_arm_sim trocar_rcm_controller trocar_distance_monitor trocar_planner

@@ -73,14 +73,15 @@ inline int64_t count_of(const RejectionTable& table, const std::string& channel,
 //! can count a rogue's datagrams.
 inline const std::map<std::string, std::vector<std::string>>& service_subscriptions() {
   static const std::map<std::string, std::vector<std::string>> kSubs = {
-      {"arm_sim", {channel::kJointCommand}},
-      {"bridge", {channel::kJointCommand, channel::kSafety, channel::kSafetyCommand}},
+      {"arm_sim",
+       {channel::kJointCommand, channel::kSafety, channel::kSafetyCommand, channel::kIncision, channel::kSimHand}},
+      {"bridge", {channel::kJointCommand, channel::kSafety, channel::kSafetyCommand, channel::kHeartbeat}},
       {"distance_monitor",
        {channel::kJointState, channel::kIncision, channel::kSafetyCommand, channel::kJointCommand,
         channel::kHeartbeat}},
       {"rcm_controller",
        {channel::kJointState, channel::kIncision, channel::kToolMotion, channel::kPlan, channel::kControllerRequest,
-        channel::kSafety, channel::kSafetyCommand}},
+        channel::kSafety, channel::kSafetyCommand, channel::kWrench, channel::kHeartbeat}},
       {"planner", {channel::kJointState, channel::kRcmStatus, channel::kSafety, channel::kHeartbeat}},
   };
   return kSubs;

@@ -14,6 +14,7 @@ trocar_add_unit_test(session_key_test session_key_test.cpp NO_LCM LIBS trocar::s
 trocar_add_unit_test(safety_latch_test safety_latch_test.cpp NO_LCM LIBS trocar::service_core)
 trocar_add_unit_test(incision_guard_test incision_guard_test.cpp NO_LCM LIBS trocar::service_core)
 trocar_add_unit_test(peer_watch_test peer_watch_test.cpp NO_LCM LIBS trocar::service_core)
+trocar_add_unit_test(view_state_test view_state_test.cpp NO_LCM LIBS trocar::view_core nlohmann_json::nlohmann_json)
 trocar_add_unit_test(netft_rdt_test netft_rdt_test.cpp NO_LCM LIBS trocar::netft)
 trocar_add_unit_test(netft_simulated_test netft_simulated_test.cpp NO_LCM LIBS trocar::netft)
 trocar_add_unit_test(tool_load_test tool_load_test.cpp NO_LCM LIBS trocar::netft)

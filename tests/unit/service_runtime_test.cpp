@@ -25,6 +25,7 @@
 #include "trocar/joint_state_t.hpp"
 #include "trocar/plan_t.hpp"
 #include "trocar/safety_command_t.hpp"
+#include "trocar/service/arm_announcement.hpp"
 #include "trocar/service/bus_auth.hpp"
 #include "trocar/service/clock.hpp"
 #include "trocar/service/decode_guard.hpp"
@@ -287,6 +288,37 @@ TEST(Validation, TissueAndHandsOnRejectNegativeOrNonFiniteParameters) {
   h.law = hands_on_t::LAW_CARTESIAN;
   h.v_u_measured[3] = kNaN;
   EXPECT_EQ(check_hands_on(h).reason, Reject::kNonFinite);
+}
+
+TEST(Validation, ArmModelAnnouncementNamesTheFieldValueAndExpectation) {
+  ArmModel model;
+  model.name = "two_link";
+  model.joints = {JointModel{0.3, 0.0, 0.1, 0.0, -1.0, 1.0, 1.0, 0.02}, JointModel{0.2, 0.5, 0.0, 0.1, -2.0, 2.0, 1.0, 0.015}};
+  model.tool_length = 0.1;
+  model.tool_radius = 0.003;
+  model.tool_handle = 0.1;
+  arm_model_t msg = arm_model_message(model);
+  EXPECT_TRUE(check_arm_model(msg).ok()) << check_arm_model(msg).what();
+  const ArmModel back = arm_model_from_message(msg);
+  ASSERT_EQ(back.dof(), 2);
+  EXPECT_EQ(back.joints[1].alpha, 0.5);
+  EXPECT_EQ(back.joints[1].theta_offset, 0.1);
+  EXPECT_EQ(back.joints[0].link_radius, 0.02);
+  EXPECT_EQ(back.tool_radius, 0.003);
+  msg.q_min[1] = 3.0;
+  EXPECT_EQ(check_arm_model(msg).reason, Reject::kOutOfRange);
+  EXPECT_TRUE(contains(check_arm_model(msg).what(), "joint 1 limits q_min = 3")) << check_arm_model(msg).what();
+  EXPECT_THROW(arm_model_from_message(msg), ConfigError);
+  msg.q_min[1] = -2.0;
+  msg.num_joints = arm_model_t::MAX_JOINTS + 1;
+  EXPECT_EQ(check_arm_model(msg).reason, Reject::kSizeMismatch);
+  msg.num_joints = 2;
+  msg.d[0] = kNaN;
+  EXPECT_EQ(check_arm_model(msg).reason, Reject::kNonFinite);
+  EXPECT_TRUE(contains(check_arm_model(msg).what(), "d[0]")) << check_arm_model(msg).what();
+  msg.d[0] = 0.1;
+  msg.convention = 2;
+  EXPECT_TRUE(contains(check_arm_model(msg).what(), "convention = 2")) << check_arm_model(msg).what();
 }
 
 TEST(Validation, LongTextsAreTruncatedNotOverflowed) {

@@ -58,3 +58,7 @@ target_link_libraries(trocar_cli PUBLIC trocar::netft)  # ft_command.hpp include
 # `trocar chaos` (docs/reliability.md): the fault campaign library in tools/chaos.
 add_subdirectory(${CMAKE_CURRENT_SOURCE_DIR}/../chaos ${CMAKE_CURRENT_BINARY_DIR}/chaos)
 target_link_libraries(trocar PRIVATE trocar::chaos)
+# `trocar view` and `trocar log view` (docs/view.md): the library in tools/view.
+target_sources(trocar_cli PRIVATE view_command.cpp)
+target_link_libraries(trocar_cli PRIVATE trocar::view)
+target_link_libraries(trocar_demo PRIVATE trocar::view)  # trocar demo --view

@@ -20,6 +20,7 @@
 #include "system_commands.hpp"
 #include "hands_on_compare.hpp"
 #include "system_demo.hpp"
+#include "view_command.hpp"
 #include "teleop.hpp"
 #include "trocar/chaos/chaos_command.hpp"
 #include "trocar/error.hpp"
@@ -141,6 +142,12 @@ int main(int argc, char** argv) {
       "--no-plots", [&demo_options] { demo_options.plots = false; },
       "do not plot the recording (trocar log plot) at the end");
   trocar::LogCommand log_command(app);  // `trocar log info|export|plot|reanalyze`
+  trocar::ViewCommand view_command(app);  // `trocar view`, `trocar log view` (after `log`: it adds to it)
+  demo->add_flag("--view", demo_options.view,
+                 "serve the live 3-D view (trocar view) during the run and write run.html (its replay) beside "
+                 "summary.json");
+  demo->add_option("--view-port", demo_options.view_port, "--view: port on 127.0.0.1, 0 = any free one")
+      ->capture_default_str();
   demo->add_flag("--kinematic", demo_options.kinematic,
                  "no processes: integrate the RCM law in this process on the kinematic model (exact, no servo model)");
 
@@ -288,6 +295,7 @@ int main(int argc, char** argv) {
       return trocar::run_safety_command(safety_options, std::cout);
     }
     if (teleop->parsed()) return trocar::run_teleop(teleop_options, std::cout);
+    if (view_command.parsed()) return view_command.run(std::cout);  // before log: `log view` is its
     if (log_command.parsed()) return log_command.run(std::cout, std::cerr);
     if (record->parsed()) return trocar::run_record(record_options, std::cout);
     if (spy->parsed()) return trocar::run_spy(spy_options, std::cout);

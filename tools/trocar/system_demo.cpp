@@ -11,6 +11,7 @@
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
+#include <memory>
 #include <ostream>
 #include <sstream>
 #include <vector>
@@ -26,6 +27,8 @@
 #include "trocar/service/clock.hpp"
 #include "trocar/service/lcm_node.hpp"
 #include "trocar/service/stop_signal.hpp"
+#include "trocar/view/replay.hpp"
+#include "trocar/view/view_server.hpp"
 
 namespace trocar {
 namespace {
@@ -164,6 +167,15 @@ int run_system_demo(const SystemDemoOptions& options, std::ostream& out) {
   if (!own_bus) launch::refuse_other_systems(node, watch);
   supervisor.set_bus({url, "", system.session});
   if (options.record) out << "  recording to " << log_path << "\n";
+  // --view: the live view on the demo's bus, read-only, from before the first service starts.
+  std::unique_ptr<view::ViewServer> viewer;
+  if (options.view) {
+    view::ViewServerOptions view_options;
+    view_options.lcm_url = url;
+    view_options.port = options.view_port;
+    viewer = std::make_unique<view::ViewServer>(view_options, node.key());
+    out << "  live view: " << viewer->start() << "\n" << std::flush;
+  }
   launch::LaunchSettings settings;
   settings.ready_timeout = kDemoReadyTimeout;
   settings.on_ready = [&out](const launch::ServiceLaunch& s, const launch::ServiceRecord& record, double) {
@@ -226,6 +238,7 @@ int run_system_demo(const SystemDemoOptions& options, std::ostream& out) {
     }
   }
   supervisor.stop_all(5.0);
+  if (viewer) viewer->stop();
   if (!failure.empty()) out << "demo stopped: " << failure << "\n";
 
   print_table(observer.observed(), arm.name, out);
@@ -248,6 +261,18 @@ int run_system_demo(const SystemDemoOptions& options, std::ostream& out) {
   file << summary_text;
   out << "\nsummary: " << summary_path << "\n";
   if (!log_path.empty()) out << "recording: " << log_path << "\n";
+  // --view: the replay of the recording in one HTML file beside summary.json (`trocar log view`).
+  if (options.view && !log_path.empty()) {
+    try {
+      view::ReplayOptions replay;
+      replay.recording = log_path;
+      replay.output = (out_dir / "run.html").string();
+      const view::ReplayReport r = view::write_replay(replay);
+      out << "replay: " << replay.output << " (" << r.bytes / 1024 << " KiB, " << r.frames << " frames)\n";
+    } catch (const Error& e) {
+      out << "replay: not made: " << e.what() << "\n";
+    }
+  }
 
   // Figures of the recording (`trocar log plot`, docs/logs.md); a plotting problem is reported, not fatal.
   if (!log_path.empty() && options.plots) {

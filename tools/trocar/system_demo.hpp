@@ -26,6 +26,8 @@ struct SystemDemoOptions {
   bool plots = true;                //!< plot the recording at the end (trocar log plot into <out>/plots)
   std::string record_dir;           //!< directory of the recording, empty = out_dir
   bool kinematic = false;           //!< run the in-process kinematic experiment instead (no processes)
+  bool view = false;                //!< serve the live view (trocar view) during the run, write <out>/run.html
+  int view_port = 8765;             //!< the live view's port on 127.0.0.1, 0 = any free one
 };
 
 //! Runs the demo; prints progress and the table on `out`. Returns 0 when the scenario finished

@@ -310,6 +310,47 @@ Verdict check_hands_on(const hands_on_t& msg) {
   return Verdict::accept();
 }
 
+Verdict check_arm_model(const arm_model_t& msg) {
+  if (msg.convention != arm_model_t::CONVENTION_STANDARD && msg.convention != arm_model_t::CONVENTION_MODIFIED) {
+    return Verdict::reject(Reject::kOutOfRange,
+                           "convention = %d: expected CONVENTION_STANDARD (0) or CONVENTION_MODIFIED (1)",
+                           static_cast<int>(msg.convention));
+  }
+  if (msg.num_joints < 1 || msg.num_joints > arm_model_t::MAX_JOINTS) {
+    return Verdict::reject(Reject::kSizeMismatch, "num_joints = %d: expected 1..%d", static_cast<int>(msg.num_joints),
+                           static_cast<int>(arm_model_t::MAX_JOINTS));
+  }
+  if (msg.name.size() > 64) {
+    return Verdict::reject(Reject::kOutOfRange, "name length = %zu: expected at most 64 characters", msg.name.size());
+  }
+  const std::size_t n = static_cast<std::size_t>(msg.num_joints);
+  Verdict v = check_finite("base", msg.base, 16, "m");
+  if (v.ok()) v = check_finite("a", msg.a, n, "m");
+  if (v.ok()) v = check_finite("alpha", msg.alpha, n, "rad");
+  if (v.ok()) v = check_finite("d", msg.d, n, "m");
+  if (v.ok()) v = check_finite("theta_offset", msg.theta_offset, n, "rad");
+  if (v.ok()) v = check_finite("q_min", msg.q_min, n, "rad");
+  if (v.ok()) v = check_finite("q_max", msg.q_max, n, "rad");
+  if (v.ok()) v = check_finite("link_radius", msg.link_radius, n, "m");
+  const double tool[] = {msg.tool_length, msg.tool_radius, msg.tool_handle};
+  if (v.ok()) v = check_finite("tool_length, tool_radius, tool_handle", tool, 3, "m");
+  if (!v.ok()) return v;
+  for (std::size_t i = 0; i < n; ++i) {
+    if (!(msg.q_min[i] < msg.q_max[i])) {
+      return Verdict::reject(Reject::kOutOfRange, "joint %zu limits q_min = %g rad, q_max = %g rad: expected q_min < q_max",
+                             i, msg.q_min[i], msg.q_max[i]);
+    }
+    if (msg.link_radius[i] < 0.0) {
+      return Verdict::reject(Reject::kOutOfRange, "link_radius[%zu] = %g m: expected >= 0", i, msg.link_radius[i]);
+    }
+  }
+  if (msg.tool_length < 0.0 || msg.tool_radius < 0.0) {
+    return Verdict::reject(Reject::kOutOfRange, "tool_length = %g m, tool_radius = %g m: expected >= 0",
+                           msg.tool_length, msg.tool_radius);
+  }
+  return Verdict::accept();
+}
+
 Verdict check_controller_request(const controller_request_t& msg) {
   if (!in_mode_range(msg.mode)) {
     return Verdict::reject(Reject::kOutOfRange,

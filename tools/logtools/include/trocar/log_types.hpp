@@ -1,6 +1,6 @@
 #pragma once
 
-// The trocar message types as the log tools see them: a table of the 16 types keyed by their LCM
+// The trocar message types as the log tools see them: a table of the 17 types keyed by their LCM
 // fingerprint (getHash()), a checked decode (DecodeGuard's length-field pre-check, then decode()
 // inside try/catch, so a corrupt recording can neither crash nor exhaust memory), and a field
 // visitor per type that the CSV export and the plots walk.
@@ -12,6 +12,7 @@
 #include <utility>
 #include <vector>
 
+#include "trocar/arm_model_t.hpp"
 #include "trocar/bridge_status_t.hpp"
 #include "trocar/clearance_t.hpp"
 #include "trocar/controller_request_t.hpp"
@@ -36,7 +37,7 @@ using TypeId = int;
 //! A fingerprint no trocar type has.
 inline constexpr TypeId kUnknownType = -1;
 //! Number of trocar message types.
-inline constexpr int kNumTypes = 16;
+inline constexpr int kNumTypes = 17;
 
 //! Name (`trocar.joint_state_t`) of type `id`, "unknown" for kUnknownType.
 const char* type_name(TypeId id);
@@ -189,12 +190,21 @@ template <typename V> void fields(const hands_on_t& m, V& v) {
   auth_fields(m, v);
 }
 
+template <typename V> void fields(const arm_model_t& m, V& v) {
+  v.value("utime", m.utime); v.value("seq", m.seq); v.text("name", m.name); v.value("convention", m.convention);
+  v.fixed("base", m.base, 16); v.value("num_joints", m.num_joints); v.fixed("a", m.a, 8);
+  v.fixed("alpha", m.alpha, 8); v.fixed("d", m.d, 8); v.fixed("theta_offset", m.theta_offset, 8);
+  v.fixed("q_min", m.q_min, 8); v.fixed("q_max", m.q_max, 8); v.fixed("link_radius", m.link_radius, 8);
+  v.value("tool_length", m.tool_length); v.value("tool_radius", m.tool_radius); v.value("tool_handle", m.tool_handle);
+  auth_fields(m, v);
+}
+
 // ---- Implementation of the templates -------------------------------------------------------------
 
 //! Type table order (TypeId = position).
 using TypeList = std::tuple<bridge_status_t, clearance_t, controller_request_t, heartbeat_t, incision_t,
                             joint_command_t, joint_state_t, plan_t, rcm_status_t, safety_command_t, safety_t,
-                            scenario_status_t, tool_motion_t, wrench_t, tissue_t, hands_on_t>;
+                            scenario_status_t, tool_motion_t, wrench_t, tissue_t, hands_on_t, arm_model_t>;
 
 namespace detail {
 template <typename F, std::size_t... I>

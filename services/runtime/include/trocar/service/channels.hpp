@@ -23,5 +23,6 @@ inline constexpr const char* kWrench = "TROCAR_WRENCH";                     //!<
 inline constexpr const char* kSimHand = "TROCAR_SIM_HAND";                  //!< wrench_t (the planner's simulated hand)
 inline constexpr const char* kTissue = "TROCAR_TISSUE";                     //!< tissue_t (arm_sim's incision wall)
 inline constexpr const char* kHandsOn = "TROCAR_HANDS_ON";                  //!< hands_on_t (controller, in HANDS_ON)
+inline constexpr const char* kArmModel = "TROCAR_ARM_MODEL";                //!< arm_model_t (arm_sim or bridge, 1 Hz)
 
 }  // namespace trocar::channel

@@ -21,6 +21,7 @@
 #include "trocar/safety_command_t.hpp"
 #include "trocar/safety_t.hpp"
 #include "trocar/scenario_status_t.hpp"
+#include "trocar/arm_model_t.hpp"
 #include "trocar/hands_on_t.hpp"
 #include "trocar/tissue_t.hpp"
 #include "trocar/tool_motion_t.hpp"
@@ -113,6 +114,10 @@ Verdict check_tissue(const tissue_t& msg);
 
 //! Hands-on state: law a LAW_* value, every number finite, mass > 0, damping >= 0, dt >= 0.
 Verdict check_hands_on(const hands_on_t& msg);
+
+//! Arm model announcement: convention a CONVENTION_* value, 1..MAX_JOINTS joints, every number
+//! finite, q_min < q_max, radii and tool length >= 0, name at most 64 characters.
+Verdict check_arm_model(const arm_model_t& msg);
 
 //! Plan: 1..MAX_POINTS points, num_joints = arm dof, num_values = points x joints = array
 //! lengths, finite, time_from_start starting at 0 and strictly increasing, positions within limits
