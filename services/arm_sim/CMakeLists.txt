@@ -6,7 +6,7 @@ add_library(trocar_arm_sim_core STATIC tissue.cpp force_sensor.cpp)
 add_library(trocar::arm_sim_core ALIAS trocar_arm_sim_core)
 target_include_directories(trocar_arm_sim_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_compile_features(trocar_arm_sim_core PUBLIC cxx_std_20)
-target_link_libraries(trocar_arm_sim_core PUBLIC trocar::service_core trocar::model)
+target_link_libraries(trocar_arm_sim_core PUBLIC trocar::service_core trocar::model PRIVATE trocar::netft)
 trocar_set_warnings(trocar_arm_sim_core)
 
 add_library(trocar_arm_sim_lib STATIC arm_sim.cpp)

@@ -1,10 +1,12 @@
 #include "force_sensor.hpp"
 
+#include <array>
 #include <cmath>
 #include <string>
 
 #include "trocar/config_value.hpp"
 #include "trocar/error.hpp"
+#include "trocar/netft/tool_load.hpp"
 
 namespace trocar {
 namespace {
@@ -26,10 +28,16 @@ void ForceSensorConfig::validate() const {
 
 Wrench weight_wrench(const Eigen::Matrix3d& r_t, double mass, const Eigen::Vector3d& com,
                      const Eigen::Vector3d& gravity) {
-  Wrench w;
-  w.force = mass * (r_t.transpose() * gravity);
-  w.torque = com.cross(w.force);
-  return w;
+  // The same load model trocar-ft-sensor removes and `trocar ft calibrate` fits (netft/tool_load).
+  netft::ToolLoad load;
+  load.mass = mass;
+  load.center_of_mass = com;
+  load.gravity = gravity;
+  const std::array<double, 6> w = netft::tool_weight(load, r_t);
+  Wrench out;
+  out.force = Eigen::Vector3d(w[0], w[1], w[2]);
+  out.torque = Eigen::Vector3d(w[3], w[4], w[5]);
+  return out;
 }
 
 Wrench wall_wrench(const Eigen::Matrix3d& r_t, const Eigen::Vector3d& lateral_force, double depth, double tool_handle) {

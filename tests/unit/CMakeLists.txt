@@ -44,6 +44,7 @@ trocar_add_unit_test(planner_test planner_test.cpp LIBS trocar::planner_service 
 trocar_add_unit_test(supervisor_test supervisor_test.cpp LIBS trocar::launch)
 trocar_add_unit_test(launch_test launch_test.cpp LIBS trocar::launch trocar::lcmtypes)
 trocar_add_unit_test(status_test status_test.cpp LIBS trocar::cli)
+trocar_add_unit_test(ft_pose_collector_test ft_pose_collector_test.cpp LIBS trocar::cli trocar::netft)
 trocar_add_unit_test(status_rejections_test status_rejections_test.cpp LIBS trocar::cli)
 trocar_add_unit_test(teleop_test teleop_test.cpp LIBS trocar::cli)
 trocar_add_unit_test(log_reader_test log_reader_test.cpp LIBS trocar::logtools)
