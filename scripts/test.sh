@@ -50,6 +50,7 @@ tsan_sources=(
   tests/integration/firmware_sim_test.cpp  # pty reader threads beside the simavr harness
   common/netft/src/simulated_netft.cpp     # SimulatedNetFt's server: netft_simulated_test, trocar-arm-sim in arm_sim_tissue_test
   tools/view/src/view_server.cpp           # trocar view's LCM, frame and HTTP threads: view_server_test
+  tests/integration/view_server_test.cpp   # its publisher and HTTP client threads, the same test
 )
 # Listed, but not run under TSan (the tsan phase says so at each run): the chaos relays run only in
 # chaos_test, a 135 s real-time campaign whose invariants the 5-15x slower TSan services would
