@@ -207,6 +207,14 @@ std::string ScenarioRunner::waiting_for(int64_t now) const {
     return "the stop latched in " + controller + " to be cleared (" +
            service::safety_cause_name(rcm_status_.stop_cause) + ": " + rcm_status_.stop_reason + ")";
   }
+  // A restarted planner's first incision is a writer change the controller latches on; until its
+  // status names one of this planner's incisions, that latch may still be on its way.
+  if (first_incision_time_ < 0 || status_time_ <= first_incision_time_ || rcm_status_.incision_seq < 0 ||
+      rcm_status_.incision_seq >= incision_seq_) {
+    return controller + " to use this planner's incision (its status names incision seq " +
+           std::to_string(rcm_status_.incision_seq) + "; this planner has sent 0.." + std::to_string(incision_seq_ - 1) +
+           ")";
+  }
   if (peers_.alive(config_.monitor_service, now)) {
     if (!has_safety_) return "a safety verdict from " + config_.monitor_service;
     if (safety_.state == safety_t::STATE_STOP) return "the safety stop to clear (" + safety_.reason + ")";
@@ -454,6 +462,7 @@ void ScenarioRunner::publish_incision(int64_t now) {
   const Eigen::Vector3d velocity = incision_moving_ ? motion.velocity(t) : Eigen::Vector3d::Zero();
   incision_msg_.utime = wall_;
   incision_msg_.seq = incision_seq_++;
+  if (first_incision_time_ < 0) first_incision_time_ = now;
   for (int i = 0; i < 3; ++i) {
     incision_msg_.centre[i] = centre[i];
     incision_msg_.linear_velocity[i] = velocity[i];

@@ -252,6 +252,7 @@ class ScenarioRunner {
   bool incision_moving_ = false;
   int64_t incision_t0_ = 0;
   int64_t next_incision_ = 0;
+  int64_t first_incision_time_ = -1;  // monotonic time of this planner's first incision_t, -1 before it [us]
   int64_t next_status_ = 0;
   int64_t request_seq_ = 0, motion_seq_ = 0, incision_seq_ = 0, scenario_seq_ = 0, hand_seq_ = 0;
   int64_t next_hand_ = 0;  // monotonic time the next hand sample is due [us]

@@ -104,6 +104,8 @@ class FakeSystem {
     rcm_status_t st = stamped<rcm_status_t>(wall, status_seq_);
     st.mode = mode;
     st.joint_state_seq = state_seq_ - 1;
+    // As the controller: the last incision it accepted, or the one a dead planner left behind.
+    st.incision_seq = old_incision_seq >= 0 ? old_incision_seq : incisions.empty() ? -1 : incisions.back().seq;
     st.x_c_norm = 1e-5;
     st.insertion_depth = depth;
     st.stop_latched = stop_latched;
@@ -145,6 +147,7 @@ class FakeSystem {
   int lose_holds = 0;            // this many MODE_HOLD requests never arrive
   std::vector<wrench_t> hands;   // the simulated hand's samples, in order
   bool stop_latched = false;
+  int64_t old_incision_seq = -1;  // >= 0: the status names this seq of a previous planner's incision
   int8_t safety_state = safety_t::STATE_OK;
   // What it saw and where it is.
   std::vector<int8_t> requests;

@@ -330,6 +330,27 @@ TEST(ScenarioRunner, WaitsWhileTheMonitorReportsAStopOrTheControllerHoldsALatche
   EXPECT_EQ(rig.runner.state(), ScenarioState::kRunning);
 }
 
+// A restarted planner: the controller still names the dead planner's incision, then latches on the
+// new planner's first one (a writer change). The step must not start in between.
+TEST(ScenarioRunner, ARestartedPlannerStartsOnlyOnceTheControllerUsesItsIncision) {
+  Rig rig(source_path("config/scenarios/report.yaml"));
+  rig.fake.old_incision_seq = 40;  // the dead planner ran for 40 s (a still incision: 1 Hz)
+  rig.run_for(1.0);
+  EXPECT_EQ(rig.runner.state(), ScenarioState::kWaiting);
+  EXPECT_TRUE(rig.fake.requests.empty());
+  EXPECT_NE(rig.fake.statuses.back().detail.find("rcm_controller to use this planner's incision"), std::string::npos)
+      << rig.fake.statuses.back().detail;
+  rig.fake.stop_latched = true;  // the latch on the writer change arrives
+  rig.run_for(1.0);
+  EXPECT_EQ(rig.runner.state(), ScenarioState::kWaiting);
+  EXPECT_NE(rig.fake.statuses.back().detail.find("stop latched in rcm_controller"), std::string::npos)
+      << rig.fake.statuses.back().detail;
+  rig.fake.stop_latched = false;  // the operator's clear: the controller takes the new incisions
+  rig.fake.old_incision_seq = -1;
+  rig.run_for(0.5);
+  EXPECT_EQ(rig.runner.state(), ScenarioState::kRunning) << rig.runner.detail();
+}
+
 TEST(ScenarioRunner, DoesNotStartWhileTwoControllersSendHeartbeats) {
   Rig rig(source_path("config/scenarios/report.yaml"));
   for (int i = 0; i < 25; ++i) {  // a second system's controller, pid 77, beside the fake's pid 1
