@@ -49,3 +49,12 @@ function(trocar_apply_sanitizer target)
   target_link_options(${target} PRIVATE ${TROCAR_SANITIZER_FLAGS})
   target_compile_definitions(${target} PRIVATE TROCAR_SANITIZED="${TROCAR_SANITIZER}")
 endfunction()
+
+# trocar_main_compile_options(<target>): an executable whose only source is a main.cpp (flags, checks,
+# construct, run) compiles at -O0 in the sanitizer trees: its code runs once, and CLI11's and spdlog's
+# templates at instrumented -O1 are most of that TU's time. What it runs lives in libraries at -O1.
+function(trocar_main_compile_options target)
+  if(TROCAR_SANITIZER)
+    target_compile_options(${target} PRIVATE -O0)
+  endif()
+endfunction()

@@ -19,9 +19,14 @@ set(TROCAR_TEST_ENV "TROCAR_KEY_FILE=${TROCAR_TEST_KEY}")
 # (16.5 s -> 11.8 s for planner_test on these cores) and buys nothing: the code under test is in
 # the libraries and services, which stay at -O3. gcc 12's -Wmaybe-uninitialized is wrong on -O1
 # code inside libstdc++ (see cmake/sanitizers.cmake), so it is off here as in the sanitizer trees.
+# In the sanitizer trees test code compiles at -O0 (after the variant's -O1, so it wins): the
+# instrumented optimiser is the larger part of an ASan TU's time (services/arm_sim/main.cpp: 19.8 s at
+# -O1, 12.2 s at -O0 on these cores), and the code under test in the libraries keeps -O1.
 function(trocar_test_compile_options target)
   if(NOT TROCAR_SANITIZER)
     target_compile_options(${target} PRIVATE -O1 -Wno-maybe-uninitialized)
+  else()
+    target_compile_options(${target} PRIVATE -O0)
   endif()
 endfunction()
 

@@ -12,6 +12,7 @@ target_compile_features(trocar PRIVATE cxx_std_20)
 target_link_libraries(trocar PRIVATE trocar::cli CLI11::CLI11)
 target_compile_definitions(trocar PRIVATE TROCAR_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 trocar_set_warnings(trocar)
+trocar_main_compile_options(trocar)
 
 # What `trocar demo` measures on the live system (summary.json from the measured joint states).
 add_library(trocar_demo STATIC scenario_observer.cpp)
