@@ -31,12 +31,15 @@ fi
 # itself when a CMakeLists.txt changes.
 stamp="$dir/.trocar-configure-args"
 if [ ! -f "$dir/build.ninja" ] || [ "$(cat "$stamp" 2>/dev/null)" != "${args[*]}" ]; then
+  echo "build: configuring ${dir#"$root"/}/" >&2
   cmake -S "$root" -B "$dir" "${args[@]}" >/dev/null
   echo "${args[*]}" >"$stamp"
 fi
-# Progress lines are dropped so that an up-to-date tree prints nothing but ninja's one-liner.
+# ninja's progress lines become one line (scripts/progress.sh): an up-to-date tree prints nothing
+# but ninja's one-liner, a first build about a dozen lines in a log.
+source "$root/scripts/progress.sh"
 set +e
-cmake --build "$dir" "$@" 2>&1 | grep -vE '^\[[0-9]+/[0-9]+\] '
+cmake --build "$dir" "$@" 2>&1 | progress build
 status=${PIPESTATUS[0]}
 set -e
 exit "$status"

@@ -47,6 +47,23 @@ echo "setup: installing ${#missing[@]} missing package(s): ${missing[*]}" >&2
 sudo=""
 if [ "$(id -u)" -ne 0 ]; then sudo="sudo"; fi
 export DEBIAN_FRONTEND=noninteractive
-$sudo apt-get update -qq >/dev/null
-$sudo apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
-echo "setup: done" >&2
+source "$(dirname "${BASH_SOURCE[0]}")/progress.sh"
+# apt's own output goes to a log (shown when it fails); its Status-Fd lines become one progress line.
+apt_log="$(mktemp /tmp/trocar-setup.XXXXXX.log)"
+t0=$SECONDS
+echo "setup: apt-get update (log: $apt_log)" >&2
+if ! $sudo apt-get update -q -o DPkg::Lock::Timeout=300 >>"$apt_log" 2>&1; then
+  tail -n 20 "$apt_log" >&2
+  echo "setup: apt-get update failed (the whole log: $apt_log)" >&2
+  exit 1
+fi
+set +e
+{ $sudo apt-get install -y -q -o DPkg::Lock::Timeout=300 -o APT::Status-Fd=3 --no-install-recommends "${missing[@]}" 3>&1 >>"$apt_log" 2>&1; echo "rc=$?" >>"$apt_log"; } | progress setup
+set -e
+if ! tail -n 1 "$apt_log" | grep -qx "rc=0"; then
+  tail -n 20 "$apt_log" >&2
+  echo "setup: apt-get install failed (the whole log: $apt_log)" >&2
+  exit 1
+fi
+echo "setup: done in $((SECONDS - t0)) s" >&2
+rm -f "$apt_log"
