@@ -16,6 +16,7 @@ packages=(
   gnuplot-nox
   default-jre xvfb xauth x11-apps netpbm  # lcm-spy needs a JRE with its X toolkit; its test: Xvfb, xwd, netpbm
   libcpp-httplib-dev chromium  # trocar view (docs/view.md): its HTTP server; its tests' headless browser
+  docker.io docker-compose debootstrap  # docker_test (docs/docker.md): an engine of its own, a base image without a registry
 )
 
 # trocar view's page: three.js (embedded at build time) and playwright-core (drives chromium in

@@ -254,3 +254,10 @@ if(TROCAR_LCM_LOGGER)
                                TROCAR_FIRMWARE_SIM="$<TARGET_FILE:trocar-firmware-sim>")
   endif()
 endif()
+# docker/Dockerfile's runtime image of this tree, `trocar demo` in a container and docker/compose.yaml's
+# services (docs/docker.md). Normal tree only: the image takes build/bin as it is. Skipped (77) where no
+# Docker engine can start.
+if(NOT TROCAR_SANITIZER)
+  add_test(NAME docker_test COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/docker_test.sh ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR})
+  set_tests_properties(docker_test PROPERTIES LABELS integration RUN_SERIAL TRUE TIMEOUT 900 SKIP_RETURN_CODE 77)
+endif()
