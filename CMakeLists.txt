@@ -8,6 +8,15 @@ option(TROCAR_BUILD_BENCHMARKS "Build trocar-bench (compares against Orocos KDL 
 # TROCAR_SANITIZE=address|thread: the sanitizer variants (cmake/sanitizers.cmake).
 include(${PROJECT_SOURCE_DIR}/cmake/sanitizers.cmake)
 
+option(TROCAR_PYTHON "Build the Python module trocar (python/, docs/python.md; not in the sanitizer trees)" ON)
+# The Python module links the project's static libraries into a shared object, so they are
+# position-independent in the normal tree; -fno-semantic-interposition keeps gcc's inlining of
+# global functions that -fPIC alone gives up (no library here is interposed).
+if(TROCAR_PYTHON AND NOT TROCAR_SANITIZER)
+  set(CMAKE_POSITION_INDEPENDENT_CODE ON)
+  add_compile_options($<$<COMPILE_LANGUAGE:CXX>:-fno-semantic-interposition>)
+endif()
+
 set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
 if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
   set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
@@ -41,4 +50,8 @@ if(TROCAR_BUILD_TESTS)
   enable_testing()
   find_package(GTest REQUIRED)
   add_subdirectory(tests)
+endif()
+# The Python module (python/, docs/python.md); after tests/, whose bus key its test uses.
+if(TROCAR_PYTHON AND NOT TROCAR_SANITIZER)
+  add_subdirectory(python)
 endif()

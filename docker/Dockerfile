@@ -30,7 +30,8 @@ ARG TROCAR_ROOT=/opt/trocar
 # The libraries the executables load (ldd build/bin/*), lcm-logger for recordings, gnuplot for plots.
 RUN apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q --no-install-recommends \
       libcpp-httplib0.11 libfmt9 libglib2.0-0 liblcm1 liblcm-bin libnlopt0 libnlopt-cxx0 liborocos-kdl1.5 \
-      libserialport0 libsodium23 libspdlog1.10 libyaml-cpp0.7 libelf1 libsimavr2 gnuplot-nox \
+      libserialport0 libsodium23 libspdlog1.10 libyaml-cpp0.7 libelf1 libsimavr2 liburdfdom-model3.0 libspnav0 \
+      libzstd1 gnuplot-nox \
     && rm -rf /var/lib/apt/lists/*
 WORKDIR ${TROCAR_ROOT}
 COPY --from=build ${TROCAR_ROOT}/build/bin/ build/bin/

@@ -42,4 +42,22 @@ set +e
 cmake --build "$dir" "$@" 2>&1 | progress build
 status=${PIPESTATUS[0]}
 set -e
+# `import trocar` (docs/python.md): a .pth file in the site folder of Debian's python3, and of the
+# python3 first on PATH when that is another interpreter whose extension suffix the module has, names
+# this tree's python/ folder, as an editable install would; rewritten only when it names another tree.
+if [ "$status" = 0 ] && [ "$sanitize" = OFF ] && [ -d "$dir/python/trocar" ]; then
+  for py in /usr/bin/python3 "$(command -v python3 || true)"; do
+    [ -x "$py" ] || continue
+    suffix=$("$py" -c 'import sysconfig; print(sysconfig.get_config_var("EXT_SUFFIX"))' 2> /dev/null) || continue
+    compgen -G "$dir/python/trocar/_trocar$suffix" > /dev/null || continue
+    site=$("$py" -c 'import site; print(site.getsitepackages()[0])')
+    pth="$site/trocar-build.pth"
+    [ "$(cat "$pth" 2> /dev/null)" = "$dir/python" ] && continue
+    if mkdir -p "$site" 2> /dev/null && echo "$dir/python" > "$pth" 2> /dev/null; then
+      echo "build: import trocar ($py): $pth names $dir/python" >&2
+    else
+      echo "build: cannot write $pth: use PYTHONPATH=$dir/python" >&2
+    fi
+  done
+fi
 exit "$status"

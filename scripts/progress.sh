@@ -5,9 +5,11 @@
 #                    prints a line at each further 10 % and every 30 s at most once, so a first
 #                    build leaves about a dozen lines. Every other line (errors, warnings) passes through.
 progress() {
-  local tty=0
+  local tty=0 unbuffered=()
   [ -t 2 ] && tty=1
-  awk -v label="$1" -v tty="$tty" '
+  # mawk (Debian's awk) reads a pipe in 4 KiB blocks unless told otherwise: progress would lag.
+  awk -W version 2>&1 | grep -q mawk && unbuffered=(-W interactive)
+  awk "${unbuffered[@]}" -v label="$1" -v tty="$tty" '
     function show(kind, pct, text,   now, line) {
       now = systime()
       line = sprintf("%s: %3d %%  %s", label, pct, text)

@@ -17,21 +17,29 @@ packages=(
   default-jre xvfb xauth x11-apps netpbm  # lcm-spy needs a JRE with its X toolkit; its test: Xvfb, xwd, netpbm
   libcpp-httplib-dev chromium  # trocar view (docs/view.md): its HTTP server; its tests' headless browser
   docker.io docker-compose debootstrap  # docker_test (docs/docker.md): an engine of its own, a base image without a registry
+  liburdfdom-dev  # URDF arms (docs/arm_models.md)
+  libzstd-dev  # trocar log export --format mcap: zstd chunks (docs/logs.md)
+  libspnav-dev  # trocar teleop --device spacemouse (docs/cli.md)
+  pybind11-dev python3-numpy python3-pytest python3-pandas python3-matplotlib  # import trocar (docs/python.md)
 )
 
-# trocar view's page: three.js (embedded at build time) and playwright-core (drives chromium in
-# view_test), pinned by tools/view/web/package-lock.json. Runs before the apt check's early exit.
-view_web="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)/tools/view/web"
-stamp="$view_web/node_modules/.package-lock.json"  # npm ci writes it: up to date unless the lock is newer
-if [ ! -f "$stamp" ] || [ "$view_web/package-lock.json" -nt "$stamp" ]; then
+# npm folders, each pinned by its package-lock.json; run before the apt check's early exit:
+#   tools/view/web            trocar view's page (three.js, embedded at build time) and playwright-core
+#                             (drives chromium in view_test);
+#   tools/logtools/mcap_check @mcap/core and fzstd: mcap_export_test reads an export back with them.
+root_dir="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+for web in tools/view/web tools/logtools/mcap_check; do
+  dir="$root_dir/$web"
+  stamp="$dir/node_modules/.package-lock.json"  # npm ci writes it: up to date unless the lock is newer
+  if [ -f "$stamp" ] && [ ! "$dir/package-lock.json" -nt "$stamp" ]; then continue; fi
   if command -v npm > /dev/null 2>&1; then
-    echo "setup: npm ci in tools/view/web (three.js, playwright-core)" >&2
-    (cd "$view_web" && npm ci --no-audit --no-fund --loglevel=error > /dev/null) ||
-      echo "setup: npm ci in tools/view/web failed: trocar view's page will lack three.js, view_test skips" >&2
+    echo "setup: npm ci in $web" >&2
+    (cd "$dir" && npm ci --no-audit --no-fund --loglevel=error > /dev/null) ||
+      echo "setup: npm ci in $web failed: the tests that need it skip" >&2
   else
-    echo "setup: npm not found: trocar view's page will lack three.js, view_test skips" >&2
+    echo "setup: npm not found: $web has no node_modules, the tests that need it skip" >&2
   fi
-fi
+done
 
 missing=()
 for p in "${packages[@]}"; do

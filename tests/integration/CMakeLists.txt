@@ -112,6 +112,11 @@ trocar_add_integration_test(hands_on_system_test hands_on_system_test.cpp TIMEOU
                             SERVICES trocar trocar_arm_sim trocar_rcm_controller trocar_distance_monitor trocar_planner
                                      trocar_ft_sensor
                             LIBS nlohmann_json::nlohmann_json)
+# URDF arms (issue 13): `trocar demo --arm config/arms/panda.urdf` on a short panda scenario, and
+# `trocar model export-urdf` loaded back.
+trocar_add_integration_test(urdf_arm_test urdf_arm_test.cpp TIMEOUT 180
+                            SERVICES trocar trocar_arm_sim trocar_rcm_controller trocar_distance_monitor trocar_planner
+                            LIBS trocar::kinematics trocar::model nlohmann_json::nlohmann_json)
 # ... and the same demo on the firmware in simavr through trocar-bridge (--arm-backend firmware-sim).
 if(TARGET trocar-firmware-sim AND TARGET trocar_firmware_uno AND TARGET trocar_bridge)
   add_dependencies(system_test trocar-firmware-sim trocar_firmware_uno trocar_bridge)
@@ -125,6 +130,12 @@ trocar_add_integration_test(log_check_integration_test log_check_integration_tes
 trocar_add_integration_test(system_cli_test system_cli_test.cpp
                             SERVICES trocar trocar_arm_sim trocar_distance_monitor trocar_rcm_controller
                             LIBS trocar::cli trocar::service trocar::lcmtypes)
+# `trocar teleop --device spacemouse` against a fake spacenavd on $SPNAV_SOCKET (issue 13).
+trocar_add_integration_test(spacemouse_integration_test spacemouse_test.cpp SERVICES trocar
+                            LIBS trocar::service trocar::lcmtypes)
+if(TROCAR_SPNAV_INCLUDE AND TROCAR_SPNAV_LIBRARY)
+  target_compile_definitions(spacemouse_integration_test PRIVATE TROCAR_HAVE_SPNAV=1)
+endif()
 # ... `trocar up --arm-backend firmware-sim` too.
 if(TARGET trocar-firmware-sim AND TARGET trocar_firmware_uno AND TARGET trocar_bridge)
   add_dependencies(system_cli_test trocar-firmware-sim trocar_firmware_uno trocar_bridge)
@@ -180,6 +191,14 @@ if(TROCAR_LCM_LOGGER)
   trocar_add_integration_test(log_export_integration_test log_export_integration_test.cpp
                               SERVICES trocar_arm_sim LIBS trocar::logtools)
   target_compile_definitions(log_export_integration_test PRIVATE TROCAR_LCM_LOGGER="${TROCAR_LCM_LOGGER}")
+  # `trocar log export --format mcap` read back by @mcap/core under node (tools/logtools/mcap_check,
+  # `npm ci` by scripts/setup.sh); skips without node or that folder's node_modules.
+  find_program(TROCAR_NODE node DOC "node, to run tools/logtools/mcap_check/read_back.mjs")
+  trocar_add_integration_test(mcap_export_test mcap_export_test.cpp
+                              SERVICES trocar trocar_arm_sim trocar_distance_monitor
+                              LIBS trocar::logtools nlohmann_json::nlohmann_json)
+  target_compile_definitions(mcap_export_test PRIVATE TROCAR_LCM_LOGGER="${TROCAR_LCM_LOGGER}"
+                             TROCAR_NODE="${TROCAR_NODE}")
 endif()
 # trocar-bridge against the firmware ELF in simavr over the harness pty (hardware_bridge/bridge, issue 5).
 if(TARGET trocar-firmware-sim AND TARGET trocar_firmware_uno)

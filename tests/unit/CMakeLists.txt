@@ -1,5 +1,6 @@
 # One line per unit; keep sorted by library.
 trocar_add_unit_test(arm_model_test arm_model_test.cpp LIBS trocar::model)
+trocar_add_unit_test(urdf_model_test urdf_model_test.cpp LIBS trocar::kinematics)
 trocar_add_unit_test(config_value_test config_value_test.cpp LIBS trocar::model yaml-cpp)
 trocar_add_unit_test(kinematics_test kinematics_test.cpp LIBS trocar::kinematics)
 trocar_add_unit_test(scenario_test scenario_test.cpp LIBS trocar::model)
@@ -47,12 +48,15 @@ trocar_add_unit_test(status_test status_test.cpp LIBS trocar::cli)
 trocar_add_unit_test(ft_pose_collector_test ft_pose_collector_test.cpp LIBS trocar::cli trocar::netft)
 trocar_add_unit_test(status_rejections_test status_rejections_test.cpp LIBS trocar::cli)
 trocar_add_unit_test(teleop_test teleop_test.cpp LIBS trocar::cli)
+trocar_add_unit_test(spacemouse_test spacemouse_test.cpp NO_LCM LIBS trocar::spacemouse_core)
 trocar_add_unit_test(log_reader_test log_reader_test.cpp LIBS trocar::logtools)
 trocar_add_unit_test(hands_on_report_test hands_on_report_test.cpp LIBS trocar::logtools)
 trocar_add_unit_test(log_info_writers_test log_info_writers_test.cpp LIBS trocar::logtools trocar::service)
 trocar_add_unit_test(log_check_test log_check_test.cpp LIBS trocar::logtools trocar::controller_core trocar::kinematics
                      nlohmann_json::nlohmann_json)
 trocar_add_unit_test(log_plot_test log_plot_test.cpp LIBS trocar::log_cli trocar::logtools)
+trocar_add_unit_test(mcap_writer_test mcap_writer_test.cpp LIBS trocar::logtools PkgConfig::ZSTD
+                     nlohmann_json::nlohmann_json)
 # trocar-bridge (hardware_bridge/bridge): calibration mapping, transports (pty flags, exclusive open,
 # hang-up), the core against the firmware's own logic (no LCM), the node with a fake line.
 trocar_add_unit_test(calibration_test calibration_test.cpp NO_LCM LIBS trocar::bridge_core)

@@ -7,7 +7,9 @@ add_library(trocar_logtools
   src/log_export.cpp
   src/csv_writer.cpp
   src/log_check.cpp
-  src/hands_on_report.cpp)
+  src/hands_on_report.cpp
+  src/mcap_writer.cpp
+  src/mcap_export.cpp)
 add_library(trocar::logtools ALIAS trocar_logtools)
 target_include_directories(trocar_logtools PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_compile_features(trocar_logtools PUBLIC cxx_std_20)
@@ -17,3 +19,7 @@ target_link_libraries(trocar_logtools PUBLIC trocar::lcmtypes trocar::model PRIV
 # `trocar log check` (log_check.hpp): bus_auth's key in its API, FK and x_c behind it.
 target_link_libraries(trocar_logtools PUBLIC trocar::service_core PRIVATE trocar::kinematics trocar::rcm)
 trocar_set_warnings(trocar_logtools)
+# `trocar log export --format mcap` (mcap_writer.hpp): zstd chunks, Debian's libzstd-dev (GLOBAL: its
+# unit test decompresses the chunks it checks).
+pkg_check_modules(ZSTD REQUIRED IMPORTED_TARGET GLOBAL libzstd)
+target_link_libraries(trocar_logtools PRIVATE PkgConfig::ZSTD)

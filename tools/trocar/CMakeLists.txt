@@ -25,6 +25,24 @@ trocar_set_warnings(trocar_demo)
 target_link_libraries(trocar_cli PRIVATE trocar::planning)  # the approach shared with trocar-planner
 # System subcommands (up, down, status, safety, teleop); what they start comes from tools/launch.
 target_sources(trocar_cli PRIVATE status.cpp system_commands.cpp safety_command.cpp teleop.cpp keys_command.cpp)
+# `trocar teleop --device spacemouse` (issue 13): the mapping core (no LCM, tests/unit/spacemouse_test.cpp)
+# and libspnav (Debian libspnav-dev) for the device; without it --device spacemouse says so.
+add_library(trocar_spacemouse_core STATIC spacemouse.cpp)
+add_library(trocar::spacemouse_core ALIAS trocar_spacemouse_core)
+target_include_directories(trocar_spacemouse_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_compile_features(trocar_spacemouse_core PUBLIC cxx_std_20)
+target_link_libraries(trocar_spacemouse_core PUBLIC trocar::model PRIVATE yaml-cpp)
+trocar_set_warnings(trocar_spacemouse_core)
+target_link_libraries(trocar_cli PRIVATE trocar::spacemouse_core)
+find_path(TROCAR_SPNAV_INCLUDE spnav.h DOC "libspnav header (package libspnav-dev)")
+find_library(TROCAR_SPNAV_LIBRARY spnav DOC "libspnav (package libspnav-dev)")
+if(TROCAR_SPNAV_INCLUDE AND TROCAR_SPNAV_LIBRARY)
+  set_property(SOURCE teleop.cpp APPEND PROPERTY COMPILE_DEFINITIONS TROCAR_HAVE_SPNAV=1)
+  target_include_directories(trocar_cli SYSTEM PRIVATE ${TROCAR_SPNAV_INCLUDE})
+  target_link_libraries(trocar_cli PRIVATE ${TROCAR_SPNAV_LIBRARY})
+else()
+  message(STATUS "trocar: libspnav not found (package libspnav-dev): trocar teleop --device spacemouse disabled")
+endif()
 target_link_libraries(trocar_cli PUBLIC trocar::service trocar::launch PRIVATE trocar::model)
 # `trocar demo` on the real system: services as processes through the Supervisor, measured by the observer.
 target_sources(trocar_demo PRIVATE system_demo.cpp hands_on_compare.cpp)
@@ -52,6 +70,8 @@ target_link_libraries(trocar_log_bench PRIVATE trocar::logtools)
 trocar_set_warnings(trocar_log_bench)
 # `trocar calibrate` (issue 5): jogs the servos through the bridge protocol, writes config/calibration/*.yaml.
 target_sources(trocar_cli PRIVATE calibrate.cpp)
+# `trocar model export-urdf` (issue 13): the URDF writer in common/model.
+target_sources(trocar_cli PRIVATE model_command.cpp)
 target_link_libraries(trocar_cli PRIVATE trocar::bridge CLI11::CLI11)
 # `trocar ft calibrate|sim` (issue 11): the Net F/T library in common/netft.
 target_sources(trocar_cli PRIVATE ft_command.cpp)

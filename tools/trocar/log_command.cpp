@@ -15,6 +15,7 @@
 #include "trocar/log_check.hpp"
 #include "trocar/log_export.hpp"
 #include "trocar/log_info.hpp"
+#include "trocar/mcap_export.hpp"
 
 namespace trocar {
 
@@ -32,6 +33,7 @@ struct LogCommand::Impl {
   bool json = false;
   bool quiet = false;
   std::string out_dir;
+  std::string format = "csv";  //!< --format of export: csv or mcap
   std::string session;  //!< --session of info/check: the recording's bus session
   LogPlotOptions plot_options;
   ReanalyzeOptions reanalyze_options;
@@ -50,9 +52,14 @@ LogCommand::LogCommand(CLI::App& app) : impl_(std::make_unique<Impl>()) {
                      "bus session the recording was made in (32 hex digits); default: the <file>.session file beside it, else "
       "$TROCAR_BUS_SESSION, else none (the system key)");
 
-  m.export_ = m.log->add_subcommand("export", "One CSV per channel, flattened fields, time_s column; streams");
+  m.export_ = m.log->add_subcommand("export", "One CSV per channel (flattened fields, time_s column), or one MCAP "
+                                               "file for Foxglove/PlotJuggler; streams");
   m.export_->add_option("file", m.file, "lcm-logger file")->required()->check(CLI::ExistingFile);
-  m.export_->add_option("--out", m.out_dir, "directory for the CSV files (created)")->required();
+  m.export_->add_option("--out", m.out_dir, "csv: directory for the CSV files (created); mcap: the .mcap file")
+      ->required();
+  m.export_->add_option("--format", m.format, "csv (one file per channel) or mcap (JSON messages, zstd chunks)")
+      ->check(CLI::IsMember({"csv", "mcap"}))
+      ->capture_default_str();
   m.export_->add_flag("--quiet", m.quiet, "no progress and no per-channel lines");
 
   m.plot = m.log->add_subcommand("plot", "PNG and SVG figures with gnuplot, and index.html with summary.json");
@@ -147,7 +154,71 @@ void print_damage(const std::vector<log::LogDamage>& damage, int64_t count, cons
   }
 }
 
+// What both export formats left out: events of unknown type, of channels beyond the table, damage.
+template <typename Result>
+void print_skipped(const Result& result, const std::string& file, std::ostream& out, std::ostream& err) {
+  if (result.unknown_type_events) {
+    out << result.unknown_type_events << " event(s) of unknown type not exported, channels:";
+    for (const std::string& c : result.unknown_channels) out << " " << c;
+    out << "\n";
+  }
+  if (result.overflow_events) {
+    err << "trocar log: " << file << ": " << result.overflow_events << " event(s) on channels beyond the first "
+        << log::kMaxExportChannels << " not exported\n";
+  }
+  print_damage(result.damage, result.damage_count, file, err);
+}
+
+// Both formats: `run(progress)` exports; then a line per channel (`describe` writes its start)
+// unless quiet, the line `summary(result)` writes, what was skipped; the exit code (1: damage,
+// undecodable messages or channels left out).
+template <typename Run, typename Summary, typename Describe>
+int export_and_report(bool quiet, const std::string& file, Run run, Summary summary, Describe describe,
+                      std::ostream& out, std::ostream& err) {
+  log::ProgressPrinter progress("export", err);
+  const auto result = run(quiet ? log::ProgressFn{} : progress.callback());
+  progress.finish();
+  int64_t decode_errors = 0;
+  for (const auto& c : result.channels) {
+    decode_errors += c.decode_errors;
+    if (quiet) continue;
+    describe(c);
+    if (c.decode_errors) out << ", " << c.decode_errors << " undecodable message(s) skipped";
+    out << "\n";
+  }
+  summary(result);
+  print_skipped(result, file, out, err);
+  return result.damage_count > 0 || decode_errors > 0 || result.overflow_events > 0 ? 1 : 0;
+}
+
 }  // namespace
+
+int LogCommand::run_export(Impl& m, std::ostream& out, std::ostream& err) {
+  if (m.format == "mcap") {
+    const auto run = [&m](log::ProgressFn progress) {
+      return log::export_mcap(m.file, {.out_file = m.out_dir, .progress = std::move(progress)});
+    };
+    const auto summary = [&out](const log::McapExportResult& r) {
+      out << "exported " << r.messages << " of " << r.events << " events on " << r.channels.size()
+          << " channels into " << r.file << " (" << r.chunks << " zstd chunks, " << r.out_bytes << " bytes)\n";
+    };
+    const auto describe = [&out](const log::McapChannel& c) {
+      out << c.channel << ": " << c.messages << " messages (" << log::type_name(c.type) << ")";
+    };
+    return export_and_report(m.quiet, m.file, run, summary, describe, out, err);
+  }
+  const auto run = [&m](log::ProgressFn progress) {
+    return log::export_csv(m.file, {.out_dir = m.out_dir, .progress = std::move(progress)});
+  };
+  const auto summary = [&out, &m](const log::ExportResult& r) {
+    out << "exported " << r.events << " events into " << r.channels.size() << " CSV files in " << m.out_dir
+        << (r.passes == 2 ? " (2 passes: some arrays grew)" : "") << "\n";
+  };
+  const auto describe = [&out](const log::ExportedChannel& c) {
+    out << c.file << ": " << c.rows << " rows, " << c.columns << " columns (" << log::type_name(c.type) << ")";
+  };
+  return export_and_report(m.quiet, m.file, run, summary, describe, out, err);
+}
 
 int LogCommand::run_check(Impl& m, std::ostream& out, std::ostream& err) {
   // Setup problems (no arm, no key, bad flags) throw trocar::Error: main prints them, exit 2.
@@ -266,36 +337,7 @@ int LogCommand::run(std::ostream& out, std::ostream& err) {
     }
     return info.damage_count > 0 || info.decode_errors > 0 ? 1 : 0;
   }
-  if (m.export_->parsed()) {
-    log::ProgressPrinter progress("export", err);
-    log::ExportOptions options;
-    options.out_dir = m.out_dir;
-    if (!m.quiet) options.progress = progress.callback();
-    const log::ExportResult result = log::export_csv(m.file, options);
-    progress.finish();
-    int64_t decode_errors = 0;
-    for (const log::ExportedChannel& c : result.channels) {
-      decode_errors += c.decode_errors;
-      if (!m.quiet) {
-        out << c.file << ": " << c.rows << " rows, " << c.columns << " columns (" << log::type_name(c.type) << ")";
-        if (c.decode_errors) out << ", " << c.decode_errors << " undecodable message(s) skipped";
-        out << "\n";
-      }
-    }
-    out << "exported " << result.events << " events into " << result.channels.size() << " CSV files in " << m.out_dir
-        << (result.passes == 2 ? " (2 passes: some arrays grew)" : "") << "\n";
-    if (result.unknown_type_events) {
-      out << result.unknown_type_events << " event(s) of unknown type not exported, channels:";
-      for (const std::string& c : result.unknown_channels) out << " " << c;
-      out << "\n";
-    }
-    if (result.overflow_events) {
-      err << "trocar log: " << m.file << ": " << result.overflow_events << " event(s) on channels beyond the first "
-          << log::kMaxExportChannels << " not exported\n";
-    }
-    print_damage(result.damage, result.damage_count, m.file, err);
-    return result.damage_count > 0 || decode_errors > 0 || result.overflow_events > 0 ? 1 : 0;
-  }
+  if (m.export_->parsed()) return run_export(m, out, err);
   if (m.plot->parsed()) {
     const LogPlotResult result = plot_log(m.plot_options, out);
     return result.damage_count > 0 ? 1 : 0;

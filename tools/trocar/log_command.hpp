@@ -33,6 +33,7 @@ class LogCommand {
   struct Impl;
   static void add_check(Impl& m);
   static int run_check(Impl& m, std::ostream& out, std::ostream& err);
+  static int run_export(Impl& m, std::ostream& out, std::ostream& err);
   std::unique_ptr<Impl> impl_;
 };
 

@@ -12,6 +12,7 @@
 #include "ft_command.hpp"
 #include "keys_command.hpp"
 #include "log_command.hpp"
+#include "model_command.hpp"
 #include "query.hpp"
 #include "record.hpp"
 #include "safety_command.hpp"
@@ -223,14 +224,24 @@ int main(int argc, char** argv) {
 
   trocar::TeleopOptions teleop_options;
   auto* teleop = app.add_subcommand("teleop",
-                                    "Keyboard control of v_u (tool_motion_t); keys read from lines when "
-                                    "stdin is not a terminal");
+                                    "Keyboard or SpaceMouse control of v_u (tool_motion_t); keys read "
+                                    "from lines when stdin is not a terminal");
   add_lcm_flags(teleop, teleop_options.lcm_url, teleop_options.channel_prefix);
   teleop->add_option("--speed", teleop_options.speed, "insertion speed of w/s [m/s]")->capture_default_str();
   teleop->add_option("--rate", teleop_options.rate, "rate of the rotation keys [rad/s]")->capture_default_str();
   teleop->add_option("--release", teleop_options.release, "a motion stops this long after its last key [s]")
       ->capture_default_str();
   teleop->add_option("--publish-rate", teleop_options.publish_rate, "tool_motion_t rate [Hz]")->capture_default_str();
+  teleop->add_option("--device", teleop_options.device, "keyboard, or spacemouse (libspnav; spacenavd running)")
+      ->check(CLI::IsMember({"keyboard", "spacemouse"}))
+      ->capture_default_str();
+  teleop_options.spacemouse_config = std::string(TROCAR_SOURCE_DIR) + "/config/teleop/spacemouse.yaml";
+  teleop->add_option("--spacemouse-config", teleop_options.spacemouse_config,
+                     "SpaceMouse axes, deadbands, scales, buttons, timeout (YAML)")
+      ->capture_default_str();
+  teleop->add_option("--reconnect", teleop_options.reconnect,
+                     "spacenavd gone: HOLD, then try to reconnect this often [s]")
+      ->capture_default_str();
   teleop
       ->add_option("--run-dir", teleop_options.run_dir,
                    "run dir of `trocar up`: sign with its bus session when it runs on the same URL")
@@ -267,6 +278,8 @@ int main(int argc, char** argv) {
                          std::string(TROCAR_SOURCE_DIR) + "/config/arms/lab_arm.yaml");
 
   trocar::chaos::ChaosCommand chaos_command(app, TROCAR_SOURCE_DIR);  // `trocar chaos` (docs/reliability.md)
+  trocar::ModelExportOptions model_options;  // `trocar model export-urdf` (docs/arm_models.md)
+  auto* model_export = trocar::add_model_command(app, model_options);
 
   CLI11_PARSE(app, argc, argv);
   try {
@@ -300,6 +313,7 @@ int main(int argc, char** argv) {
     if (record->parsed()) return trocar::run_record(record_options, std::cout);
     if (spy->parsed()) return trocar::run_spy(spy_options, std::cout);
     if (chaos_command.parsed()) return chaos_command.run(argc, argv, std::cout);
+    if (model_export->parsed()) return trocar::run_model_export_urdf(model_options, std::cout);
   } catch (const trocar::Error& e) {
     std::cerr << "trocar: " << e.what() << '\n';
     return 2;

@@ -1,8 +1,9 @@
 #pragma once
 
-// `trocar teleop`: keyboard control of v_u. TeleopKeys is the key map and the release logic
-// (terminals give no key-up events, so a component falls back to 0 when its key has not repeated
-// for a while); run_teleop() wires it to the terminal (raw mode) or to piped lines, and to LCM.
+// `trocar teleop`: keyboard or SpaceMouse control of v_u. TeleopKeys is the key map and the release
+// logic (terminals give no key-up events, so a component falls back to 0 when its key has not
+// repeated for a while); SpaceMouseMapper (spacemouse.hpp) maps a SpaceMouse read through libspnav
+// from spacenavd; run_teleop() wires them to the terminal (raw mode) or piped lines, and to LCM.
 
 #include <array>
 #include <iosfwd>
@@ -58,12 +59,18 @@ struct TeleopOptions {
   double rate = 0.1;            //!< angular rate of the rotation keys [rad/s]
   double release = 0.7;         //!< a component returns to 0 this long after its last key [s]
   double publish_rate = 20.0;   //!< tool_motion_t rate while a key is active [Hz]
+  std::string device = "keyboard";  //!< keyboard or spacemouse (libspnav, spacenavd)
+  std::string spacemouse_config;    //!< the mapping (config/teleop/spacemouse.yaml) for --device spacemouse
+  double reconnect = 1.0;           //!< spacenavd gone: HOLD, then a new connection tried this often [s]
 };
 
-//! Runs the teleop loop until 'q', end of input, SIGINT or SIGTERM. stdin a terminal: raw mode
-//! (restored on every exit path) and one refreshing status line; otherwise keys are read from lines
-//! and a status line is printed every second. Returns 0.
-//! @throw trocar::Error on a bad flag value, an unusable LCM URL or a terminal that cannot be set.
+//! Runs the teleop loop until 'q', end of input (keyboard only), SIGINT or SIGTERM. stdin a
+//! terminal: raw mode (restored on every exit path) and one refreshing status line; otherwise keys
+//! are read from lines and a status line is printed every second. With the SpaceMouse the keys
+//! other than motion still work; spacenavd going away requests HOLD, zeroes v_u and reconnects
+//! every `reconnect` s. Returns 0.
+//! @throw trocar::Error on a bad flag value, an unusable LCM URL, a terminal that cannot be set, a
+//! bad SpaceMouse config or no spacenavd to connect to at the start.
 int run_teleop(const TeleopOptions& options, std::ostream& out);
 
 }  // namespace trocar

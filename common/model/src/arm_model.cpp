@@ -10,6 +10,7 @@
 
 #include "trocar/config_value.hpp"
 #include "trocar/error.hpp"
+#include "trocar/urdf_model.hpp"
 
 namespace trocar {
 namespace {
@@ -215,6 +216,7 @@ ArmModel parse_arm_model(const std::string& yaml_text, const std::string& source
 }
 
 ArmModel load_arm_model(const std::string& path) {
+  if (path.ends_with(".urdf")) return load_urdf_arm_model(path);
   std::ifstream file(path);
   if (!file) throw ConfigError("arm_model: " + path + ": cannot open file (expected a readable YAML arm model)");
   return parse_arm_model(std::string(std::istreambuf_iterator<char>(file), std::istreambuf_iterator<char>()), path);

@@ -56,7 +56,8 @@ struct ArmModel {
   void validate() const;
 };
 
-//! Loads an arm model from a YAML file (see docs/arm_models.md), converting declared units to SI.
+//! Loads an arm model from a YAML file (see docs/arm_models.md), converting declared units to SI; a
+//! `.urdf` path goes to load_urdf_arm_model() (trocar/urdf_model.hpp).
 //! @throw ConfigError naming the file, the field, the value and what was expected.
 ArmModel load_arm_model(const std::string& path);
 

@@ -73,8 +73,14 @@ DecodeError decode_checked(const uint8_t* data, std::size_t size, T& msg, std::s
 
 //! auth_t's writer and counter, last in every row as in every message (the MAC is not exported):
 //! who wrote each row, e.g. to match joint_state_t.command_writer with the command's writer.
+//! A visitor with an `auth(name, const auth_t&)` member (the MCAP export's JSON) gets the whole
+//! block instead, MAC included, under its .lcm name.
 template <typename M, typename V> void auth_fields(const M& m, V& v) {
-  v.value("auth_writer", m.auth.writer); v.value("auth_counter", m.auth.counter);
+  if constexpr (requires { v.auth("auth", m.auth); }) {
+    v.auth("auth", m.auth);
+  } else {
+    v.value("auth_writer", m.auth.writer); v.value("auth_counter", m.auth.counter);
+  }
 }
 
 template <typename V> void fields(const bridge_status_t& m, V& v) {
