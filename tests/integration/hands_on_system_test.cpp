@@ -52,8 +52,12 @@ TEST(HandsOnSystem, BreathingHandsOnDemoIsPassiveKeepsTheToolOnTheIncisionAndFol
   EXPECT_GE(h["passivity"]["controller_min_margin_J"].get<double>(), -1e-9);
   EXPECT_GT(h["passivity"]["max_energy_in_J"].get<double>(), 0.01) << "the hand did work on the tool";
   // The hand pushed as scripted and the sensor chain measured it (weight removed: about the hand).
-  EXPECT_NEAR(h["hand"]["max_axial_N"].get<double>(), 5.0, 1e-6);
-  EXPECT_NEAR(h["hand"]["max_lateral_N"].get<double>(), 10.0, 1e-6);
+  // The maxima are over the planner's 100 Hz hand samples, taken at its ticks' real times: a tick late
+  // by j misses a peak of the 10 N, 1 Hz lateral profile by 10 (1 - cos(2 pi j / 1 s)), 4.9e-3 N for
+  // half a period (5 ms); of the 5 N, 0.2 Hz axial one by 1e-4 N. (A CI run had every peak tick 0.14 ms late:
+  // 9.999996 N.)
+  EXPECT_NEAR(h["hand"]["max_axial_N"].get<double>(), 5.0, 1e-4);
+  EXPECT_NEAR(h["hand"]["max_lateral_N"].get<double>(), 10.0, 5e-3);
   EXPECT_GT(h["hand"]["max_measured_force_N"].get<double>(), 9.0);
   EXPECT_LT(h["hand"]["max_measured_force_N"].get<double>(), 13.0);
   // The tool stayed on the incision and the wall was not pushed sideways: bounds at a few times the
